@@ -1,0 +1,338 @@
+"""Compiled flight loops (numba): the linear and nonlinear simulators and the separation sweep.
+
+Time runs in the outer loop and drones in the inner one, so each sample's outputs are written
+contiguously; drones are independent (each flies its own reference with the same controller),
+so no Python runs per drone or per step. Layouts as in ``_kernels``.
+
+``acc`` (n_drones, 5) collects per drone: [max tilt (rad), its sample, max commanded ω²
+(rad²/s²), samples with a command outside [0, ω_max], first sample not reached (−1: none)].
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from ._kernels import (
+    INLINE,
+    JIT,
+    closed_loop_rhs,
+    errors_from_state,
+    input_law,
+    reference_at,
+    reference_from_cs,
+    rotor_command,
+)
+
+
+@nb.njit(**INLINE)
+def _record(k, j, s, ref, gains, phys, mix_inv, e, u, w2, out_pos, out_ref, out_att, out_state, out_rotor, acc):
+    """Write sample k of drone j (state ``s``, reference ``ref``) and update its accumulators."""
+    errors_from_state(s, ref, phys[0], e)
+    input_law(e, ref, gains, phys, u)
+    rotor_command(u, phys, mix_inv, w2)
+    wmax2 = phys[6] * phys[6]
+    sat = False
+    top = 0.0
+    for i in range(4):
+        if w2[i] < 0.0 or w2[i] > wmax2:
+            sat = True
+        if w2[i] > top:
+            top = w2[i]
+    if sat:
+        acc[j, 3] += 1.0
+    if top > acc[j, 2]:
+        acc[j, 2] = top
+    for c in range(3):
+        out_ref[k, j, c] = ref[c, 0]
+    out_pos[k, j, 0] = s[0]
+    out_pos[k, j, 1] = s[2]
+    out_pos[k, j, 2] = s[4]
+    out_att[k, j, 0] = s[6]
+    out_att[k, j, 1] = s[8]
+    out_att[k, j, 2] = s[10]
+    if out_state.shape[0] > 1:
+        for i in range(12):
+            out_state[k, j, i] = s[i]
+    if out_rotor.shape[0] > 1:
+        for i in range(4):  # the speeds the rotors can actually turn
+            out_rotor[k, j, i] = math.sqrt(min(max(w2[i], 0.0), wmax2))
+    # tilt = acos(cos φ cos θ) ≤ sqrt(φ² + θ²) (spherical Pythagoras): only then can it be a new max
+    r2 = s[6] * s[6] + s[8] * s[8]
+    if r2 > acc[j, 0] * acc[j, 0]:
+        tilt = math.acos(min(1.0, max(-1.0, math.cos(s[6]) * math.cos(s[8]))))
+        if tilt > acc[j, 0]:
+            acc[j, 0] = tilt
+            acc[j, 1] = k
+
+
+@nb.njit(**JIT)
+def _reset(acc):
+    for j in range(acc.shape[0]):
+        acc[j, 0] = 0.0
+        acc[j, 1] = 0.0
+        acc[j, 2] = 0.0
+        acc[j, 3] = 0.0
+        acc[j, 4] = -1.0
+
+
+REFINE = 8  # RK4 pieces a step is split into when a rotor saturates inside it
+
+
+@nb.njit(**INLINE)
+def _ref(poly, cos_amp, sin_amp, j, freqs, tau, cs, ref):
+    reference_at(poly, cos_amp, sin_amp, j, freqs, tau, cs, ref)
+    return ref
+
+
+@nb.njit(**INLINE)
+def _rk4(poly, cos_amp, sin_amp, j, freqs, tau, h, s, k1, gains, phys, mix, mix_inv, cs, rm, r1, e, u, w2, k2, k3, k4, tmp, out):
+    """One RK4 step of the closed loop from (τ, s) with first stage k1 = f(τ, s) into ``out``;
+    ``r1`` is left holding the reference at τ + h. Returns True if any stage saturated."""
+    reference_at(poly, cos_amp, sin_amp, j, freqs, tau + 0.5 * h, cs, rm)
+    reference_at(poly, cos_amp, sin_amp, j, freqs, tau + h, cs, r1)
+    for i in range(12):
+        tmp[i] = s[i] + 0.5 * h * k1[i]
+    sat = closed_loop_rhs(tmp, rm, gains, phys, mix, mix_inv, e, u, w2, k2)
+    for i in range(12):
+        tmp[i] = s[i] + 0.5 * h * k2[i]
+    sat |= closed_loop_rhs(tmp, rm, gains, phys, mix, mix_inv, e, u, w2, k3)
+    for i in range(12):
+        tmp[i] = s[i] + h * k3[i]
+    sat |= closed_loop_rhs(tmp, r1, gains, phys, mix, mix_inv, e, u, w2, k4)
+    for i in range(12):
+        out[i] = s[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    return sat
+
+
+@nb.njit(**JIT)
+def simulate_nonlinear(
+    poly, cos_amp, sin_amp, freqs, lag, s0, gains, phys, mix, mix_inv,
+    dt, m, n_sub, n_samples, err_bound, out_pos, out_ref, out_att, out_state, out_rotor, acc,
+):  # fmt: skip
+    """Fixed-step RK4 of the closed loop (controller, rotor clipping, Newton–Euler).
+
+    A macro step of ``m`` samples (``m·dt`` s) is taken in ``n_sub`` RK4 steps; when m > 1 the
+    samples inside it come from cubic Hermite interpolation of the state (same order as RK4).
+    A drone stops at its first diverged step: non-finite state, tilt past 90°, |θ| near the
+    Euler singularity (1.45 rad), or position error over ``err_bound`` m.
+    """
+    n = poly.shape[0]
+    K = freqs.shape[0]
+    H = dt * m
+    h = H / n_sub
+    S = s0.copy()
+    F = np.empty((n, 12))
+    s = np.empty(12)
+    sa = np.empty(12)
+    fa = np.empty(12)
+    k1 = np.empty(12)
+    snew = np.empty(12)
+    k2 = np.empty(12)
+    k3 = np.empty(12)
+    k4 = np.empty(12)
+    tmp = np.empty(12)
+    si = np.empty(12)
+    e = np.empty(12)
+    u = np.empty(4)
+    w2 = np.empty(4)
+    cs = np.empty((1, K, 2))
+    rm = np.empty((4, 5))
+    r1 = np.empty((4, 5))
+    rq = np.empty((4, 5))
+    alive = np.ones(n, dtype=np.bool_)
+    _reset(acc)
+    for j in range(n):
+        reference_at(poly, cos_amp, sin_amp, j, freqs, -lag[j], cs, r1)
+        for i in range(12):
+            s[i] = S[j, i]
+        closed_loop_rhs(s, r1, gains, phys, mix, mix_inv, e, u, w2, k2)
+        for i in range(12):
+            F[j, i] = k2[i]
+        _record(0, j, s, r1, gains, phys, mix_inv, e, u, w2, out_pos, out_ref, out_att, out_state, out_rotor, acc)
+    n_macro = (n_samples - 1 + m - 1) // m
+    for step in range(n_macro):
+        t0 = step * H
+        for j in range(n):
+            if not alive[j]:
+                continue
+            lj = lag[j]
+            for i in range(12):
+                s[i] = S[j, i]
+                sa[i] = s[i]
+                fa[i] = F[j, i]
+            diverged = False
+            for q in range(n_sub):
+                ts = t0 + q * h - lj
+                for i in range(12):
+                    k1[i] = F[j, i]
+                sat = _rk4(poly, cos_amp, sin_amp, j, freqs, ts, h, s, k1, gains, phys, mix, mix_inv,
+                           cs, rm, r1, e, u, w2, k2, k3, k4, tmp, snew)  # fmt: skip
+                if sat:
+                    # a rotor hit its limit inside the step: the right-hand side has a kink there,
+                    # so redo the step in REFINE pieces to keep the accuracy of the smooth parts
+                    hr = h / REFINE
+                    for r in range(REFINE):
+                        closed_loop_rhs(s, _ref(poly, cos_amp, sin_amp, j, freqs, ts + r * hr, cs, rq), gains, phys, mix, mix_inv, e, u, w2, k1)
+                        _rk4(poly, cos_amp, sin_amp, j, freqs, ts + r * hr, hr, s, k1, gains, phys, mix, mix_inv,
+                             cs, rm, r1, e, u, w2, k2, k3, k4, tmp, snew)  # fmt: skip
+                        for i in range(12):
+                            s[i] = snew[i]
+                else:
+                    for i in range(12):
+                        s[i] = snew[i]
+                finite = True
+                for i in range(12):
+                    if not math.isfinite(s[i]):
+                        finite = False
+                dx = r1[0, 0] - s[0]
+                dy = r1[1, 0] - s[2]
+                dz = r1[2, 0] - s[4]
+                if (
+                    not finite
+                    or math.cos(s[6]) * math.cos(s[8]) <= 0.0
+                    or abs(s[8]) > 1.45
+                    or dx * dx + dy * dy + dz * dz > err_bound * err_bound
+                ):
+                    diverged = True
+                    break
+                # f at the new state is the next step's first stage (and the Hermite slope)
+                closed_loop_rhs(s, r1, gains, phys, mix, mix_inv, e, u, w2, k2)
+                for i in range(12):
+                    F[j, i] = k2[i]
+            if diverged:
+                alive[j] = False
+                acc[j, 4] = step * m + 1
+                continue
+            for i in range(12):
+                S[j, i] = s[i]
+            for qq in range(1, m + 1):
+                k = step * m + qq
+                if k >= n_samples:
+                    break
+                if qq == m:
+                    _record(k, j, s, r1, gains, phys, mix_inv, e, u, w2, out_pos, out_ref, out_att, out_state, out_rotor, acc)
+                else:
+                    th = qq / m
+                    h00 = (1.0 + 2.0 * th) * (1.0 - th) * (1.0 - th)
+                    h10 = th * (1.0 - th) * (1.0 - th)
+                    h01 = th * th * (3.0 - 2.0 * th)
+                    h11 = th * th * (th - 1.0)
+                    for i in range(12):
+                        si[i] = h00 * sa[i] + H * h10 * fa[i] + h01 * s[i] + H * h11 * F[j, i]
+                    reference_at(poly, cos_amp, sin_amp, j, freqs, k * dt - lj, cs, rq)
+                    _record(k, j, si, rq, gains, phys, mix_inv, e, u, w2, out_pos, out_ref, out_att, out_state, out_rotor, acc)
+
+
+@nb.njit(**JIT)
+def simulate_linear(
+    poly, cos_amp, sin_amp, freqs, lag, e0, phi, gains, phys, mix_inv, dt, n_samples,
+    out_pos, out_ref, out_att, out_state, out_rotor, acc,
+):  # fmt: skip
+    """Exact sampled solution of the linear closed loop: e_{k+1} = Φ e_k, Φ = exp(A_cl dt).
+
+    With perfect feedforward the thesis's linear model has error dynamics ė = A_cl e exactly, so
+    the state follows from the reference and the error (eqs. 31–34 inverted). ``phi`` is 12×12
+    block-diagonal with blocks (0:4, 4:8, 8:10, 10:12). The reference harmonics advance by a
+    rotation per sample instead of new sines and cosines.
+    """
+    n = poly.shape[0]
+    K = freqs.shape[0]
+    g = phys[0]
+    E = e0.copy()
+    CS = np.empty((n, K, 2))
+    rot = np.empty((K, 2))
+    for kk in range(K):
+        rot[kk, 0] = math.cos(freqs[kk] * dt)
+        rot[kk, 1] = math.sin(freqs[kk] * dt)
+        for j in range(n):
+            CS[j, kk, 0] = math.cos(-freqs[kk] * lag[j])
+            CS[j, kk, 1] = math.sin(-freqs[kk] * lag[j])
+    e = np.empty(12)
+    e2 = np.empty(12)
+    s = np.empty(12)
+    u = np.empty(4)
+    w2 = np.empty(4)
+    ref = np.empty((4, 5))
+    _reset(acc)
+    for k in range(n_samples):
+        for j in range(n):
+            for i in range(12):
+                e[i] = E[j, i]
+            reference_from_cs(poly, cos_amp, sin_amp, j, freqs, k * dt - lag[j], CS, j, ref)
+            s[0] = ref[0, 0] - e[0]
+            s[1] = ref[0, 1] - e[1]
+            s[8] = (ref[0, 2] - e[2]) / g
+            s[9] = (ref[0, 3] - e[3]) / g
+            s[2] = ref[1, 0] - e[4]
+            s[3] = ref[1, 1] - e[5]
+            s[6] = (e[6] - ref[1, 2]) / g
+            s[7] = (e[7] - ref[1, 3]) / g
+            s[4] = ref[2, 0] - e[8]
+            s[5] = ref[2, 1] - e[9]
+            s[10] = ref[3, 0] - e[10]
+            s[11] = ref[3, 1] - e[11]
+            _record(k, j, s, ref, gains, phys, mix_inv, e2, u, w2, out_pos, out_ref, out_att, out_state, out_rotor, acc)
+            # advance the error exactly, block by block
+            for r in range(4):
+                E[j, r] = phi[r, 0] * e[0] + phi[r, 1] * e[1] + phi[r, 2] * e[2] + phi[r, 3] * e[3]
+                E[j, 4 + r] = phi[4 + r, 4] * e[4] + phi[4 + r, 5] * e[5] + phi[4 + r, 6] * e[6] + phi[4 + r, 7] * e[7]
+            for r in range(2):
+                E[j, 8 + r] = phi[8 + r, 8] * e[8] + phi[8 + r, 9] * e[9]
+                E[j, 10 + r] = phi[10 + r, 10] * e[10] + phi[10 + r, 11] * e[11]
+            for kk in range(K):
+                c, sn = CS[j, kk, 0], CS[j, kk, 1]
+                CS[j, kk, 0] = c * rot[kk, 0] - sn * rot[kk, 1]
+                CS[j, kk, 1] = sn * rot[kk, 0] + c * rot[kk, 1]
+
+
+@nb.njit(**JIT)
+def min_separation(pos, n_valid, safety, close):
+    """Closest pair over samples 0..n_valid−1: returns (distance m, sample, i, j).
+
+    At each sample the drones are kept sorted by x (insertion sort from the previous order,
+    nearly linear) and swept with a window of max(best so far, safety). ``close`` (n,) gets the
+    first sample at which each drone came within ``safety`` m of another (−1 if never).
+    """
+    n = pos.shape[1]
+    best = np.inf
+    bk, bi, bj = -1, -1, -1
+    for i in range(n):
+        close[i] = -1
+    if n < 2 or n_valid < 1:
+        return best, bk, bi, bj
+    order = np.argsort(pos[0, :, 0])
+    for k in range(n_valid):
+        for a in range(1, n):  # insertion sort by x at sample k
+            v = order[a]
+            x = pos[k, v, 0]
+            b = a - 1
+            while b >= 0 and pos[k, order[b], 0] > x:
+                order[b + 1] = order[b]
+                b -= 1
+            order[b + 1] = v
+        for a in range(n):
+            ia = order[a]
+            window = max(best, safety)
+            for b in range(a + 1, n):
+                ib = order[b]
+                dx = pos[k, ib, 0] - pos[k, ia, 0]
+                if dx > window:
+                    break
+                dy = pos[k, ib, 1] - pos[k, ia, 1]
+                dz = pos[k, ib, 2] - pos[k, ia, 2]
+                d = math.sqrt(dx * dx + dy * dy + dz * dz)
+                if d < safety:
+                    if close[ia] < 0:
+                        close[ia] = k
+                    if close[ib] < 0:
+                        close[ib] = k
+                if d < best:
+                    best = d
+                    bk = k
+                    bi = min(ia, ib)
+                    bj = max(ia, ib)
+                    window = max(best, safety)
+    return best, bk, bi, bj

@@ -1,0 +1,173 @@
+"""Flight metrics: tracking error, settling, separation, tilt, rotor saturation, warnings."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import _loops
+from .errors import InputError
+from .simulate import FlightResult
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Safety limits a flight is judged by."""
+
+    safety_distance: float = 0.5  # m, minimum allowed distance between two drones
+    tilt_limit: float = 30.0  # deg, largest allowed tilt from level
+    settle_tolerance: float = 0.05  # m, tracking error counted as settled
+
+    def __post_init__(self) -> None:
+        for name, lo, hi, unit in (
+            ("safety_distance", 0.0, 100.0, "m"),
+            ("tilt_limit", 1.0, 90.0, "deg"),
+            ("settle_tolerance", 1e-9, 100.0, "m"),
+        ):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
+                raise InputError(f"limits.{name}", f"must be in [{lo}, {hi}] {unit}, got {v!r}")
+
+    def to_dict(self) -> dict[str, float]:
+        return {
+            "safety_distance": self.safety_distance,
+            "tilt_limit": self.tilt_limit,
+            "settle_tolerance": self.settle_tolerance,
+        }
+
+
+@dataclass(frozen=True)
+class Warning:
+    """One plain-language warning a GUI can show as it is. ``drones`` are indices."""
+
+    code: str  # "diverged" | "separation" | "tilt" | "saturation" | "ground" | "not_settled"
+    message: str
+    drones: tuple[int, ...] = ()
+
+
+@dataclass(frozen=True)
+class FlightMetrics:
+    """What a designer reads off a flight. Times in s, distances in m, angles in degrees."""
+
+    status: str
+    settling_time: float | None  # s, when every drone's error stays below the tolerance; None: never
+    settling_times: np.ndarray = field(repr=False)  # (n,), s; inf where a drone never settles
+    steady_error: float = 0.0  # m, largest error over the last 10 % of the flight
+    final_error: float = 0.0  # m, largest error at the last sample
+    min_separation: float | None = None  # m; None for one drone
+    min_separation_pair: tuple[int, int] | None = None
+    min_separation_time: float | None = None  # s
+    too_close: tuple[int, ...] = ()  # drones that came within the safety distance
+    max_tilt: float = 0.0  # deg
+    max_tilt_drone: int = 0
+    max_tilt_time: float = 0.0  # s
+    max_rotor_speed: float = 0.0  # rad/s, largest commanded
+    rotor_limit: float = 0.0  # rad/s
+    saturated_fraction: float = 0.0  # largest share of samples in saturation of any drone
+    saturated_drones: tuple[int, ...] = ()
+    warnings: tuple[Warning, ...] = ()
+
+
+def _names(drones: tuple[int, ...] | list[int], limit: int = 8) -> str:
+    shown = ", ".join(f"#{d}" for d in list(drones)[:limit])
+    return shown + (f" and {len(drones) - limit} more" if len(drones) > limit else "")
+
+
+def flight_metrics(result: FlightResult, limits: Limits | None = None) -> FlightMetrics:
+    """Metrics and warnings of a flight (drone 0 is the leader)."""
+    limits = limits or Limits()
+    t = result.t
+    err = result.tracking_error()  # (n_t, n)
+    n_t, n = err.shape
+    dt = float(t[1] - t[0]) if n_t > 1 else 0.0
+
+    above = err > limits.settle_tolerance
+    last_above = np.where(above.any(axis=0), n_t - 1 - np.argmax(above[::-1], axis=0), -1)
+    settled = ~above[-1] if result.success else np.zeros(n, dtype=bool)
+    settling = np.where(settled, (last_above + 1) * dt, np.inf)
+    settling_time = float(settling.max()) if np.all(np.isfinite(settling)) else None
+
+    tail = max(1, n_t // 10)
+    steady = float(err[-tail:].max())
+    final = float(err[-1].max())
+
+    close = np.empty(n, dtype=np.int64)
+    d, k, i, j = _loops.min_separation(
+        np.ascontiguousarray(result.positions), n_t, float(limits.safety_distance), close
+    )
+    too_close = tuple(int(q) for q in np.flatnonzero(close >= 0))
+    has_pair = n > 1 and math.isfinite(d)
+
+    tilt_deg = np.degrees(result.max_tilt)
+    worst = int(np.argmax(tilt_deg))
+    sat_drones = tuple(int(q) for q in np.flatnonzero(result.saturated_fraction > 0))
+
+    warnings: list[Warning] = []
+    if result.status == "diverged":
+        warnings.append(Warning("diverged", result.message, result.diverged_drones))
+    if too_close:
+        warnings.append(
+            Warning(
+                "separation",
+                f"{len(too_close)} drones came closer than {limits.safety_distance:g} m "
+                f"(closest: #{i} and #{j}, {d:.2f} m at t = {k * dt:.2f} s): {_names(too_close)}",
+                too_close,
+            )
+        )
+    tilted = tuple(int(q) for q in np.flatnonzero(tilt_deg > limits.tilt_limit))
+    if tilted:
+        warnings.append(
+            Warning(
+                "tilt",
+                f"{len(tilted)} drones tilted past {limits.tilt_limit:g}° (worst #{worst}: "
+                f"{tilt_deg[worst]:.1f}° at t = {result.max_tilt_time[worst]:.2f} s): {_names(tilted)}",
+                tilted,
+            )
+        )
+    if sat_drones:
+        verb = "saturated" if result.model.value == "nonlinear" else "would saturate (the linear model ignores the limit)"
+        warnings.append(
+            Warning(
+                "saturation",
+                f"{len(sat_drones)} drones' rotors {verb}: commanded up to "
+                f"{result.max_rotor_speed.max():.0f} rad/s, limit {result.rotor_limit:.0f} rad/s, "
+                f"{100 * result.saturated_fraction.max():.1f} % of the time at worst: {_names(sat_drones)}",
+                sat_drones,
+            )
+        )
+    low = result.positions[1:, :, 2].min(axis=0) < -0.01 if n_t > 1 else np.zeros(n, dtype=bool)
+    ground = tuple(int(q) for q in np.flatnonzero(low))
+    if ground:
+        warnings.append(Warning("ground", f"{len(ground)} drones went below the ground (z < 0): {_names(ground)}", ground))
+    unsettled = tuple(int(q) for q in np.flatnonzero(~np.isfinite(settling)))
+    if result.success and unsettled:
+        warnings.append(
+            Warning(
+                "not_settled",
+                f"{len(unsettled)} drones still miss their reference by more than "
+                f"{limits.settle_tolerance:g} m at the end (worst {final:.3f} m): {_names(unsettled)}",
+                unsettled,
+            )
+        )
+
+    return FlightMetrics(
+        status=result.status,
+        settling_time=settling_time,
+        settling_times=settling,
+        steady_error=steady,
+        final_error=final,
+        min_separation=float(d) if has_pair else None,
+        min_separation_pair=(int(i), int(j)) if has_pair else None,
+        min_separation_time=float(k * dt) if has_pair else None,
+        too_close=too_close,
+        max_tilt=float(tilt_deg[worst]),
+        max_tilt_drone=worst,
+        max_tilt_time=float(result.max_tilt_time[worst]),
+        max_rotor_speed=float(result.max_rotor_speed.max()),
+        rotor_limit=float(result.rotor_limit),
+        saturated_fraction=float(result.saturated_fraction.max()),
+        saturated_drones=sat_drones,
+        warnings=tuple(warnings),
+    )

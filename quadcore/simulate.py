@@ -1,0 +1,203 @@
+"""Simulators of a whole formation: the thesis's linear model and the full nonlinear model.
+
+Both are vectorised across drones in compiled kernels (``_kernels``): no Python loop over
+drones or time steps. The result is a :class:`FlightResult`; a flight that diverges is a result
+with ``status == "diverged"`` whose arrays stop at the last good sample (never NaN).
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import _kernels, _loops
+from .controller import ControllerDesign
+from .errors import InputError
+from .model import physics_vector
+from .params import QuadParams
+from .tracks import TrackTerms, evaluate
+
+MAX_STEP = 0.04  # s, largest fixed RK4 step of the nonlinear simulator
+STEP_TIMES_POLE = 0.1  # h · max|p| ≤ this keeps RK4 far inside its accuracy region
+
+
+class Model(str, enum.Enum):
+    """Which dynamics fly the controller: the thesis's linear hover model or Newton–Euler."""
+
+    LINEAR = "linear"
+    NONLINEAR = "nonlinear"
+
+
+@dataclass(frozen=True)
+class FlightResult:
+    """A simulated flight of n drones, sampled at n_t times.
+
+    Arrays: ``t`` (n_t,) s; ``positions``, ``references`` (n_t, n, 3) m; ``attitudes``
+    (n_t, n, 3) rad as (φ, θ, ψ); ``states`` (n_t, n, 12) and ``rotor_speeds`` (n_t, n, 4)
+    rad/s only when asked for. Per drone (n,): ``max_tilt`` rad, ``max_tilt_time`` s,
+    ``max_rotor_speed`` rad/s (the largest *commanded* speed; the nonlinear model clips at
+    ``rotor_limit``, the linear one ignores the limit), ``saturated_fraction`` (share of samples
+    with a command outside [0, ω_max]).
+    """
+
+    model: Model
+    status: str  # "ok" | "diverged"
+    message: str
+    t: np.ndarray
+    positions: np.ndarray
+    attitudes: np.ndarray
+    references: np.ndarray
+    states: np.ndarray | None
+    rotor_speeds: np.ndarray | None
+    max_tilt: np.ndarray
+    max_tilt_time: np.ndarray
+    max_rotor_speed: np.ndarray
+    saturated_fraction: np.ndarray
+    rotor_limit: float  # rad/s
+    step: float  # s, integrator step (the sample step for the exact linear solution)
+    diverged_at: float | None = None  # s, first divergence
+    diverged_drones: tuple[int, ...] = ()
+
+    @property
+    def n_drones(self) -> int:
+        return int(self.positions.shape[1])
+
+    @property
+    def success(self) -> bool:
+        return self.status == "ok"
+
+    def tracking_error(self) -> np.ndarray:
+        """Per-drone position error norm ‖r − p‖ over time, (n_t, n), m."""
+        return np.linalg.norm(self.references - self.positions, axis=2)
+
+
+def integrator_step(design: ControllerDesign, terms: TrackTerms, sample_step: float) -> tuple[float, int, int]:
+    """The nonlinear RK4 step h (s), samples per macro step m, and RK4 steps per macro step.
+
+    h ≤ 0.04 s and h·max(|p|, ω_track) ≤ 0.1. Where that allows a step longer than the sample
+    step, h is a whole number m of samples and the samples between are Hermite-interpolated;
+    otherwise m = 1 and each sample step is split into n_sub RK4 steps. A test shows the result
+    agrees with a tight-tolerance ``solve_ivp`` reference.
+    """
+    rates = [float(np.max(np.abs(design.poles.all())))]
+    if terms.freqs.size:
+        rates.append(2.0 * float(np.max(np.abs(terms.freqs))))
+    h_max = min(MAX_STEP, STEP_TIMES_POLE / max(rates))
+    if h_max >= sample_step:
+        m = int(math.floor(h_max / sample_step + 1e-9))
+        return m * sample_step, m, 1
+    n_sub = math.ceil(sample_step / h_max - 1e-9)
+    return sample_step / n_sub, 1, n_sub
+
+
+def _check_run(duration: float, sample_rate: float) -> int:
+    for name, v in (("duration", duration), ("sample_rate", sample_rate)):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
+            raise InputError(name, f"must be a finite number > 0, got {v!r}")
+    n_samples = int(round(duration * sample_rate)) + 1
+    if n_samples < 2:
+        raise InputError("sample_rate", "duration × sample_rate must give at least 2 samples")
+    return n_samples
+
+
+def simulate(
+    *,
+    model: Model | str,
+    params: QuadParams,
+    design: ControllerDesign,
+    terms: TrackTerms,
+    lag: np.ndarray,
+    start_states: np.ndarray,
+    duration: float,
+    sample_rate: float,
+    record_states: bool = False,
+    record_rotors: bool = False,
+) -> FlightResult:
+    """Fly n drones with the same controller, each on its own reference.
+
+    Parameters
+    ----------
+    model : ``"linear"`` (exact solution of the thesis's hover model) or ``"nonlinear"``
+        (Newton–Euler with rotor saturation, fixed-step RK4).
+    terms, lag : the drones' reference terms and time lags (n,), s (see ``tracks``).
+    start_states : (n, 12) states at t = 0.
+    duration : s; sample_rate : Hz. Samples at k / sample_rate, k = 0 … duration·rate.
+    record_states, record_rotors : also return full states / rotor speeds (memory ∝ output).
+    """
+    model = Model(model)
+    n_samples = _check_run(duration, sample_rate)
+    dt = 1.0 / sample_rate
+    n = terms.poly.shape[0]
+    s0 = np.ascontiguousarray(start_states, dtype=float).reshape(n, 12)
+    lag = np.ascontiguousarray(lag, dtype=float).reshape(n)
+    phys = physics_vector(params)
+    mix = params.mixer()
+    mix_inv = params.mixer_inverse()
+    gains = design.gain_vector
+    out_pos = np.empty((n_samples, n, 3))
+    out_ref = np.empty((n_samples, n, 3))
+    out_att = np.empty((n_samples, n, 3))
+    out_state = np.empty((n_samples, n, 12)) if record_states else np.empty((1, 1, 12))
+    out_rotor = np.empty((n_samples, n, 4)) if record_rotors else np.empty((1, 1, 4))
+    acc = np.zeros((n, 5))
+
+    if model is Model.LINEAR:
+        e0 = np.empty((n, 12))
+        ref0 = evaluate(terms, np.zeros(1), lag)[0]
+        for j in range(n):  # start errors only: O(n), not in the time loop
+            _kernels.errors_from_state(s0[j], ref0[j], params.g, e0[j])
+        phi = design.transition_matrix(dt)
+        _loops.simulate_linear(
+            terms.poly, terms.cos_amp, terms.sin_amp, terms.freqs, lag, e0, phi, gains, phys,
+            mix_inv, dt, n_samples, out_pos, out_ref, out_att, out_state, out_rotor, acc,
+        )  # fmt: skip
+        step = dt
+    else:
+        step, m, n_sub = integrator_step(design, terms, dt)
+        ref0 = evaluate(terms, np.zeros(1), lag)[0]
+        start_err = float(np.max(np.linalg.norm(ref0[:, :3, 0] - s0[:, [0, 2, 4]], axis=1)))
+        err_bound = max(1000.0, 10.0 * start_err)
+        _loops.simulate_nonlinear(
+            terms.poly, terms.cos_amp, terms.sin_amp, terms.freqs, lag, s0, gains, phys, mix,
+            mix_inv, dt, m, n_sub, n_samples, err_bound, out_pos, out_ref, out_att, out_state, out_rotor, acc,
+        )  # fmt: skip
+
+    diverged = acc[:, 4] >= 0
+    n_valid = n_samples
+    status, message, diverged_at, bad = "ok", "flight completed", None, ()
+    if diverged.any():
+        first = int(acc[diverged, 4].min())
+        # the sample `first` itself was not reached: keep samples [0, first)
+        n_valid = max(1, first)
+        bad = tuple(int(j) for j in np.flatnonzero(diverged & (acc[:, 4] == first)))
+        diverged_at = first * dt  # s: the divergence happened within the step before
+        status = "diverged"
+        names = ", ".join(f"#{j}" for j in bad[:5]) + ("…" if len(bad) > 5 else "")
+        message = (
+            f"drone {names} diverged near t = {diverged_at:.2f} s (tilt past 90°, Euler "
+            f"singularity or runaway error); data end at t = {(n_valid - 1) * dt:.2f} s"
+        )
+    t = np.arange(n_valid) * dt
+    samples = max(1, n_valid)
+    return FlightResult(
+        model=model,
+        status=status,
+        message=message,
+        t=t,
+        positions=out_pos[:n_valid],
+        attitudes=out_att[:n_valid],
+        references=out_ref[:n_valid],
+        states=out_state[:n_valid] if record_states else None,
+        rotor_speeds=out_rotor[:n_valid] if record_rotors else None,
+        max_tilt=acc[:, 0].copy(),
+        max_tilt_time=acc[:, 1] * dt,
+        max_rotor_speed=np.sqrt(acc[:, 2]),
+        saturated_fraction=np.minimum(acc[:, 3], samples) / samples,
+        rotor_limit=params.omega_limit,
+        step=step,
+        diverged_at=diverged_at,
+        diverged_drones=bad,
+    )

@@ -1,0 +1,77 @@
+"""Pole placement: closed-loop eigenvalues equal the requested poles; bad poles are refused."""
+
+import control
+import numpy as np
+import pytest
+import scipy.optimize
+
+from quadcore.controller import CHAIN_SLICES, CHAINS, Poles, chain_gains, chain_matrices, design
+from quadcore.errors import InputError
+
+CASES = {
+    "distinct": dict(x=(-1, -2, -3, -4), y=(-1.5, -2.5, -3.5, -4.5), z=(-2, -3), yaw=(-1, -5)),
+    "repeated": dict(x=(-2, -2, -2, -2), y=(-3, -3, -1, -1), z=(-2, -2), yaw=(-4, -4)),
+    "complex": dict(x=(-1 + 1j, -1 - 1j, -2 + 0.5j, -2 - 0.5j), y=(-3 + 2j, -3 - 2j, -1, -2), z=(-1 + 1j, -1 - 1j), yaw=(-2, -3)),
+}
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_closed_loop_polynomial_and_eigenvalues(case):
+    poles = Poles(**CASES[case])
+    d = design(poles)
+    for name in CHAINS:
+        block = d.A_cl[CHAIN_SLICES[name], CHAIN_SLICES[name]]
+        want = np.array(CASES[case][name], dtype=complex)
+        # characteristic polynomial: exact, even for repeated poles
+        np.testing.assert_allclose(np.poly(block), np.real(np.poly(want)), rtol=1e-10, atol=1e-10)
+        got = np.sort_complex(np.linalg.eigvals(block))
+        tol = 1e-3 if case == "repeated" else 1e-8  # a k-fold eigenvalue moves by ~eps^(1/k)
+        np.testing.assert_allclose(got, np.sort_complex(want), atol=tol)
+    # the whole 12×12 loop, and K is block-diagonal
+    np.testing.assert_allclose(np.poly(d.A_cl), np.real(np.poly(poles.all())), rtol=1e-9, atol=1e-9)
+    assert np.count_nonzero(d.K) == 12
+
+
+def test_gains_match_python_control_place_for_distinct_poles():
+    for n, poles in ((4, [-1, -2, -3, -4]), (2, [-2, -5]), (4, [-1 + 1j, -1 - 1j, -3, -4])):
+        A, B = chain_matrices(n)
+        K = control.place(A, B, poles)
+        np.testing.assert_allclose(chain_gains(poles), np.ravel(K), rtol=1e-9)
+
+
+def test_in_cone_and_settling_time():
+    d = design(Poles(**CASES["complex"]))
+    assert not d.in_cone(30.0)  # −3 ± 2j has angle 33.7°
+    assert d.in_cone(46.0)  # −1 ± 1j is at exactly 45°
+    # z chain with a double pole −a: e₁(t) = (1 + a t) e^{−a t}; 2 % settling is a root
+    a = 2.0
+    d2 = design(Poles(z=(-a, -a)))
+    exact = scipy.optimize.brentq(lambda t: (1 + a * t) * np.exp(-a * t) - 0.02, 0.5, 20)
+    assert d2.settling_times()["z"] == pytest.approx(exact, abs=0.01)
+
+
+@pytest.mark.parametrize(
+    "poles, field, phrase",
+    [
+        (dict(x=(-1, -2, -3, 0.5)), "controller.poles.x[3]", "real part must be < 0"),
+        (dict(z=(-1, 0)), "controller.poles.z[1]", "real part must be < 0"),
+        (dict(y=(-1 + 1j, -2, -3, -4)), "controller.poles.y", "needs its conjugate"),
+        (dict(x=(-1, -2, -3)), "controller.poles.x", "exactly 4"),
+        (dict(yaw=(-1, -2, -3)), "controller.poles.yaw", "exactly 2"),
+    ],
+)
+def test_bad_poles_are_refused_by_name(poles, field, phrase):
+    with pytest.raises(InputError) as err:
+        Poles(**poles)
+    assert err.value.field == field
+    assert phrase in str(err.value)
+
+
+def test_poles_json_forms():
+    p = Poles.from_dict({"x": [-1, [-2, 1], [-2, -1], -3], "z": [-2, -2]})
+    assert p.x[1] == complex(-2, 1)
+    assert Poles.from_dict(p.to_dict()) == p
+    with pytest.raises(InputError, match=r"controller.poles.x\[0\]"):
+        Poles.from_dict({"x": ["fast", -1, -2, -3]})
+    with pytest.raises(InputError, match="finite"):
+        Poles.from_dict({"z": [float("nan"), -1]})

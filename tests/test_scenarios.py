@@ -1,0 +1,94 @@
+"""The thesis's figures as scenario files; JSON round trip; bad scenarios refused by field."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from conftest import ROOT, SCENARIOS
+from quadcore import InputError, Model, Scenario, run
+
+FILES = sorted(SCENARIOS.glob("*.json"))
+
+
+def test_there_are_thesis_scenarios():
+    names = {f.stem for f in FILES}
+    assert {"fig09_circle_v3", "fig12_viviani_v3", "fig14_viviani_v21", "fig16_viviani_line21", "fig17_viviani_heights21"} <= names
+
+
+@pytest.mark.parametrize("path", FILES, ids=lambda p: p.stem)
+def test_thesis_scenario_linear_errors_converge_from_the_ground(path):
+    sc = Scenario.load(path)
+    assert sc.start.kind == "ground" and sc.duration >= 30
+    flight = run(sc.with_(model=Model.LINEAR))
+    err = flight.result.tracking_error()
+    assert err[0].max() > 1.0  # they really start far from the track
+    assert err[-1].max() < 1e-6  # and converge (thesis Figs. 10, 13, 15)
+    # monotone envelope: the error over the last third stays below that of the first third
+    n = len(err)
+    assert err[2 * n // 3 :].max() < 1e-3 * err[: n // 3].max()
+
+
+@pytest.mark.parametrize("path", FILES, ids=lambda p: p.stem)
+def test_thesis_scenario_flies_in_the_nonlinear_model(path):
+    flight = run(Scenario.load(path))
+    assert flight.result.status == "ok"
+    # the thesis controller ignores the thrust lost to tilt: a small steady error remains
+    assert flight.metrics.steady_error < 0.1
+
+
+def test_json_round_trip():
+    for path in FILES:
+        sc = Scenario.load(path)
+        again = Scenario.from_json(sc.to_json())
+        assert again == sc
+        assert json.loads(again.to_json()) == json.loads(sc.to_json())
+
+
+@pytest.mark.parametrize(
+    "patch, field",
+    [
+        ({"n_drones": 0}, "n_drones"),
+        ({"n_drones": 2.5}, "n_drones"),
+        ({"n_drones": 100000}, "n_drones"),
+        ({"track": {"kind": "spiral"}}, "track.kind"),
+        ({"track": {"kind": "circle", "radius": -1}}, "track.radius"),
+        ({"formation": {"shape": "diamond"}}, "formation.shape"),
+        ({"formation": {"shape": "custom", "offsets": [[0, 0, 0]]}}, "formation.offsets"),
+        ({"model": "quantum"}, "model"),
+        ({"controller": {"poles": {"x": [-1, -2, -3, 1]}}}, "controller.poles.x[3]"),
+        ({"controller": {"poles": {"z": [[-1, 1], -2]}}}, "controller.poles.z"),
+        ({"controller": {"poles": {"yaw": [-1]}}}, "controller.poles.yaw"),
+        ({"start": {"kind": "positions", "positions": [[0, 0, 0]]}}, "start.positions"),
+        ({"start": {"kind": "teleport"}}, "start.kind"),
+        ({"duration": 0}, "duration"),
+        ({"duration": -3}, "duration"),
+        ({"sample_rate": 0}, "sample_rate"),
+        ({"params": {"m": -1}}, "params.m"),
+        ({"params": {"mass": 1}}, "params.mass"),
+        ({"limits": {"tilt_limit": 500}}, "limits.tilt_limit"),
+        ({"colour": "red"}, "colour"),
+    ],
+)
+def test_bad_scenarios_are_refused_by_field(patch, field):
+    data = json.loads(Scenario(n_drones=3).to_json())
+    data.update(patch)
+    with pytest.raises(InputError) as err:
+        Scenario.from_dict(data)
+    assert err.value.field == field, str(err.value)
+
+
+def test_non_finite_and_malformed_json():
+    with pytest.raises(InputError, match="duration"):
+        Scenario.from_dict({"duration": float("nan")})
+    with pytest.raises(InputError, match="malformed JSON"):
+        Scenario.from_json("{not json")
+
+
+def test_core_never_imports_the_app_layer():
+    code = "import sys, quadcore; quadcore.run(quadcore.Scenario(duration=1.0)); " \
+           "bad = [m for m in ('app', 'viser', 'fastapi', 'pydantic', 'uvicorn') if m in sys.modules]; " \
+           "assert not bad, bad"
+    subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)

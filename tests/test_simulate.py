@@ -1,0 +1,158 @@
+"""Simulators: exact linear = solve_ivp; fixed-step nonlinear = tight solve_ivp;
+vectorised = one drone at a time; divergence is a status, never NaN."""
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from quadcore import _kernels
+from quadcore.controller import Poles, design
+from quadcore.model import hover_linearization, physics_vector
+from quadcore.params import QuadParams
+from quadcore.scenario import Scenario, prepare, run
+from quadcore.simulate import simulate
+from quadcore.start import Start
+from quadcore.tracks import evaluate, make_track
+
+P = QuadParams()
+
+
+def _scenario(**kw):
+    base = dict(
+        n_drones=3,
+        track=make_track("viviani", radius=4.0, angular_speed=0.3, height=6.0),
+        start=Start(kind="ground"),
+        duration=8.0,
+        sample_rate=50.0,
+    )
+    base.update(kw)
+    return Scenario(**base)
+
+
+def _fly(sc, model, **kw):
+    terms, lag, s0 = prepare(sc)
+    return simulate(
+        model=model, params=sc.params, design=design(sc.poles), terms=terms, lag=lag,
+        start_states=s0, duration=sc.duration, sample_rate=sc.sample_rate, **kw,
+    )  # fmt: skip
+
+
+def _closed_loop(sc, j, linear):
+    """ẋ of drone j under the thesis controller, built from the public pieces."""
+    terms, lag, _ = prepare(sc)
+    gains = design(sc.poles).gain_vector
+    phys = physics_vector(sc.params)
+    mix, mix_inv = sc.params.mixer(), sc.params.mixer_inverse()
+    lin = hover_linearization(sc.params)
+
+    def f(t, s):
+        ref = evaluate(terms, np.array([t]), lag)[0, j]
+        e = np.empty(12)
+        u = np.empty(4)
+        _kernels.errors_from_state(s, ref, sc.params.g, e)
+        _kernels.input_law(e, ref, gains, phys, u)
+        if linear:
+            return lin.A @ s + lin.B @ u
+        w2 = np.empty(4)
+        _kernels.rotor_command(u, phys, mix_inv, w2)
+        w2 = np.clip(w2, 0.0, sc.params.omega_limit**2)
+        ds = np.empty(12)
+        _kernels.nonlinear_rhs(s, w2, phys, mix, ds)
+        return ds
+
+    return f
+
+
+def test_linear_exact_solution_equals_solve_ivp_of_the_state_model():
+    sc = _scenario()
+    res = _fly(sc, "linear", record_states=True)
+    _, _, s0 = prepare(sc)
+    for j in range(sc.n_drones):
+        sol = solve_ivp(_closed_loop(sc, j, True), (0, sc.duration), s0[j], t_eval=res.t, rtol=1e-11, atol=1e-11, method="DOP853")
+        np.testing.assert_allclose(res.states[:, j, :], sol.y.T, atol=2e-8)
+
+
+@pytest.mark.parametrize(
+    "poles, start, tol",
+    [
+        # smooth flight: RK4 at h·max|p| = 0.1 is accurate to ~1e-6 m
+        (Poles(), "reference", 1e-5),
+        (Poles(x=(-4, -4.5, -5, -5.5), y=(-4, -4.5, -5, -5.5), z=(-5, -6), yaw=(-3, -3)), "reference", 1e-4),  # measured 3.4e-5
+        # from the ground the rotors saturate (~4 % of the time): the clipped right-hand side
+        # has kinks, which the refined steps bring to ~1e-4 m
+        (Poles(), "ground", 3e-4),
+    ],
+)
+def test_nonlinear_fixed_step_agrees_with_tight_solve_ivp(poles, start, tol):
+    sc = _scenario(poles=poles, start=Start(kind=start), duration=6.0)
+    res = _fly(sc, "nonlinear", record_states=True)
+    assert res.status == "ok"
+    _, _, s0 = prepare(sc)
+    for j in range(sc.n_drones):
+        sol = solve_ivp(_closed_loop(sc, j, False), (0, sc.duration), s0[j], t_eval=res.t, rtol=1e-10, atol=1e-10, method="DOP853")
+        assert sol.success
+        pos_err = np.abs(res.positions[:, j, :] - sol.y.T[:, [0, 2, 4]]).max()
+        att_err = np.abs(res.attitudes[:, j, :] - sol.y.T[:, [6, 8, 10]]).max()
+        assert pos_err < tol, pos_err  # m
+        assert att_err < tol, att_err  # rad
+
+
+@pytest.mark.parametrize("model", ["linear", "nonlinear"])
+def test_vectorised_equals_one_drone_at_a_time(model):
+    sc = _scenario(n_drones=5)
+    terms, lag, s0 = prepare(sc)
+    ctl = design(sc.poles)
+    together = simulate(model=model, params=P, design=ctl, terms=terms, lag=lag, start_states=s0,
+                        duration=sc.duration, sample_rate=sc.sample_rate, record_states=True)  # fmt: skip
+    for j in range(sc.n_drones):
+        one = type(terms)(terms.poly[j : j + 1], terms.cos_amp[j : j + 1], terms.sin_amp[j : j + 1], terms.freqs)
+        alone = simulate(model=model, params=P, design=ctl, terms=one, lag=lag[j : j + 1], start_states=s0[j : j + 1],
+                         duration=sc.duration, sample_rate=sc.sample_rate, record_states=True)  # fmt: skip
+        np.testing.assert_array_equal(together.states[:, j], alone.states[:, 0])
+        assert together.max_tilt[j] == alone.max_tilt[0]
+
+
+def test_linear_errors_decay_as_the_poles_predict():
+    """On a hovering reference the x error is e₁(t) = first row of exp(A_cl t) e₀: with one
+    repeated pole −a the envelope falls like t³ e^{−a t}."""
+    a = 1.5
+    sc = _scenario(n_drones=1, poles=Poles(x=(-a,) * 4), start=Start(kind="positions", positions=((1.0, 0.0, 6.0),)),
+                   track=make_track("line", speed=1e-9, height=6.0), duration=20.0)  # fmt: skip
+    res = _fly(sc, "linear")
+    err = res.references[:, 0, 0] - res.positions[:, 0, 0]
+    t = res.t
+    # e₁ from rest at offset −1: −(1 + a t + (a t)²/2 + (a t)³/6) e^{−a t}
+    exact = -(1 + a * t + (a * t) ** 2 / 2 + (a * t) ** 3 / 6) * np.exp(-a * t)
+    np.testing.assert_allclose(err, exact, atol=1e-9)
+
+
+def test_thrust_limit_saturates_and_is_reported():
+    fast = Poles(x=(-6, -6.5, -7, -7.5), y=(-6, -6.5, -7, -7.5), z=(-6, -7), yaw=(-3, -3))
+    res = _fly(_scenario(poles=fast), "nonlinear", record_rotors=True)
+    assert res.saturated_fraction.max() > 0
+    assert res.rotor_speeds.max() <= P.omega_limit + 1e-9
+    assert res.rotor_speeds.min() >= 0.0
+    assert res.max_rotor_speed.max() > P.omega_limit  # what the controller asked for
+
+
+def test_divergence_is_a_status_with_finite_data():
+    wild = Poles(x=(-30, -32, -34, -36), y=(-30, -32, -34, -36), z=(-2, -3), yaw=(-2, -3))
+    sc = _scenario(poles=wild, start=Start(kind="ground"), duration=10.0)
+    flight = run(sc)
+    res = flight.result
+    assert res.status == "diverged"
+    assert res.diverged_at is not None and 0 < res.diverged_at < 10
+    assert res.diverged_drones
+    assert res.t[-1] < res.diverged_at
+    for arr in (res.positions, res.attitudes, res.references):
+        assert np.isfinite(arr).all()
+    assert flight.metrics.warnings[0].code == "diverged"
+
+
+def test_reference_start_on_a_hover_point_stays_put_in_both_models():
+    """Hover is an equilibrium of the whole closed loop: zero error stays zero."""
+    sc = _scenario(n_drones=2, track=make_track("line", speed=1e-12, height=4.0), start=Start(kind="reference"))
+    for model in ("linear", "nonlinear"):
+        res = _fly(sc, model)
+        assert np.abs(res.references - res.positions).max() < 1e-9
+        assert res.max_tilt.max() < 1e-9

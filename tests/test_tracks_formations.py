@@ -1,0 +1,92 @@
+"""Tracks have exact derivatives; formations have the thesis's ranks and sides."""
+
+import numpy as np
+import pytest
+
+from quadcore.errors import InputError
+from quadcore.formations import Formation, ranks_and_sides
+from quadcore.tracks import TRACKS, evaluate, make_track
+
+
+@pytest.mark.parametrize("kind", sorted(TRACKS))
+def test_derivatives_match_finite_differences(kind):
+    track = make_track(kind, radius=3.0, angular_speed=0.7, height=2.0)
+    terms = track.terms(np.array([0.0, 0.8, -1.1]))
+    lag = np.array([0.0, 0.4, 1.3])
+    t = np.array([0.0, 0.37, 2.9, 11.0])
+    h = 1e-3
+    r = evaluate(terms, t, lag)
+    rp = evaluate(terms, t + h, lag)
+    rm = evaluate(terms, t - h, lag)
+    for d in range(1, 5):  # d-th derivative = central difference of the (d−1)-th
+        fd = (rp[..., d - 1] - rm[..., d - 1]) / (2 * h)
+        scale = 1 + np.abs(r[..., d]).max()
+        np.testing.assert_allclose(r[..., d], fd, atol=2e-5 * scale)
+
+
+def test_circle_and_viviani_are_the_thesis_formulas():
+    chi, w, h = 4.0, 0.3, 6.0
+    t = np.linspace(0, 20, 41)
+    offs = np.array([0.0, 0.5, -0.5])
+    lag = np.array([0.0, 0.5, 0.5])
+    tau = t[:, None] - lag
+    R = chi + offs
+    c = evaluate(make_track("circle", radius=chi, angular_speed=w, height=h).terms(offs), t, lag)[..., 0]
+    np.testing.assert_allclose(c[..., 0], R * np.cos(w * tau), atol=1e-12)
+    np.testing.assert_allclose(c[..., 1], R * np.sin(w * tau), atol=1e-12)
+    np.testing.assert_allclose(c[..., 2], h)
+    v = evaluate(make_track("viviani", radius=chi, angular_speed=w, height=h).terms(offs), t, lag)[..., 0]
+    np.testing.assert_allclose(v[..., 0], R * np.cos(w * tau) ** 2, atol=1e-12)
+    np.testing.assert_allclose(v[..., 1], R * np.cos(w * tau) * np.sin(w * tau), atol=1e-12)
+    np.testing.assert_allclose(v[..., 2], h + chi * np.sin(w * tau), atol=1e-12)  # χ, not R
+    np.testing.assert_allclose(v[..., 3], 0.0)
+
+
+def test_other_tracks_shapes():
+    t = np.linspace(0, 10, 11)
+    lem = evaluate(make_track("lemniscate", radius=2.0, angular_speed=0.5).terms(np.zeros(1)), t)[:, 0, :, 0]
+    np.testing.assert_allclose(lem[:, 0], 2 * np.sin(0.5 * t), atol=1e-12)
+    np.testing.assert_allclose(lem[:, 1], 2 * np.sin(0.5 * t) * np.cos(0.5 * t), atol=1e-12)
+    hel = evaluate(make_track("helix", radius=2.0, angular_speed=0.5, height=1.0, climb_rate=0.2).terms(np.zeros(1)), t)
+    np.testing.assert_allclose(hel[:, 0, 2, 0], 1.0 + 0.2 * t, atol=1e-12)
+    line = evaluate(make_track("line", speed=1.5, height=2.0).terms(np.array([0.7])), t, np.array([1.0]))
+    np.testing.assert_allclose(line[:, 0, 0, 0], 1.5 * (t - 1.0))
+    np.testing.assert_allclose(line[:, 0, 1, 0], 0.7)
+
+
+def test_track_parameters_are_checked():
+    with pytest.raises(InputError, match=r"track.radius.*\(0.0, 500.0\]"):
+        make_track("circle", radius=0.0)
+    with pytest.raises(InputError, match="track.kind"):
+        make_track("spiral")
+    with pytest.raises(InputError, match="track.angular_speed"):
+        make_track("circle", angular_speed=float("inf"))
+
+
+def test_ranks_and_sides_as_in_the_thesis():
+    rank, side = ranks_and_sides(7)
+    assert rank.tolist() == [0, 1, 1, 2, 2, 3, 3]
+    assert side.tolist() == [0, 1, -1, 1, -1, 1, -1]
+
+
+def test_formation_offsets():
+    v = Formation(shape="v", spacing=0.5, lag=0.4).drone_offsets(5)
+    np.testing.assert_allclose(v.lateral, [0, 0.5, -0.5, 1.0, -1.0])
+    np.testing.assert_allclose(v.lag, [0, 0.4, 0.4, 0.8, 0.8])
+    line = Formation(shape="line", spacing=0.5, lag=0.4).drone_offsets(3)
+    np.testing.assert_allclose(line.lag, 0.0)
+    hts = Formation(shape="heights", spacing=0.5, lag=0.4, height_step=0.25).drone_offsets(5)
+    np.testing.assert_allclose(hts.height, [0, 0.25, 0.25, 0.5, 0.5])
+    col = Formation(shape="column", spacing=0.5, lag=0.4).drone_offsets(4)
+    np.testing.assert_allclose(col.lateral, 0.0)
+    np.testing.assert_allclose(col.lag, [0, 0.4, 0.8, 1.2])
+    big = Formation().drone_offsets(1000)
+    assert big.n == 1000 and big.lag.max() == pytest.approx(500 * 0.5)
+    cus = Formation(shape="custom", offsets=((0, 0, 0), (1.0, 0.2, -0.5))).drone_offsets(2)
+    np.testing.assert_allclose(cus.height, [0, -0.5])
+    with pytest.raises(InputError, match="formation.offsets.*n_drones = 3"):
+        Formation(shape="custom", offsets=((0, 0, 0), (1.0, 0.2, -0.5))).drone_offsets(3)
+    with pytest.raises(InputError, match="formation.shape"):
+        Formation(shape="diamond")
+    with pytest.raises(InputError, match="n_drones"):
+        Formation().drone_offsets(0)
