@@ -1,0 +1,44 @@
+"""``formation-designer serve``: the REST API (uvicorn) and the browser designer (viser)
+in one process. Binds 127.0.0.1 unless told otherwise; prints the addresses."""
+
+from __future__ import annotations
+
+import socket
+
+import uvicorn
+
+from .server import create_app
+
+
+def _bound_socket(host: str, port: int) -> socket.socket:
+    family = socket.AF_INET6 if ":" in host else socket.AF_INET
+    sock = socket.socket(family, socket.SOCK_STREAM)
+    sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+    sock.bind((host, port))
+    sock.listen(128)
+    sock.set_inheritable(True)
+    return sock
+
+
+def serve(*, host: str = "127.0.0.1", port: int = 8000, gui_port: int = 8080, scenario: str | None = None, open_gui: bool = True) -> None:
+    sock = _bound_socket(host, port)
+    api_port = sock.getsockname()[1]
+    shown = f"[{host}]" if ":" in host else host
+    designer_url = None
+    designer = None
+    if open_gui:
+        from .gui.designer import Designer  # viser only when the GUI is wanted
+
+        designer = Designer.start(host=host, port=gui_port, scenario_path=scenario)
+        designer_url = f"http://{shown}:{designer.port}/"
+    app = create_app(designer_url=designer_url)
+    print(f"formation-designer home:     http://{shown}:{api_port}/", flush=True)
+    if designer_url:
+        print(f"formation-designer designer: {designer_url}", flush=True)
+    print(f"formation-designer API docs: http://{shown}:{api_port}/docs", flush=True)
+    config = uvicorn.Config(app, log_level="warning", timeout_graceful_shutdown=2)
+    try:
+        uvicorn.Server(config).run(sockets=[sock])
+    finally:
+        if designer is not None:
+            designer.stop()

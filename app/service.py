@@ -1,0 +1,62 @@
+"""Running scenarios for the web layer: bounded work, off the event loop, a few at a time."""
+
+from __future__ import annotations
+
+import threading
+from dataclasses import dataclass
+from typing import Any
+
+from quadcore import Flight, InputError, Scenario, run
+
+# Work budgets, documented in the README and served by /api/catalog.
+MAX_DRONE_SAMPLES = 3_200_000  # n_drones × n_samples simulated (1,000 drones × 30 s × 100 Hz fits)
+MAX_OUTPUT_NUMBERS = 40_000_000  # numbers in one response after thinning
+MAX_CONCURRENT_RUNS = 2  # simulations at once (the machine's cores); more requests wait
+
+
+@dataclass(frozen=True)
+class Budget:
+    max_drone_samples: int = MAX_DRONE_SAMPLES
+    max_output_numbers: int = MAX_OUTPUT_NUMBERS
+
+    def to_dict(self) -> dict[str, int]:
+        return {"max_drone_samples": self.max_drone_samples, "max_output_numbers": self.max_output_numbers}
+
+
+_slots = threading.BoundedSemaphore(MAX_CONCURRENT_RUNS)
+
+
+def numbers_per_sample(include: frozenset[str]) -> int:
+    """Numbers per drone and sample in a response: positions, references, attitudes (3 each),
+    the error (1), plus states (12), rotor speeds (4), inputs (4)."""
+    extra = {"states": 12, "rotors": 4, "inputs": 4}
+    return 10 + sum(extra[k] for k in include)
+
+
+def check_budget(sc: Scenario, *, include: frozenset[str] = frozenset(), stride: int = 1, budget: Budget = Budget()) -> None:
+    """Refuse, up front, a run whose work or output would exceed the budget (InputError)."""
+    work = sc.n_drones * sc.n_samples
+    if work > budget.max_drone_samples:
+        raise InputError(
+            "n_drones",
+            f"n_drones × samples = {sc.n_drones} × {sc.n_samples} = {work:,} exceeds the budget of "
+            f"{budget.max_drone_samples:,}; lower n_drones, duration ({sc.duration:g} s) or sample_rate "
+            f"({sc.sample_rate:g} Hz)",
+        )
+    out = sc.n_drones * (-(-sc.n_samples // stride)) * numbers_per_sample(include)
+    if out > budget.max_output_numbers:
+        raise InputError(
+            "output_rate",
+            f"the response would hold {out:,} numbers, over the budget of {budget.max_output_numbers:,}; "
+            "thin it with output_rate or ask for fewer extras",
+        )
+
+
+def fly(sc: Scenario, *, include: frozenset[str] = frozenset()) -> Flight:
+    """Run a (budget-checked) scenario, at most MAX_CONCURRENT_RUNS at once. Blocking."""
+    with _slots:
+        return run(sc, record_states="states" in include, record_rotors=bool({"rotors", "inputs"} & include))
+
+
+def parse_scenario(data: Any) -> Scenario:
+    return Scenario.from_dict(data)

@@ -1,0 +1,156 @@
+"""REST API: every endpoint, values against quadcore, every 422 path, a fuzz that finds no 5xx."""
+
+import csv
+import io
+import json
+import math
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from app.server import create_app
+from conftest import SCENARIOS
+from quadcore import Scenario, run
+
+client = TestClient(create_app())
+SMALL = json.loads((SCENARIOS / "fig09_circle_v3.json").read_text())
+SMALL["duration"] = 5.0
+SMALL["sample_rate"] = 20.0
+
+
+def test_health_and_home():
+    assert client.get("/api/health").json() == {"status": "ok"}
+    r = client.get("/")
+    assert r.status_code == 200 and "formation-designer" in r.text and "/docs" in r.text
+    assert client.get("/docs").status_code == 200
+    assert "/api/simulate" in client.get("/openapi.json").json()["paths"]
+
+
+def test_catalog_lists_registries_and_default():
+    cat = client.get("/api/catalog").json()
+    assert set(cat["tracks"]) == {"circle", "viviani", "lemniscate", "helix", "line"}
+    assert set(cat["formations"]["shapes"]) == {"v", "line", "heights", "column", "custom"}
+    assert cat["models"] == ["linear", "nonlinear"]
+    assert set(cat["start_kinds"]) == {"reference", "ground", "positions"}
+    assert cat["tracks"]["circle"]["parameters"]["radius"]["unit"] == "m"
+    Scenario.from_dict(cat["default_scenario"])  # the default is itself valid
+    assert cat["budget"]["max_drone_samples"] >= 1000 * 3001
+
+
+def test_simulate_matches_the_core():
+    r = client.post("/api/simulate", json=SMALL)
+    assert r.status_code == 200
+    body = r.json()
+    direct = run(Scenario.from_dict(SMALL))
+    assert body["status"] == "ok"
+    n_t = len(direct.result.t)
+    assert np.shape(body["positions"]) == (n_t, 3, 3)
+    np.testing.assert_allclose(body["positions"], direct.result.positions, rtol=1e-12)
+    np.testing.assert_allclose(body["references"], direct.result.references, rtol=1e-12)
+    np.testing.assert_allclose(body["tracking_error"], direct.result.tracking_error(), rtol=1e-12, atol=1e-15)
+    assert body["metrics"]["min_separation"] == pytest.approx(direct.metrics.min_separation)
+    assert body["metrics"]["max_tilt_deg"] == pytest.approx(direct.metrics.max_tilt)
+
+
+def test_simulate_extras_and_thinning():
+    r = client.post("/api/simulate?include=states,inputs,rotors&output_rate=5", json=SMALL)
+    assert r.status_code == 200
+    body = r.json()
+    assert len(body["t"]) == 26 and body["t"][1] == pytest.approx(0.2)
+    assert np.shape(body["states"]) == (26, 3, 12)
+    assert np.shape(body["rotor_speeds"]) == (26, 3, 4)
+    # inputs realise the rotor speeds through the mixer: hover thrust when level and still
+    u = np.array(body["inputs"])
+    w = np.array(body["rotor_speeds"])
+    from quadcore import QuadParams
+    p = QuadParams()
+    np.testing.assert_allclose(u[..., 0] + p.m * p.g, p.k * (w**2).sum(axis=2), rtol=1e-9)
+
+
+def test_simulate_csv():
+    for r in (client.post("/api/simulate?format=csv", json=SMALL), client.post("/api/simulate", json=SMALL, headers={"accept": "text/csv"})):
+        assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv")
+        rows = list(csv.reader(io.StringIO(r.text.split("\n", 1)[1])))
+        assert rows[0][:5] == ["t", "drone", "x", "y", "z"]
+        assert len(rows) - 1 == 101 * 3
+        first = Scenario.from_dict(SMALL)
+        x0 = run(first).result.positions[0, 1, 0]
+        assert float(rows[2][2]) == pytest.approx(x0, abs=1e-5)
+
+
+def test_diverged_flight_is_a_result_without_nan():
+    bad = dict(SMALL, controller={"poles": {"x": [-30, -32, -34, -36], "y": [-30, -32, -34, -36]}})
+    r = client.post("/api/simulate", json=bad)
+    assert r.status_code == 200
+    assert "NaN" not in r.text and "Infinity" not in r.text
+    body = r.json()
+    assert body["status"] == "diverged" and body["diverged_at"] > 0
+    assert body["warnings"][0]["code"] == "diverged"
+
+
+def test_analyze_matches_the_core():
+    body = client.post("/api/analyze", json=SMALL).json()
+    assert body["controllability_rank"] == 12 and body["observability_rank"] == 12
+    want = np.sort_complex(Scenario.from_dict(SMALL).poles.all())
+    got = np.sort_complex(np.array([complex(*e) for e in body["closed_loop_eigenvalues"]]))
+    np.testing.assert_allclose(got, want, atol=1e-6)
+    assert body["in_cone"] is True
+    assert set(body["settling_times"]) == {"x", "y", "z", "yaw"}
+    assert np.shape(body["A"]) == (12, 12)
+
+
+@pytest.mark.parametrize(
+    "patch, field",
+    [
+        ({"n_drones": 0}, "n_drones"),
+        ({"n_drones": 6000}, "n_drones"),
+        ({"duration": float("inf")}, "duration"),
+        ({"track": {"kind": "spiral"}}, "track.kind"),
+        ({"formation": {"shape": "blob"}}, "formation.shape"),
+        ({"model": "magic"}, "model"),
+        ({"controller": {"poles": {"x": [-1, -2, -3, 0.1]}}}, "controller.poles.x[3]"),
+        ({"controller": {"poles": {"z": [[-1, 2], -1]}}}, "controller.poles.z"),
+        ({"controller": {"poles": {"yaw": [-1, -2, -3]}}}, "controller.poles.yaw"),
+        ({"start": {"kind": "positions", "positions": [[0, 0, 0]]}}, "start.positions"),
+        ({"duration": 0}, "duration"),
+        ({"duration": -1}, "duration"),
+        ({"sample_rate": 0}, "sample_rate"),
+        ({"n_drones": 2000, "duration": 60, "sample_rate": 100}, "n_drones"),  # over the work budget
+    ],
+)
+def test_422_names_the_field(patch, field):
+    r = client.post("/api/simulate", content=json.dumps(dict(SMALL, **patch)), headers={"content-type": "application/json"})
+    assert r.status_code == 422, r.text
+    detail = r.json()["detail"][0]
+    assert detail["field"] == field
+    assert detail["msg"]
+
+
+def test_422_for_malformed_json_and_bad_options():
+    r = client.post("/api/simulate", content="{nope", headers={"content-type": "application/json"})
+    assert r.status_code == 422
+    assert client.post("/api/simulate?include=everything", json=SMALL).status_code == 422
+    assert client.post("/api/simulate?output_rate=1000", json=SMALL).status_code == 422
+    assert client.post("/api/analyze", json={"controller": {"poles": {"x": [1, 2, 3, 4]}}}).status_code == 422
+    assert client.post("/api/simulate", json=[1, 2]).status_code == 422
+
+
+json_values = st.recursive(
+    st.none() | st.booleans() | st.integers(-10**6, 10**6) | st.floats(allow_nan=False, allow_infinity=False) | st.text(max_size=8),
+    lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4),
+    max_leaves=12,
+)
+KEYS = ["n_drones", "formation", "track", "controller", "model", "start", "duration", "sample_rate", "params", "limits"]
+
+
+@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.dictionaries(st.sampled_from(KEYS), json_values, max_size=4), st.sampled_from(["/api/simulate", "/api/analyze"]))
+def test_fuzz_never_5xx(patch, path):
+    body = {**SMALL, "duration": 1.0, **patch}
+    r = client.post(path, content=json.dumps(body, allow_nan=False), headers={"content-type": "application/json"})
+    assert r.status_code in (200, 422), (r.status_code, r.text[:300])
+    if r.status_code == 200:
+        assert "NaN" not in r.text and "Infinity" not in r.text

@@ -1,0 +1,106 @@
+"""The command line on the thesis scenarios, and the API against a real uvicorn process."""
+
+import json
+import os
+import re
+import subprocess
+import sys
+import threading
+import time
+import urllib.request
+
+import pytest
+
+from conftest import ROOT, SCENARIOS
+
+CLI = [sys.executable, "-m", "app.cli"]
+
+
+def _cli(*args, timeout=120):
+    return subprocess.run([*CLI, *args], cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.json")), ids=lambda p: p.stem)
+def test_cli_simulates_thesis_scenarios(path, tmp_path):
+    out = tmp_path / "flight.csv"
+    r = _cli("simulate", str(path), "--model", "linear", "--out", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "status:          ok" in r.stdout and "min separation" in r.stdout and "max tilt" in r.stdout
+    lines = out.read_text().splitlines()
+    n = json.loads(path.read_text())["n_drones"]
+    assert lines[1].startswith("t,drone,x,y,z")
+    assert len(lines) - 2 == 3001 * n
+
+
+def test_cli_json_out_and_bad_input(tmp_path):
+    out = tmp_path / "r.json"
+    r = _cli("simulate", str(SCENARIOS / "fig09_circle_v3.json"), "--duration", "3", "--out", str(out))
+    assert r.returncode == 0
+    body = json.loads(out.read_text())
+    assert body["status"] == "ok" and len(body["positions"]) == 301
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"n_drones": 3, "track": {"kind": "circle", "radius": -2}}))
+    r = _cli("simulate", str(bad))
+    assert r.returncode == 2 and "track.radius" in r.stderr and "(0.0, 500.0]" in r.stderr
+    assert _cli("simulate", str(tmp_path / "missing.json")).returncode == 2
+    h = _cli("simulate", "--help")
+    assert "--out" in h.stdout and "--model" in h.stdout
+
+
+def _get(url, data=None, timeout=30):
+    req = urllib.request.Request(url, data=data, headers={"content-type": "application/json"} if data else {})
+    with urllib.request.urlopen(req, timeout=timeout) as resp:
+        return resp.status, resp.read()
+
+
+@pytest.fixture(scope="module")
+def api_server():
+    proc = subprocess.Popen([*CLI, "serve", "--port", "0", "--no-gui"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    url = None
+    deadline = time.time() + 60
+    while time.time() < deadline and url is None:
+        line = proc.stdout.readline()
+        m = re.search(r"home:\s+(http://\S+)/", line)
+        if m:
+            url = m.group(1)
+    assert url, "server did not start"
+    threading.Thread(target=proc.stdout.read, daemon=True).start()
+    yield url
+    proc.terminate()
+    proc.wait(10)
+
+
+def test_real_uvicorn_serves_thesis_scenario(api_server):
+    assert "127.0.0.1" in api_server
+    status, body = _get(api_server + "/api/scenarios/fig14_viviani_v21")
+    scenario = json.loads(body)
+    status, body = _get(api_server + "/api/simulate", json.dumps(scenario).encode())
+    assert status == 200
+    result = json.loads(body)
+    assert result["status"] == "ok" and len(result["positions"][0]) == 21
+    status, body = _get(api_server + "/api/simulate?format=csv&output_rate=10", json.dumps(scenario).encode())
+    assert body.decode().count("\n") == 2 + 301 * 21
+
+
+def test_health_answers_while_a_large_run_is_in_progress(api_server):
+    big = json.loads((SCENARIOS / "fig14_viviani_v21.json").read_text())
+    big.update(n_drones=1000, formation={"shape": "v", "spacing": 0.003, "lag": 0.005})
+    done = {}
+
+    def post():
+        t0 = time.perf_counter()
+        done["status"], _ = _get(api_server + "/api/simulate?output_rate=1", json.dumps(big).encode(), timeout=120)
+        done["s"] = time.perf_counter() - t0
+
+    th = threading.Thread(target=post)
+    th.start()
+    time.sleep(0.05)
+    health_times = []
+    while th.is_alive() and len(health_times) < 20:
+        t0 = time.perf_counter()
+        status, _ = _get(api_server + "/api/health")
+        health_times.append(time.perf_counter() - t0)
+        assert status == 200
+    th.join(120)
+    assert done["status"] == 200
+    assert health_times and min(health_times) < 0.5
