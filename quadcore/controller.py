@@ -151,17 +151,16 @@ def settling_time(A_cl: np.ndarray, *, band: float = 0.02, horizon: float | None
     eig = np.linalg.eigvals(A_cl)
     slowest = float(np.min(-eig.real))
     horizon = horizon or 12.0 / slowest + 5.0
-    n_t = 4001
+    n_t = 4096
     ts = np.linspace(0.0, horizon, n_t)
+    # all powers Φ^k, k < n_t, by doubling: 12 batched products instead of 4096 steps
+    powers = np.eye(A_cl.shape[0])[None]
     step = scipy.linalg.expm(A_cl * (ts[1] - ts[0]))
-    e = np.zeros(A_cl.shape[0])
-    e[0] = 1.0
-    last_out = 0.0
-    for k in range(n_t):
-        if abs(e[0]) > band:
-            last_out = ts[k]
-        e = step @ e
-    return float(last_out)
+    while len(powers) < n_t:
+        powers = np.concatenate([powers, powers @ np.linalg.matrix_power(step, len(powers))])
+    e1 = powers[:n_t, 0, 0]  # first state from e(0) = [1, 0, …]
+    outside = np.flatnonzero(np.abs(e1) > band)
+    return float(ts[outside[-1]]) if outside.size else 0.0
 
 
 @dataclass(frozen=True)

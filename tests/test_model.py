@@ -110,3 +110,15 @@ def test_linear_model_error_is_second_order():
 
     ratio = gap(1e-2) / gap(1e-3)
     assert 70 < ratio < 130  # ≈ 100 for a quadratic remainder
+
+
+def test_quaternions_follow_the_zyx_convention():
+    from quadcore.frames import euler_to_wxyz
+
+    rng = np.random.default_rng(4)
+    att = rng.uniform(-1.2, 1.2, size=(50, 3))
+    q = euler_to_wxyz(att)
+    ref = Rotation.from_euler("ZYX", att[:, ::-1]).as_quat()  # scipy: (x, y, z, w)
+    ref = np.column_stack([ref[:, 3], ref[:, :3]])
+    sign = np.sign(np.sum(q * ref, axis=1))[:, None]
+    np.testing.assert_allclose(q, ref * sign, atol=1e-12)

@@ -1,0 +1,1 @@
+"""The browser designer (Viser): one session per browser tab."""

@@ -1,0 +1,50 @@
+"""The designer server: a ViserServer whose every browser tab gets its own Session."""
+
+from __future__ import annotations
+
+import json
+import threading
+from pathlib import Path
+from typing import Any
+
+import viser
+
+from ..examples import DEFAULT_EXAMPLE
+from .session import Session
+
+
+class Designer:
+    def __init__(self, server: viser.ViserServer, initial: dict[str, Any]) -> None:
+        self.server = server
+        self.initial = initial
+        self.sessions: dict[int, Session] = {}
+        self._lock = threading.Lock()
+        server.gui.configure_theme(titlebar_content=None, control_width="large") if hasattr(server.gui, "configure_theme") else None
+        server.on_client_connect(self._connect)
+        server.on_client_disconnect(self._disconnect)
+
+    @classmethod
+    def start(cls, *, host: str = "127.0.0.1", port: int = 8080, scenario_path: str | None = None) -> "Designer":
+        initial = json.loads(Path(scenario_path).read_text()) if scenario_path else DEFAULT_EXAMPLE
+        server = viser.ViserServer(host=host, port=port, label="formation-designer", verbose=False)
+        return cls(server, initial)
+
+    @property
+    def port(self) -> int:
+        return self.server.get_port()
+
+    def _connect(self, client: viser.ClientHandle) -> None:
+        session = Session(client, self.initial)
+        with self._lock:
+            self.sessions[client.client_id] = session
+
+    def _disconnect(self, client: viser.ClientHandle) -> None:
+        with self._lock:
+            session = self.sessions.pop(client.client_id, None)
+        if session is not None:
+            session.close()
+
+    def stop(self) -> None:
+        for s in list(self.sessions.values()):
+            s.close()
+        self.server.stop()

@@ -1,0 +1,93 @@
+"""The designer session on a real ViserServer (port 0): controls → re-simulation → scene."""
+
+import json
+
+import numpy as np
+import pytest
+import viser
+
+from app.examples import DEFAULT_EXAMPLE
+from app.gui import poles as pole_patterns
+from app.gui.session import Session, wait_until
+from quadcore import Scenario, design, Poles
+
+
+@pytest.fixture()
+def session():
+    srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    s = Session(srv, DEFAULT_EXAMPLE)
+    assert wait_until(lambda: s.runs >= 1, 90), s.error
+    yield s
+    s.close()
+    srv.stop()
+
+
+def test_default_design_is_the_thesis_21_drone_3d_v(session):
+    f = session.flight
+    assert f.result.n_drones == 21 and f.scenario.track.kind == "viviani" and f.scenario.formation.shape == "v"
+    assert session.drawer.drones is not None
+    assert len(session.drawer.drones.batched_positions) == 21
+    assert "Ranks**: controllability 12, observability 12" in session.analysis.content
+
+
+def test_changing_n_resimulates_and_rebuilds_the_batch(session):
+    runs = session.runs
+    session.n.value = 9
+    assert wait_until(lambda: session.flight.result.n_drones == 9 and session.runs > runs, 30)
+    assert len(session.drawer.drones.batched_positions) == 9
+    warned = set()
+    for w in session.flight.metrics.warnings:
+        if w.code != "not_settled":
+            warned |= set(w.drones)
+    colors = np.asarray(session.drawer.drones.batched_colors)
+    for j in range(9):
+        want = (220, 50, 47) if j in warned else ((212, 160, 23) if j == 0 else (60, 130, 220))
+        assert tuple(colors[j]) == want
+
+
+def test_pole_pattern_and_text(session):
+    session.pole_speed.value = 3.0
+    session.pole_angle.value = 30.0
+    assert wait_until(lambda: abs(abs(session.flight.scenario.poles.x[0]) - 3.0) < 1e-4, 30)
+    p = session.flight.scenario.poles.x
+    assert any(abs(z.imag) > 0 for z in p)  # a fan of complex pairs
+    d = design(session.flight.scenario.poles)
+    np.testing.assert_allclose(np.poly(d.A_cl[:4, :4]), np.real(np.poly(np.array(p))), atol=1e-9)
+    assert pole_patterns.parse_poles("-1, -2+1j, -2-1j", "f") == [-1.0, [-2.0, 1.0], [-2.0, -1.0]]
+
+
+def test_bad_poles_warn_and_keep_the_last_picture(session):
+    before = session.flight
+    session.pole_text["x"].value = "-1, -2, 3, -4"
+    assert wait_until(lambda: session.error is not None, 10)
+    assert "controller.poles.x[2]" in session.status.content and "last good flight" in session.status.content
+    assert session.flight is before
+
+
+def test_fast_poles_warn_of_saturation_in_the_nonlinear_model(session):
+    session.pole_speed.value = 8.0
+    assert wait_until(lambda: abs(abs(session.flight.scenario.poles.x[0]) - 8.0) < 1e-4, 60)
+    codes = {w.code for w in session.flight.metrics.warnings}
+    assert "saturation" in codes or session.flight.result.status == "diverged"
+    assert "saturat" in session.warnings.content or "diverged" in session.warnings.content
+
+
+def test_json_load_round_trip_and_bad_upload(session):
+    data = json.loads((__import__("conftest").SCENARIOS / "fig09_circle_v3.json").read_text())
+    session.load_json(json.dumps(data))
+    assert wait_until(lambda: session.flight.result.n_drones == 3 and session.flight.scenario.track.kind == "circle", 30)
+    assert Scenario.from_json(session._scenario_bytes().decode()) == session.flight.scenario
+    session.load_json('{"n_drones": -5}')
+    assert "not loaded" in session.status.content and session.flight.result.n_drones == 3
+    assert session._csv_bytes().decode().splitlines()[1].startswith("t,drone,x")
+
+
+def test_playback_moves_the_drones(session):
+    session.playing.value = False
+    session.time.value = 0.0
+    p0 = np.array(session.drawer.drones.batched_positions)
+    session.time.value = 10.0
+    p1 = np.array(session.drawer.drones.batched_positions)
+    k = int(round(10.0 / (session.flight.result.t[1])))
+    np.testing.assert_allclose(p1, session.flight.result.positions[k], atol=1e-5)
+    assert np.abs(p1 - p0).max() > 1.0
