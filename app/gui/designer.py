@@ -20,6 +20,9 @@ class Designer:
         self.sessions: dict[int, Session] = {}
         self._lock = threading.Lock()
         server.gui.configure_theme(titlebar_content=None, control_width="large") if hasattr(server.gui, "configure_theme") else None
+        # a view of the thesis's tracks (centred near the origin, a few metres up)
+        server.initial_camera.position = (16.0, -16.0, 14.0)
+        server.initial_camera.look_at = (0.0, 0.0, 5.0)
         server.on_client_connect(self._connect)
         server.on_client_disconnect(self._disconnect)
 

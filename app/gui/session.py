@@ -291,7 +291,7 @@ class Session:
         ])  # fmt: skip
         a = analysis
         eig = ", ".join(pole_patterns.format_pole(complex(re, im)) for re, im in a["closed_loop_eigenvalues"])
-        self.analysis.content = "\n".join([
+        self.analysis.content = "\n\n".join([
             f"**Ranks**: controllability {a['controllability_rank']}, observability {a['observability_rank']}",
             f"**Closed-loop poles**: {eig}",
             f"**In the {a['cone_angle']:g}° cone**: {'yes' if a['in_cone'] else 'NO'}",

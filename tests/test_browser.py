@@ -1,0 +1,85 @@
+"""End to end: a real headless Chromium against `formation-designer serve` on free ports."""
+
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import ROOT
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+if CHROMIUM is None:
+    if os.environ.get("FD_REQUIRE_BROWSER"):
+        raise RuntimeError("chromium is required for the browser test (FD_REQUIRE_BROWSER is set)")
+    pytest.skip("chromium not installed (CI installs it)", allow_module_level=True)
+
+from playwright.sync_api import sync_playwright  # noqa: E402
+
+OUT = ROOT / "test-output"
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-background-networking",
+         "--disable-component-update", "--disable-sync", "--no-first-run"]  # fmt: skip
+
+COUNT_JS = """() => {
+  const m = window.__viserMutable; if (!m || !m.nodeRefFromName) return -1;
+  const refs = m.nodeRefFromName; const node = refs["/drones"]; if (!node) return -1;
+  let count = -1;
+  const obj = node.current !== undefined ? node.current : node;
+  if (!obj || !obj.traverse) return -1;
+  // viser batches with InstancedMesh2, whose instance count is _instancesCount
+  obj.traverse(o => { if (o.isInstancedMesh) count = Math.max(count, o._instancesCount !== undefined ? o._instancesCount : o.count); });
+  return count;
+}"""
+
+
+@pytest.fixture(scope="module")
+def server():
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", "0", "--gui-port", "0"], cwd=ROOT,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)  # fmt: skip
+    urls = {}
+    deadline = time.time() + 90
+    while time.time() < deadline and len(urls) < 3:
+        line = proc.stdout.readline()
+        m = re.search(r"formation-designer (home|designer|API docs):\s+(\S+)", line)
+        if m:
+            urls[m.group(1)] = m.group(2)
+    assert len(urls) == 3, urls
+    threading.Thread(target=proc.stdout.read, daemon=True).start()
+    yield urls
+    proc.terminate()
+    proc.wait(10)
+
+
+def test_designer_in_chromium(server):
+    OUT.mkdir(exist_ok=True)
+    with tempfile.TemporaryDirectory() as profile, sync_playwright() as pw:
+        # launch() gives every run a fresh, temporary profile (it refuses --user-data-dir)
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        page = browser.new_page(viewport={"width": 1400, "height": 900})
+        page.goto(server["home"])
+        assert "formation-designer" in page.content()
+        page.wait_for_function("() => document.getElementById('designer').href.includes(':')", timeout=10000)
+        page.goto(server["designer"])
+        page.wait_for_function(f"({COUNT_JS})() === 21", timeout=90000)
+        # move the N slider with the keyboard: two steps right → 23 drones
+        slider = page.get_by_role("slider").first
+        slider.focus()
+        slider.press("ArrowRight")
+        slider.press("ArrowRight")
+        page.wait_for_function(f"({COUNT_JS})() === 23", timeout=60000)
+        # a pole change updates the analysis text
+        page.get_by_text("Poles", exact=True).first.click()
+        box = page.locator("input[value^='-1.6']").first
+        box.fill("-3, -3.5, -4, -4.5")
+        box.press("Enter")
+        page.wait_for_function("() => document.body.innerText.includes('-4.5')", timeout=60000)
+        assert "Closed-loop poles" in page.inner_text("body")
+        page.screenshot(path=str(OUT / "designer.png"))
+        browser.close()
+    assert (OUT / "designer.png").stat().st_size > 10_000
