@@ -10,7 +10,9 @@ so no Python runs per drone or per step. Layouts as in ``_kernels``.
 
 from __future__ import annotations
 
+import importlib
 import math
+import os
 
 import numba as nb
 import numpy as np
@@ -25,6 +27,26 @@ from ._kernels import (
     reference_from_cs,
     rotor_command,
 )
+
+
+def _threadsafe_layer_available() -> bool:
+    """numba's default 'workqueue' layer aborts when two threads run parallel code at once
+    (the API and the GUI simulate from several threads), so run in parallel only on a
+    thread-safe layer (TBB or OpenMP)."""
+    for module in ("tbbpool", "omppool"):
+        try:
+            importlib.import_module(f"numba.np.ufunc.{module}")
+            return True
+        except Exception:  # noqa: BLE001 - a missing shared library raises OSError or ImportError
+            continue
+    return False
+
+
+PARALLEL = os.environ.get("QUADCORE_PARALLEL", "1") != "0" and _threadsafe_layer_available()
+if PARALLEL and "NUMBA_THREADING_LAYER" not in os.environ:
+    nb.config.THREADING_LAYER = "threadsafe"
+PAR = dict(JIT, parallel=PARALLEL)
+CHUNKS = 16  # drone chunks handed to the threads
 
 
 @nb.njit(**INLINE)
@@ -69,8 +91,8 @@ def _record(k, j, s, ref, gains, phys, mix_inv, e, u, w2, out_pos, out_ref, out_
 
 
 @nb.njit(**JIT)
-def _reset(acc):
-    for j in range(acc.shape[0]):
+def _reset(acc, j0, j1):
+    for j in range(j0, j1):
         acc[j, 0] = 0.0
         acc[j, 1] = 0.0
         acc[j, 2] = 0.0
@@ -107,9 +129,24 @@ def _rk4(poly, cos_amp, sin_amp, j, freqs, tau, h, s, k1, gains, phys, mix, mix_
     return sat
 
 
-@nb.njit(**JIT)
+@nb.njit(**PAR)
 def simulate_nonlinear(
     poly, cos_amp, sin_amp, freqs, lag, s0, gains, phys, mix, mix_inv,
+    dt, m, n_sub, n_samples, err_bound, out_pos, out_ref, out_att, out_state, out_rotor, acc,
+):  # fmt: skip
+    """Fly every drone: chunks of drones run in parallel where a thread-safe layer exists."""
+    n = poly.shape[0]
+    chunks = min(n, CHUNKS)
+    for c in nb.prange(chunks):
+        _nonlinear_range(
+            c * n // chunks, (c + 1) * n // chunks, poly, cos_amp, sin_amp, freqs, lag, s0, gains, phys, mix,
+            mix_inv, dt, m, n_sub, n_samples, err_bound, out_pos, out_ref, out_att, out_state, out_rotor, acc,
+        )  # fmt: skip
+
+
+@nb.njit(**JIT)
+def _nonlinear_range(
+    j0, j1, poly, cos_amp, sin_amp, freqs, lag, s0, gains, phys, mix, mix_inv,
     dt, m, n_sub, n_samples, err_bound, out_pos, out_ref, out_att, out_state, out_rotor, acc,
 ):  # fmt: skip
     """Fixed-step RK4 of the closed loop (controller, rotor clipping, Newton–Euler).
@@ -143,8 +180,8 @@ def simulate_nonlinear(
     r1 = np.empty((4, 5))
     rq = np.empty((4, 5))
     alive = np.ones(n, dtype=np.bool_)
-    _reset(acc)
-    for j in range(n):
+    _reset(acc, j0, j1)
+    for j in range(j0, j1):
         reference_at(poly, cos_amp, sin_amp, j, freqs, -lag[j], cs, r1)
         for i in range(12):
             s[i] = S[j, i]
@@ -155,7 +192,7 @@ def simulate_nonlinear(
     n_macro = (n_samples - 1 + m - 1) // m
     for step in range(n_macro):
         t0 = step * H
-        for j in range(n):
+        for j in range(j0, j1):
             if not alive[j]:
                 continue
             lj = lag[j]
@@ -226,9 +263,24 @@ def simulate_nonlinear(
                     _record(k, j, si, rq, gains, phys, mix_inv, e, u, w2, out_pos, out_ref, out_att, out_state, out_rotor, acc)
 
 
-@nb.njit(**JIT)
+@nb.njit(**PAR)
 def simulate_linear(
     poly, cos_amp, sin_amp, freqs, lag, e0, phi, gains, phys, mix_inv, dt, n_samples,
+    out_pos, out_ref, out_att, out_state, out_rotor, acc,
+):  # fmt: skip
+    """Every drone's exact linear flight; chunks of drones in parallel where possible."""
+    n = poly.shape[0]
+    chunks = min(n, CHUNKS)
+    for c in nb.prange(chunks):
+        _linear_range(
+            c * n // chunks, (c + 1) * n // chunks, poly, cos_amp, sin_amp, freqs, lag, e0, phi, gains, phys,
+            mix_inv, dt, n_samples, out_pos, out_ref, out_att, out_state, out_rotor, acc,
+        )  # fmt: skip
+
+
+@nb.njit(**JIT)
+def _linear_range(
+    j0, j1, poly, cos_amp, sin_amp, freqs, lag, e0, phi, gains, phys, mix_inv, dt, n_samples,
     out_pos, out_ref, out_att, out_state, out_rotor, acc,
 ):  # fmt: skip
     """Exact sampled solution of the linear closed loop: e_{k+1} = Φ e_k, Φ = exp(A_cl dt).
@@ -247,7 +299,7 @@ def simulate_linear(
     for kk in range(K):
         rot[kk, 0] = math.cos(freqs[kk] * dt)
         rot[kk, 1] = math.sin(freqs[kk] * dt)
-        for j in range(n):
+        for j in range(j0, j1):
             CS[j, kk, 0] = math.cos(-freqs[kk] * lag[j])
             CS[j, kk, 1] = math.sin(-freqs[kk] * lag[j])
     e = np.empty(12)
@@ -256,9 +308,9 @@ def simulate_linear(
     u = np.empty(4)
     w2 = np.empty(4)
     ref = np.empty((4, 5))
-    _reset(acc)
+    _reset(acc, j0, j1)
     for k in range(n_samples):
-        for j in range(n):
+        for j in range(j0, j1):
             for i in range(12):
                 e[i] = E[j, i]
             reference_from_cs(poly, cos_amp, sin_amp, j, freqs, k * dt - lag[j], CS, j, ref)
@@ -293,8 +345,10 @@ def min_separation(pos, n_valid, safety, close):
     """Closest pair over samples 0..n_valid−1: returns (distance m, sample, i, j).
 
     At each sample the drones are kept sorted by x (insertion sort from the previous order,
-    nearly linear) and swept with a window of max(best so far, safety). ``close`` (n,) gets the
-    first sample at which each drone came within ``safety`` m of another (−1 if never).
+    nearly linear) and swept: forward within the best distance so far for the minimum, and,
+    for drones not yet flagged, both ways within ``safety``. ``close`` (n,) gets the first
+    sample at which each drone came within ``safety`` m of another (−1 if never). A flagged
+    drone costs only the minimum's sweep, so dense formations stay near O(n) per sample.
     """
     n = pos.shape[1]
     best = np.inf
@@ -303,6 +357,7 @@ def min_separation(pos, n_valid, safety, close):
         close[i] = -1
     if n < 2 or n_valid < 1:
         return best, bk, bi, bj
+    s2 = safety * safety
     order = np.argsort(pos[0, :, 0])
     for k in range(n_valid):
         for a in range(1, n):  # insertion sort by x at sample k
@@ -315,24 +370,32 @@ def min_separation(pos, n_valid, safety, close):
             order[b + 1] = v
         for a in range(n):
             ia = order[a]
-            window = max(best, safety)
+            xa, ya, za = pos[k, ia, 0], pos[k, ia, 1], pos[k, ia, 2]
             for b in range(a + 1, n):
                 ib = order[b]
-                dx = pos[k, ib, 0] - pos[k, ia, 0]
-                if dx > window:
+                dx = pos[k, ib, 0] - xa
+                if dx >= best:
                     break
-                dy = pos[k, ib, 1] - pos[k, ia, 1]
-                dz = pos[k, ib, 2] - pos[k, ia, 2]
+                dy = pos[k, ib, 1] - ya
+                dz = pos[k, ib, 2] - za
                 d = math.sqrt(dx * dx + dy * dy + dz * dz)
-                if d < safety:
-                    if close[ia] < 0:
-                        close[ia] = k
-                    if close[ib] < 0:
-                        close[ib] = k
                 if d < best:
                     best = d
                     bk = k
                     bi = min(ia, ib)
                     bj = max(ia, ib)
-                    window = max(best, safety)
+            if close[ia] >= 0:
+                continue
+            for step in (1, -1):
+                b = a + step
+                while 0 <= b < n and close[ia] < 0:
+                    ib = order[b]
+                    dx = pos[k, ib, 0] - xa
+                    if dx * step > safety:
+                        break
+                    dy = pos[k, ib, 1] - ya
+                    dz = pos[k, ib, 2] - za
+                    if dx * dx + dy * dy + dz * dz < s2:
+                        close[ia] = k
+                    b += step
     return best, bk, bi, bj

@@ -156,3 +156,33 @@ def test_reference_start_on_a_hover_point_stays_put_in_both_models():
         res = _fly(sc, model)
         assert np.abs(res.references - res.positions).max() < 1e-9
         assert res.max_tilt.max() < 1e-9
+
+
+def test_min_separation_matches_brute_force():
+    from quadcore import _loops
+
+    rng = np.random.default_rng(5)
+    for n, spread in ((2, 1.0), (7, 2.0), (40, 3.0), (40, 0.2)):
+        pos = rng.normal(size=(30, n, 3)) * spread
+        close = np.empty(n, dtype=np.int64)
+        d, k, i, j = _loops.min_separation(pos, 30, 0.5, close)
+        diff = pos[:, :, None, :] - pos[:, None, :, :]
+        dist = np.linalg.norm(diff, axis=3)
+        dist[:, np.arange(n), np.arange(n)] = np.inf
+        kk, ii, jj = np.unravel_index(np.argmin(dist), dist.shape)
+        assert d == pytest.approx(dist.min(), rel=1e-12)
+        assert (k, i, j) == (kk, min(ii, jj), max(ii, jj))
+        first = np.where((dist < 0.5).any(axis=2).any(axis=0), np.argmax((dist < 0.5).any(axis=2), axis=0), -1)
+        np.testing.assert_array_equal(close, first)
+
+
+def test_concurrent_simulations_from_threads_agree():
+    """The API and the GUI simulate from several threads at once (parallel kernels included)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    sc = _scenario(n_drones=40)
+    want = {m: _fly(sc, m).positions for m in ("linear", "nonlinear")}
+    with ThreadPoolExecutor(4) as pool:
+        futures = [(m, pool.submit(_fly, sc, m)) for m in ("linear", "nonlinear") * 4]
+        for m, f in futures:
+            np.testing.assert_array_equal(f.result().positions, want[m])
