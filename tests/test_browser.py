@@ -64,22 +64,32 @@ def test_designer_in_chromium(server):
         page = browser.new_page(viewport={"width": 1400, "height": 900})
         page.goto(server["home"])
         assert "formation-designer" in page.content()
-        page.wait_for_function("() => document.getElementById('designer').href.includes(':')", timeout=10000)
+        page.wait_for_function("() => document.getElementById('designer').href.includes(':')", timeout=10000, polling=200)
         page.goto(server["designer"])
-        page.wait_for_function(f"({COUNT_JS})() === 21", timeout=90000)
-        # move the N slider with the keyboard: two steps right → 23 drones
-        slider = page.get_by_role("slider").first
-        slider.focus()
-        slider.press("ArrowRight")
-        slider.press("ArrowRight")
-        page.wait_for_function(f"({COUNT_JS})() === 23", timeout=60000)
+        page.wait_for_function(f"({COUNT_JS})() === 21", timeout=90000, polling=500)
+        # pause playback: software WebGL re-renders every pose update, starving the page
+        play = page.get_by_text("Play", exact=True).first.locator("xpath=ancestor::*[.//input[@type='checkbox']][1]")
+        play.locator("input[type='checkbox']").first.uncheck(force=True)
+        # set the N slider through its number box (arrow keys would also steer viser's camera)
+        row = page.get_by_text("N drones", exact=True).first.locator("xpath=ancestor::*[.//input[not(@type='hidden')]][1]")
+        n_box = row.locator("input:not([type='hidden'])").first
+        n_box.fill("23")
+        n_box.press("Tab")
+        page.wait_for_function(f"({COUNT_JS})() === 23", timeout=60000, polling=500)
         # a pole change updates the analysis text
-        page.get_by_text("Poles", exact=True).first.click()
+        page.get_by_role("tab", name="Poles").click()
         box = page.locator("input[value^='-1.6']").first
         box.fill("-3, -3.5, -4, -4.5")
         box.press("Enter")
-        page.wait_for_function("() => document.body.innerText.includes('-4.5')", timeout=60000)
+        page.wait_for_function("() => document.body.innerText.includes('-4.5')", timeout=60000, polling=500)
         assert "Closed-loop poles" in page.inner_text("body")
-        page.screenshot(path=str(OUT / "designer.png"))
+        # software WebGL draws slowly: keep shooting until the 3-D scene is in the picture
+        # (a blank canvas compresses to far fewer bytes than the grid, tracks and paths)
+        shot = b""
+        for _ in range(40):
+            shot = page.screenshot(path=str(OUT / "designer.png"))
+            if len(shot) > 250_000:
+                break
+            time.sleep(1.0)
         browser.close()
-    assert (OUT / "designer.png").stat().st_size > 10_000
+    assert len(shot) > 250_000, f"the 3-D scene did not render ({len(shot)} bytes)"

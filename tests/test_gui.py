@@ -91,3 +91,25 @@ def test_playback_moves_the_drones(session):
     k = int(round(10.0 / (session.flight.result.t[1])))
     np.testing.assert_allclose(p1, session.flight.result.positions[k], atol=1e-5)
     assert np.abs(p1 - p0).max() > 1.0
+
+
+def test_only_changed_geometry_is_resent(session):
+    key = session.drawer.reference_key
+    runs = session.runs
+    session.pole_text["z"].value = "-2.5, -3"  # poles change the paths, not the references
+    assert wait_until(lambda: session.runs > runs, 30)
+    assert session.drawer.reference_key == key
+    runs = session.runs
+    session.radius.value = 5.0  # the track changes the references
+    assert wait_until(lambda: session.runs > runs, 30)
+    assert session.drawer.reference_key != key
+
+
+def test_both_models_and_drone_size(session):
+    runs = session.runs
+    session.both.value = True
+    assert wait_until(lambda: session.runs > runs and session.linear_flight is not None, 60)
+    assert session.linear_flight.result.model.value == "linear"
+    assert session.drawer.other_paths is not None
+    session.drone_size.value = 5.0
+    np.testing.assert_allclose(session.drawer.drones.batched_scales, 5.0)

@@ -17,7 +17,7 @@ from .geometry import quad_mesh
 LEADER = (212, 160, 23)
 FOLLOWER = (60, 130, 220)
 WARNED = (220, 50, 47)
-MAX_SEGMENTS = 120_000
+MAX_SEGMENTS = 24_000  # lines drawn per flight: enough for smooth paths, light for software WebGL
 
 
 def _segments(paths: np.ndarray, budget: int) -> np.ndarray:
@@ -40,6 +40,9 @@ class SceneDrawer:
         self.verts, self.faces = quad_mesh()
         self.drones = None
         self.n = -1
+        self.size = 1.0  # visual scale of the drone models (1 = true size, arm 0.225 m)
+        self.reference_key: object = None  # what the drawn reference lines were made from
+        self.other_paths = None  # the other model's paths, when shown
         self.framed = False
 
     def colors(self, flight: Flight) -> np.ndarray:
@@ -53,6 +56,8 @@ class SceneDrawer:
         return c
 
     def draw_flight(self, flight: Flight, other: Flight | None = None) -> None:
+        """Send a new flight: the batch (rebuilt only if N changed), paths, and the reference
+        lines only when the references changed (track, formation, N, timing)."""
         r = flight.result
         n = r.n_drones
         pos0 = r.positions[0].astype(np.float32)
@@ -60,20 +65,33 @@ class SceneDrawer:
         if self.drones is None or n != self.n:
             self.drones = self.scene.add_batched_meshes_simple(
                 "/drones", self.verts, self.faces, batched_wxyzs=wxyz0, batched_positions=pos0,
-                batched_colors=self.colors(flight), lod="off",
+                batched_colors=self.colors(flight), batched_scales=np.full(n, self.size, dtype=np.float32), lod="off",
             )  # fmt: skip
             self.n = n
         else:
             self.drones.batched_colors = self.colors(flight)
         budget = MAX_SEGMENTS // (3 if other is not None else 2)
-        self.scene.add_line_segments("/references", _segments(r.references, budget), colors=(150, 150, 150), thickness=0.02)
+        sc = flight.scenario
+        key = (sc.n_drones, sc.formation, sc.track, sc.duration, sc.sample_rate, len(r.t), other is not None)
+        if key != self.reference_key:
+            self.scene.add_line_segments("/references", _segments(r.references, budget), colors=(150, 150, 150), thickness=0.02)
+            self.reference_key = key
         self.scene.add_line_segments("/paths", _segments(r.positions, budget), colors=(40, 110, 230), thickness=0.03)
         if other is not None:
-            self.scene.add_line_segments("/paths_other", _segments(other.result.positions, budget), colors=(240, 140, 20), thickness=0.03)
-        else:
-            self.scene.remove_by_name("/paths_other") if hasattr(self.scene, "remove_by_name") else None
+            self.other_paths = self.scene.add_line_segments(
+                "/paths_other", _segments(other.result.positions, budget), colors=(240, 140, 20), thickness=0.03
+            )
+        elif self.other_paths is not None:
+            self.other_paths.remove()
+            self.other_paths = None
         if not self.framed:
             self.frame(r.references)
+
+    def set_size(self, size: float) -> None:
+        """Draw every drone ``size`` times its true size (instance scales, not node scale)."""
+        self.size = float(size)
+        if self.drones is not None:
+            self.drones.batched_scales = np.full(self.n, self.size, dtype=np.float32)
 
     def frame(self, refs: np.ndarray) -> None:
         """Point every camera at the formation's tracks."""

@@ -52,6 +52,7 @@ class Session:
         self._suspend = False
         self.drawer = SceneDrawer(target)
         self._build(initial)
+        self.drawer.size = self.drone_size.value
         self._worker = threading.Thread(target=self._work, daemon=True, name="resim")
         self._worker.start()
         self._player = threading.Thread(target=self._play, daemon=True, name="playback")
@@ -99,6 +100,7 @@ class Session:
         with tabs.add_tab("Model"):
             self.model = g.add_dropdown("Model shown", options=("nonlinear", "linear"), initial_value=sc.model.value)
             self.both = g.add_checkbox("Also show the other model's paths", initial_value=False)
+            self.drone_size = g.add_slider("Drone size × (display only)", min=1.0, max=10.0, step=0.5, initial_value=3.0)
             self.legend = g.add_markdown(
                 "**Colours**: gold = leader, blue = followers, red = drone named in a warning. "
                 "Thin grey lines = reference tracks, blue lines = flown paths, orange = the other model."
@@ -131,6 +133,7 @@ class Session:
         self.pole_angle.on_update(lambda _e: self.apply_pattern())
         self.use_pattern.on_click(lambda _e: self.apply_pattern())
         self.time.on_update(lambda _e: self._show_time())
+        self.drone_size.on_update(lambda _e: self.drawer.set_size(self.drone_size.value))
         self.reset.on_click(lambda _e: self.load_preset(self.preset.value))
         self.download.on_click(lambda e: self._send(e, "scenario.json", self._scenario_bytes()))
         self.download_csv.on_click(lambda e: self._send(e, "flight.csv", self._csv_bytes()))
