@@ -112,7 +112,7 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None) -> Flight
             Warning(
                 "separation",
                 f"{len(too_close)} drones came closer than {limits.safety_distance:g} m "
-                f"(closest: #{i} and #{j}, {d:.2f} m at t = {k * dt:.2f} s): {_names(too_close)}",
+                f"(closest: #{i} and #{j}, {d:.3f} m at t = {k * dt:.2f} s): {_names(too_close)}",
                 too_close,
             )
         )
