@@ -58,7 +58,7 @@ def warnings_list(flight: Flight) -> list[dict[str, Any]]:
     return [{"code": w.code, "message": w.message, "drones": list(w.drones)} for w in flight.metrics.warnings]
 
 
-def _clean(a: np.ndarray) -> np.ndarray:
+def _contiguous(a: np.ndarray) -> np.ndarray:
     """A C-contiguous float64 copy-if-needed; orjson writes any non-finite value as null."""
     return np.ascontiguousarray(a, dtype=np.float64)
 
@@ -81,11 +81,11 @@ def flight_payload(flight: Flight, opts: OutputOptions) -> dict[str, Any]:
         "warnings": warnings_list(flight),
         "diverged_at": _num(r.diverged_at),
         "n_drones": r.n_drones,
-        "t": _clean(r.t[s]),
-        "positions": _clean(r.positions[s]),
-        "references": _clean(r.references[s]),
-        "attitudes": _clean(r.attitudes[s]),
-        "tracking_error": _clean(r.tracking_error()[s]),
+        "t": _contiguous(r.t[s]),
+        "positions": _contiguous(r.positions[s]),
+        "references": _contiguous(r.references[s]),
+        "attitudes": _contiguous(r.attitudes[s]),
+        "tracking_error": _contiguous(r.tracking_error()[s]),
         "metrics": metrics_dict(flight),
         "integrator_step": r.step,
         "shapes": {
@@ -95,12 +95,12 @@ def flight_payload(flight: Flight, opts: OutputOptions) -> dict[str, Any]:
         },
     }
     if "states" in opts.include and r.states is not None:
-        out["states"] = _clean(r.states[s])
+        out["states"] = _contiguous(r.states[s])
     if r.rotor_speeds is not None:
         if "rotors" in opts.include:
-            out["rotor_speeds"] = _clean(r.rotor_speeds[s])
+            out["rotor_speeds"] = _contiguous(r.rotor_speeds[s])
         if "inputs" in opts.include:
-            out["inputs"] = _clean(inputs_from_rotors(flight, r.rotor_speeds[s]))
+            out["inputs"] = _contiguous(inputs_from_rotors(flight, r.rotor_speeds[s]))
     return out
 
 

@@ -76,6 +76,12 @@ def test_designer_in_chromium(server):
         n_box.fill("23")
         n_box.press("Tab")
         page.wait_for_function(f"({COUNT_JS})() === 23", timeout=60000, polling=500)
+        # each tab has its own design: a second tab starts from the default, 21 drones
+        other = browser.new_page(viewport={"width": 1000, "height": 700})
+        other.goto(server["designer"])
+        other.wait_for_function(f"({COUNT_JS})() === 21", timeout=90000, polling=500)
+        other.close()
+        page.wait_for_function(f"({COUNT_JS})() === 23", timeout=30000, polling=500)
         # a pole change updates the analysis text
         page.get_by_role("tab", name="Poles").click()
         box = page.locator("input[value^='-1.6']").first

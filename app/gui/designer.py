@@ -19,7 +19,7 @@ class Designer:
         self.initial = initial
         self.sessions: dict[int, Session] = {}
         self._lock = threading.Lock()
-        server.gui.configure_theme(titlebar_content=None, control_width="large") if hasattr(server.gui, "configure_theme") else None
+        server.gui.configure_theme(control_width="large")
         # a view of the thesis's tracks (centred near the origin, a few metres up)
         server.initial_camera.position = (16.0, -16.0, 14.0)
         server.initial_camera.look_at = (0.0, 0.0, 5.0)

@@ -64,6 +64,8 @@ class Session:
         g = self.gui
         sc = Scenario.from_dict(d)
         self.status = g.add_markdown("**Starting…**")
+        g.add_markdown("<small>gold = leader · blue = follower · red = named in a warning · grey lines = references · "
+                       "blue lines = flown paths · orange = the other model</small>")  # fmt: skip
         self.warnings = g.add_markdown("")
         tabs = g.add_tab_group()
         with tabs.add_tab("Formation"):
@@ -162,7 +164,7 @@ class Session:
                 offsets = json.loads(self.offsets.value or "[]")
             except json.JSONDecodeError:
                 raise InputError("formation.offsets", "is not valid JSON: write [[Δχ, Δt, Δh], …]") from None
-        params = {k: v for k, v in self._extra["params"].items() if v is not None}
+        params = {k: v for k, v in self._extra["params"].items() if v is not None}  # omega_max None = derived
         return {
             "description": self._extra["description"],
             "n_drones": int(self.n.value),
@@ -176,7 +178,7 @@ class Session:
                       "positions": [list(p) for p in self._extra["positions"]] if self._extra["positions"] else None},  # fmt: skip
             "duration": self.duration.value,
             "sample_rate": 100.0 if self.n.value <= 100 else 50.0,
-            "params": {k: v for k, v in params.items() if k != "omega_max" or v is not None},
+            "params": params,
             "limits": self._extra["limits"],
         }
 
@@ -350,9 +352,9 @@ class Session:
         return flight_csv(self.flight, OutputOptions()).encode("utf-8")
 
     def _send(self, event: Any, name: str, content: bytes) -> None:
-        client = getattr(event, "client", None) or getattr(self.target, "send_file_download", None) and self.target
-        if client is not None:
-            client.send_file_download(name, content)
+        """Offer a file to the tab that clicked (or to every tab when driven from Python)."""
+        client = getattr(event, "client", None) or self.target
+        client.send_file_download(name, content)
 
     def close(self) -> None:
         with self._cv:
