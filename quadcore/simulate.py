@@ -93,6 +93,13 @@ def integrator_step(design: ControllerDesign, terms: TrackTerms, sample_step: fl
     return sample_step / n_sub, 1, n_sub
 
 
+PARALLEL_MIN_WORK = 400_000  # drone-samples (× RK4 stages per sample): below this, waking threads costs more
+
+
+def _parallel_pays(work: int) -> bool:
+    return _loops.PARALLEL and work >= PARALLEL_MIN_WORK
+
+
 def _check_run(duration: float, sample_rate: float) -> int:
     for name, v in (("duration", duration), ("sample_rate", sample_rate)):
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0:
@@ -150,20 +157,24 @@ def simulate(
         for j in range(n):  # start errors only: O(n), not in the time loop
             _kernels.errors_from_state(s0[j], ref0[j], params.g, e0[j])
         phi = design.transition_matrix(dt)
-        _loops.simulate_linear(
-            terms.poly, terms.cos_amp, terms.sin_amp, terms.freqs, lag, e0, phi, gains, phys,
-            mix_inv, dt, n_samples, out_pos, out_ref, out_att, out_state, out_rotor, acc,
-        )  # fmt: skip
+        args = (terms.poly, terms.cos_amp, terms.sin_amp, terms.freqs, lag, e0, phi, gains, phys,
+                mix_inv, dt, n_samples, out_pos, out_ref, out_att, out_state, out_rotor, acc)  # fmt: skip
+        if _parallel_pays(n * n_samples):
+            _loops.simulate_linear(*args)
+        else:
+            _loops._linear_range(0, n, *args)
         step = dt
     else:
         step, m, n_sub = integrator_step(design, terms, dt)
         ref0 = evaluate(terms, np.zeros(1), lag)[0]
         start_err = float(np.max(np.linalg.norm(ref0[:, :3, 0] - s0[:, [0, 2, 4]], axis=1)))
         err_bound = max(1000.0, 10.0 * start_err)
-        _loops.simulate_nonlinear(
-            terms.poly, terms.cos_amp, terms.sin_amp, terms.freqs, lag, s0, gains, phys, mix,
-            mix_inv, dt, m, n_sub, n_samples, err_bound, out_pos, out_ref, out_att, out_state, out_rotor, acc,
-        )  # fmt: skip
+        args = (terms.poly, terms.cos_amp, terms.sin_amp, terms.freqs, lag, s0, gains, phys, mix,
+                mix_inv, dt, m, n_sub, n_samples, err_bound, out_pos, out_ref, out_att, out_state, out_rotor, acc)  # fmt: skip
+        if _parallel_pays(n * n_samples * 4 // m):
+            _loops.simulate_nonlinear(*args)
+        else:
+            _loops._nonlinear_range(0, n, *args)
 
     diverged = acc[:, 4] >= 0
     n_valid = n_samples

@@ -25,11 +25,13 @@ def pattern(*, speed: float, spread_deg: float) -> dict[str, list[complex]]:
     return out
 
 
-def format_pole(p: complex) -> str:
+def format_pole(p: complex, *, digits: int = 6, drop_imag_below: float = 0.0) -> str:
+    """A pole as text. ``drop_imag_below`` (relative to |p|) shows a tiny imaginary part as 0:
+    computed eigenvalues of a k-fold pole scatter by ~eps^(1/k)."""
     p = complex(p)
-    if abs(p.imag) < 1e-12:
-        return f"{p.real:.6g}"
-    return f"{p.real:.6g}{p.imag:+.6g}j"
+    if abs(p.imag) < 1e-12 or abs(p.imag) <= drop_imag_below * abs(p):
+        return f"{p.real:.{digits}g}"
+    return f"{p.real:.{digits}g}{p.imag:+.{digits}g}j"
 
 
 def format_poles(poles) -> str:

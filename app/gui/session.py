@@ -113,6 +113,7 @@ class Session:
                 data=(np.zeros(2), np.zeros(2)),
                 series=({"label": "t (s)"}, {"label": "leader", "stroke": "#d4a017", "width": 1}),
                 title="Tracking error ‖r − p‖ (m)",
+                scales={"x": {"time": False}},
                 aspect=1.4,
             )
             self.timing_md = g.add_markdown("")
@@ -295,10 +296,10 @@ class Session:
             f"saturated {100 * m.saturated_fraction:.1f} % of the time at worst",
         ])  # fmt: skip
         a = analysis
-        eig = ", ".join(pole_patterns.format_pole(complex(re, im)) for re, im in a["closed_loop_eigenvalues"])
+        eig = ", ".join(pole_patterns.format_pole(complex(re, im), digits=4, drop_imag_below=1e-3) for re, im in a["closed_loop_eigenvalues"])
         self.analysis.content = "\n\n".join([
             f"**Ranks**: controllability {a['controllability_rank']}, observability {a['observability_rank']}",
-            f"**Closed-loop poles**: {eig}",
+            f"**Closed-loop poles** (eig of A′ − B′K, 4 digits): {eig}",
             f"**In the {a['cone_angle']:g}° cone**: {'yes' if a['in_cone'] else 'NO'}",
             "**Gains**: " + "; ".join(f"{k}: [{', '.join(f'{g:.3g}' for g in v)}]" for k, v in a["gains"].items()),
             "**Settling (2 %)**: " + ", ".join(f"{k} {v:.2f} s" for k, v in a["settling_times"].items()),
