@@ -40,7 +40,8 @@ class FlightResult:
     rad/s only when asked for. Per drone (n,): ``max_tilt`` rad, ``max_tilt_time`` s,
     ``max_rotor_speed`` rad/s (the largest *commanded* speed; the nonlinear model clips at
     ``rotor_limit``, the linear one ignores the limit), ``saturated_fraction`` (share of samples
-    with a command outside [0, ω_max]).
+    with a command outside [0, ω_max]). These per-drone figures cover each drone's own flight:
+    after a divergence the arrays stop at the first one, while the other drones flew on.
     """
 
     model: Model
@@ -150,10 +151,10 @@ def simulate(
     out_state = np.empty((n_samples, n, 12)) if record_states else np.empty((1, 1, 12))
     out_rotor = np.empty((n_samples, n, 4)) if record_rotors else np.empty((1, 1, 4))
     acc = np.zeros((n, 5))
+    ref0 = evaluate(terms, np.zeros(1), lag)[0]  # (n, 4, 5) at t = 0
 
     if model is Model.LINEAR:
         e0 = np.empty((n, 12))
-        ref0 = evaluate(terms, np.zeros(1), lag)[0]
         for j in range(n):  # start errors only: O(n), not in the time loop
             _kernels.errors_from_state(s0[j], ref0[j], params.g, e0[j])
         phi = design.transition_matrix(dt)
@@ -166,7 +167,6 @@ def simulate(
         step = dt
     else:
         step, m, n_sub = integrator_step(design, terms, dt)
-        ref0 = evaluate(terms, np.zeros(1), lag)[0]
         start_err = float(np.max(np.linalg.norm(ref0[:, :3, 0] - s0[:, [0, 2, 4]], axis=1)))
         err_bound = max(1000.0, 10.0 * start_err)
         args = (terms.poly, terms.cos_amp, terms.sin_amp, terms.freqs, lag, s0, gains, phys, mix,
@@ -192,7 +192,7 @@ def simulate(
             f"singularity or runaway error); data end at t = {(n_valid - 1) * dt:.2f} s"
         )
     t = np.arange(n_valid) * dt
-    samples = max(1, n_valid)
+    flown = np.where(diverged, acc[:, 4], n_samples)  # samples each drone itself flew
     return FlightResult(
         model=model,
         status=status,
@@ -206,7 +206,7 @@ def simulate(
         max_tilt=acc[:, 0].copy(),
         max_tilt_time=acc[:, 1] * dt,
         max_rotor_speed=np.sqrt(acc[:, 2]),
-        saturated_fraction=np.minimum(acc[:, 3], samples) / samples,
+        saturated_fraction=acc[:, 3] / np.maximum(flown, 1),
         rotor_limit=params.omega_limit,
         step=step,
         diverged_at=diverged_at,
