@@ -288,56 +288,145 @@ def _linear_range(
     With perfect feedforward the thesis's linear model has error dynamics ė = A_cl e exactly, so
     the state follows from the reference and the error (eqs. 31–34 inverted). ``phi`` is 12×12
     block-diagonal with blocks (0:4, 4:8, 8:10, 10:12). The reference harmonics advance by a
-    rotation per sample instead of new sines and cosines.
+    rotation per sample instead of new sines and cosines. Drones j0..j1 are held as structure
+    of arrays (quantity, drone), so the inner loops run over drones without branches and vectorise.
     """
-    n = poly.shape[0]
+    m = j1 - j0
     K = freqs.shape[0]
-    g = phys[0]
-    E = e0.copy()
-    CS = np.empty((n, K, 2))
+    g, mass, Ixx, Iyy, Izz, wmax2 = phys[0], phys[1], phys[2], phys[3], phys[4], phys[6] * phys[6]
+    E = np.empty((12, m))
+    En = np.empty((12, m))
+    C = np.empty((K, m))
+    S = np.empty((K, m))
+    P0 = np.empty((4, m))
+    P1 = np.empty((4, m))
+    A = np.empty((4, K, m))
+    B = np.empty((4, K, m))
+    R = np.empty((4, 5, m))  # reference of every drone at this sample
+    lg = np.empty(m)
+    r2 = np.empty(m)
+    sat = np.zeros(m, dtype=np.int64)
+    top = np.zeros(m)
     rot = np.empty((K, 2))
     for kk in range(K):
         rot[kk, 0] = math.cos(freqs[kk] * dt)
         rot[kk, 1] = math.sin(freqs[kk] * dt)
-        for j in range(j0, j1):
-            CS[j, kk, 0] = math.cos(-freqs[kk] * lag[j])
-            CS[j, kk, 1] = math.sin(-freqs[kk] * lag[j])
-    e = np.empty(12)
-    e2 = np.empty(12)
-    s = np.empty(12)
-    u = np.empty(4)
-    w2 = np.empty(4)
-    ref = np.empty((4, 5))
-    _reset(acc, j0, j1)
-    for k in range(n_samples):
-        for j in range(j0, j1):
-            for i in range(12):
-                e[i] = E[j, i]
-            reference_from_cs(poly, cos_amp, sin_amp, j, freqs, k * dt - lag[j], CS, j, ref)
-            s[0] = ref[0, 0] - e[0]
-            s[1] = ref[0, 1] - e[1]
-            s[8] = (ref[0, 2] - e[2]) / g
-            s[9] = (ref[0, 3] - e[3]) / g
-            s[2] = ref[1, 0] - e[4]
-            s[3] = ref[1, 1] - e[5]
-            s[6] = (e[6] - ref[1, 2]) / g
-            s[7] = (e[7] - ref[1, 3]) / g
-            s[4] = ref[2, 0] - e[8]
-            s[5] = ref[2, 1] - e[9]
-            s[10] = ref[3, 0] - e[10]
-            s[11] = ref[3, 1] - e[11]
-            _record(k, j, s, ref, gains, phys, mix_inv, e2, u, w2, out_pos, out_ref, out_att, out_state, out_rotor, acc)
-            # advance the error exactly, block by block
-            for r in range(4):
-                E[j, r] = phi[r, 0] * e[0] + phi[r, 1] * e[1] + phi[r, 2] * e[2] + phi[r, 3] * e[3]
-                E[j, 4 + r] = phi[4 + r, 4] * e[4] + phi[4 + r, 5] * e[5] + phi[4 + r, 6] * e[6] + phi[4 + r, 7] * e[7]
-            for r in range(2):
-                E[j, 8 + r] = phi[8 + r, 8] * e[8] + phi[8 + r, 9] * e[9]
-                E[j, 10 + r] = phi[10 + r, 10] * e[10] + phi[10 + r, 11] * e[11]
+    for q in range(m):
+        j = j0 + q
+        lg[q] = lag[j]
+        for i in range(12):
+            E[i, q] = e0[j, i]
+        for c in range(4):
+            P0[c, q] = poly[j, c, 0]
+            P1[c, q] = poly[j, c, 1]
             for kk in range(K):
-                c, sn = CS[j, kk, 0], CS[j, kk, 1]
-                CS[j, kk, 0] = c * rot[kk, 0] - sn * rot[kk, 1]
-                CS[j, kk, 1] = sn * rot[kk, 0] + c * rot[kk, 1]
+                A[c, kk, q] = cos_amp[j, c, kk]
+                B[c, kk, q] = sin_amp[j, c, kk]
+        for kk in range(K):
+            C[kk, q] = math.cos(-freqs[kk] * lag[j])
+            S[kk, q] = math.sin(-freqs[kk] * lag[j])
+    _reset(acc, j0, j1)
+    kx1, kx2, kx3, kx4 = gains[0], gains[1], gains[2], gains[3]
+    ky1, ky2, ky3, ky4 = gains[4], gains[5], gains[6], gains[7]
+    kz1, kz2, kp1, kp2 = gains[8], gains[9], gains[10], gains[11]
+    full_state = out_state.shape[0] > 1
+    rotors = out_rotor.shape[0] > 1
+    for k in range(n_samples):
+        t = k * dt
+        for c in range(4):
+            for q in range(m):
+                R[c, 0, q] = P0[c, q] + P1[c, q] * (t - lg[q])
+                R[c, 1, q] = P1[c, q]
+                R[c, 2, q] = 0.0
+                R[c, 3, q] = 0.0
+                R[c, 4, q] = 0.0
+            for kk in range(K):
+                w = freqs[kk]
+                w2_ = w * w
+                for q in range(m):
+                    v0 = A[c, kk, q] * C[kk, q] + B[c, kk, q] * S[kk, q]
+                    v1 = B[c, kk, q] * C[kk, q] - A[c, kk, q] * S[kk, q]
+                    R[c, 0, q] += v0
+                    R[c, 1, q] += w * v1
+                    R[c, 2, q] -= w2_ * v0
+                    R[c, 3, q] -= w2_ * w * v1
+                    R[c, 4, q] += w2_ * w2_ * v0
+        for q in range(m):
+            j = j0 + q
+            phi_ = (E[6, q] - R[1, 2, q]) / g
+            th = (R[0, 2, q] - E[2, q]) / g
+            out_pos[k, j, 0] = R[0, 0, q] - E[0, q]
+            out_pos[k, j, 1] = R[1, 0, q] - E[4, q]
+            out_pos[k, j, 2] = R[2, 0, q] - E[8, q]
+            out_ref[k, j, 0] = R[0, 0, q]
+            out_ref[k, j, 1] = R[1, 0, q]
+            out_ref[k, j, 2] = R[2, 0, q]
+            out_att[k, j, 0] = phi_
+            out_att[k, j, 1] = th
+            out_att[k, j, 2] = R[3, 0, q] - E[10, q]
+            r2[q] = phi_ * phi_ + th * th
+            # the input law (eq. 36 corrected) and the rotor speeds it asks for
+            u0 = mass * (R[2, 2, q] + kz1 * E[8, q] + kz2 * E[9, q])
+            u1 = -(Ixx / g) * (R[1, 4, q] + ky1 * E[4, q] + ky2 * E[5, q] + ky3 * E[6, q] + ky4 * E[7, q])
+            u2 = (Iyy / g) * (R[0, 4, q] + kx1 * E[0, q] + kx2 * E[1, q] + kx3 * E[2, q] + kx4 * E[3, q])
+            u3 = Izz * (R[3, 2, q] + kp1 * E[10, q] + kp2 * E[11, q])
+            thrust = mass * g + u0
+            w0 = mix_inv[0, 0] * thrust + mix_inv[0, 1] * u1 + mix_inv[0, 2] * u2 + mix_inv[0, 3] * u3
+            w1 = mix_inv[1, 0] * thrust + mix_inv[1, 1] * u1 + mix_inv[1, 2] * u2 + mix_inv[1, 3] * u3
+            w2 = mix_inv[2, 0] * thrust + mix_inv[2, 1] * u1 + mix_inv[2, 2] * u2 + mix_inv[2, 3] * u3
+            w3 = mix_inv[3, 0] * thrust + mix_inv[3, 1] * u1 + mix_inv[3, 2] * u2 + mix_inv[3, 3] * u3
+            lo = min(min(w0, w1), min(w2, w3))
+            hi = max(max(w0, w1), max(w2, w3))
+            sat[q] += (lo < 0.0) | (hi > wmax2)
+            top[q] = max(top[q], hi)
+            if rotors:
+                out_rotor[k, j, 0] = math.sqrt(min(max(w0, 0.0), wmax2))
+                out_rotor[k, j, 1] = math.sqrt(min(max(w1, 0.0), wmax2))
+                out_rotor[k, j, 2] = math.sqrt(min(max(w2, 0.0), wmax2))
+                out_rotor[k, j, 3] = math.sqrt(min(max(w3, 0.0), wmax2))
+            if full_state:
+                out_state[k, j, 0] = R[0, 0, q] - E[0, q]
+                out_state[k, j, 1] = R[0, 1, q] - E[1, q]
+                out_state[k, j, 2] = R[1, 0, q] - E[4, q]
+                out_state[k, j, 3] = R[1, 1, q] - E[5, q]
+                out_state[k, j, 4] = R[2, 0, q] - E[8, q]
+                out_state[k, j, 5] = R[2, 1, q] - E[9, q]
+                out_state[k, j, 6] = phi_
+                out_state[k, j, 7] = (E[7, q] - R[1, 3, q]) / g
+                out_state[k, j, 8] = th
+                out_state[k, j, 9] = (R[0, 3, q] - E[3, q]) / g
+                out_state[k, j, 10] = R[3, 0, q] - E[10, q]
+                out_state[k, j, 11] = R[3, 1, q] - E[11, q]
+        # tilt = acos(cos φ cos θ) ≤ sqrt(φ² + θ²): exact only where it can be a new maximum
+        for q in range(m):
+            j = j0 + q
+            if r2[q] > acc[j, 0] * acc[j, 0]:
+                ph, th = out_att[k, j, 0], out_att[k, j, 1]
+                tilt = math.acos(min(1.0, max(-1.0, math.cos(ph) * math.cos(th))))
+                if tilt > acc[j, 0]:
+                    acc[j, 0] = tilt
+                    acc[j, 1] = k
+        # advance the errors exactly, block by block, and the harmonics by one rotation
+        for b0, bn in ((0, 4), (4, 4), (8, 2), (10, 2)):
+            for r in range(b0, b0 + bn):
+                for q in range(m):
+                    En[r, q] = 0.0
+                for c in range(b0, b0 + bn):
+                    p = phi[r, c]
+                    for q in range(m):
+                        En[r, q] += p * E[c, q]
+        for i in range(12):
+            for q in range(m):
+                E[i, q] = En[i, q]
+        for kk in range(K):
+            cr, sr = rot[kk, 0], rot[kk, 1]
+            for q in range(m):
+                c0 = C[kk, q]
+                C[kk, q] = c0 * cr - S[kk, q] * sr
+                S[kk, q] = S[kk, q] * cr + c0 * sr
+    for q in range(m):
+        acc[j0 + q, 2] = top[q]
+        acc[j0 + q, 3] = sat[q]
 
 
 @nb.njit(**JIT)

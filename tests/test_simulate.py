@@ -186,3 +186,22 @@ def test_concurrent_simulations_from_threads_agree():
         futures = [(m, pool.submit(_fly, sc, m)) for m in ("linear", "nonlinear") * 4]
         for m, f in futures:
             np.testing.assert_array_equal(f.result().positions, want[m])
+
+
+def test_linear_rotor_speeds_follow_the_shared_input_law():
+    """The linear loop inlines the input law (eq. 36) and the mixer for speed: check them
+    against the shared kernels at every recorded state."""
+    sc = _scenario(n_drones=4, duration=4.0)
+    res = _fly(sc, "linear", record_states=True, record_rotors=True)
+    terms, lag, _ = prepare(sc)
+    ctl = design(sc.poles)
+    phys = physics_vector(P)
+    refs = evaluate(terms, res.t, lag)
+    e, u, w2 = np.empty(12), np.empty(4), np.empty(4)
+    for k in range(0, len(res.t), 7):
+        for j in range(sc.n_drones):
+            _kernels.errors_from_state(res.states[k, j], refs[k, j], P.g, e)
+            _kernels.input_law(e, refs[k, j], ctl.gain_vector, phys, u)
+            _kernels.rotor_command(u, phys, P.mixer_inverse(), w2)
+            want = np.sqrt(np.clip(w2, 0.0, P.omega_limit**2))
+            np.testing.assert_allclose(res.rotor_speeds[k, j], want, rtol=1e-9)
