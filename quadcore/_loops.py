@@ -24,7 +24,6 @@ from ._kernels import (
     errors_from_state,
     input_law,
     reference_at,
-    reference_from_cs,
     rotor_command,
 )
 

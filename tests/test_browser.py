@@ -5,10 +5,8 @@ import re
 import shutil
 import subprocess
 import sys
-import tempfile
 import threading
 import time
-from pathlib import Path
 
 import pytest
 
@@ -58,7 +56,7 @@ def server():
 
 def test_designer_in_chromium(server):
     OUT.mkdir(exist_ok=True)
-    with tempfile.TemporaryDirectory() as profile, sync_playwright() as pw:
+    with sync_playwright() as pw:
         # launch() gives every run a fresh, temporary profile (it refuses --user-data-dir)
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
         page = browser.new_page(viewport={"width": 1400, "height": 900})

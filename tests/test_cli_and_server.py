@@ -1,7 +1,6 @@
 """The command line on the thesis scenarios, and the API against a real uvicorn process."""
 
 import json
-import os
 import re
 import subprocess
 import sys

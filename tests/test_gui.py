@@ -9,7 +9,7 @@ import viser
 from app.examples import DEFAULT_EXAMPLE
 from app.gui import poles as pole_patterns
 from app.gui.session import Session, wait_until
-from quadcore import Scenario, design, Poles
+from quadcore import Scenario, design
 
 
 @pytest.fixture()

@@ -88,7 +88,9 @@ def test_rotation_obeys_eulers_equation_in_body_rates():
         ds = state_derivative(s, w2, P)
         eta, deta, ddeta = s[[6, 8, 10]], s[[7, 9, 11]], ds[[7, 9, 11]]
         h = 1e-6
-        nu = lambda d: _W(eta + d * deta) @ (deta + d * ddeta)  # noqa: E731
+        def nu(d, eta=eta, deta=deta, ddeta=ddeta):
+            return _W(eta + d * deta) @ (deta + d * ddeta)
+
         dnu = (nu(h) - nu(-h)) / (2 * h)
         w = np.sqrt(w2)
         om_g = w[0] - w[1] + w[2] - w[3]
