@@ -2,14 +2,19 @@
 
 from __future__ import annotations
 
+import copy
+from functools import lru_cache
 from typing import Any
 
-from quadcore import CHAINS, Scenario, design, hover_linearization
+from quadcore import CHAINS, Poles, QuadParams, Scenario, design, hover_linearization
 
 
-def analysis_dict(sc: Scenario) -> dict[str, Any]:
-    ctl = design(sc.poles)
-    lin = hover_linearization(sc.params)
+@lru_cache(maxsize=128)
+def _analysis(poles: Poles, params: QuadParams, cone_angle: float) -> dict[str, Any]:
+    """Depends only on the poles, the parameters and the cone: the GUI re-simulates on every
+    slider move, most of which leave these alone."""
+    ctl = design(poles)
+    lin = hover_linearization(params)
     eig = ctl.closed_loop_eigenvalues()
     return {
         "A": lin.A.tolist(),
@@ -17,12 +22,17 @@ def analysis_dict(sc: Scenario) -> dict[str, Any]:
         "C": lin.C.tolist(),
         "controllability_rank": lin.controllability_rank,
         "observability_rank": lin.observability_rank,
-        "poles": sc.poles.to_dict(),
+        "poles": poles.to_dict(),
         "gains": {name: ctl.gains[name].tolist() for name in CHAINS},
         "K": ctl.K.tolist(),
         "closed_loop_eigenvalues": [[float(e.real), float(e.imag)] for e in eig],
-        "cone_angle": sc.cone_angle,
-        "in_cone": ctl.in_cone(sc.cone_angle),
+        "cone_angle": cone_angle,
+        "in_cone": ctl.in_cone(cone_angle),
         "settling_times": ctl.settling_times(),
         "units": {"poles": "rad/s", "settling_times": "s", "cone_angle": "deg"},
     }
+
+
+def analysis_dict(sc: Scenario) -> dict[str, Any]:
+    """A, B, C, ranks, gains, K, closed-loop eigenvalues, cone check and settling times."""
+    return copy.deepcopy(_analysis(sc.poles, sc.params, float(sc.cone_angle)))
