@@ -113,3 +113,15 @@ def test_both_models_and_drone_size(session):
     assert session.drawer.other_paths is not None
     session.drone_size.value = 5.0
     np.testing.assert_allclose(session.drawer.drones.batched_scales, 5.0)
+
+
+def test_error_plot_summarises_large_formations(session):
+    runs = session.runs
+    session.n.value = 40
+    assert wait_until(lambda: session.runs > runs and session.flight.result.n_drones == 40, 60)
+    labels = [s["label"] for s in session.plot.series]
+    assert labels == ["t (s)", "leader", "mean of all", "worst drone"]
+    err = session.flight.result.tracking_error()
+    worst = np.asarray(session.plot.data[3])
+    stride = max(1, len(session.flight.result.t) // 600)
+    np.testing.assert_allclose(worst, err[::stride].max(axis=1))

@@ -305,12 +305,17 @@ class Session:
             "**Settling (2 %)**: " + ", ".join(f"{k} {v:.2f} s" for k, v in a["settling_times"].items()),
         ])  # fmt: skip
         err = r.tracking_error()
-        n_series = min(r.n_drones, 21)
         stride = max(1, len(r.t) // 600)
-        data = [r.t[::stride]] + [err[::stride, j] for j in range(n_series)]
+        if r.n_drones <= 21:  # every drone, as in the thesis's Figs. 10, 13, 15
+            curves = [err[::stride, j] for j in range(r.n_drones)]
+            labels = ["leader"] + [f"#{j}" for j in range(1, r.n_drones)]
+        else:  # too many to tell apart: the leader, the mean and the worst drone
+            curves = [err[::stride, 0], err[::stride].mean(axis=1), err[::stride].max(axis=1)]
+            labels = ["leader", "mean of all", "worst drone"]
+        data = [r.t[::stride]] + curves
         series = [{"label": "t (s)"}] + [
-            {"label": "leader" if j == 0 else f"#{j}", "stroke": "#d4a017" if j == 0 else f"hsl({(37 * j) % 360},60%,45%)", "width": 1}
-            for j in range(n_series)
+            {"label": lab, "stroke": "#d4a017" if i == 0 else f"hsl({(37 * i) % 360},60%,45%)", "width": 1}
+            for i, lab in enumerate(labels)
         ]
         self.plot.series = tuple(series)
         self.plot.data = tuple(np.ascontiguousarray(x, dtype=np.float64) for x in data)
