@@ -68,6 +68,9 @@ def cmd_analyze(args: argparse.Namespace) -> int:
 def cmd_serve(args: argparse.Namespace) -> int:
     from .serve import serve
 
+    if args.scenario:
+        _load(args.scenario)  # a bad initial design is refused before anything starts
+
     serve(host=args.host, port=args.port, gui_port=args.gui_port, scenario=args.scenario, open_gui=not args.no_gui)
     return 0
 

@@ -42,6 +42,8 @@ def test_cli_json_out_and_bad_input(tmp_path):
     r = _cli("simulate", str(bad))
     assert r.returncode == 2 and "track.radius" in r.stderr and "(0.0, 500.0]" in r.stderr
     assert _cli("simulate", str(tmp_path / "missing.json")).returncode == 2
+    r = _cli("serve", "--port", "0", "--scenario", str(bad), timeout=60)
+    assert r.returncode == 2 and "track.radius" in r.stderr
     h = _cli("simulate", "--help")
     assert "--out" in h.stdout and "--model" in h.stdout
 
