@@ -39,7 +39,9 @@ class Session:
     def __init__(self, target: Any, initial: dict[str, Any]) -> None:
         self.target = target
         self.gui = target.gui
-        self.lock = threading.Lock()
+        # guards the drawn flight: the worker replaces it while playback and the time slider
+        # (other threads) pose its drones; reentrant because drawing also poses
+        self.lock = threading.RLock()
         self.flight: Flight | None = None
         self.linear_flight: Flight | None = None
         self.scenario: Scenario | None = None
@@ -329,9 +331,9 @@ class Session:
 
     # --- playback ------------------------------------------------------------------
     def _show_time(self) -> None:
-        flight = self.flight
-        if flight is not None:
-            self.drawer.show_time(flight, self.time.value)
+        with self.lock:
+            if self.flight is not None:
+                self.drawer.show_time(self.flight, self.time.value)
 
     def _play(self) -> None:
         last = time.perf_counter()
