@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import enum
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -61,6 +61,7 @@ class FlightResult:
     step: float  # s, integrator step (the sample step for the exact linear solution)
     diverged_at: float | None = None  # s, first divergence
     diverged_drones: tuple[int, ...] = ()
+    _error: list = field(default_factory=list, init=False, repr=False, compare=False)  # memo
 
     @property
     def n_drones(self) -> int:
@@ -71,8 +72,13 @@ class FlightResult:
         return self.status == "ok"
 
     def tracking_error(self) -> np.ndarray:
-        """Per-drone position error norm ‖r − p‖ over time, (n_t, n), m."""
-        return np.linalg.norm(self.references - self.positions, axis=2)
+        """Per-drone position error norm ‖r − p‖ over time, (n_t, n), m (computed once:
+        metrics, the API payload and the GUI plot all read it)."""
+        if not self._error:
+            err = np.linalg.norm(self.references - self.positions, axis=2)
+            err.flags.writeable = False
+            self._error.append(err)
+        return self._error[0]
 
 
 def integrator_step(design: ControllerDesign, terms: TrackTerms, sample_step: float) -> tuple[float, int, int]:
