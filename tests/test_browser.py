@@ -35,6 +35,25 @@ COUNT_JS = """() => {
   return count;
 }"""
 
+# where each drone lands in the camera's view: [x, y] in normalised device coordinates (visible inside
+# [-1, 1]) and the depth in front of the camera (m; viser's projection is reversed-z, so no NDC depth test)
+VIEW_JS = """() => {
+  const m = window.__viserMutable; const cam = m.camera; const node = m.nodeRefFromName["/drones"];
+  cam.updateMatrixWorld(true);
+  let mesh = null; node.traverse(o => { if (o.isInstancedMesh) mesh = o; });
+  const n = mesh._instancesCount !== undefined ? mesh._instancesCount : mesh.count;
+  const mi = mesh.matrixWorld.clone(); const v = cam.position.clone(); const out = [];
+  for (let i = 0; i < n; i++) {
+    mi.identity(); mesh.getMatrixAt(i, mi);
+    v.set(0, 0, 0).applyMatrix4(mi).applyMatrix4(mesh.matrixWorld).applyMatrix4(cam.matrixWorldInverse);
+    const depth = -v.z;
+    v.applyMatrix4(cam.projectionMatrix);
+    out.push([v.x, v.y, depth]);
+  }
+  return out;
+}"""
+RENDER_JS = "() => { const r = window.__viserTestpoints.rendererInfo.render; return [r.frame, r.calls, r.triangles]; }"
+
 
 @pytest.fixture(scope="module")
 def server():
@@ -87,13 +106,13 @@ def test_designer_in_chromium(server):
         box.press("Enter")
         page.wait_for_function("() => document.body.innerText.includes('-4.5')", timeout=60000, polling=500)
         assert "Closed-loop poles" in page.inner_text("body")
-        # software WebGL draws slowly: keep shooting until the 3-D scene is in the picture
-        # (a blank canvas compresses to far fewer bytes than the grid, tracks and paths)
-        shot = b""
-        for _ in range(40):
-            shot = page.screenshot(path=str(OUT / "designer.png"))
-            if len(shot) > 250_000:
-                break
-            time.sleep(1.0)
+        # the camera is framed on the formation: every drone is inside the view
+        # (software WebGL: assert on the scene's state, not on pixels)
+        ndc = page.evaluate(VIEW_JS)
+        assert len(ndc) == 23
+        outside = [i for i, (x, y, depth) in enumerate(ndc) if not (abs(x) < 1 and abs(y) < 1 and depth > 0)]
+        assert not outside, f"drones {outside} are outside the camera's view: {ndc}"
+        frame, calls, triangles = page.evaluate(RENDER_JS)
+        assert frame > 0 and calls > 0 and triangles > 0, (frame, calls, triangles)
+        page.screenshot(path=str(OUT / "designer.png"))
         browser.close()
-    assert len(shot) > 250_000, f"the 3-D scene did not render ({len(shot)} bytes)"

@@ -100,8 +100,9 @@ class SceneDrawer:
         clients = self.target.get_clients().values() if hasattr(self.target, "get_clients") else [self.target]
         for c in clients:
             if hasattr(c, "camera"):
-                c.camera.look_at = tuple(centre)
+                # position first: viser's position setter drags look_at along with it
                 c.camera.position = tuple(centre + np.array([1.2, -1.2, 0.9]) * span)
+                c.camera.look_at = tuple(centre)
                 self.framed = True
 
     def show_time(self, flight: Flight, t: float) -> None:
