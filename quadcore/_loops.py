@@ -277,8 +277,24 @@ def simulate_linear(
         )  # fmt: skip
 
 
+BLOCK = 64  # drones flown together: their working arrays stay in the L1/L2 cache
+
+
 @nb.njit(**JIT)
 def _linear_range(
+    j0, j1, poly, cos_amp, sin_amp, freqs, lag, e0, phi, gains, phys, mix_inv, dt, n_samples,
+    out_pos, out_ref, out_att, out_state, out_rotor, acc,
+):  # fmt: skip
+    """Drones j0..j1, a block of at most BLOCK drones at a time."""
+    for b0 in range(j0, j1, BLOCK):
+        _linear_block(
+            b0, min(b0 + BLOCK, j1), poly, cos_amp, sin_amp, freqs, lag, e0, phi, gains, phys, mix_inv, dt,
+            n_samples, out_pos, out_ref, out_att, out_state, out_rotor, acc,
+        )  # fmt: skip
+
+
+@nb.njit(**JIT)
+def _linear_block(
     j0, j1, poly, cos_amp, sin_amp, freqs, lag, e0, phi, gains, phys, mix_inv, dt, n_samples,
     out_pos, out_ref, out_att, out_state, out_rotor, acc,
 ):  # fmt: skip
@@ -286,24 +302,32 @@ def _linear_range(
 
     With perfect feedforward the thesis's linear model has error dynamics ė = A_cl e exactly, so
     the state follows from the reference and the error (eqs. 31–34 inverted). ``phi`` is 12×12
-    block-diagonal with blocks (0:4, 4:8, 8:10, 10:12). The reference harmonics advance by a
-    rotation per sample instead of new sines and cosines. Drones j0..j1 are held as structure
-    of arrays (quantity, drone), so the inner loops run over drones without branches and vectorise.
+    block-diagonal with blocks (0:4, 4:8, 8:10, 10:12). Each harmonic of each reference channel
+    is held as the pair (v0, v1) = (a cos θ + b sin θ, b cos θ − a sin θ), θ = ω(t − lag), which
+    advances by one rotation per sample instead of new sines and cosines; only the derivatives
+    the outputs need are summed. Drones j0..j1 are held as structure of arrays (quantity, drone),
+    so the inner loops run over drones without branches and vectorise; the outputs, interleaved
+    per drone, are scattered in a separate loop.
     """
     m = j1 - j0
     K = freqs.shape[0]
     g, mass, Ixx, Iyy, Izz, wmax2 = phys[0], phys[1], phys[2], phys[3], phys[4], phys[6] * phys[6]
+    full_state = out_state.shape[0] > 1
+    rotors = out_rotor.shape[0] > 1
     E = np.empty((12, m))
     En = np.empty((12, m))
-    C = np.empty((K, m))
-    S = np.empty((K, m))
+    V0 = np.empty((4, K, m))
+    V1 = np.empty((4, K, m))
     P0 = np.empty((4, m))
     P1 = np.empty((4, m))
-    A = np.empty((4, K, m))
-    B = np.empty((4, K, m))
-    R = np.empty((4, 5, m))  # reference of every drone at this sample
+    # the reference's sums at this sample: X0 value; X1, X2, X3, X4 the harmonic parts of its derivatives
+    X0 = np.empty((4, m))
+    X1 = np.zeros((4, m))
+    X2 = np.empty((4, m))
+    X3 = np.zeros((2, m))
+    X4 = np.empty((2, m))
+    Y = np.empty((13, m))  # this sample's outputs: position, reference, attitude, ω² of the 4 rotors
     lg = np.empty(m)
-    r2 = np.empty(m)
     sat = np.zeros(m, dtype=np.int64)
     top = np.zeros(m)
     rot = np.empty((K, 2))
@@ -319,89 +343,110 @@ def _linear_range(
             P0[c, q] = poly[j, c, 0]
             P1[c, q] = poly[j, c, 1]
             for kk in range(K):
-                A[c, kk, q] = cos_amp[j, c, kk]
-                B[c, kk, q] = sin_amp[j, c, kk]
-        for kk in range(K):
-            C[kk, q] = math.cos(-freqs[kk] * lag[j])
-            S[kk, q] = math.sin(-freqs[kk] * lag[j])
+                cth = math.cos(-freqs[kk] * lag[j])
+                sth = math.sin(-freqs[kk] * lag[j])
+                a, b = cos_amp[j, c, kk], sin_amp[j, c, kk]
+                V0[c, kk, q] = a * cth + b * sth
+                V1[c, kk, q] = b * cth - a * sth
     _reset(acc, j0, j1)
     kx1, kx2, kx3, kx4 = gains[0], gains[1], gains[2], gains[3]
     ky1, ky2, ky3, ky4 = gains[4], gains[5], gains[6], gains[7]
     kz1, kz2, kp1, kp2 = gains[8], gains[9], gains[10], gains[11]
-    full_state = out_state.shape[0] > 1
-    rotors = out_rotor.shape[0] > 1
+    m00, m01, m02, m03 = mix_inv[0, 0], mix_inv[0, 1], mix_inv[0, 2], mix_inv[0, 3]
+    m10, m11, m12, m13 = mix_inv[1, 0], mix_inv[1, 1], mix_inv[1, 2], mix_inv[1, 3]
+    m20, m21, m22, m23 = mix_inv[2, 0], mix_inv[2, 1], mix_inv[2, 2], mix_inv[2, 3]
+    m30, m31, m32, m33 = mix_inv[3, 0], mix_inv[3, 1], mix_inv[3, 2], mix_inv[3, 3]
     for k in range(n_samples):
         t = k * dt
+        # the reference: value and the derivatives used below (d²/dt² of all, d⁴/dt⁴ of x and y)
         for c in range(4):
             for q in range(m):
-                R[c, 0, q] = P0[c, q] + P1[c, q] * (t - lg[q])
-                R[c, 1, q] = P1[c, q]
-                R[c, 2, q] = 0.0
-                R[c, 3, q] = 0.0
-                R[c, 4, q] = 0.0
+                X0[c, q] = P0[c, q] + P1[c, q] * (t - lg[q])
+                X1[c, q] = 0.0
+                X2[c, q] = 0.0
             for kk in range(K):
                 w = freqs[kk]
                 w2_ = w * w
                 for q in range(m):
-                    v0 = A[c, kk, q] * C[kk, q] + B[c, kk, q] * S[kk, q]
-                    v1 = B[c, kk, q] * C[kk, q] - A[c, kk, q] * S[kk, q]
-                    R[c, 0, q] += v0
-                    R[c, 1, q] += w * v1
-                    R[c, 2, q] -= w2_ * v0
-                    R[c, 3, q] -= w2_ * w * v1
-                    R[c, 4, q] += w2_ * w2_ * v0
+                    X0[c, q] += V0[c, kk, q]
+                    X2[c, q] -= w2_ * V0[c, kk, q]
+            if full_state:
+                for kk in range(K):
+                    w = freqs[kk]
+                    for q in range(m):
+                        X1[c, q] += w * V1[c, kk, q]
+        for c in range(2):
+            for q in range(m):
+                X3[c, q] = 0.0
+                X4[c, q] = 0.0
+            for kk in range(K):
+                w = freqs[kk]
+                w2_ = w * w
+                for q in range(m):
+                    X4[c, q] += w2_ * w2_ * V0[c, kk, q]
+            if full_state:
+                for kk in range(K):
+                    w = freqs[kk]
+                    for q in range(m):
+                        X3[c, q] -= w * w * w * V1[c, kk, q]
+        # outputs and the input law (eq. 36 corrected) with the rotor speeds it asks for, in
+        # short loops over few arrays each: LLVM vectorises a loop only if it can check
+        # at run time that its arrays do not overlap, and it gives up when there are many
         for q in range(m):
-            j = j0 + q
-            phi_ = (E[6, q] - R[1, 2, q]) / g
-            th = (R[0, 2, q] - E[2, q]) / g
-            out_pos[k, j, 0] = R[0, 0, q] - E[0, q]
-            out_pos[k, j, 1] = R[1, 0, q] - E[4, q]
-            out_pos[k, j, 2] = R[2, 0, q] - E[8, q]
-            out_ref[k, j, 0] = R[0, 0, q]
-            out_ref[k, j, 1] = R[1, 0, q]
-            out_ref[k, j, 2] = R[2, 0, q]
-            out_att[k, j, 0] = phi_
-            out_att[k, j, 1] = th
-            out_att[k, j, 2] = R[3, 0, q] - E[10, q]
-            r2[q] = phi_ * phi_ + th * th
-            # the input law (eq. 36 corrected) and the rotor speeds it asks for
-            u0 = mass * (R[2, 2, q] + kz1 * E[8, q] + kz2 * E[9, q])
-            u1 = -(Ixx / g) * (R[1, 4, q] + ky1 * E[4, q] + ky2 * E[5, q] + ky3 * E[6, q] + ky4 * E[7, q])
-            u2 = (Iyy / g) * (R[0, 4, q] + kx1 * E[0, q] + kx2 * E[1, q] + kx3 * E[2, q] + kx4 * E[3, q])
-            u3 = Izz * (R[3, 2, q] + kp1 * E[10, q] + kp2 * E[11, q])
+            Y[0, q] = X0[0, q] - E[0, q]
+            Y[1, q] = X0[1, q] - E[4, q]
+            Y[2, q] = X0[2, q] - E[8, q]
+            Y[3, q] = X0[0, q]
+            Y[4, q] = X0[1, q]
+            Y[5, q] = X0[2, q]
+            Y[6, q] = (E[6, q] - X2[1, q]) / g
+            Y[7, q] = (X2[0, q] - E[2, q]) / g
+            Y[8, q] = X0[3, q] - E[10, q]
+        for q in range(m):
+            u0 = mass * (X2[2, q] + kz1 * E[8, q] + kz2 * E[9, q])
+            u1 = -(Ixx / g) * (X4[1, q] + ky1 * E[4, q] + ky2 * E[5, q] + ky3 * E[6, q] + ky4 * E[7, q])
+            u2 = (Iyy / g) * (X4[0, q] + kx1 * E[0, q] + kx2 * E[1, q] + kx3 * E[2, q] + kx4 * E[3, q])
+            u3 = Izz * (X2[3, q] + kp1 * E[10, q] + kp2 * E[11, q])
             thrust = mass * g + u0
-            w0 = mix_inv[0, 0] * thrust + mix_inv[0, 1] * u1 + mix_inv[0, 2] * u2 + mix_inv[0, 3] * u3
-            w1 = mix_inv[1, 0] * thrust + mix_inv[1, 1] * u1 + mix_inv[1, 2] * u2 + mix_inv[1, 3] * u3
-            w2 = mix_inv[2, 0] * thrust + mix_inv[2, 1] * u1 + mix_inv[2, 2] * u2 + mix_inv[2, 3] * u3
-            w3 = mix_inv[3, 0] * thrust + mix_inv[3, 1] * u1 + mix_inv[3, 2] * u2 + mix_inv[3, 3] * u3
-            lo = min(min(w0, w1), min(w2, w3))
-            hi = max(max(w0, w1), max(w2, w3))
+            Y[9, q] = m00 * thrust + m01 * u1 + m02 * u2 + m03 * u3
+            Y[10, q] = m10 * thrust + m11 * u1 + m12 * u2 + m13 * u3
+            Y[11, q] = m20 * thrust + m21 * u1 + m22 * u2 + m23 * u3
+            Y[12, q] = m30 * thrust + m31 * u1 + m32 * u2 + m33 * u3
+        for q in range(m):
+            lo = min(min(Y[9, q], Y[10, q]), min(Y[11, q], Y[12, q]))
+            hi = max(max(Y[9, q], Y[10, q]), max(Y[11, q], Y[12, q]))
             sat[q] += (lo < 0.0) | (hi > wmax2)
             top[q] = max(top[q], hi)
-            if rotors:
-                out_rotor[k, j, 0] = math.sqrt(min(max(w0, 0.0), wmax2))
-                out_rotor[k, j, 1] = math.sqrt(min(max(w1, 0.0), wmax2))
-                out_rotor[k, j, 2] = math.sqrt(min(max(w2, 0.0), wmax2))
-                out_rotor[k, j, 3] = math.sqrt(min(max(w3, 0.0), wmax2))
-            if full_state:
-                out_state[k, j, 0] = R[0, 0, q] - E[0, q]
-                out_state[k, j, 1] = R[0, 1, q] - E[1, q]
-                out_state[k, j, 2] = R[1, 0, q] - E[4, q]
-                out_state[k, j, 3] = R[1, 1, q] - E[5, q]
-                out_state[k, j, 4] = R[2, 0, q] - E[8, q]
-                out_state[k, j, 5] = R[2, 1, q] - E[9, q]
-                out_state[k, j, 6] = phi_
-                out_state[k, j, 7] = (E[7, q] - R[1, 3, q]) / g
-                out_state[k, j, 8] = th
-                out_state[k, j, 9] = (R[0, 3, q] - E[3, q]) / g
-                out_state[k, j, 10] = R[3, 0, q] - E[10, q]
-                out_state[k, j, 11] = R[3, 1, q] - E[11, q]
+        for q in range(m):
+            j = j0 + q
+            for i in range(3):
+                out_pos[k, j, i] = Y[i, q]
+                out_ref[k, j, i] = Y[3 + i, q]
+                out_att[k, j, i] = Y[6 + i, q]
+        if rotors:
+            for q in range(m):
+                for i in range(4):  # the speeds the rotors can actually turn
+                    out_rotor[k, j0 + q, i] = math.sqrt(min(max(Y[9 + i, q], 0.0), wmax2))
+        if full_state:
+            for q in range(m):
+                j = j0 + q
+                out_state[k, j, 0] = Y[0, q]
+                out_state[k, j, 1] = P1[0, q] + X1[0, q] - E[1, q]
+                out_state[k, j, 2] = Y[1, q]
+                out_state[k, j, 3] = P1[1, q] + X1[1, q] - E[5, q]
+                out_state[k, j, 4] = Y[2, q]
+                out_state[k, j, 5] = P1[2, q] + X1[2, q] - E[9, q]
+                out_state[k, j, 6] = Y[6, q]
+                out_state[k, j, 7] = (E[7, q] - X3[1, q]) / g
+                out_state[k, j, 8] = Y[7, q]
+                out_state[k, j, 9] = (X3[0, q] - E[3, q]) / g
+                out_state[k, j, 10] = Y[8, q]
+                out_state[k, j, 11] = P1[3, q] + X1[3, q] - E[11, q]
         # tilt = acos(cos φ cos θ) ≤ sqrt(φ² + θ²): exact only where it can be a new maximum
         for q in range(m):
             j = j0 + q
-            if r2[q] > acc[j, 0] * acc[j, 0]:
-                ph, th = out_att[k, j, 0], out_att[k, j, 1]
-                tilt = math.acos(min(1.0, max(-1.0, math.cos(ph) * math.cos(th))))
+            if Y[6, q] * Y[6, q] + Y[7, q] * Y[7, q] > acc[j, 0] * acc[j, 0]:
+                tilt = math.acos(min(1.0, max(-1.0, math.cos(Y[6, q]) * math.cos(Y[7, q]))))
                 if tilt > acc[j, 0]:
                     acc[j, 0] = tilt
                     acc[j, 1] = k
@@ -417,12 +462,13 @@ def _linear_range(
         for i in range(12):
             for q in range(m):
                 E[i, q] = En[i, q]
-        for kk in range(K):
-            cr, sr = rot[kk, 0], rot[kk, 1]
-            for q in range(m):
-                c0 = C[kk, q]
-                C[kk, q] = c0 * cr - S[kk, q] * sr
-                S[kk, q] = S[kk, q] * cr + c0 * sr
+        for c in range(4):
+            for kk in range(K):
+                cr, sr = rot[kk, 0], rot[kk, 1]
+                for q in range(m):
+                    a0 = V0[c, kk, q]
+                    V0[c, kk, q] = a0 * cr + V1[c, kk, q] * sr
+                    V1[c, kk, q] = V1[c, kk, q] * cr - a0 * sr
     for q in range(m):
         acc[j0 + q, 2] = top[q]
         acc[j0 + q, 3] = sat[q]
