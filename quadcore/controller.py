@@ -16,6 +16,7 @@ from typing import Mapping, Sequence
 import numpy as np
 import scipy.linalg
 
+from ._blas import single_threaded_blas
 from .errors import InputError
 
 CHAINS: dict[str, int] = {"x": 4, "y": 4, "z": 2, "yaw": 2}
@@ -148,6 +149,11 @@ def settling_time(A_cl: np.ndarray, *, band: float = 0.02, horizon: float | None
     The response is sampled finely on a horizon long enough for the slowest mode; the settling
     time is the last time |e₁| leaves the band, to the sample.
     """
+    with single_threaded_blas():
+        return _settling_time(A_cl, band, horizon)
+
+
+def _settling_time(A_cl: np.ndarray, band: float, horizon: float | None) -> float:
     eig = np.linalg.eigvals(A_cl)
     slowest = float(np.min(-eig.real))
     horizon = horizon or 12.0 / slowest + 5.0
@@ -179,9 +185,10 @@ class ControllerDesign:
 
     def closed_loop_eigenvalues(self) -> np.ndarray:
         """Eigenvalues of A′ − B′K, (12,) complex, sorted by chain as computed."""
-        return np.concatenate(
-            [np.linalg.eigvals(self.A_cl[CHAIN_SLICES[n], CHAIN_SLICES[n]]) for n in CHAINS]
-        )
+        with single_threaded_blas():
+            return np.concatenate(
+                [np.linalg.eigvals(self.A_cl[CHAIN_SLICES[n], CHAIN_SLICES[n]]) for n in CHAINS]
+            )
 
     def in_cone(self, half_angle_deg: float = 45.0) -> bool:
         """Whether every pole lies in the left-half-plane cone |Im p| ≤ tan(α)·(−Re p) (Fig. 7)."""
@@ -201,7 +208,8 @@ class ControllerDesign:
         phi = np.zeros((12, 12))
         for name in CHAINS:
             sl = CHAIN_SLICES[name]
-            phi[sl, sl] = scipy.linalg.expm(self.A_cl[sl, sl] * dt)
+            with single_threaded_blas():
+                phi[sl, sl] = scipy.linalg.expm(self.A_cl[sl, sl] * dt)
         return phi
 
 

@@ -12,6 +12,7 @@ import control
 import numpy as np
 
 from . import _kernels
+from ._blas import single_threaded_blas
 from .params import QuadParams
 
 STATE_NAMES = ("x", "vx", "y", "vy", "z", "vz", "phi", "dphi", "theta", "dtheta", "psi", "dpsi")
@@ -69,11 +70,13 @@ class LinearModel:
 
     @property
     def controllability_rank(self) -> int:
-        return int(np.linalg.matrix_rank(control.ctrb(self.A, self.B)))
+        with single_threaded_blas():
+            return int(np.linalg.matrix_rank(control.ctrb(self.A, self.B)))
 
     @property
     def observability_rank(self) -> int:
-        return int(np.linalg.matrix_rank(control.obsv(self.A, self.C)))
+        with single_threaded_blas():
+            return int(np.linalg.matrix_rank(control.obsv(self.A, self.C)))
 
 
 def hover_linearization(params: QuadParams) -> LinearModel:

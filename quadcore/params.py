@@ -8,12 +8,14 @@ that a body vector maps to the world as ``R = Rz(ψ) @ Ry(θ) @ Rx(φ)`` (thesis
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any, Mapping
 
 import numpy as np
 
+from ._blas import single_threaded_blas
 from .errors import InputError
 
 
@@ -88,7 +90,7 @@ class QuadParams:
 
     def mixer_inverse(self) -> np.ndarray:
         """Inverse of :meth:`mixer`: [T, τφ, τθ, τψ] → ω², shape (4, 4)."""
-        return np.linalg.inv(self.mixer())
+        return _mixer_inverse(self).copy()
 
     def to_dict(self) -> dict[str, float | None]:
         return dataclasses.asdict(self)
@@ -121,3 +123,9 @@ PARAM_UNITS: dict[str, str] = {
 }
 
 __all__ = ["QuadParams", "DEFAULT_PARAMS", "PARAM_UNITS"]
+
+
+@functools.lru_cache(maxsize=64)
+def _mixer_inverse(params: QuadParams) -> np.ndarray:
+    with single_threaded_blas():  # once per parameter set
+        return np.linalg.inv(params.mixer())

@@ -75,3 +75,27 @@ def test_poles_json_forms():
         Poles.from_dict({"x": ["fast", -1, -2, -3]})
     with pytest.raises(InputError, match="finite"):
         Poles.from_dict({"z": [float("nan"), -1]})
+
+
+@pytest.mark.parametrize("dt", [0.01, 0.04])
+def test_transition_matrix_is_block_diagonal_and_a_semigroup(dt):
+    """Φ(dt)² = Φ(2 dt), Φ(0) = I, and no coupling between chains."""
+    ctl = design(Poles.from_dict({"x": [-3, -3, -3, -3], "y": [-2 + 1j, -2 - 1j, -3, -4], "z": [-5, -5]}))
+    phi = ctl.transition_matrix(dt)
+    np.testing.assert_allclose(phi @ phi, ctl.transition_matrix(2 * dt), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(ctl.transition_matrix(0.0), np.eye(12), atol=0)
+    off = np.ones((12, 12), bool)
+    for sl in CHAIN_SLICES.values():
+        off[sl, sl] = False
+    assert not phi[off].any()
+
+
+def test_core_linear_algebra_runs_blas_on_one_thread_and_restores_it():
+    from threadpoolctl import threadpool_info
+
+    from quadcore._blas import single_threaded_blas
+
+    before = [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"]
+    with single_threaded_blas():
+        assert all(i["num_threads"] == 1 for i in threadpool_info() if i["user_api"] == "blas")
+    assert [i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"] == before
