@@ -79,11 +79,13 @@ def test_designer_in_chromium(server):
         # launch() gives every run a fresh, temporary profile (it refuses --user-data-dir)
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
         page = browser.new_page(viewport={"width": 1400, "height": 900})
+        page.set_default_timeout(150_000)  # clicks and typing wait for a page busy drawing
         page.goto(server["home"])
         assert "formation-designer" in page.content()
         page.wait_for_function("() => document.getElementById('designer').href.includes(':')", timeout=10000, polling=200)
         page.goto(server["designer"])
-        page.wait_for_function(f"({COUNT_JS})() === 21", timeout=90000, polling=500)
+        page.wait_for_function(f"({COUNT_JS})() === 21", timeout=150000, polling=500)
+        # generous timeouts: software WebGL draws the whole scene on the CPU, and the CI machine is shared
         # pause playback: software WebGL re-renders every pose update, starving the page
         play = page.get_by_text("Play", exact=True).first.locator("xpath=ancestor::*[.//input[@type='checkbox']][1]")
         play.locator("input[type='checkbox']").first.uncheck(force=True)
@@ -92,19 +94,20 @@ def test_designer_in_chromium(server):
         n_box = row.locator("input:not([type='hidden'])").first
         n_box.fill("23")
         n_box.press("Tab")
-        page.wait_for_function(f"({COUNT_JS})() === 23", timeout=60000, polling=500)
+        page.wait_for_function(f"({COUNT_JS})() === 23", timeout=150000, polling=500)
         # each tab has its own design: a second tab starts from the default, 21 drones
         other = browser.new_page(viewport={"width": 1000, "height": 700})
+        other.set_default_timeout(150_000)
         other.goto(server["designer"])
-        other.wait_for_function(f"({COUNT_JS})() === 21", timeout=90000, polling=500)
+        other.wait_for_function(f"({COUNT_JS})() === 21", timeout=150000, polling=500)
         other.close()
-        page.wait_for_function(f"({COUNT_JS})() === 23", timeout=30000, polling=500)
+        page.wait_for_function(f"({COUNT_JS})() === 23", timeout=150000, polling=500)
         # a pole change updates the analysis text
         page.get_by_role("tab", name="Poles").click()
         box = page.locator("input[value^='-1.6']").first
         box.fill("-3, -3.5, -4, -4.5")
         box.press("Enter")
-        page.wait_for_function("() => document.body.innerText.includes('-4.5')", timeout=60000, polling=500)
+        page.wait_for_function("() => document.body.innerText.includes('-4.5')", timeout=150000, polling=500)
         assert "Closed-loop poles" in page.inner_text("body")
         # the camera is framed on the formation: every drone is inside the view
         # (software WebGL: assert on the scene's state, not on pixels)
