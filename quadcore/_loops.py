@@ -475,6 +475,17 @@ def _linear_block(
 
 
 @nb.njit(**JIT)
+def error_norms(ref, pos, out):
+    """out[k, j] = ‖ref[k, j] − pos[k, j]‖ in one pass (numpy's norm makes three temporaries)."""
+    for k in range(ref.shape[0]):
+        for j in range(ref.shape[1]):
+            dx = ref[k, j, 0] - pos[k, j, 0]
+            dy = ref[k, j, 1] - pos[k, j, 1]
+            dz = ref[k, j, 2] - pos[k, j, 2]
+            out[k, j] = math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@nb.njit(**JIT)
 def min_separation(pos, n_valid, safety, close):
     """Closest pair over samples 0..n_valid−1: returns (distance m, sample, i, j).
 

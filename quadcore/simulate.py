@@ -75,7 +75,8 @@ class FlightResult:
         """Per-drone position error norm ‖r − p‖ over time, (n_t, n), m (computed once:
         metrics, the API payload and the GUI plot all read it)."""
         if not self._error:
-            err = np.linalg.norm(self.references - self.positions, axis=2)
+            err = np.empty(self.positions.shape[:2])
+            _loops.error_norms(self.references, self.positions, err)
             err.flags.writeable = False
             self._error.append(err)
         return self._error[0]

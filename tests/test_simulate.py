@@ -205,3 +205,12 @@ def test_linear_rotor_speeds_follow_the_shared_input_law():
             _kernels.rotor_command(u, phys, P.mixer_inverse(), w2)
             want = np.sqrt(np.clip(w2, 0.0, P.omega_limit**2))
             np.testing.assert_allclose(res.rotor_speeds[k, j], want, rtol=1e-9)
+
+
+@pytest.mark.parametrize("model", ["linear", "nonlinear"])
+def test_tracking_error_is_the_distance_to_the_reference(model):
+    res = _fly(_scenario(n_drones=5), model)
+    err = res.tracking_error()
+    assert err.shape == (len(res.t), 5) and not err.flags.writeable
+    np.testing.assert_allclose(err, np.sqrt(((res.references - res.positions) ** 2).sum(axis=2)), rtol=1e-15, atol=0)
+    assert res.tracking_error() is err  # computed once
