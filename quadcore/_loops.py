@@ -306,8 +306,8 @@ def _linear_block(
     is held as the pair (v0, v1) = (a cos θ + b sin θ, b cos θ − a sin θ), θ = ω(t − lag), which
     advances by one rotation per sample instead of new sines and cosines; only the derivatives
     the outputs need are summed. Drones j0..j1 are held as structure of arrays (quantity, drone),
-    so the inner loops run over drones without branches and vectorise; the outputs, interleaved
-    per drone, are scattered in a separate loop.
+    so the inner loops run over drones without branches; the outputs, interleaved per drone,
+    are scattered in a separate loop.
     """
     m = j1 - j0
     K = freqs.shape[0]
@@ -390,8 +390,8 @@ def _linear_block(
                     for q in range(m):
                         X3[c, q] -= w * w * w * V1[c, kk, q]
         # outputs and the input law (eq. 36 corrected) with the rotor speeds it asks for, in
-        # short loops over few arrays each: LLVM vectorises a loop only if it can check
-        # at run time that its arrays do not overlap, and it gives up when there are many
+        # short loops over few arrays each (LLVM vectorises the rotor-limit loop only so; the
+        # kernel as a whole measured 1.2–1.4x faster than with one fused loop)
         for q in range(m):
             Y[0, q] = X0[0, q] - E[0, q]
             Y[1, q] = X0[1, q] - E[4, q]
