@@ -390,8 +390,8 @@ def _linear_block(
                     for q in range(m):
                         X3[c, q] -= w * w * w * V1[c, kk, q]
         # outputs and the input law (eq. 36 corrected) with the rotor speeds it asks for, in
-        # short loops over few arrays each (LLVM vectorises the rotor-limit loop only so; the
-        # kernel as a whole measured 1.2–1.4x faster than with one fused loop)
+        # short loops over few arrays each (LLVM vectorises the rotor-limit loop only so, as the
+        # kernel's assembly shows)
         for q in range(m):
             Y[0, q] = X0[0, q] - E[0, q]
             Y[1, q] = X0[1, q] - E[4, q]
