@@ -459,9 +459,7 @@ def _linear_block(
                     p = phi[r, c]
                     for q in range(m):
                         En[r, q] += p * E[c, q]
-        for i in range(12):
-            for q in range(m):
-                E[i, q] = En[i, q]
+        E, En = En, E
         for c in range(4):
             for kk in range(K):
                 cr, sr = rot[kk, 0], rot[kk, 1]
