@@ -322,9 +322,9 @@ def _linear_block(
     P1 = np.empty((4, m))
     # the reference's sums at this sample: X0 value; X1, X2, X3, X4 the harmonic parts of its derivatives
     X0 = np.empty((4, m))
-    X1 = np.zeros((4, m))
+    X1 = np.empty((4, m))
     X2 = np.empty((4, m))
-    X3 = np.zeros((2, m))
+    X3 = np.empty((2, m))
     X4 = np.empty((2, m))
     Y = np.empty((13, m))  # this sample's outputs: position, reference, attitude, ω² of the 4 rotors
     lg = np.empty(m)
@@ -362,29 +362,30 @@ def _linear_block(
         for c in range(4):
             for q in range(m):
                 X0[c, q] = P0[c, q] + P1[c, q] * (t - lg[q])
-                X1[c, q] = 0.0
                 X2[c, q] = 0.0
             for kk in range(K):
-                w = freqs[kk]
-                w2_ = w * w
+                w2_ = freqs[kk] * freqs[kk]
                 for q in range(m):
                     X0[c, q] += V0[c, kk, q]
                     X2[c, q] -= w2_ * V0[c, kk, q]
-            if full_state:
+        for c in range(2):
+            for q in range(m):
+                X4[c, q] = 0.0
+            for kk in range(K):
+                w2_ = freqs[kk] * freqs[kk]
+                for q in range(m):
+                    X4[c, q] += w2_ * w2_ * V0[c, kk, q]
+        if full_state:  # first and third derivatives: only the full state reports them
+            for c in range(4):
+                for q in range(m):
+                    X1[c, q] = 0.0
                 for kk in range(K):
                     w = freqs[kk]
                     for q in range(m):
                         X1[c, q] += w * V1[c, kk, q]
-        for c in range(2):
-            for q in range(m):
-                X3[c, q] = 0.0
-                X4[c, q] = 0.0
-            for kk in range(K):
-                w = freqs[kk]
-                w2_ = w * w
+            for c in range(2):
                 for q in range(m):
-                    X4[c, q] += w2_ * w2_ * V0[c, kk, q]
-            if full_state:
+                    X3[c, q] = 0.0
                 for kk in range(K):
                     w = freqs[kk]
                     for q in range(m):
