@@ -206,9 +206,9 @@ class ControllerDesign:
     def transition_matrix(self, dt: float) -> np.ndarray:
         """Φ = exp(A_cl dt), (12, 12), block-diagonal: the exact error step of the linear loop."""
         phi = np.zeros((12, 12))
-        for name in CHAINS:
-            sl = CHAIN_SLICES[name]
-            with single_threaded_blas():
+        with single_threaded_blas():
+            for name in CHAINS:
+                sl = CHAIN_SLICES[name]
                 phi[sl, sl] = scipy.linalg.expm(self.A_cl[sl, sl] * dt)
         return phi
 
