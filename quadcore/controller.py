@@ -11,18 +11,21 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from typing import Any, ClassVar, Mapping, Sequence
 
 import numpy as np
 import scipy.linalg
 
 from ._blas import single_threaded_blas
 from .errors import InputError
+from .fields import CUSTOM, declare, dump, validate
 
 CHAINS: dict[str, int] = {"x": 4, "y": 4, "z": 2, "yaw": 2}
 """Chain name → length, in the order of the error vector (e₁..e₄, e₅..e₈, e₉..e₁₀, e₁₁..e₁₂)."""
 
 CHAIN_SLICES: dict[str, slice] = {"x": slice(0, 4), "y": slice(4, 8), "z": slice(8, 10), "yaw": slice(10, 12)}
+
+MAX_POLE = 200.0  # rad/s, largest |re| and |im| of a pole
 
 DEFAULT_POLES: dict[str, tuple[complex, ...]] = {
     "x": (-1.6, -1.8, -2.0, -2.2),
@@ -59,8 +62,8 @@ def _check_chain(name: str, poles: Sequence[complex]) -> tuple[complex, ...]:
             raise InputError(
                 f"{where}[{i}]", f"real part must be < 0 (stable), got {_fmt(p)}"
             )
-        if abs(p.real) > 200 or abs(p.imag) > 200:
-            raise InputError(f"{where}[{i}]", f"magnitude must be ≤ 200 rad/s, got {_fmt(p)}")
+        if abs(p.real) > MAX_POLE or abs(p.imag) > MAX_POLE:
+            raise InputError(f"{where}[{i}]", f"|re| and |im| must be ≤ {MAX_POLE:g} rad/s, got {_fmt(p)}")
     # complex poles must come with their conjugates (a real polynomial)
     remaining = [p for p in poles if abs(p.imag) > 1e-12]
     while remaining:
@@ -190,10 +193,14 @@ class ControllerDesign:
                 [np.linalg.eigvals(self.A_cl[CHAIN_SLICES[n], CHAIN_SLICES[n]]) for n in CHAINS]
             )
 
-    def in_cone(self, half_angle_deg: float = 45.0) -> bool:
-        """Whether every pole lies in the left-half-plane cone |Im p| ≤ tan(α)·(−Re p) (Fig. 7)."""
-        if not 0.0 < half_angle_deg < 90.0:
-            raise InputError("cone_angle", f"must be in (0, 90) degrees, got {half_angle_deg}")
+    @property
+    def fastest_rate(self) -> float:
+        """The largest pole magnitude, rad/s (it bounds the nonlinear integrator's step)."""
+        return float(np.max(np.abs(self.poles.all())))
+
+    def in_cone(self, half_angle_deg: float) -> bool:
+        """Whether every pole lies in the left-half-plane cone |Im p| ≤ tan(α)·(−Re p) (Fig. 7);
+        α is ``controller.cone_angle``, checked where it is declared."""
         t = math.tan(math.radians(half_angle_deg))
         return bool(all(abs(p.imag) <= t * (-p.real) + 1e-12 for p in self.poles.all()))
 
@@ -211,6 +218,49 @@ class ControllerDesign:
                 sl = CHAIN_SLICES[name]
                 phi[sl, sl] = scipy.linalg.expm(self.A_cl[sl, sl] * dt)
         return phi
+
+
+def _parse_poles(value: Any, where: str) -> Poles:
+    return value if isinstance(value, Poles) else Poles.from_dict(value)
+
+
+def _poles_schema() -> dict[str, Any]:
+    real = {"type": "number", "minimum": -MAX_POLE, "exclusiveMaximum": 0.0}
+    pole = {"anyOf": [real, {"type": "array", "prefixItems": [real, {"type": "number", "minimum": -MAX_POLE, "maximum": MAX_POLE}],
+                              "minItems": 2, "maxItems": 2, "items": False}],
+            "description": "a pole (rad/s): a number, or [re, im] (its conjugate must be in the same chain)"}  # fmt: skip
+    return {
+        "type": "object",
+        "properties": {
+            name: {"type": "array", "items": pole, "minItems": n, "maxItems": n, "default": [p.real for p in DEFAULT_POLES[name]],
+                   "description": f"{n} closed-loop poles of the {name} chain"}  # fmt: skip
+            for name, n in CHAINS.items()
+        },
+        "additionalProperties": False,
+    }
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """The controller of a scenario: what the gains are designed from, and the pole cone."""
+
+    poles: Poles = declare(kind=CUSTOM, factory=Poles, unit="rad/s", label="Poles",
+                           doc="closed-loop poles per chain; real part < 0, |re|, |im| ≤ 200, complex ones with their conjugates",
+                           custom=(_parse_poles, Poles.to_dict, _poles_schema()))  # fmt: skip
+    cone_angle: float = declare(45.0, unit="deg", doc="half-angle of the cone the poles should lie in (Fig. 7)", min=0.0, max=90.0,
+                                min_exclusive=True, max_exclusive=True, label="Cone half-angle", ui=(5.0, 85.0, 1.0))  # fmt: skip
+
+    CROSS_RULES: ClassVar[tuple[str, ...]] = ("controller.poles: a complex pole needs its conjugate in the same chain",)
+
+    def __post_init__(self) -> None:
+        validate(self, "controller.")
+
+    def design(self) -> "ControllerDesign":
+        """The gains: where a new gain design (LQR, …) enters, selected by a field of this class."""
+        return design(self.poles)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dump(self)
 
 
 def design(poles: Poles) -> ControllerDesign:

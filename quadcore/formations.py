@@ -7,13 +7,13 @@ lag (s) and height offset (m); the controller is the same for all.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
-from typing import Callable, Sequence
+from typing import Any, Callable, ClassVar
 
 import numpy as np
 
 from .errors import InputError
+from .fields import CHOICE, NUMBER, ROWS, Spec, declare, dump, validate
 
 MAX_DRONES = 5000
 
@@ -71,42 +71,37 @@ SHAPES: dict[str, tuple[ShapeFn, str]] = {
 """The registry: formation shape → (offsets function, description)."""
 
 
+OFFSET_ROW = (
+    Spec(kind=NUMBER, doc="lateral offset", unit="m", min=-500.0, max=500.0, label="Δχ"),
+    Spec(kind=NUMBER, doc="time lag", unit="s", min=0.0, max=600.0, label="Δt"),
+    Spec(kind=NUMBER, doc="height offset", unit="m", min=-500.0, max=500.0, label="Δh"),
+)
+
+
 @dataclass(frozen=True)
 class Formation:
     """A formation: shape, spacing Δχ (m), lag Δt (s), height step Δh (m), or custom offsets."""
 
-    shape: str = "v"
-    spacing: float = 0.6  # m, Δχ
-    lag: float = 0.5  # s, Δt
-    height_step: float = 0.3  # m, Δh
-    offsets: tuple[tuple[float, float, float], ...] | None = None  # custom: (Δχ m, Δt s, Δh m) per drone
+    shape: str = declare("v", kind=CHOICE, choices=tuple(SHAPES), label="Shape",
+                         doc="; ".join(f"{k}: {d}" for k, (_, d) in SHAPES.items()))  # fmt: skip
+    spacing: float = declare(0.6, unit="m", doc="Δχ, lateral step per rank", min=-50.0, max=50.0,
+                             label="Δχ spacing", ui=(-3.0, 3.0, 0.05))  # fmt: skip
+    lag: float = declare(0.5, unit="s", doc="Δt, time lag per rank", min=0.0, max=60.0, label="Δt lag", ui=(0.0, 5.0, 0.05))
+    height_step: float = declare(0.3, unit="m", doc="Δh, height step per rank (heights)", min=-50.0, max=50.0,
+                                 label="Δh step", ui=(-2.0, 2.0, 0.05))  # fmt: skip
+    offsets: tuple[tuple[float, float, float], ...] | None = declare(
+        None, kind=ROWS, rows=OFFSET_ROW, nullable=True, max_rows=MAX_DRONES, unit="[m, s, m]", label="Custom offsets",
+        doc="custom shape: one [Δχ, Δt, Δh] per drone",
+    )
+
+    CROSS_RULES: ClassVar[tuple[str, ...]] = (
+        "formation.offsets: the custom shape needs them, one row per drone (n_drones rows)",
+    )
 
     def __post_init__(self) -> None:
-        if self.shape not in SHAPES:
-            raise InputError("formation.shape", f"unknown shape {self.shape!r}; allowed: {sorted(SHAPES)}")
-        for name, lo, hi, unit in (("spacing", -50.0, 50.0, "m"), ("lag", 0.0, 60.0, "s"), ("height_step", -50.0, 50.0, "m")):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise InputError(f"formation.{name}", f"must be a finite number, got {v!r}")
-            if not lo <= v <= hi:
-                raise InputError(f"formation.{name}", f"must be in [{lo}, {hi}] {unit}, got {v}")
-        if self.shape == "custom":
-            if self.offsets is None:
-                raise InputError("formation.offsets", "the custom shape needs one [Δχ, Δt, Δh] per drone")
-            rows = []
-            for i, row in enumerate(self.offsets):
-                where = f"formation.offsets[{i}]"
-                if not isinstance(row, (list, tuple)) or len(row) != 3:
-                    raise InputError(where, "must be [Δχ (m), Δt (s), Δh (m)]")
-                vals = []
-                for v in row:
-                    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                        raise InputError(where, f"must hold finite numbers, got {row!r}")
-                    vals.append(float(v))
-                if not (abs(vals[0]) <= 500 and 0.0 <= vals[1] <= 600 and abs(vals[2]) <= 500):
-                    raise InputError(where, "allowed: |Δχ| ≤ 500 m, 0 ≤ Δt ≤ 600 s, |Δh| ≤ 500 m")
-                rows.append(tuple(vals))
-            object.__setattr__(self, "offsets", tuple(rows))
+        validate(self, "formation.")
+        if self.shape == "custom" and self.offsets is None:
+            raise InputError("formation.offsets", "the custom shape needs one [Δχ, Δt, Δh] per drone")
 
     def drone_offsets(self, n_drones: int) -> Offsets:
         """The offsets of drones 0..n_drones−1."""
@@ -124,17 +119,14 @@ class Formation:
         return fn(n_drones, self.spacing, self.lag, self.height_step)
 
     def to_dict(self) -> dict[str, object]:
-        out: dict[str, object] = {
-            "shape": self.shape,
-            "spacing": self.spacing,
-            "lag": self.lag,
-            "height_step": self.height_step,
-        }
-        if self.offsets is not None:
-            out["offsets"] = [list(r) for r in self.offsets]
+        out = dump(self)
+        if out["offsets"] is None:
+            del out["offsets"]
         return out
 
-
-def custom_offsets(rows: Sequence[Sequence[float]]) -> tuple[tuple[float, float, float], ...]:
-    """Helper for scripts: a list of [Δχ, Δt, Δh] rows as the formation's ``offsets``."""
-    return tuple((float(a), float(b), float(c)) for a, b, c in rows)
+    @classmethod
+    def schema_extra(cls, s: dict[str, Any]) -> dict[str, Any]:
+        """The custom shape needs its offsets."""
+        s["if"] = {"properties": {"shape": {"const": "custom"}}, "required": ["shape"]}
+        s["then"] = {"required": ["offsets"], "properties": {"offsets": {"type": "array"}}}
+        return s

@@ -8,7 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _loops
-from .errors import InputError
+from .fields import declare, dump, validate
 from .simulate import FlightResult
 
 
@@ -16,33 +16,36 @@ from .simulate import FlightResult
 class Limits:
     """Safety limits a flight is judged by."""
 
-    safety_distance: float = 0.5  # m, minimum allowed distance between two drones
-    tilt_limit: float = 30.0  # deg, largest allowed tilt from level
-    settle_tolerance: float = 0.05  # m, tracking error counted as settled
+    safety_distance: float = declare(0.5, unit="m", doc="smallest allowed distance between two drones", min=0.0, max=100.0,
+                                     label="Safety distance", ui=(0.0, 3.0, 0.05))  # fmt: skip
+    tilt_limit: float = declare(30.0, unit="deg", doc="largest allowed tilt from level", min=1.0, max=90.0,
+                                label="Tilt limit", ui=(5.0, 90.0, 1.0))  # fmt: skip
+    settle_tolerance: float = declare(0.05, unit="m", doc="tracking error counted as settled", min=1e-9, max=100.0,
+                                      label="Settle tolerance", ui=(0.01, 1.0, 0.01))  # fmt: skip
 
     def __post_init__(self) -> None:
-        for name, lo, hi, unit in (
-            ("safety_distance", 0.0, 100.0, "m"),
-            ("tilt_limit", 1.0, 90.0, "deg"),
-            ("settle_tolerance", 1e-9, 100.0, "m"),
-        ):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or not lo <= v <= hi:
-                raise InputError(f"limits.{name}", f"must be in [{lo}, {hi}] {unit}, got {v!r}")
+        validate(self, "limits.")
 
     def to_dict(self) -> dict[str, float]:
-        return {
-            "safety_distance": self.safety_distance,
-            "tilt_limit": self.tilt_limit,
-            "settle_tolerance": self.settle_tolerance,
-        }
+        return dump(self)
+
+
+WARNING_CODES: dict[str, str] = {
+    "diverged": "a drone diverged: the data end there",
+    "separation": "two drones came within the safety distance",
+    "tilt": "a drone tilted past the tilt limit",
+    "saturation": "a rotor command left [0, ω_max]",
+    "ground": "a drone went below the ground",
+    "not_settled": "a drone still misses its reference at the end",
+}
+"""The registry of warning codes → meaning (the GUI and the API read it)."""
 
 
 @dataclass(frozen=True)
-class Warning:
+class FlightWarning:
     """One plain-language warning a GUI can show as it is. ``drones`` are indices."""
 
-    code: str  # "diverged" | "separation" | "tilt" | "saturation" | "ground" | "not_settled"
+    code: str  # a key of WARNING_CODES
     message: str
     drones: tuple[int, ...] = ()
 
@@ -67,7 +70,7 @@ class FlightMetrics:
     rotor_limit: float = 0.0  # rad/s
     saturated_fraction: float = 0.0  # largest share of samples in saturation of any drone
     saturated_drones: tuple[int, ...] = ()
-    warnings: tuple[Warning, ...] = ()
+    warnings: tuple[FlightWarning, ...] = ()
 
 
 def _names(drones: tuple[int, ...] | list[int], limit: int = 8) -> str:
@@ -104,12 +107,12 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None) -> Flight
     worst = int(np.argmax(tilt_deg))
     sat_drones = tuple(int(q) for q in np.flatnonzero(result.saturated_fraction > 0))
 
-    warnings: list[Warning] = []
+    warnings: list[FlightWarning] = []
     if result.status == "diverged":
-        warnings.append(Warning("diverged", result.message, result.diverged_drones))
+        warnings.append(FlightWarning("diverged", result.message, result.diverged_drones))
     if too_close:
         warnings.append(
-            Warning(
+            FlightWarning(
                 "separation",
                 f"{len(too_close)} drones came closer than {limits.safety_distance:g} m "
                 f"(closest: #{i} and #{j}, {d:.3f} m at t = {k * dt:.2f} s): {_names(too_close)}",
@@ -119,7 +122,7 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None) -> Flight
     tilted = tuple(int(q) for q in np.flatnonzero(tilt_deg > limits.tilt_limit))
     if tilted:
         warnings.append(
-            Warning(
+            FlightWarning(
                 "tilt",
                 f"{len(tilted)} drones tilted past {limits.tilt_limit:g}° (worst #{worst}: "
                 f"{tilt_deg[worst]:.1f}° at t = {result.max_tilt_time[worst]:.2f} s): {_names(tilted)}",
@@ -129,7 +132,7 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None) -> Flight
     if sat_drones:
         verb = "saturated" if result.model.value == "nonlinear" else "would saturate (the linear model ignores the limit)"
         warnings.append(
-            Warning(
+            FlightWarning(
                 "saturation",
                 f"{len(sat_drones)} drones' rotors {verb}: commanded up to "
                 f"{result.max_rotor_speed.max():.0f} rad/s, limit {result.rotor_limit:.0f} rad/s, "
@@ -140,11 +143,11 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None) -> Flight
     low = result.positions[1:, :, 2].min(axis=0) < -0.01 if n_t > 1 else np.zeros(n, dtype=bool)
     ground = tuple(int(q) for q in np.flatnonzero(low))
     if ground:
-        warnings.append(Warning("ground", f"{len(ground)} drones went below the ground (z < 0): {_names(ground)}", ground))
+        warnings.append(FlightWarning("ground", f"{len(ground)} drones went below the ground (z < 0): {_names(ground)}", ground))
     unsettled = tuple(int(q) for q in np.flatnonzero(~np.isfinite(settling)))
     if result.success and unsettled:
         warnings.append(
-            Warning(
+            FlightWarning(
                 "not_settled",
                 f"{len(unsettled)} drones still miss their reference by more than "
                 f"{limits.settle_tolerance:g} m at the end (worst {final:.3f} m): {_names(unsettled)}",

@@ -7,16 +7,16 @@ that a body vector maps to the world as ``R = Rz(ψ) @ Ry(θ) @ Rx(φ)`` (thesis
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import math
 from dataclasses import dataclass
-from typing import Any, Mapping
+from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
 from ._blas import single_threaded_blas
 from .errors import InputError
+from .fields import build, declare, dump, validate
 
 
 @dataclass(frozen=True)
@@ -28,27 +28,24 @@ class QuadParams:
     ``thrust_to_weight``, the ratio of full thrust ``4 k ω_max²`` to the weight ``m g``.
     """
 
-    g: float = 9.81  # m/s², gravity
-    m: float = 0.468  # kg, mass
-    l: float = 0.225  # m, arm length: rotor centre to centre of mass  # noqa: E741
-    k: float = 2.98e-6  # N·s², rotor thrust coefficient, f = k ω²
-    b: float = 1.140e-7  # N·m·s², rotor drag (yaw torque) coefficient
-    I_M: float = 3.357e-5  # kg·m², rotor moment of inertia
-    Ixx: float = 4.856e-3  # kg·m²
-    Iyy: float = 4.856e-3  # kg·m²
-    Izz: float = 8.801e-3  # kg·m²
-    thrust_to_weight: float = 2.5  # 1, full thrust / weight; sets omega_max when that is None
-    omega_max: float | None = None  # rad/s, rotor speed limit; None → from thrust_to_weight
+    g: float = declare(9.81, unit="m/s^2", doc="gravity", min=0.0, max=100.0, min_exclusive=True)
+    m: float = declare(0.468, unit="kg", doc="mass", min=0.0, max=1000.0, min_exclusive=True)
+    l: float = declare(0.225, unit="m", doc="arm length: rotor centre to centre of mass", min=0.0, max=10.0, min_exclusive=True)  # noqa: E741
+    k: float = declare(2.98e-6, unit="N s^2", doc="rotor thrust coefficient, f = k ω²", min=0.0, max=1.0, min_exclusive=True)
+    b: float = declare(1.140e-7, unit="N m s^2", doc="rotor drag (yaw torque) coefficient", min=0.0, max=1.0, min_exclusive=True)
+    I_M: float = declare(3.357e-5, unit="kg m^2", doc="rotor moment of inertia", min=0.0, max=10.0, min_exclusive=True)
+    Ixx: float = declare(4.856e-3, unit="kg m^2", doc="moment of inertia about body x", min=0.0, max=100.0, min_exclusive=True)
+    Iyy: float = declare(4.856e-3, unit="kg m^2", doc="moment of inertia about body y", min=0.0, max=100.0, min_exclusive=True)
+    Izz: float = declare(8.801e-3, unit="kg m^2", doc="moment of inertia about body z", min=0.0, max=100.0, min_exclusive=True)
+    thrust_to_weight: float = declare(2.5, unit="1", doc="full thrust 4 k ω_max² over the weight m g; sets omega_max when that is null",
+                                      min=1.0, max=100.0, min_exclusive=True)  # fmt: skip
+    omega_max: float | None = declare(None, unit="rad/s", doc="rotor speed limit; null: from thrust_to_weight (must exceed the hover speed)",
+                                      min=0.0, max=1e5, min_exclusive=True, nullable=True)  # fmt: skip
+
+    CROSS_RULES: ClassVar[tuple[str, ...]] = ("params.omega_max, when given, exceeds the hover speed sqrt(m g / 4 k)",)
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            if value is None:
-                continue
-            if not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-                raise InputError(f"params.{f.name}", f"must be a finite number > 0, got {value!r}")
-        if self.thrust_to_weight <= 1.0 and self.omega_max is None:
-            raise InputError("params.thrust_to_weight", "must be > 1 (the drone must lift itself)")
+        validate(self, "params.")
         if self.omega_max is not None and self.omega_max <= self.omega_hover:
             raise InputError(
                 "params.omega_max",
@@ -93,36 +90,15 @@ class QuadParams:
         return _mixer_inverse(self).copy()
 
     def to_dict(self) -> dict[str, float | None]:
-        return dataclasses.asdict(self)
+        return dump(self)
 
     @classmethod
     def from_overrides(cls, overrides: Mapping[str, Any] | None) -> "QuadParams":
         """Table 1 with some fields replaced; unknown names are refused by name."""
-        overrides = dict(overrides or {})
-        known = {f.name for f in dataclasses.fields(cls)}
-        for name in overrides:
-            if name not in known:
-                raise InputError(f"params.{name}", f"unknown parameter; allowed: {sorted(known)}")
-        return cls(**overrides)
+        return build(cls, dict(overrides or {}), "params")
 
 
-DEFAULT_PARAMS = QuadParams()
-
-PARAM_UNITS: dict[str, str] = {
-    "g": "m/s^2",
-    "m": "kg",
-    "l": "m",
-    "k": "N s^2",
-    "b": "N m s^2",
-    "I_M": "kg m^2",
-    "Ixx": "kg m^2",
-    "Iyy": "kg m^2",
-    "Izz": "kg m^2",
-    "thrust_to_weight": "1",
-    "omega_max": "rad/s",
-}
-
-__all__ = ["QuadParams", "DEFAULT_PARAMS", "PARAM_UNITS"]
+__all__ = ["QuadParams"]
 
 
 @functools.lru_cache(maxsize=64)

@@ -16,81 +16,72 @@ SI units throughout; a pole is a number or [re, im].
 from __future__ import annotations
 
 import json
-import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, ClassVar
 
-from .controller import ControllerDesign, Poles, design
+from .controller import ControllerConfig, ControllerDesign, Poles
 from .errors import InputError
+from .fields import CHOICE, CUSTOM, INTEGER, NESTED, TEXT, build, declare, dump, json_schema, validate
 from .formations import MAX_DRONES, Formation
 from .metrics import FlightMetrics, Limits, flight_metrics
 from .params import QuadParams
 from .simulate import FlightResult, Model, simulate
 from .start import Start
-from .tracks import TRACKS, Circle, Track, evaluate, make_track
+from .tracks import Circle, Track, evaluate, track_from_dict, tracks_schema
 
 MAX_DURATION = 600.0  # s
 MAX_SAMPLE_RATE = 1000.0  # Hz
 
 
-def _obj(data: Any, where: str) -> dict[str, Any]:
-    if not isinstance(data, Mapping):
-        raise InputError(where, f"must be a JSON object, got {type(data).__name__}")
-    return dict(data)
+def _parse_track(value: Any, where: str) -> Track:
+    return value if isinstance(value, Track) else track_from_dict(value, where)
 
 
-def _no_extra(data: Mapping[str, Any], allowed: set[str], where: str) -> None:
-    extra = sorted(set(data) - allowed)
-    if extra:
-        prefix = f"{where}." if where else ""
-        raise InputError(f"{prefix}{extra[0]}", f"unknown field; allowed: {sorted(allowed)}")
+def _parse_params(value: Any, where: str) -> QuadParams:
+    return value if isinstance(value, QuadParams) else QuadParams.from_overrides(value)
 
 
-def _number(data: Mapping[str, Any], name: str, where: str, default: float) -> float:
-    v = data.get(name, default)
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise InputError(f"{where}{name}", f"must be a finite number, got {v!r}")
-    return float(v)
+def _params_overrides(params: QuadParams) -> dict[str, Any]:
+    """Only the parameters that differ from Table 1 (the JSON form of ``params``)."""
+    table = QuadParams().to_dict()
+    return {k: v for k, v in params.to_dict().items() if v != table[k]}
 
 
 @dataclass(frozen=True)
 class Scenario:
     """A whole design: what to fly, how, and for how long."""
 
-    n_drones: int = 3
-    formation: Formation = field(default_factory=Formation)
-    track: Track = field(default_factory=Circle)
-    poles: Poles = field(default_factory=Poles)
-    cone_angle: float = 45.0  # deg, half-angle of the pole cone (Fig. 7)
-    model: Model = Model.NONLINEAR
-    start: Start = field(default_factory=Start)
-    duration: float = 30.0  # s
-    sample_rate: float = 100.0  # Hz
-    params: QuadParams = field(default_factory=QuadParams)
-    limits: Limits = field(default_factory=Limits)
-    description: str = ""  # free text, e.g. which thesis figure this reproduces
+    description: str = declare("", kind=TEXT, max_length=2000, doc="free text, e.g. which thesis figure this reproduces")
+    n_drones: int = declare(3, kind=INTEGER, doc="number of drones; drone 0 leads", min=1, max=MAX_DRONES,
+                            label="N drones", ui=(1, 500, 1))  # fmt: skip
+    formation: Formation = declare(kind=NESTED, nested=Formation, factory=Formation, doc="the formation: shape and offsets")
+    track: Track = declare(kind=CUSTOM, factory=Circle, doc="the leader's track",
+                           custom=(_parse_track, Track.to_dict, tracks_schema()))  # fmt: skip
+    controller: ControllerConfig = declare(kind=NESTED, nested=ControllerConfig, factory=ControllerConfig,
+                                           doc="the controller: poles per chain and the pole cone")  # fmt: skip
+    model: Model = declare(Model.NONLINEAR, kind=CHOICE, choices=tuple(m.value for m in Model), label="Model shown",
+                           doc="linear: the thesis's hover model, solved exactly; nonlinear: Newton–Euler with rotor limits")  # fmt: skip
+    start: Start = declare(kind=NESTED, nested=Start, factory=Start, doc="where the drones start")
+    duration: float = declare(30.0, unit="s", doc="length of the flight", min=0.0, max=MAX_DURATION, min_exclusive=True,
+                              label="Duration", ui=(1.0, 120.0, 1.0))  # fmt: skip
+    sample_rate: float = declare(100.0, unit="Hz", doc="output samples per second", min=0.0, max=MAX_SAMPLE_RATE,
+                                 min_exclusive=True, label="Sample rate", ui=(10.0, 200.0, 10.0))  # fmt: skip
+    params: QuadParams = declare(kind=CUSTOM, factory=QuadParams, doc="quadcopter parameters that differ from Table 1",
+                                 custom=(_parse_params, _params_overrides, json_schema(QuadParams)))  # fmt: skip
+    limits: Limits = declare(kind=NESTED, nested=Limits, factory=Limits, doc="the safety limits a flight is judged by")
+
+    CROSS_RULES: ClassVar[tuple[str, ...]] = (
+        "duration × sample_rate ≥ 1 (at least two samples)",
+        *Formation.CROSS_RULES, *Start.CROSS_RULES, *ControllerConfig.CROSS_RULES, *QuadParams.CROSS_RULES,
+    )  # fmt: skip
+    """Rules between fields that a JSON Schema cannot say; the schema's description lists them."""
 
     def __post_init__(self) -> None:
-        if not isinstance(self.description, str) or len(self.description) > 2000:
-            raise InputError("description", "must be a string of at most 2000 characters")
-        if isinstance(self.n_drones, bool) or not isinstance(self.n_drones, int):
-            raise InputError("n_drones", f"must be an integer, got {self.n_drones!r}")
-        if not 1 <= self.n_drones <= MAX_DRONES:
-            raise InputError("n_drones", f"must be in [1, {MAX_DRONES}], got {self.n_drones}")
-        if not (isinstance(self.duration, (int, float)) and math.isfinite(self.duration) and 0 < self.duration <= MAX_DURATION):
-            raise InputError("duration", f"must be in (0, {MAX_DURATION:g}] s, got {self.duration!r}")
-        if not (
-            isinstance(self.sample_rate, (int, float))
-            and math.isfinite(self.sample_rate)
-            and 0 < self.sample_rate <= MAX_SAMPLE_RATE
-        ):
-            raise InputError("sample_rate", f"must be in (0, {MAX_SAMPLE_RATE:g}] Hz, got {self.sample_rate!r}")
+        validate(self, "")
+        object.__setattr__(self, "model", Model(self.model))
         if self.duration * self.sample_rate < 1:
             raise InputError("sample_rate", "duration × sample_rate must be ≥ 1 (at least two samples)")
-        if not (isinstance(self.cone_angle, (int, float)) and 0 < self.cone_angle < 90):
-            raise InputError("controller.cone_angle", f"must be in (0, 90) deg, got {self.cone_angle!r}")
-        object.__setattr__(self, "model", Model(self.model))
         # cross-field checks: custom offsets and start positions must match N
         self.formation.drone_offsets(self.n_drones)
         if self.start.kind == "positions" and len(self.start.positions or ()) != self.n_drones:
@@ -100,6 +91,14 @@ class Scenario:
             )
 
     @property
+    def poles(self) -> Poles:
+        return self.controller.poles
+
+    @property
+    def cone_angle(self) -> float:
+        return self.controller.cone_angle
+
+    @property
     def n_samples(self) -> int:
         return int(round(self.duration * self.sample_rate)) + 1
 
@@ -107,91 +106,21 @@ class Scenario:
     @classmethod
     def from_dict(cls, data: Any) -> "Scenario":
         """Validate and build; any error names its field (``InputError.field``)."""
-        data = _obj(data, "scenario")
-        _no_extra(
-            data,
-            {"n_drones", "formation", "track", "controller", "model", "start", "duration", "sample_rate", "params", "limits", "description"},
-            "",
-        )
-        d = cls()
-        kwargs: dict[str, Any] = {}
-        if "description" in data:
-            kwargs["description"] = data["description"]
-        if "n_drones" in data:
-            kwargs["n_drones"] = data["n_drones"]
-            if isinstance(data["n_drones"], float) and data["n_drones"].is_integer():
-                kwargs["n_drones"] = int(data["n_drones"])
-        if "formation" in data:
-            f = _obj(data["formation"], "formation")
-            _no_extra(f, {"shape", "spacing", "lag", "height_step", "offsets"}, "formation")
-            offsets = f.get("offsets")
-            if offsets is not None and not isinstance(offsets, (list, tuple)):
-                raise InputError("formation.offsets", "must be a list of [Δχ, Δt, Δh] rows")
-            kwargs["formation"] = Formation(
-                shape=f.get("shape", d.formation.shape),
-                spacing=f.get("spacing", d.formation.spacing),
-                lag=f.get("lag", d.formation.lag),
-                height_step=f.get("height_step", d.formation.height_step),
-                offsets=tuple(offsets) if offsets is not None else None,
-            )
-        if "track" in data:
-            tr = _obj(data["track"], "track")
-            kind = tr.pop("kind", d.track.kind)
-            if not isinstance(kind, str):
-                raise InputError("track.kind", f"must be one of {sorted(TRACKS)}")
-            kwargs["track"] = make_track(kind, **tr)
-        if "controller" in data:
-            c = _obj(data["controller"], "controller")
-            _no_extra(c, {"poles", "cone_angle"}, "controller")
-            if "poles" in c:
-                kwargs["poles"] = Poles.from_dict(c["poles"])
-            if "cone_angle" in c:
-                kwargs["cone_angle"] = _number(c, "cone_angle", "controller.", d.cone_angle)
-        if "model" in data:
-            m = data["model"]
-            if m not in [x.value for x in Model]:
-                raise InputError("model", f"unknown model {m!r}; allowed: {[x.value for x in Model]}")
-            kwargs["model"] = Model(m)
-        if "start" in data:
-            s = _obj(data["start"], "start")
-            _no_extra(s, {"kind", "positions", "spacing"}, "start")
-            pos = s.get("positions")
-            if pos is not None and not isinstance(pos, (list, tuple)):
-                raise InputError("start.positions", "must be a list of [x, y, z] rows")
-            kwargs["start"] = Start(
-                kind=s.get("kind", "reference"),
-                positions=tuple(pos) if pos is not None else None,
-                spacing=s.get("spacing", 1.0),
-            )
-        for name in ("duration", "sample_rate"):
-            if name in data:
-                kwargs[name] = _number(data, name, "", getattr(d, name))
-        if "params" in data:
-            kwargs["params"] = QuadParams.from_overrides(_obj(data["params"], "params"))
-        if "limits" in data:
-            lim = _obj(data["limits"], "limits")
-            _no_extra(lim, {"safety_distance", "tilt_limit", "settle_tolerance"}, "limits")
-            kwargs["limits"] = Limits(**lim)
-        return cls(**kwargs)
+        return build(cls, data, "")
 
     def to_dict(self) -> dict[str, Any]:
-        defaults = QuadParams()
-        overrides = {
-            k: v for k, v in self.params.to_dict().items() if v != getattr(defaults, k)
-        }
-        return {
-            "description": self.description,
-            "n_drones": self.n_drones,
-            "formation": self.formation.to_dict(),
-            "track": self.track.to_dict(),
-            "controller": {"poles": self.poles.to_dict(), "cone_angle": self.cone_angle},
-            "model": self.model.value,
-            "start": self.start.to_dict(),
-            "duration": self.duration,
-            "sample_rate": self.sample_rate,
-            "params": overrides,
-            "limits": self.limits.to_dict(),
-        }
+        out = dump(self)
+        out["model"] = self.model.value
+        return out
+
+    @classmethod
+    def schema(cls) -> dict[str, Any]:
+        """JSON Schema of a scenario, read from the field declarations."""
+        s = json_schema(cls)
+        s["title"] = "Scenario"
+        s["description"] = ("A whole design. SI units; absent fields take their defaults. Rules between fields: "
+                            + "; ".join(cls.CROSS_RULES) + ".")  # fmt: skip
+        return s
 
     @classmethod
     def from_json(cls, text: str) -> "Scenario":
@@ -235,7 +164,7 @@ def prepare(scenario: Scenario):
 
 def run(scenario: Scenario, *, record_states: bool = False, record_rotors: bool = False) -> Flight:
     """Fly a scenario: design the controller, simulate, and measure."""
-    ctl = design(scenario.poles)
+    ctl = scenario.controller.design()
     terms, lag, s0 = prepare(scenario)
     result = simulate(
         model=scenario.model,

@@ -4,10 +4,13 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any, ClassVar
 
 import numpy as np
 
 from .errors import InputError
+from .fields import CHOICE, NUMBER, ROWS, Spec, declare, dump, validate
+from .formations import MAX_DRONES
 
 START_KINDS: dict[str, str] = {
     "reference": "at rest, level, at each drone's reference position at t = 0",
@@ -17,33 +20,34 @@ START_KINDS: dict[str, str] = {
 """The registry of start kinds → meaning."""
 
 
+POSITION_ROW = tuple(Spec(kind=NUMBER, doc=f"{c} position", unit="m", min=-1e4, max=1e4, label=c) for c in "xyz")
+
+
 @dataclass(frozen=True)
 class Start:
-    """Where the drones start. ``spacing`` (m) is the ground grid's pitch."""
+    """Where the drones start: on their references, on a ground grid, or at given positions."""
 
-    kind: str = "reference"
-    positions: tuple[tuple[float, float, float], ...] | None = None  # m, one per drone
-    spacing: float = 1.0  # m, ground grid pitch
+    kind: str = declare("reference", kind=CHOICE, choices=tuple(START_KINDS), label="Start",
+                        doc="; ".join(f"{k}: {v}" for k, v in START_KINDS.items()))  # fmt: skip
+    positions: tuple[tuple[float, float, float], ...] | None = declare(
+        None, kind=ROWS, rows=POSITION_ROW, nullable=True, max_rows=MAX_DRONES, unit="m",
+        doc="the 'positions' start: one [x, y, z] per drone",
+    )  # fmt: skip
+    spacing: float = declare(1.0, unit="m", doc="pitch of the ground grid", min=0.05, max=100.0, label="Ground grid pitch")
+
+    CROSS_RULES: ClassVar[tuple[str, ...]] = ("start.positions: the 'positions' start needs them, one row per drone",)
 
     def __post_init__(self) -> None:
-        if self.kind not in START_KINDS:
-            raise InputError("start.kind", f"unknown start {self.kind!r}; allowed: {sorted(START_KINDS)}")
-        if isinstance(self.spacing, bool) or not isinstance(self.spacing, (int, float)) or not (
-            math.isfinite(self.spacing) and 0.05 <= self.spacing <= 100
-        ):
-            raise InputError("start.spacing", f"must be in [0.05, 100] m, got {self.spacing!r}")
-        if self.kind == "positions":
-            if self.positions is None:
-                raise InputError("start.positions", "the 'positions' start needs one [x, y, z] per drone")
-            rows = []
-            for i, row in enumerate(self.positions):
-                if not isinstance(row, (list, tuple)) or len(row) != 3 or not all(
-                    isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) and abs(v) <= 1e4
-                    for v in row
-                ):
-                    raise InputError(f"start.positions[{i}]", f"must be [x, y, z], finite, |v| ≤ 1e4 m; got {row!r}")
-                rows.append(tuple(float(v) for v in row))
-            object.__setattr__(self, "positions", tuple(rows))
+        validate(self, "start.")
+        if self.kind == "positions" and self.positions is None:
+            raise InputError("start.positions", "the 'positions' start needs one [x, y, z] per drone")
+
+    @classmethod
+    def schema_extra(cls, s: dict[str, Any]) -> dict[str, Any]:
+        """The 'positions' start needs its positions."""
+        s["if"] = {"properties": {"kind": {"const": "positions"}}, "required": ["kind"]}
+        s["then"] = {"required": ["positions"], "properties": {"positions": {"type": "array"}}}
+        return s
 
     def states(self, n_drones: int, reference_positions: np.ndarray) -> np.ndarray:
         """(n, 12) start states; ``reference_positions`` (n, 3) m at t = 0."""
@@ -63,9 +67,9 @@ class Start:
         return s0
 
     def to_dict(self) -> dict[str, object]:
-        out: dict[str, object] = {"kind": self.kind, "spacing": self.spacing}
-        if self.positions is not None:
-            out["positions"] = [list(p) for p in self.positions]
+        out = dump(self)
+        if out["positions"] is None:
+            del out["positions"]
         return out
 
 

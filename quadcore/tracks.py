@@ -11,14 +11,14 @@ terms; the formation supplies δ, the time lag and the height offset. ψ_r = 0 o
 
 from __future__ import annotations
 
-import dataclasses
-from dataclasses import dataclass, field
-from typing import ClassVar
+from dataclasses import dataclass
+from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
 from . import _kernels
 from .errors import InputError
+from .fields import build, declare, describe, dump, json_schema, validate
 
 N_POWERS = 2  # polynomial part a₀ + a₁ τ
 
@@ -59,48 +59,46 @@ def evaluate(terms: TrackTerms, t: np.ndarray, lag: np.ndarray | None = None) ->
     return out
 
 
-def _param(default: float, unit: str, lo: float, hi: float, doc: str, *, lo_open: bool = False):
-    return field(default=default, metadata={"unit": unit, "min": lo, "max": hi, "doc": doc, "lo_open": lo_open})
+RADIUS = dict(unit="m", doc="track radius / amplitude χ", min=0.0, max=500.0, min_exclusive=True, label="χ radius", ui=(0.5, 30.0, 0.1))
+ANGULAR_SPEED = dict(unit="rad/s", doc="angular speed ω along the track", min=0.0, max=10.0, min_exclusive=True, label="ω", ui=(0.02, 2.0, 0.01))
+HEIGHT = dict(unit="m", doc="base flight height h", min=-100.0, max=500.0, label="Height h", ui=(0.0, 40.0, 0.1))
+CLIMB_RATE = dict(unit="m/s", doc="vertical speed of the helix", min=-10.0, max=10.0, label="Helix climb", ui=(-2.0, 2.0, 0.05))
+SPEED = dict(unit="m/s", doc="ground speed along x", min=0.0, max=30.0, min_exclusive=True, label="Line speed", ui=(0.1, 10.0, 0.1))
+"""The track parameters, each declared once and used by every kind that has it."""
 
 
 @dataclass(frozen=True)
 class Track:
-    """Common parameters. ``radius`` χ (m), ``angular_speed`` ω (rad/s), ``height`` h (m)."""
+    """A reference track; each kind declares only the parameters it has (``fields.declare``)."""
 
     kind: ClassVar[str] = ""
     title: ClassVar[str] = ""
     offset_meaning: ClassVar[str] = ""
-    uses: ClassVar[tuple[str, ...]] = ("radius", "angular_speed", "height")
-
-    radius: float = _param(8.0, "m", 0.0, 500.0, "track radius / amplitude χ", lo_open=True)
-    angular_speed: float = _param(0.3, "rad/s", 0.0, 10.0, "angular speed ω along the track", lo_open=True)
-    height: float = _param(3.0, "m", -100.0, 500.0, "base flight height h")
-    climb_rate: float = _param(0.1, "m/s", -10.0, 10.0, "helix: vertical speed")
-    speed: float = _param(1.0, "m/s", 0.0, 30.0, "line: ground speed along x", lo_open=True)
 
     def __post_init__(self) -> None:
-        for f in dataclasses.fields(self):
-            value = getattr(self, f.name)
-            md = f.metadata
-            where = f"track.{f.name}"
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
-                raise InputError(where, f"must be a finite number, got {value!r}")
-            lo_ok = value > md["min"] if md["lo_open"] else value >= md["min"]
-            if not lo_ok or value > md["max"]:
-                bracket = "(" if md["lo_open"] else "["
-                raise InputError(where, f"must be in {bracket}{md['min']}, {md['max']}] {md['unit']}, got {value}")
-            object.__setattr__(self, f.name, float(value))
+        validate(self, "track.")
 
     def terms(self, offsets: np.ndarray) -> TrackTerms:  # pragma: no cover - abstract
         """Terms for drones with lateral offsets ``offsets`` (n,), m."""
         raise NotImplementedError
 
-    def to_dict(self) -> dict[str, float | str]:
-        return {"kind": self.kind, **{name: getattr(self, name) for name in self.uses}}
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": self.kind, **dump(self)}
 
 
 @dataclass(frozen=True)
-class Circle(Track):
+class _Periodic(Track):
+    """Parameters of the periodic tracks: radius χ (m), angular speed ω (rad/s), height h (m)."""
+
+    radius: float = declare(8.0, **RADIUS)
+    angular_speed: float = declare(0.3, **ANGULAR_SPEED)
+    height: float = declare(3.0, **HEIGHT)
+
+
+@dataclass(frozen=True)
+class Circle(_Periodic):
+    """Horizontal circle (eq. 46)."""
+
     kind: ClassVar[str] = "circle"
     title: ClassVar[str] = "Horizontal circle (eq. 46)"
     offset_meaning: ClassVar[str] = "radius χ + δ: a concentric circle"
@@ -116,7 +114,9 @@ class Circle(Track):
 
 
 @dataclass(frozen=True)
-class Viviani(Track):
+class Viviani(_Periodic):
+    """3-D circle, Viviani's curve (eq. 49)."""
+
     kind: ClassVar[str] = "viviani"
     title: ClassVar[str] = "3-D circle, Viviani's curve (eq. 49)"
     offset_meaning: ClassVar[str] = "scale χ + δ of x and y; z keeps amplitude χ"
@@ -136,7 +136,9 @@ class Viviani(Track):
 
 
 @dataclass(frozen=True)
-class Lemniscate(Track):
+class Lemniscate(_Periodic):
+    """Figure-eight (lemniscate of Gerono)."""
+
     kind: ClassVar[str] = "lemniscate"
     title: ClassVar[str] = "Figure-eight (lemniscate of Gerono)"
     offset_meaning: ClassVar[str] = "scale χ + δ of the whole figure about its centre"
@@ -153,11 +155,14 @@ class Lemniscate(Track):
 
 
 @dataclass(frozen=True)
-class Helix(Track):
+class Helix(_Periodic):
+    """Helix (climbing circle)."""
+
     kind: ClassVar[str] = "helix"
     title: ClassVar[str] = "Helix (climbing circle)"
     offset_meaning: ClassVar[str] = "radius χ + δ: a concentric helix"
-    uses: ClassVar[tuple[str, ...]] = ("radius", "angular_speed", "height", "climb_rate")
+
+    climb_rate: float = declare(0.1, **CLIMB_RATE)
 
     def terms(self, offsets: np.ndarray) -> TrackTerms:
         tt = Circle(radius=self.radius, angular_speed=self.angular_speed, height=self.height).terms(offsets)
@@ -167,10 +172,14 @@ class Helix(Track):
 
 @dataclass(frozen=True)
 class Line(Track):
+    """Straight line along x at constant speed."""
+
     kind: ClassVar[str] = "line"
     title: ClassVar[str] = "Straight line along x at constant speed"
     offset_meaning: ClassVar[str] = "sideways distance δ in y from the leader's line"
-    uses: ClassVar[tuple[str, ...]] = ("height", "speed")
+
+    height: float = declare(3.0, **HEIGHT)
+    speed: float = declare(1.0, **SPEED)
 
     def terms(self, offsets: np.ndarray) -> TrackTerms:
         d = np.asarray(offsets, dtype=float)
@@ -183,32 +192,39 @@ class Line(Track):
 
 TRACKS: dict[str, type[Track]] = {cls.kind: cls for cls in (Circle, Viviani, Lemniscate, Helix, Line)}
 """The registry: track kind → class. The REST schema and the GUI read it."""
+DEFAULT_TRACK = "circle"
 
 
 def make_track(kind: str, **params: float) -> Track:
-    """A track by kind; parameters it does not use are refused by name."""
-    if kind not in TRACKS:
-        raise InputError("track.kind", f"unknown track {kind!r}; allowed: {sorted(TRACKS)}")
-    cls = TRACKS[kind]
-    fields = {f.name for f in dataclasses.fields(cls)}
-    for name in params:
-        if name not in fields:
-            raise InputError(f"track.{name}", f"unknown parameter; allowed: {list(cls.uses)}")
-    return cls(**params)
+    """A track by kind; parameters that kind does not have are refused by name."""
+    return track_from_dict({"kind": kind, **params})
 
 
-def track_parameters(cls: type[Track]) -> dict[str, dict[str, object]]:
-    """Catalog entry of a track: its parameters with default, unit, range and meaning."""
-    out = {}
-    for f in dataclasses.fields(cls):
-        if f.name in cls.uses:
-            md = f.metadata
-            out[f.name] = {
-                "default": f.default,
-                "unit": md["unit"],
-                "min": md["min"],
-                "max": md["max"],
-                "min_exclusive": md["lo_open"],
-                "description": md["doc"],
-            }
-    return out
+def track_from_dict(data: Any, where: str = "track") -> Track:
+    """A track from its JSON form ``{"kind": ..., parameters}`` (kind defaults to ``circle``)."""
+    if not isinstance(data, Mapping):
+        raise InputError(where, f"must be a JSON object, got {type(data).__name__}")
+    data = dict(data)
+    kind = data.pop("kind", DEFAULT_TRACK)
+    if not isinstance(kind, str) or kind not in TRACKS:
+        raise InputError(f"{where}.kind", f"unknown track {kind!r}; allowed: {list(TRACKS)}")
+    return build(TRACKS[kind], data, where)
+
+
+def tracks_schema() -> dict[str, Any]:
+    """JSON Schema of a track: one branch per kind, each with only its own parameters."""
+    branches = []
+    for kind, cls in TRACKS.items():
+        s = json_schema(cls)
+        s["properties"] = {"kind": {"const": kind, "description": cls.title}, **s["properties"]}
+        if kind != DEFAULT_TRACK:
+            s["required"] = ["kind"]
+        s["title"] = kind
+        branches.append(s)
+    return {"oneOf": branches, "description": f"the leader's track, by kind (default {DEFAULT_TRACK!r})"}
+
+
+def track_catalog() -> dict[str, dict[str, Any]]:
+    """Per kind: title, what the lateral offset means, and its parameters (fields.describe)."""
+    return {kind: {"title": cls.title, "lateral_offset": cls.offset_meaning, "parameters": describe(cls)}
+            for kind, cls in TRACKS.items()}  # fmt: skip

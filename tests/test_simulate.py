@@ -6,7 +6,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from quadcore import _kernels
-from quadcore.controller import Poles, design
+from quadcore.controller import ControllerConfig, Poles, design
 from quadcore.model import hover_linearization, physics_vector
 from quadcore.params import QuadParams
 from quadcore.scenario import Scenario, prepare, run
@@ -84,7 +84,7 @@ def test_linear_exact_solution_equals_solve_ivp_of_the_state_model():
     ],
 )
 def test_nonlinear_fixed_step_agrees_with_tight_solve_ivp(poles, start, tol):
-    sc = _scenario(poles=poles, start=Start(kind=start), duration=6.0)
+    sc = _scenario(controller=ControllerConfig(poles=poles), start=Start(kind=start), duration=6.0)
     res = _fly(sc, "nonlinear", record_states=True)
     assert res.status == "ok"
     _, _, s0 = prepare(sc)
@@ -116,7 +116,7 @@ def test_linear_errors_decay_as_the_poles_predict():
     """On a hovering reference the x error is e₁(t) = first row of exp(A_cl t) e₀: with one
     repeated pole −a the envelope falls like t³ e^{−a t}."""
     a = 1.5
-    sc = _scenario(n_drones=1, poles=Poles(x=(-a,) * 4), start=Start(kind="positions", positions=((1.0, 0.0, 6.0),)),
+    sc = _scenario(n_drones=1, controller=ControllerConfig(poles=Poles(x=(-a,) * 4)), start=Start(kind="positions", positions=((1.0, 0.0, 6.0),)),
                    track=make_track("line", speed=1e-9, height=6.0), duration=20.0)  # fmt: skip
     res = _fly(sc, "linear")
     err = res.references[:, 0, 0] - res.positions[:, 0, 0]
@@ -128,7 +128,7 @@ def test_linear_errors_decay_as_the_poles_predict():
 
 def test_thrust_limit_saturates_and_is_reported():
     fast = Poles(x=(-6, -6.5, -7, -7.5), y=(-6, -6.5, -7, -7.5), z=(-6, -7), yaw=(-3, -3))
-    res = _fly(_scenario(poles=fast), "nonlinear", record_rotors=True)
+    res = _fly(_scenario(controller=ControllerConfig(poles=fast)), "nonlinear", record_rotors=True)
     assert res.saturated_fraction.max() > 0
     assert res.rotor_speeds.max() <= P.omega_limit + 1e-9
     assert res.rotor_speeds.min() >= 0.0
@@ -137,7 +137,7 @@ def test_thrust_limit_saturates_and_is_reported():
 
 def test_divergence_is_a_status_with_finite_data():
     wild = Poles(x=(-30, -32, -34, -36), y=(-30, -32, -34, -36), z=(-2, -3), yaw=(-2, -3))
-    sc = _scenario(poles=wild, start=Start(kind="ground"), duration=10.0)
+    sc = _scenario(controller=ControllerConfig(poles=wild), start=Start(kind="ground"), duration=10.0)
     flight = run(sc)
     res = flight.result
     assert res.status == "diverged"

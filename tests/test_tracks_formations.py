@@ -5,12 +5,18 @@ import pytest
 
 from quadcore.errors import InputError
 from quadcore.formations import Formation, ranks_and_sides
+from quadcore.fields import specs
 from quadcore.tracks import TRACKS, evaluate, make_track
+
+
+def track_params(kind):
+    return list(specs(TRACKS[kind]))
 
 
 @pytest.mark.parametrize("kind", sorted(TRACKS))
 def test_derivatives_match_finite_differences(kind):
-    track = make_track(kind, radius=3.0, angular_speed=0.7, height=2.0)
+    own = dict(radius=3.0, angular_speed=0.7, height=2.0, climb_rate=0.3, speed=1.3)
+    track = make_track(kind, **{k: v for k, v in own.items() if k in track_params(kind)})
     terms = track.terms(np.array([0.0, 0.8, -1.1]))
     lag = np.array([0.0, 0.4, 1.3])
     t = np.array([0.0, 0.37, 2.9, 11.0])
@@ -55,12 +61,24 @@ def test_other_tracks_shapes():
 
 
 def test_track_parameters_are_checked():
-    with pytest.raises(InputError, match=r"track.radius.*\(0.0, 500.0\]"):
+    with pytest.raises(InputError, match=r"track.radius.*\(0, 500\] m"):
         make_track("circle", radius=0.0)
     with pytest.raises(InputError, match="track.kind"):
         make_track("spiral")
     with pytest.raises(InputError, match="track.angular_speed"):
         make_track("circle", angular_speed=float("inf"))
+
+
+def test_tracks_own_their_parameters():
+    with pytest.raises(InputError) as err:
+        make_track("circle", speed=3)
+    assert err.value.field == "track.speed" and "radius" in err.value.message
+    with pytest.raises(InputError) as err:
+        make_track("line", radius=3)
+    assert err.value.field == "track.radius"
+    assert track_params("line") == ["height", "speed"]
+    assert track_params("helix") == ["radius", "angular_speed", "height", "climb_rate"]
+    assert make_track("line").to_dict() == {"kind": "line", "height": 3.0, "speed": 1.0}
 
 
 def test_ranks_and_sides_as_in_the_thesis():

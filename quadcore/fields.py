@@ -1,0 +1,309 @@
+"""One declaration per design field: unit, default, range, meaning — and everything read from it.
+
+A scenario's dataclasses (``Formation``, each ``Track`` kind, ``Start``, ``Limits``,
+``QuadParams``, ``ControllerConfig``, ``Scenario``) declare each field once with
+:func:`declare`. From that declaration come
+
+- the core's validation and its messages (:func:`validate`, called in ``__post_init__``),
+- reading and writing JSON (:func:`build`, :func:`dump`),
+- the catalog a client builds a form from (:func:`describe`),
+- a JSON Schema of the whole scenario (:func:`json_schema`; the REST API's OpenAPI schema),
+- the designer's labels, slider ranges and hints (``Spec.label``, ``Spec.ui``, ``Spec.doc``).
+
+Numbers are finite; a range is ``[min, max]`` with either end open where ``min_exclusive`` /
+``max_exclusive`` say so. Rules between fields (custom offsets need one row per drone, …) are
+checked by the owning class and listed in its ``CROSS_RULES`` so that the schema can say them.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+from typing import Any, Callable, Mapping, Sequence
+
+from .errors import InputError
+
+NUMBER, INTEGER, CHOICE, TEXT, ROWS, NESTED, CUSTOM = "number", "integer", "choice", "text", "rows", "nested", "custom"
+
+
+@dataclass(frozen=True)
+class Spec:
+    """What a field is: its kind, unit, range and meaning, and how the designer shows it.
+
+    ``ui`` is the designer's slider ``(min, max, step)``, a sub-range of ``[min, max]``;
+    ``rows`` (for kind ``"rows"``) gives each row's column specs; ``nested`` (kind ``"nested"``)
+    the dataclass the field holds; ``custom`` a ``(parse, dump, schema)`` triple for values
+    with their own syntax (poles).
+    """
+
+    kind: str
+    doc: str
+    unit: str = ""
+    min: float | None = None
+    max: float | None = None
+    min_exclusive: bool = False
+    max_exclusive: bool = False
+    choices: tuple[str, ...] = ()
+    nullable: bool = False
+    label: str = ""
+    ui: tuple[float, float, float] | None = None
+    rows: tuple["Spec", ...] = ()
+    max_rows: int | None = None
+    max_length: int | None = None
+    nested: Any = None
+    custom: tuple[Callable[[Any, str], Any], Callable[[Any], Any], dict[str, Any]] | None = None
+
+    # --- checking ------------------------------------------------------------------
+    def range_text(self) -> str:
+        lo = "(" if self.min_exclusive else "["
+        hi = ")" if self.max_exclusive else "]"
+        a = "-inf" if self.min is None else f"{self.min:g}"
+        b = "inf" if self.max is None else f"{self.max:g}"
+        unit = f" {self.unit}" if self.unit and self.unit != "1" else ""
+        return f"{lo}{a}, {b}{hi}{unit}"
+
+    def in_range(self, v: float) -> bool:
+        if self.min is not None and (v <= self.min if self.min_exclusive else v < self.min):
+            return False
+        if self.max is not None and (v >= self.max if self.max_exclusive else v > self.max):
+            return False
+        return True
+
+    def check(self, value: Any, where: str) -> Any:
+        """The value, coerced (int → float for numbers, 3.0 → 3 for integers), or an InputError
+        that names ``where`` and what is allowed."""
+        if value is None and self.nullable:
+            return None
+        if self.kind in (NUMBER, INTEGER):
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise InputError(where, f"must be a number in {self.range_text()}, got {value!r}")
+            if not math.isfinite(value):
+                raise InputError(where, f"must be a finite number in {self.range_text()}, got {value!r}")
+            if self.kind == INTEGER:
+                if isinstance(value, float):
+                    if not value.is_integer():
+                        raise InputError(where, f"must be an integer in {self.range_text()}, got {value!r}")
+                    value = int(value)
+            else:
+                value = float(value)
+            if not self.in_range(value):
+                raise InputError(where, f"must be in {self.range_text()}, got {value:g}")
+            return value
+        if self.kind == CHOICE:
+            if not isinstance(value, str) or value not in self.choices:
+                raise InputError(where, f"unknown value {value!r}; allowed: {list(self.choices)}")
+            return value
+        if self.kind == TEXT:
+            if not isinstance(value, str) or (self.max_length is not None and len(value) > self.max_length):
+                raise InputError(where, f"must be a string of at most {self.max_length} characters")
+            return value
+        if self.kind == ROWS:
+            return self._check_rows(value, where)
+        if self.kind == CUSTOM:
+            assert self.custom is not None
+            return self.custom[0](value, where)
+        if self.kind == NESTED:
+            if isinstance(value, self.nested):
+                return value
+            return build(self.nested, value, where)
+        raise AssertionError(self.kind)  # pragma: no cover
+
+    def _check_rows(self, value: Any, where: str) -> tuple[tuple[float, ...], ...]:
+        cols = " ".join(f"{c.label} ({c.unit})" for c in self.rows)
+        if not isinstance(value, (list, tuple)):
+            raise InputError(where, f"must be a list of [{cols}] rows")
+        if self.max_rows is not None and len(value) > self.max_rows:
+            raise InputError(where, f"at most {self.max_rows} rows, got {len(value)}")
+        rows = []
+        for i, row in enumerate(value):
+            if not isinstance(row, (list, tuple)) or len(row) != len(self.rows):
+                raise InputError(f"{where}[{i}]", f"must be [{cols}], got {row!r}")
+            rows.append(tuple(c.check(v, f"{where}[{i}][{k}]") for k, (c, v) in enumerate(zip(self.rows, row))))
+        return tuple(rows)
+
+    # --- describing ----------------------------------------------------------------
+    def schema(self) -> dict[str, Any]:
+        """This field as JSON Schema (draft 2020-12, as OpenAPI 3.1 reads it)."""
+        s: dict[str, Any]
+        if self.kind in (NUMBER, INTEGER):
+            s = {"type": self.kind}
+            if self.min is not None:
+                s["exclusiveMinimum" if self.min_exclusive else "minimum"] = self.min
+            if self.max is not None:
+                s["exclusiveMaximum" if self.max_exclusive else "maximum"] = self.max
+        elif self.kind == CHOICE:
+            s = {"type": "string", "enum": list(self.choices)}
+        elif self.kind == TEXT:
+            s = {"type": "string"}
+            if self.max_length is not None:
+                s["maxLength"] = self.max_length
+        elif self.kind == ROWS:
+            row = {"type": "array", "prefixItems": [c.schema() for c in self.rows],
+                   "minItems": len(self.rows), "maxItems": len(self.rows), "items": False}  # fmt: skip
+            s = {"type": "array", "items": row}
+            if self.max_rows is not None:
+                s["maxItems"] = self.max_rows
+        elif self.kind == CUSTOM:
+            assert self.custom is not None
+            s = dict(self.custom[2])
+        elif self.kind == NESTED:
+            s = json_schema(self.nested)
+        else:  # pragma: no cover
+            raise AssertionError(self.kind)
+        if self.nullable:
+            s = {"anyOf": [s, {"type": "null"}]}
+        s["description"] = self.describe_text()
+        return s
+
+    def describe_text(self) -> str:
+        unit = f" ({self.unit})" if self.unit and self.unit != "1" else ""
+        rng = f" Range {self.range_text()}." if self.kind in (NUMBER, INTEGER) else ""
+        return f"{self.doc}{unit}.{rng}"
+
+    def catalog_entry(self, default: Any) -> dict[str, Any]:
+        out: dict[str, Any] = {"description": self.doc, "unit": self.unit}
+        if self.label:
+            out["label"] = self.label
+        if self.kind in (NUMBER, INTEGER):
+            out.update(type=self.kind, min=self.min, max=self.max,
+                       min_exclusive=self.min_exclusive, max_exclusive=self.max_exclusive)  # fmt: skip
+        elif self.kind == CHOICE:
+            out.update(type="choice", choices=list(self.choices))
+        elif self.kind == ROWS:
+            out.update(type="rows", columns=[c.catalog_entry(None) for c in self.rows])
+        else:
+            out["type"] = self.kind
+        if self.nullable:
+            out["nullable"] = True
+        if self.ui is not None:
+            out["ui"] = {"min": self.ui[0], "max": self.ui[1], "step": self.ui[2]}
+        if default is not dataclasses.MISSING:
+            out["default"] = _plain(default)
+        return out
+
+
+def declare(default: Any = dataclasses.MISSING, *, kind: str = NUMBER, doc: str, unit: str = "",
+            factory: Callable[[], Any] | None = None, **spec: Any) -> Any:  # fmt: skip
+    """A dataclass field carrying its :class:`Spec` (the one declaration of that field)."""
+    md = {"spec": Spec(kind=kind, doc=doc, unit=unit, **spec)}
+    if factory is not None:
+        return dataclasses.field(default_factory=factory, metadata=md)
+    return dataclasses.field(default=default, metadata=md)
+
+
+def specs(cls: Any) -> dict[str, Spec]:
+    """The declared fields of a dataclass (class or instance), in declaration order."""
+    return {f.name: f.metadata["spec"] for f in dataclasses.fields(cls) if "spec" in f.metadata}
+
+
+def defaults(cls: Any) -> dict[str, Any]:
+    out = {}
+    for f in dataclasses.fields(cls):
+        if "spec" not in f.metadata:
+            continue
+        if f.default is not dataclasses.MISSING:
+            out[f.name] = f.default
+        elif f.default_factory is not dataclasses.MISSING:
+            out[f.name] = f.default_factory()
+    return out
+
+
+def validate(obj: Any, prefix: str) -> None:
+    """Check (and coerce) every declared field of a frozen dataclass instance in place."""
+    for name, spec in specs(obj).items():
+        value = spec.check(getattr(obj, name), f"{prefix}{name}")
+        object.__setattr__(obj, name, value)
+
+
+def _obj(data: Any, where: str) -> dict[str, Any]:
+    if not isinstance(data, Mapping):
+        raise InputError(where or "scenario", f"must be a JSON object, got {type(data).__name__}")
+    return dict(data)
+
+
+def refuse_unknown(data: Mapping[str, Any], allowed: Sequence[str], where: str) -> None:
+    extra = sorted(set(data) - set(allowed))
+    if extra:
+        prefix = f"{where}." if where else ""
+        raise InputError(f"{prefix}{extra[0]}", f"unknown field; allowed: {list(allowed)}")
+
+
+def build(cls: Any, data: Any, where: str) -> Any:
+    """An instance of ``cls`` from JSON ``data``: unknown names refused, absent ones default.
+
+    A class may define ``from_fields(**values)`` to build itself from checked values (a
+    polymorphic field such as the track does so by ``kind``).
+    """
+    data = _obj(data, where)
+    declared = specs(cls)
+    refuse_unknown(data, list(declared), where)
+    prefix = f"{where}." if where else ""
+    values = {name: declared[name].check(v, f"{prefix}{name}") for name, v in data.items()}
+    try:
+        return cls(**values)
+    except TypeError as exc:  # pragma: no cover - a declaration without a matching field
+        raise InputError(where or "scenario", str(exc)) from None
+
+
+def _plain(value: Any) -> Any:
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return dump(value)
+    if isinstance(value, tuple):
+        return [_plain(v) for v in value]
+    return value
+
+
+def dump(obj: Any) -> dict[str, Any]:
+    """The JSON form of a declared dataclass instance (``to_json`` hooks respected)."""
+    out = {}
+    for name, spec in specs(obj).items():
+        v = getattr(obj, name)
+        if spec.kind == CUSTOM and spec.custom is not None:
+            out[name] = spec.custom[1](v)
+        elif spec.kind == NESTED and hasattr(v, "to_dict"):
+            out[name] = v.to_dict()
+        else:
+            out[name] = _plain(v)
+    return out
+
+
+def json_schema(cls: Any) -> dict[str, Any]:
+    """JSON Schema of a declared dataclass: an object with every field, none required, no
+    others. A class may refine it with ``schema_extra()`` (rules between fields)."""
+    props = {name: spec.schema() for name, spec in specs(cls).items()}
+    dflt = defaults(cls)
+    for name, value in dflt.items():
+        spec = specs(cls)[name]
+        if spec.kind == CUSTOM and spec.custom is not None:
+            props[name]["default"] = spec.custom[1](value)
+        elif spec.kind != NESTED:
+            props[name]["default"] = _plain(value)
+    s: dict[str, Any] = {"type": "object", "properties": props, "additionalProperties": False}
+    if cls.__doc__:
+        s["description"] = cls.__doc__.strip().splitlines()[0]
+    extra = getattr(cls, "schema_extra", None)
+    if extra is not None:
+        s = extra(s)
+    return s
+
+
+def describe(cls: Any) -> dict[str, dict[str, Any]]:
+    """Catalog entries of a declared dataclass: field → unit, default, range, meaning, ui."""
+    dflt = defaults(cls)
+    return {name: spec.catalog_entry(dflt.get(name, dataclasses.MISSING)) for name, spec in specs(cls).items()}
+
+
+def numeric_fields(cls: Any, prefix: str = "") -> dict[str, Spec]:
+    """Every numeric field reachable from ``cls``, by dotted path (nested classes followed)."""
+    out: dict[str, Spec] = {}
+    for name, spec in specs(cls).items():
+        if spec.kind in (NUMBER, INTEGER):
+            out[f"{prefix}{name}"] = spec
+        elif spec.kind == NESTED and spec.nested is not None and dataclasses.is_dataclass(spec.nested):
+            out.update(numeric_fields(spec.nested, f"{prefix}{name}."))
+    return out
+
+
+__all__ = ["Spec", "declare", "specs", "defaults", "validate", "build", "dump", "json_schema", "describe",
+           "numeric_fields", "refuse_unknown", "NUMBER", "INTEGER", "CHOICE", "TEXT", "ROWS", "NESTED", "CUSTOM"]  # fmt: skip
