@@ -10,14 +10,58 @@ Packed layouts shared by the kernels
 - ``phys``: [g, m, Ixx, Iyy, Izz, I_M, omega_max] (SI units).
 - ``gains``: 12 numbers, [kx1..kx4, ky1..ky4, kz1, kz2, kψ1, kψ2] with ε = −K e (eq. 43).
 - ``mix`` (4, 4): ω² → [T, τφ, τθ, τψ]; ``mix_inv`` its inverse.
+
+The loops take these grouped: :class:`Refs` (the references), :class:`Law` (controller and
+model constants) and :class:`Outputs` (the arrays they fill).
 """
 
 from __future__ import annotations
 
 import math
 
+from typing import NamedTuple
+
 import numba as nb
 import numpy as np
+
+class Refs(NamedTuple):
+    """The drones' references: terms (``tracks.TrackTerms``) and time lags (n,), s."""
+
+    poly: np.ndarray
+    cos_amp: np.ndarray
+    sin_amp: np.ndarray
+    freqs: np.ndarray
+    lag: np.ndarray
+
+
+class Law(NamedTuple):
+    """What the control law and the model need: gains (12,), phys (7,), mix and mix_inv (4, 4)."""
+
+    gains: np.ndarray
+    phys: np.ndarray
+    mix: np.ndarray
+    mix_inv: np.ndarray
+
+
+class Outputs(NamedTuple):
+    """What a flight loop fills: pos, ref, att (n_t, n, 3); state (n_t, n, 12) and rotor
+    (n_t, n, 4), or (1, 1, ·) when not recorded; acc (n, N_ACC), columns ACC_*."""
+
+    pos: np.ndarray
+    ref: np.ndarray
+    att: np.ndarray
+    state: np.ndarray
+    rotor: np.ndarray
+    acc: np.ndarray
+
+
+# per-drone accumulator columns of Outputs.acc
+ACC_TILT = 0  # largest tilt, rad
+ACC_TILT_SAMPLE = 1  # the sample it happened at
+ACC_TOP_W2 = 2  # largest commanded ω², rad²/s²
+ACC_SATURATED = 3  # samples with a command outside [0, ω_max]
+ACC_STOPPED = 4  # first sample not reached (−1: flew to the end)
+N_ACC = 5
 
 JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 # small helpers are inlined into the loops: a call with array arguments costs more than their work
@@ -94,17 +138,28 @@ def errors_from_state(s, ref, g, e):
 
 
 @nb.njit(**INLINE)
-def input_law(e, ref, gains, phys, u):
-    """Input u = [T − m g, τφ, τθ, τψ] from the errors (eq. 36 corrected, ε = −K e)."""
+def law_inputs(ex, ey, ez, ep, ref_x4, ref_y4, ref_z2, ref_psi2, gains, phys):
+    """The thesis's control law, the one place it is written (eq. 36 corrected, ε = −K e).
+
+    ``ex``, ``ey`` (4 errors each), ``ez``, ``ep`` (2 each) are the chains' error states;
+    ``ref_x4``, ``ref_y4`` the references' 4th derivatives, ``ref_z2``, ``ref_psi2`` the 2nd.
+    Returns u = (T − m g, τφ, τθ, τψ). Both simulators call it.
+    """
     g, m, Ixx, Iyy, Izz = phys[0], phys[1], phys[2], phys[3], phys[4]
-    eps1 = -(gains[0] * e[0] + gains[1] * e[1] + gains[2] * e[2] + gains[3] * e[3])
-    eps2 = -(gains[4] * e[4] + gains[5] * e[5] + gains[6] * e[6] + gains[7] * e[7])
-    eps3 = -(gains[8] * e[8] + gains[9] * e[9])
-    eps4 = -(gains[10] * e[10] + gains[11] * e[11])
-    u[0] = m * (ref[2, 2] - eps3)
-    u[1] = -(Ixx / g) * (ref[1, 4] - eps2)
-    u[2] = (Iyy / g) * (ref[0, 4] - eps1)
-    u[3] = Izz * (ref[3, 2] - eps4)
+    eps1 = -(gains[0] * ex[0] + gains[1] * ex[1] + gains[2] * ex[2] + gains[3] * ex[3])
+    eps2 = -(gains[4] * ey[0] + gains[5] * ey[1] + gains[6] * ey[2] + gains[7] * ey[3])
+    eps3 = -(gains[8] * ez[0] + gains[9] * ez[1])
+    eps4 = -(gains[10] * ep[0] + gains[11] * ep[1])
+    return m * (ref_z2 - eps3), -(Ixx / g) * (ref_y4 - eps2), (Iyy / g) * (ref_x4 - eps1), Izz * (ref_psi2 - eps4)
+
+
+@nb.njit(**INLINE)
+def input_law(e, ref, gains, phys, u):
+    """:func:`law_inputs` for an error vector ``e`` (12,) and a reference ``ref`` (4, 5), into ``u``."""
+    u[0], u[1], u[2], u[3] = law_inputs(
+        (e[0], e[1], e[2], e[3]), (e[4], e[5], e[6], e[7]), (e[8], e[9]), (e[10], e[11]),
+        ref[0, 4], ref[1, 4], ref[2, 2], ref[3, 2], gains, phys,
+    )  # fmt: skip
 
 
 @nb.njit(**INLINE)

@@ -4,8 +4,8 @@ Time runs in the outer loop and drones in the inner one, so each sample's output
 contiguously; drones are independent (each flies its own reference with the same controller),
 so no Python runs per drone or per step. Layouts as in ``_kernels``.
 
-``acc`` (n_drones, 5) collects per drone: [max tilt (rad), its sample, max commanded ω²
-(rad²/s²), samples with a command outside [0, ω_max], first sample not reached (−1: none)].
+The loops take their arrays grouped (``_kernels.Refs``, ``Law``, ``Outputs``); ``out.acc``
+(n_drones, N_ACC) collects per drone the columns ``ACC_*`` named in ``_kernels``.
 """
 
 from __future__ import annotations
@@ -18,11 +18,17 @@ import numba as nb
 import numpy as np
 
 from ._kernels import (
+    ACC_STOPPED,
+    ACC_SATURATED,
+    ACC_TILT,
+    ACC_TILT_SAMPLE,
+    ACC_TOP_W2,
     INLINE,
     JIT,
     closed_loop_rhs,
     errors_from_state,
     input_law,
+    law_inputs,
     reference_at,
     rotor_command,
 )
@@ -49,12 +55,13 @@ CHUNKS = 16  # drone chunks handed to the threads
 
 
 @nb.njit(**INLINE)
-def _record(k, j, s, ref, gains, phys, mix_inv, e, u, w2, out_pos, out_ref, out_att, out_state, out_rotor, acc):
+def _record(k, j, s, ref, law, e, u, w2, out):
     """Write sample k of drone j (state ``s``, reference ``ref``) and update its accumulators."""
-    errors_from_state(s, ref, phys[0], e)
-    input_law(e, ref, gains, phys, u)
-    rotor_command(u, phys, mix_inv, w2)
-    wmax2 = phys[6] * phys[6]
+    errors_from_state(s, ref, law.phys[0], e)
+    input_law(e, ref, law.gains, law.phys, u)
+    rotor_command(u, law.phys, law.mix_inv, w2)
+    acc = out.acc
+    wmax2 = law.phys[6] * law.phys[6]
     sat = False
     top = 0.0
     for i in range(4):
@@ -63,101 +70,98 @@ def _record(k, j, s, ref, gains, phys, mix_inv, e, u, w2, out_pos, out_ref, out_
         if w2[i] > top:
             top = w2[i]
     if sat:
-        acc[j, 3] += 1.0
-    if top > acc[j, 2]:
-        acc[j, 2] = top
+        acc[j, ACC_SATURATED] += 1.0
+    if top > acc[j, ACC_TOP_W2]:
+        acc[j, ACC_TOP_W2] = top
     for c in range(3):
-        out_ref[k, j, c] = ref[c, 0]
-    out_pos[k, j, 0] = s[0]
-    out_pos[k, j, 1] = s[2]
-    out_pos[k, j, 2] = s[4]
-    out_att[k, j, 0] = s[6]
-    out_att[k, j, 1] = s[8]
-    out_att[k, j, 2] = s[10]
-    if out_state.shape[0] > 1:
+        out.ref[k, j, c] = ref[c, 0]
+    out.pos[k, j, 0] = s[0]
+    out.pos[k, j, 1] = s[2]
+    out.pos[k, j, 2] = s[4]
+    out.att[k, j, 0] = s[6]
+    out.att[k, j, 1] = s[8]
+    out.att[k, j, 2] = s[10]
+    if out.state.shape[0] > 1:
         for i in range(12):
-            out_state[k, j, i] = s[i]
-    if out_rotor.shape[0] > 1:
+            out.state[k, j, i] = s[i]
+    if out.rotor.shape[0] > 1:
         for i in range(4):  # the speeds the rotors can actually turn
-            out_rotor[k, j, i] = math.sqrt(min(max(w2[i], 0.0), wmax2))
+            out.rotor[k, j, i] = math.sqrt(min(max(w2[i], 0.0), wmax2))
     # tilt = acos(cos φ cos θ) ≤ sqrt(φ² + θ²) (spherical Pythagoras): only then can it be a new max
     r2 = s[6] * s[6] + s[8] * s[8]
-    if r2 > acc[j, 0] * acc[j, 0]:
+    if r2 > acc[j, ACC_TILT] * acc[j, ACC_TILT]:
         tilt = math.acos(min(1.0, max(-1.0, math.cos(s[6]) * math.cos(s[8]))))
-        if tilt > acc[j, 0]:
-            acc[j, 0] = tilt
-            acc[j, 1] = k
+        if tilt > acc[j, ACC_TILT]:
+            acc[j, ACC_TILT] = tilt
+            acc[j, ACC_TILT_SAMPLE] = k
 
 
 @nb.njit(**JIT)
 def _reset(acc, j0, j1):
     for j in range(j0, j1):
-        acc[j, 0] = 0.0
-        acc[j, 1] = 0.0
-        acc[j, 2] = 0.0
-        acc[j, 3] = 0.0
-        acc[j, 4] = -1.0
+        acc[j, ACC_TILT] = 0.0
+        acc[j, ACC_TILT_SAMPLE] = 0.0
+        acc[j, ACC_TOP_W2] = 0.0
+        acc[j, ACC_SATURATED] = 0.0
+        acc[j, ACC_STOPPED] = -1.0
+
+
+@nb.njit(**INLINE)
+def _rhs(s, ref, law, e, u, w2, ds):
+    return closed_loop_rhs(s, ref, law.gains, law.phys, law.mix, law.mix_inv, e, u, w2, ds)
 
 
 REFINE = 8  # RK4 pieces a step is split into when a rotor saturates inside it
 
 
 @nb.njit(**INLINE)
-def _ref(poly, cos_amp, sin_amp, j, freqs, tau, cs, ref):
-    reference_at(poly, cos_amp, sin_amp, j, freqs, tau, cs, ref)
+def _ref(refs, j, tau, cs, ref):
+    reference_at(refs.poly, refs.cos_amp, refs.sin_amp, j, refs.freqs, tau, cs, ref)
     return ref
 
 
 @nb.njit(**INLINE)
-def _rk4(poly, cos_amp, sin_amp, j, freqs, tau, h, s, k1, gains, phys, mix, mix_inv, cs, rm, r1, e, u, w2, k2, k3, k4, tmp, out):
+def _rk4(refs, j, tau, h, s, k1, law, cs, rm, r1, e, u, w2, k2, k3, k4, tmp, out):
     """One RK4 step of the closed loop from (τ, s) with first stage k1 = f(τ, s) into ``out``;
     ``r1`` is left holding the reference at τ + h. Returns True if any stage saturated."""
-    reference_at(poly, cos_amp, sin_amp, j, freqs, tau + 0.5 * h, cs, rm)
-    reference_at(poly, cos_amp, sin_amp, j, freqs, tau + h, cs, r1)
+    _ref(refs, j, tau + 0.5 * h, cs, rm)
+    _ref(refs, j, tau + h, cs, r1)
     for i in range(12):
         tmp[i] = s[i] + 0.5 * h * k1[i]
-    sat = closed_loop_rhs(tmp, rm, gains, phys, mix, mix_inv, e, u, w2, k2)
+    sat = _rhs(tmp, rm, law, e, u, w2, k2)
     for i in range(12):
         tmp[i] = s[i] + 0.5 * h * k2[i]
-    sat |= closed_loop_rhs(tmp, rm, gains, phys, mix, mix_inv, e, u, w2, k3)
+    sat |= _rhs(tmp, rm, law, e, u, w2, k3)
     for i in range(12):
         tmp[i] = s[i] + h * k3[i]
-    sat |= closed_loop_rhs(tmp, r1, gains, phys, mix, mix_inv, e, u, w2, k4)
+    sat |= _rhs(tmp, r1, law, e, u, w2, k4)
     for i in range(12):
         out[i] = s[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
     return sat
 
 
 @nb.njit(**PAR)
-def simulate_nonlinear(
-    poly, cos_amp, sin_amp, freqs, lag, s0, gains, phys, mix, mix_inv,
-    dt, m, n_sub, n_samples, err_bound, out_pos, out_ref, out_att, out_state, out_rotor, acc,
-):  # fmt: skip
+def simulate_nonlinear(refs, law, s0, dt, per_step, n_sub, n_samples, err_bound, out):
     """Fly every drone: chunks of drones run in parallel where a thread-safe layer exists."""
-    n = poly.shape[0]
+    n = refs.poly.shape[0]
     chunks = min(n, CHUNKS)
     for c in nb.prange(chunks):
-        _nonlinear_range(
-            c * n // chunks, (c + 1) * n // chunks, poly, cos_amp, sin_amp, freqs, lag, s0, gains, phys, mix,
-            mix_inv, dt, m, n_sub, n_samples, err_bound, out_pos, out_ref, out_att, out_state, out_rotor, acc,
-        )  # fmt: skip
+        nonlinear_range(c * n // chunks, (c + 1) * n // chunks, refs, law, s0, dt, per_step, n_sub, n_samples, err_bound, out)
 
 
 @nb.njit(**JIT)
-def _nonlinear_range(
-    j0, j1, poly, cos_amp, sin_amp, freqs, lag, s0, gains, phys, mix, mix_inv,
-    dt, m, n_sub, n_samples, err_bound, out_pos, out_ref, out_att, out_state, out_rotor, acc,
-):  # fmt: skip
-    """Fixed-step RK4 of the closed loop (controller, rotor clipping, Newton–Euler).
+def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_bound, out):
+    """Fixed-step RK4 of the closed loop (controller, rotor clipping, Newton–Euler), drones j0..j1.
 
-    A macro step of ``m`` samples (``m·dt`` s) is taken in ``n_sub`` RK4 steps; when m > 1 the
+    A macro step of ``per_step`` samples (``per_step·dt`` s) is taken in ``n_sub`` RK4 steps; when per_step > 1 the
     samples inside it come from cubic Hermite interpolation of the state (same order as RK4).
     A drone stops at its first diverged step: non-finite state, tilt past 90°, |θ| near the
     Euler singularity (1.45 rad), or position error over ``err_bound`` m.
     """
-    n = poly.shape[0]
-    K = freqs.shape[0]
-    H = dt * m
+    n = refs.poly.shape[0]
+    K = refs.freqs.shape[0]
+    lag = refs.lag
+    H = dt * per_step
     h = H / n_sub
     S = s0.copy()
     F = np.empty((n, 12))
@@ -179,16 +183,16 @@ def _nonlinear_range(
     r1 = np.empty((4, 5))
     rq = np.empty((4, 5))
     alive = np.ones(n, dtype=np.bool_)
-    _reset(acc, j0, j1)
+    _reset(out.acc, j0, j1)
     for j in range(j0, j1):
-        reference_at(poly, cos_amp, sin_amp, j, freqs, -lag[j], cs, r1)
+        _ref(refs, j, -lag[j], cs, r1)
         for i in range(12):
             s[i] = S[j, i]
-        closed_loop_rhs(s, r1, gains, phys, mix, mix_inv, e, u, w2, k2)
+        _rhs(s, r1, law, e, u, w2, k2)
         for i in range(12):
             F[j, i] = k2[i]
-        _record(0, j, s, r1, gains, phys, mix_inv, e, u, w2, out_pos, out_ref, out_att, out_state, out_rotor, acc)
-    n_macro = (n_samples - 1 + m - 1) // m
+        _record(0, j, s, r1, law, e, u, w2, out)
+    n_macro = (n_samples - 1 + per_step - 1) // per_step
     for step in range(n_macro):
         t0 = step * H
         for j in range(j0, j1):
@@ -204,16 +208,14 @@ def _nonlinear_range(
                 ts = t0 + q * h - lj
                 for i in range(12):
                     k1[i] = F[j, i]
-                sat = _rk4(poly, cos_amp, sin_amp, j, freqs, ts, h, s, k1, gains, phys, mix, mix_inv,
-                           cs, rm, r1, e, u, w2, k2, k3, k4, tmp, snew)  # fmt: skip
+                sat = _rk4(refs, j, ts, h, s, k1, law, cs, rm, r1, e, u, w2, k2, k3, k4, tmp, snew)
                 if sat:
                     # a rotor hit its limit inside the step: the right-hand side has a kink there,
                     # so redo the step in REFINE pieces to keep the accuracy of the smooth parts
                     hr = h / REFINE
                     for r in range(REFINE):
-                        closed_loop_rhs(s, _ref(poly, cos_amp, sin_amp, j, freqs, ts + r * hr, cs, rq), gains, phys, mix, mix_inv, e, u, w2, k1)
-                        _rk4(poly, cos_amp, sin_amp, j, freqs, ts + r * hr, hr, s, k1, gains, phys, mix, mix_inv,
-                             cs, rm, r1, e, u, w2, k2, k3, k4, tmp, snew)  # fmt: skip
+                        _rhs(s, _ref(refs, j, ts + r * hr, cs, rq), law, e, u, w2, k1)
+                        _rk4(refs, j, ts + r * hr, hr, s, k1, law, cs, rm, r1, e, u, w2, k2, k3, k4, tmp, snew)
                         for i in range(12):
                             s[i] = snew[i]
                 else:
@@ -235,69 +237,54 @@ def _nonlinear_range(
                     diverged = True
                     break
                 # f at the new state is the next step's first stage (and the Hermite slope)
-                closed_loop_rhs(s, r1, gains, phys, mix, mix_inv, e, u, w2, k2)
+                _rhs(s, r1, law, e, u, w2, k2)
                 for i in range(12):
                     F[j, i] = k2[i]
             if diverged:
                 alive[j] = False
-                acc[j, 4] = step * m + 1
+                out.acc[j, ACC_STOPPED] = step * per_step + 1
                 continue
             for i in range(12):
                 S[j, i] = s[i]
-            for qq in range(1, m + 1):
-                k = step * m + qq
+            for qq in range(1, per_step + 1):
+                k = step * per_step + qq
                 if k >= n_samples:
                     break
-                if qq == m:
-                    _record(k, j, s, r1, gains, phys, mix_inv, e, u, w2, out_pos, out_ref, out_att, out_state, out_rotor, acc)
+                if qq == per_step:
+                    _record(k, j, s, r1, law, e, u, w2, out)
                 else:
-                    th = qq / m
+                    th = qq / per_step
                     h00 = (1.0 + 2.0 * th) * (1.0 - th) * (1.0 - th)
                     h10 = th * (1.0 - th) * (1.0 - th)
                     h01 = th * th * (3.0 - 2.0 * th)
                     h11 = th * th * (th - 1.0)
                     for i in range(12):
                         si[i] = h00 * sa[i] + H * h10 * fa[i] + h01 * s[i] + H * h11 * F[j, i]
-                    reference_at(poly, cos_amp, sin_amp, j, freqs, k * dt - lj, cs, rq)
-                    _record(k, j, si, rq, gains, phys, mix_inv, e, u, w2, out_pos, out_ref, out_att, out_state, out_rotor, acc)
+                    _ref(refs, j, k * dt - lj, cs, rq)
+                    _record(k, j, si, rq, law, e, u, w2, out)
 
 
 @nb.njit(**PAR)
-def simulate_linear(
-    poly, cos_amp, sin_amp, freqs, lag, e0, phi, gains, phys, mix_inv, dt, n_samples,
-    out_pos, out_ref, out_att, out_state, out_rotor, acc,
-):  # fmt: skip
+def simulate_linear(refs, law, e0, phi, dt, n_samples, out):
     """Every drone's exact linear flight; chunks of drones in parallel where possible."""
-    n = poly.shape[0]
+    n = refs.poly.shape[0]
     chunks = min(n, CHUNKS)
     for c in nb.prange(chunks):
-        _linear_range(
-            c * n // chunks, (c + 1) * n // chunks, poly, cos_amp, sin_amp, freqs, lag, e0, phi, gains, phys,
-            mix_inv, dt, n_samples, out_pos, out_ref, out_att, out_state, out_rotor, acc,
-        )  # fmt: skip
+        linear_range(c * n // chunks, (c + 1) * n // chunks, refs, law, e0, phi, dt, n_samples, out)
 
 
 BLOCK = 64  # drones flown together: their working arrays stay in the L1/L2 cache
 
 
 @nb.njit(**JIT)
-def _linear_range(
-    j0, j1, poly, cos_amp, sin_amp, freqs, lag, e0, phi, gains, phys, mix_inv, dt, n_samples,
-    out_pos, out_ref, out_att, out_state, out_rotor, acc,
-):  # fmt: skip
+def linear_range(j0, j1, refs, law, e0, phi, dt, n_samples, out):
     """Drones j0..j1, a block of at most BLOCK drones at a time."""
     for b0 in range(j0, j1, BLOCK):
-        _linear_block(
-            b0, min(b0 + BLOCK, j1), poly, cos_amp, sin_amp, freqs, lag, e0, phi, gains, phys, mix_inv, dt,
-            n_samples, out_pos, out_ref, out_att, out_state, out_rotor, acc,
-        )  # fmt: skip
+        _linear_block(b0, min(b0 + BLOCK, j1), refs, law, e0, phi, dt, n_samples, out)
 
 
 @nb.njit(**JIT)
-def _linear_block(
-    j0, j1, poly, cos_amp, sin_amp, freqs, lag, e0, phi, gains, phys, mix_inv, dt, n_samples,
-    out_pos, out_ref, out_att, out_state, out_rotor, acc,
-):  # fmt: skip
+def _linear_block(j0, j1, refs, law, e0, phi, dt, n_samples, out):
     """Exact sampled solution of the linear closed loop: e_{k+1} = Φ e_k, Φ = exp(A_cl dt).
 
     With perfect feedforward the thesis's linear model has error dynamics ė = A_cl e exactly, so
@@ -307,34 +294,38 @@ def _linear_block(
     advances by one rotation per sample instead of new sines and cosines; only the derivatives
     the outputs need are summed. Drones j0..j1 are held as structure of arrays (quantity, drone),
     so the inner loops run over drones without branches; the outputs, interleaved per drone,
-    are scattered in a separate loop.
+    are scattered in a separate loop. The input (for the rotor speeds) is the shared control
+    law ``law_inputs``.
     """
-    m = j1 - j0
+    poly, cos_amp, sin_amp, freqs, lag = refs.poly, refs.cos_amp, refs.sin_amp, refs.freqs, refs.lag
+    gains, phys, mix_inv = law.gains, law.phys, law.mix_inv
+    out_pos, out_ref, out_att, out_state, out_rotor, acc = out.pos, out.ref, out.att, out.state, out.rotor, out.acc
+    width = j1 - j0
     K = freqs.shape[0]
-    g, mass, Ixx, Iyy, Izz, wmax2 = phys[0], phys[1], phys[2], phys[3], phys[4], phys[6] * phys[6]
+    g, mass, wmax2 = phys[0], phys[1], phys[6] * phys[6]
     full_state = out_state.shape[0] > 1
     rotors = out_rotor.shape[0] > 1
-    E = np.empty((12, m))
-    En = np.empty((12, m))
-    V0 = np.empty((4, K, m))
-    V1 = np.empty((4, K, m))
-    P0 = np.empty((4, m))
-    P1 = np.empty((4, m))
+    E = np.empty((12, width))
+    En = np.empty((12, width))
+    V0 = np.empty((4, K, width))
+    V1 = np.empty((4, K, width))
+    P0 = np.empty((4, width))
+    P1 = np.empty((4, width))
     # the reference's sums at this sample: X0 value; X1, X2, X3, X4 the harmonic parts of its derivatives
-    X0 = np.empty((4, m))
-    X1 = np.empty((4, m))
-    X2 = np.empty((4, m))
-    X3 = np.empty((2, m))
-    X4 = np.empty((2, m))
-    Y = np.empty((13, m))  # this sample's outputs: position, reference, attitude, ω² of the 4 rotors
-    lg = np.empty(m)
-    sat = np.zeros(m, dtype=np.int64)
-    top = np.zeros(m)
+    X0 = np.empty((4, width))
+    X1 = np.empty((4, width))
+    X2 = np.empty((4, width))
+    X3 = np.empty((2, width))
+    X4 = np.empty((2, width))
+    Y = np.empty((13, width))  # this sample's outputs: position, reference, attitude, ω² of the 4 rotors
+    lg = np.empty(width)
+    sat = np.zeros(width, dtype=np.int64)
+    top = np.zeros(width)
     rot = np.empty((K, 2))
     for kk in range(K):
         rot[kk, 0] = math.cos(freqs[kk] * dt)
         rot[kk, 1] = math.sin(freqs[kk] * dt)
-    for q in range(m):
+    for q in range(width):
         j = j0 + q
         lg[q] = lag[j]
         for i in range(12):
@@ -349,9 +340,6 @@ def _linear_block(
                 V0[c, kk, q] = a * cth + b * sth
                 V1[c, kk, q] = b * cth - a * sth
     _reset(acc, j0, j1)
-    kx1, kx2, kx3, kx4 = gains[0], gains[1], gains[2], gains[3]
-    ky1, ky2, ky3, ky4 = gains[4], gains[5], gains[6], gains[7]
-    kz1, kz2, kp1, kp2 = gains[8], gains[9], gains[10], gains[11]
     m00, m01, m02, m03 = mix_inv[0, 0], mix_inv[0, 1], mix_inv[0, 2], mix_inv[0, 3]
     m10, m11, m12, m13 = mix_inv[1, 0], mix_inv[1, 1], mix_inv[1, 2], mix_inv[1, 3]
     m20, m21, m22, m23 = mix_inv[2, 0], mix_inv[2, 1], mix_inv[2, 2], mix_inv[2, 3]
@@ -360,40 +348,40 @@ def _linear_block(
         t = k * dt
         # the reference: value and the derivatives used below (d²/dt² of all, d⁴/dt⁴ of x and y)
         for c in range(4):
-            for q in range(m):
+            for q in range(width):
                 X0[c, q] = P0[c, q] + P1[c, q] * (t - lg[q])
                 X2[c, q] = 0.0
             for kk in range(K):
                 w2_ = freqs[kk] * freqs[kk]
-                for q in range(m):
+                for q in range(width):
                     X0[c, q] += V0[c, kk, q]
                     X2[c, q] -= w2_ * V0[c, kk, q]
         for c in range(2):
-            for q in range(m):
+            for q in range(width):
                 X4[c, q] = 0.0
             for kk in range(K):
                 w2_ = freqs[kk] * freqs[kk]
-                for q in range(m):
+                for q in range(width):
                     X4[c, q] += w2_ * w2_ * V0[c, kk, q]
         if full_state:  # first and third derivatives: only the full state reports them
             for c in range(4):
-                for q in range(m):
+                for q in range(width):
                     X1[c, q] = 0.0
                 for kk in range(K):
                     w = freqs[kk]
-                    for q in range(m):
+                    for q in range(width):
                         X1[c, q] += w * V1[c, kk, q]
             for c in range(2):
-                for q in range(m):
+                for q in range(width):
                     X3[c, q] = 0.0
                 for kk in range(K):
                     w = freqs[kk]
-                    for q in range(m):
+                    for q in range(width):
                         X3[c, q] -= w * w * w * V1[c, kk, q]
         # outputs and the input law (eq. 36 corrected) with the rotor speeds it asks for, in
         # short loops over few arrays each (LLVM vectorises the rotor-limit loop only so, as the
         # kernel's assembly shows)
-        for q in range(m):
+        for q in range(width):
             Y[0, q] = X0[0, q] - E[0, q]
             Y[1, q] = X0[1, q] - E[4, q]
             Y[2, q] = X0[2, q] - E[8, q]
@@ -403,33 +391,33 @@ def _linear_block(
             Y[6, q] = (E[6, q] - X2[1, q]) / g
             Y[7, q] = (X2[0, q] - E[2, q]) / g
             Y[8, q] = X0[3, q] - E[10, q]
-        for q in range(m):
-            u0 = mass * (X2[2, q] + kz1 * E[8, q] + kz2 * E[9, q])
-            u1 = -(Ixx / g) * (X4[1, q] + ky1 * E[4, q] + ky2 * E[5, q] + ky3 * E[6, q] + ky4 * E[7, q])
-            u2 = (Iyy / g) * (X4[0, q] + kx1 * E[0, q] + kx2 * E[1, q] + kx3 * E[2, q] + kx4 * E[3, q])
-            u3 = Izz * (X2[3, q] + kp1 * E[10, q] + kp2 * E[11, q])
+        for q in range(width):
+            u0, u1, u2, u3 = law_inputs(
+                (E[0, q], E[1, q], E[2, q], E[3, q]), (E[4, q], E[5, q], E[6, q], E[7, q]), (E[8, q], E[9, q]),
+                (E[10, q], E[11, q]), X4[0, q], X4[1, q], X2[2, q], X2[3, q], gains, phys,
+            )  # fmt: skip
             thrust = mass * g + u0
             Y[9, q] = m00 * thrust + m01 * u1 + m02 * u2 + m03 * u3
             Y[10, q] = m10 * thrust + m11 * u1 + m12 * u2 + m13 * u3
             Y[11, q] = m20 * thrust + m21 * u1 + m22 * u2 + m23 * u3
             Y[12, q] = m30 * thrust + m31 * u1 + m32 * u2 + m33 * u3
-        for q in range(m):
+        for q in range(width):
             lo = min(min(Y[9, q], Y[10, q]), min(Y[11, q], Y[12, q]))
             hi = max(max(Y[9, q], Y[10, q]), max(Y[11, q], Y[12, q]))
             sat[q] += (lo < 0.0) | (hi > wmax2)
             top[q] = max(top[q], hi)
-        for q in range(m):
+        for q in range(width):
             j = j0 + q
             for i in range(3):
                 out_pos[k, j, i] = Y[i, q]
                 out_ref[k, j, i] = Y[3 + i, q]
                 out_att[k, j, i] = Y[6 + i, q]
         if rotors:
-            for q in range(m):
+            for q in range(width):
                 for i in range(4):  # the speeds the rotors can actually turn
                     out_rotor[k, j0 + q, i] = math.sqrt(min(max(Y[9 + i, q], 0.0), wmax2))
         if full_state:
-            for q in range(m):
+            for q in range(width):
                 j = j0 + q
                 out_state[k, j, 0] = Y[0, q]
                 out_state[k, j, 1] = P1[0, q] + X1[0, q] - E[1, q]
@@ -444,33 +432,33 @@ def _linear_block(
                 out_state[k, j, 10] = Y[8, q]
                 out_state[k, j, 11] = P1[3, q] + X1[3, q] - E[11, q]
         # tilt = acos(cos φ cos θ) ≤ sqrt(φ² + θ²): exact only where it can be a new maximum
-        for q in range(m):
+        for q in range(width):
             j = j0 + q
-            if Y[6, q] * Y[6, q] + Y[7, q] * Y[7, q] > acc[j, 0] * acc[j, 0]:
+            if Y[6, q] * Y[6, q] + Y[7, q] * Y[7, q] > acc[j, ACC_TILT] * acc[j, ACC_TILT]:
                 tilt = math.acos(min(1.0, max(-1.0, math.cos(Y[6, q]) * math.cos(Y[7, q]))))
-                if tilt > acc[j, 0]:
-                    acc[j, 0] = tilt
-                    acc[j, 1] = k
+                if tilt > acc[j, ACC_TILT]:
+                    acc[j, ACC_TILT] = tilt
+                    acc[j, ACC_TILT_SAMPLE] = k
         # advance the errors exactly, block by block, and the harmonics by one rotation
         for b0, bn in ((0, 4), (4, 4), (8, 2), (10, 2)):
             for r in range(b0, b0 + bn):
-                for q in range(m):
+                for q in range(width):
                     En[r, q] = 0.0
                 for c in range(b0, b0 + bn):
                     p = phi[r, c]
-                    for q in range(m):
+                    for q in range(width):
                         En[r, q] += p * E[c, q]
         E, En = En, E
         for c in range(4):
             for kk in range(K):
                 cr, sr = rot[kk, 0], rot[kk, 1]
-                for q in range(m):
+                for q in range(width):
                     a0 = V0[c, kk, q]
                     V0[c, kk, q] = a0 * cr + V1[c, kk, q] * sr
                     V1[c, kk, q] = V1[c, kk, q] * cr - a0 * sr
-    for q in range(m):
-        acc[j0 + q, 2] = top[q]
-        acc[j0 + q, 3] = sat[q]
+    for q in range(width):
+        acc[j0 + q, ACC_TOP_W2] = top[q]
+        acc[j0 + q, ACC_SATURATED] = sat[q]
 
 
 @nb.njit(**JIT)

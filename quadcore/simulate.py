@@ -1,7 +1,8 @@
 """Simulators of a whole formation: the thesis's linear model and the full nonlinear model.
 
-Both are vectorised across drones in compiled kernels (``_kernels``): no Python loop over
-drones or time steps. The result is a :class:`FlightResult`; a flight that diverges is a result
+Both run in compiled loops (``_loops``, built from the pieces in ``_kernels``): Python runs
+once per flight (and once per drone to form the linear model's start errors), never per time
+step. The result is a :class:`FlightResult`; a flight that diverges is a result
 with ``status == "diverged"`` whose arrays stop at the last good sample (never NaN).
 """
 
@@ -83,20 +84,21 @@ class FlightResult:
 
 
 def integrator_step(design: ControllerDesign, terms: TrackTerms, sample_step: float) -> tuple[float, int, int]:
-    """The nonlinear RK4 step h (s), samples per macro step m, and RK4 steps per macro step.
+    """The nonlinear RK4 step h (s), samples per macro step, and RK4 steps per macro step.
 
-    h ≤ 0.04 s and h·max(|p|, ω_track) ≤ 0.1. Where that allows a step longer than the sample
-    step, h is a whole number m of samples and the samples between are Hermite-interpolated;
-    otherwise m = 1 and each sample step is split into n_sub RK4 steps. A test shows the result
-    agrees with a tight-tolerance ``solve_ivp`` reference.
+    h ≤ 0.04 s and h·max(|p|, 2 max ω_k) ≤ 0.1, with p the poles and ω_k the track's
+    frequencies (twice the largest, for the harmonics the references carry). Where that allows
+    a step longer than the sample step, h is a whole number of samples and the samples between
+    are Hermite-interpolated; otherwise one sample step is split into n_sub RK4 steps. A test
+    shows the result agrees with a tight-tolerance ``solve_ivp`` reference.
     """
-    rates = [float(np.max(np.abs(design.poles.all())))]
+    rates = [design.fastest_rate]
     if terms.freqs.size:
         rates.append(2.0 * float(np.max(np.abs(terms.freqs))))
     h_max = min(MAX_STEP, STEP_TIMES_POLE / max(rates))
     if h_max >= sample_step:
-        m = int(math.floor(h_max / sample_step + 1e-9))
-        return m * sample_step, m, 1
+        per_step = int(math.floor(h_max / sample_step + 1e-9))
+        return per_step * sample_step, per_step, 1
     n_sub = math.ceil(sample_step / h_max - 1e-9)
     return sample_step / n_sub, 1, n_sub
 
@@ -148,16 +150,16 @@ def simulate(
     n = terms.poly.shape[0]
     s0 = np.ascontiguousarray(start_states, dtype=float).reshape(n, 12)
     lag = np.ascontiguousarray(lag, dtype=float).reshape(n)
-    phys = physics_vector(params)
-    mix = params.mixer()
-    mix_inv = params.mixer_inverse()
-    gains = design.gain_vector
-    out_pos = np.empty((n_samples, n, 3))
-    out_ref = np.empty((n_samples, n, 3))
-    out_att = np.empty((n_samples, n, 3))
-    out_state = np.empty((n_samples, n, 12)) if record_states else np.empty((1, 1, 12))
-    out_rotor = np.empty((n_samples, n, 4)) if record_rotors else np.empty((1, 1, 4))
-    acc = np.zeros((n, 5))
+    refs = _kernels.Refs(terms.poly, terms.cos_amp, terms.sin_amp, terms.freqs, lag)
+    law = _kernels.Law(design.gain_vector, physics_vector(params), params.mixer(), params.mixer_inverse())
+    out = _kernels.Outputs(
+        pos=np.empty((n_samples, n, 3)),
+        ref=np.empty((n_samples, n, 3)),
+        att=np.empty((n_samples, n, 3)),
+        state=np.empty((n_samples, n, 12)) if record_states else np.empty((1, 1, 12)),
+        rotor=np.empty((n_samples, n, 4)) if record_rotors else np.empty((1, 1, 4)),
+        acc=np.zeros((n, _kernels.N_ACC)),
+    )
     ref0 = evaluate(terms, np.zeros(1), lag)[0]  # (n, 4, 5) at t = 0
 
     if model is Model.LINEAR:
@@ -165,32 +167,31 @@ def simulate(
         for j in range(n):  # start errors only: O(n), not in the time loop
             _kernels.errors_from_state(s0[j], ref0[j], params.g, e0[j])
         phi = design.transition_matrix(dt)
-        args = (terms.poly, terms.cos_amp, terms.sin_amp, terms.freqs, lag, e0, phi, gains, phys,
-                mix_inv, dt, n_samples, out_pos, out_ref, out_att, out_state, out_rotor, acc)  # fmt: skip
         if _parallel_pays(n * n_samples):
-            _loops.simulate_linear(*args)
+            _loops.simulate_linear(refs, law, e0, phi, dt, n_samples, out)
         else:
-            _loops._linear_range(0, n, *args)
+            _loops.linear_range(0, n, refs, law, e0, phi, dt, n_samples, out)
         step = dt
     else:
-        step, m, n_sub = integrator_step(design, terms, dt)
+        step, per_step, n_sub = integrator_step(design, terms, dt)
         start_err = float(np.max(np.linalg.norm(ref0[:, :3, 0] - s0[:, [0, 2, 4]], axis=1)))
         err_bound = max(1000.0, 10.0 * start_err)
-        args = (terms.poly, terms.cos_amp, terms.sin_amp, terms.freqs, lag, s0, gains, phys, mix,
-                mix_inv, dt, m, n_sub, n_samples, err_bound, out_pos, out_ref, out_att, out_state, out_rotor, acc)  # fmt: skip
-        if _parallel_pays(n * n_samples * 4 // m):
+        args = (refs, law, s0, dt, per_step, n_sub, n_samples, err_bound, out)
+        if _parallel_pays(n * n_samples * 4 // per_step):
             _loops.simulate_nonlinear(*args)
         else:
-            _loops._nonlinear_range(0, n, *args)
+            _loops.nonlinear_range(0, n, *args)
 
-    diverged = acc[:, 4] >= 0
+    acc = out.acc
+    stopped = acc[:, _kernels.ACC_STOPPED]
+    diverged = stopped >= 0
     n_valid = n_samples
     status, message, diverged_at, bad = "ok", "flight completed", None, ()
     if diverged.any():
-        first = int(acc[diverged, 4].min())
+        first = int(stopped[diverged].min())
         # the sample `first` itself was not reached: keep samples [0, first)
         n_valid = max(1, first)
-        bad = tuple(int(j) for j in np.flatnonzero(diverged & (acc[:, 4] == first)))
+        bad = tuple(int(j) for j in np.flatnonzero(diverged & (stopped == first)))
         diverged_at = first * dt  # s: the divergence happened within the step before
         status = "diverged"
         names = ", ".join(f"#{j}" for j in bad[:5]) + ("…" if len(bad) > 5 else "")
@@ -199,21 +200,21 @@ def simulate(
             f"singularity or runaway error); data end at t = {(n_valid - 1) * dt:.2f} s"
         )
     t = np.arange(n_valid) * dt
-    flown = np.where(diverged, acc[:, 4], n_samples)  # samples each drone itself flew
+    flown = np.where(diverged, stopped, n_samples)  # samples each drone itself flew
     return FlightResult(
         model=model,
         status=status,
         message=message,
         t=t,
-        positions=out_pos[:n_valid],
-        attitudes=out_att[:n_valid],
-        references=out_ref[:n_valid],
-        states=out_state[:n_valid] if record_states else None,
-        rotor_speeds=out_rotor[:n_valid] if record_rotors else None,
-        max_tilt=acc[:, 0].copy(),
-        max_tilt_time=acc[:, 1] * dt,
-        max_rotor_speed=np.sqrt(acc[:, 2]),
-        saturated_fraction=acc[:, 3] / np.maximum(flown, 1),
+        positions=out.pos[:n_valid],
+        attitudes=out.att[:n_valid],
+        references=out.ref[:n_valid],
+        states=out.state[:n_valid] if record_states else None,
+        rotor_speeds=out.rotor[:n_valid] if record_rotors else None,
+        max_tilt=acc[:, _kernels.ACC_TILT].copy(),
+        max_tilt_time=acc[:, _kernels.ACC_TILT_SAMPLE] * dt,
+        max_rotor_speed=np.sqrt(acc[:, _kernels.ACC_TOP_W2]),
+        saturated_fraction=acc[:, _kernels.ACC_SATURATED] / np.maximum(flown, 1),
         rotor_limit=params.omega_limit,
         step=step,
         diverged_at=diverged_at,

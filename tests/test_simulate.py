@@ -189,8 +189,9 @@ def test_concurrent_simulations_from_threads_agree():
 
 
 def test_linear_rotor_speeds_follow_the_shared_input_law():
-    """The linear loop inlines the input law (eq. 36) and the mixer for speed: check them
-    against the shared kernels at every recorded state."""
+    """The linear loop reconstructs the state from errors and references held as structure of
+    arrays: its rotor speeds must be what the one control law and the mixer give at every
+    recorded state."""
     sc = _scenario(n_drones=4, duration=4.0)
     res = _fly(sc, "linear", record_states=True, record_rotors=True)
     terms, lag, _ = prepare(sc)
