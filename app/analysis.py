@@ -1,4 +1,4 @@
-"""The controller analysis a designer reads, as JSON-ready data (shared by API and GUI)."""
+"""The controller analysis a designer reads, as JSON-ready data (shared by API, CLI and GUI)."""
 
 from __future__ import annotations
 
@@ -6,14 +6,15 @@ import copy
 from functools import lru_cache
 from typing import Any
 
-from quadcore import CHAINS, Poles, QuadParams, Scenario, design, hover_linearization
+from quadcore import CHAINS, QuadParams, Scenario, hover_linearization
+from quadcore.controller import ControllerConfig
 
 
 @lru_cache(maxsize=128)
-def _analysis(poles: Poles, params: QuadParams, cone_angle: float) -> dict[str, Any]:
-    """Depends only on the poles, the parameters and the cone: the GUI re-simulates on every
+def _analysis(controller: ControllerConfig, params: QuadParams) -> dict[str, Any]:
+    """Depends only on the controller and the parameters: the GUI re-simulates on every
     slider move, most of which leave these alone."""
-    ctl = design(poles)
+    ctl = controller.design()
     lin = hover_linearization(params)
     eig = ctl.closed_loop_eigenvalues()
     return {
@@ -22,12 +23,12 @@ def _analysis(poles: Poles, params: QuadParams, cone_angle: float) -> dict[str, 
         "C": lin.C.tolist(),
         "controllability_rank": lin.controllability_rank,
         "observability_rank": lin.observability_rank,
-        "poles": poles.to_dict(),
+        "poles": controller.poles.to_dict(),
         "gains": {name: ctl.gains[name].tolist() for name in CHAINS},
         "K": ctl.K.tolist(),
         "closed_loop_eigenvalues": [[float(e.real), float(e.imag)] for e in eig],
-        "cone_angle": cone_angle,
-        "in_cone": ctl.in_cone(cone_angle),
+        "cone_angle": controller.cone_angle,
+        "in_cone": ctl.in_cone(controller.cone_angle),
         "settling_times": ctl.settling_times(),
         "units": {"poles": "rad/s", "settling_times": "s", "cone_angle": "deg"},
     }
@@ -35,4 +36,4 @@ def _analysis(poles: Poles, params: QuadParams, cone_angle: float) -> dict[str, 
 
 def analysis_dict(sc: Scenario) -> dict[str, Any]:
     """A, B, C, ranks, gains, K, closed-loop eigenvalues, cone check and settling times."""
-    return copy.deepcopy(_analysis(sc.poles, sc.params, float(sc.cone_angle)))
+    return copy.deepcopy(_analysis(sc.controller, sc.params))

@@ -26,6 +26,7 @@ CHAINS: dict[str, int] = {"x": 4, "y": 4, "z": 2, "yaw": 2}
 CHAIN_SLICES: dict[str, slice] = {"x": slice(0, 4), "y": slice(4, 8), "z": slice(8, 10), "yaw": slice(10, 12)}
 
 MAX_POLE = 200.0  # rad/s, largest |re| and |im| of a pole
+MAX_SETTLE_HORIZON = 1e5  # s: a chain slower than this is reported as never settling (inf)
 
 DEFAULT_POLES: dict[str, tuple[complex, ...]] = {
     "x": (-1.6, -1.8, -2.0, -2.2),
@@ -147,7 +148,8 @@ def error_system() -> tuple[np.ndarray, np.ndarray]:
 
 
 def settling_time(A_cl: np.ndarray, *, band: float = 0.02, horizon: float | None = None) -> float:
-    """2 % settling time (s) of the chain's first state from e(0) = [1, 0, …, 0].
+    """2 % settling time (s) of the chain's first state from e(0) = [1, 0, …, 0]; inf for a
+    chain whose slowest mode needs longer than ``MAX_SETTLE_HORIZON``.
 
     The response is sampled finely on a horizon long enough for the slowest mode; the settling
     time is the last time |e₁| leaves the band, to the sample.
@@ -159,7 +161,10 @@ def settling_time(A_cl: np.ndarray, *, band: float = 0.02, horizon: float | None
 def _settling_time(A_cl: np.ndarray, band: float, horizon: float | None) -> float:
     eig = np.linalg.eigvals(A_cl)
     slowest = float(np.min(-eig.real))
-    horizon = horizon or 12.0 / slowest + 5.0
+    if horizon is None:
+        if slowest * MAX_SETTLE_HORIZON < 12.0:  # a mode so slow it settles in no flight
+            return math.inf
+        horizon = 12.0 / slowest + 5.0
     n_t = 4096
     ts = np.linspace(0.0, horizon, n_t)
     # all powers Φ^k, k < n_t, by doubling: 12 batched products instead of 4096 steps

@@ -18,6 +18,7 @@ checked by the owning class and listed in its ``CROSS_RULES`` so that the schema
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 from dataclasses import dataclass
 from typing import Any, Callable, Mapping, Sequence
@@ -78,8 +79,12 @@ class Spec:
         if self.kind in (NUMBER, INTEGER):
             if isinstance(value, bool) or not isinstance(value, (int, float)):
                 raise InputError(where, f"must be a number in {self.range_text()}, got {value!r}")
-            if not math.isfinite(value):
-                raise InputError(where, f"must be a finite number in {self.range_text()}, got {value!r}")
+            try:
+                finite = math.isfinite(value)
+            except OverflowError:  # an integer too large for a float
+                finite = False
+            if not finite:
+                raise InputError(where, f"must be a finite number in {self.range_text()}, got {value!r:.40}")
             if self.kind == INTEGER:
                 if isinstance(value, float):
                     if not value.is_integer():
@@ -247,6 +252,8 @@ def build(cls: Any, data: Any, where: str) -> Any:
 
 
 def _plain(value: Any) -> Any:
+    if isinstance(value, enum.Enum):
+        return value.value
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         return dump(value)
     if isinstance(value, tuple):

@@ -21,26 +21,27 @@ from .fields import build, declare, dump, validate
 
 @dataclass(frozen=True)
 class QuadParams:
-    """Quadcopter parameters; every field in SI units (thesis Table 1, k corrected).
+    """Quadcopter parameters; every field in SI units (thesis Table 1, k corrected). The ranges
+    span toy to heavy-lift quadcopters with margin and keep the linear algebra well defined.
 
     ``k = 2.98e-6`` (the table's 2.98e-9 is a typo: it would need 19,600 rad/s at hover).
     The rotor speed limit is ``omega_max``; left as ``None`` it follows from
     ``thrust_to_weight``, the ratio of full thrust ``4 k ω_max²`` to the weight ``m g``.
     """
 
-    g: float = declare(9.81, unit="m/s^2", doc="gravity", min=0.0, max=100.0, min_exclusive=True)
-    m: float = declare(0.468, unit="kg", doc="mass", min=0.0, max=1000.0, min_exclusive=True)
-    l: float = declare(0.225, unit="m", doc="arm length: rotor centre to centre of mass", min=0.0, max=10.0, min_exclusive=True)  # noqa: E741
-    k: float = declare(2.98e-6, unit="N s^2", doc="rotor thrust coefficient, f = k ω²", min=0.0, max=1.0, min_exclusive=True)
-    b: float = declare(1.140e-7, unit="N m s^2", doc="rotor drag (yaw torque) coefficient", min=0.0, max=1.0, min_exclusive=True)
-    I_M: float = declare(3.357e-5, unit="kg m^2", doc="rotor moment of inertia", min=0.0, max=10.0, min_exclusive=True)
-    Ixx: float = declare(4.856e-3, unit="kg m^2", doc="moment of inertia about body x", min=0.0, max=100.0, min_exclusive=True)
-    Iyy: float = declare(4.856e-3, unit="kg m^2", doc="moment of inertia about body y", min=0.0, max=100.0, min_exclusive=True)
-    Izz: float = declare(8.801e-3, unit="kg m^2", doc="moment of inertia about body z", min=0.0, max=100.0, min_exclusive=True)
+    g: float = declare(9.81, unit="m/s^2", doc="gravity", min=0.1, max=100.0)
+    m: float = declare(0.468, unit="kg", doc="mass", min=1e-3, max=1000.0)
+    l: float = declare(0.225, unit="m", doc="arm length: rotor centre to centre of mass", min=1e-3, max=10.0)  # noqa: E741
+    k: float = declare(2.98e-6, unit="N s^2", doc="rotor thrust coefficient, f = k ω²", min=1e-12, max=1.0)
+    b: float = declare(1.140e-7, unit="N m s^2", doc="rotor drag (yaw torque) coefficient", min=1e-15, max=1.0)
+    I_M: float = declare(3.357e-5, unit="kg m^2", doc="rotor moment of inertia", min=1e-12, max=10.0)
+    Ixx: float = declare(4.856e-3, unit="kg m^2", doc="moment of inertia about body x", min=1e-9, max=100.0)
+    Iyy: float = declare(4.856e-3, unit="kg m^2", doc="moment of inertia about body y", min=1e-9, max=100.0)
+    Izz: float = declare(8.801e-3, unit="kg m^2", doc="moment of inertia about body z", min=1e-9, max=100.0)
     thrust_to_weight: float = declare(2.5, unit="1", doc="full thrust 4 k ω_max² over the weight m g; sets omega_max when that is null",
                                       min=1.0, max=100.0, min_exclusive=True)  # fmt: skip
     omega_max: float | None = declare(None, unit="rad/s", doc="rotor speed limit; null: from thrust_to_weight (must exceed the hover speed)",
-                                      min=0.0, max=1e5, min_exclusive=True, nullable=True)  # fmt: skip
+                                      min=0.0, max=1e6, min_exclusive=True, nullable=True)  # fmt: skip
 
     CROSS_RULES: ClassVar[tuple[str, ...]] = ("params.omega_max, when given, exceeds the hover speed sqrt(m g / 4 k)",)
 
@@ -95,7 +96,7 @@ class QuadParams:
     @classmethod
     def from_overrides(cls, overrides: Mapping[str, Any] | None) -> "QuadParams":
         """Table 1 with some fields replaced; unknown names are refused by name."""
-        return build(cls, dict(overrides or {}), "params")
+        return build(cls, {} if overrides is None else overrides, "params")
 
 
 __all__ = ["QuadParams"]

@@ -22,13 +22,13 @@ from typing import Any, ClassVar
 
 from .controller import ControllerConfig, ControllerDesign, Poles
 from .errors import InputError
-from .fields import CHOICE, CUSTOM, INTEGER, NESTED, TEXT, build, declare, dump, json_schema, validate
+from .fields import CHOICE, CUSTOM, INTEGER, NESTED, TEXT, build, declare, describe, dump, json_schema, validate
 from .formations import MAX_DRONES, Formation
 from .metrics import FlightMetrics, Limits, flight_metrics
 from .params import QuadParams
 from .simulate import FlightResult, Model, simulate
 from .start import Start
-from .tracks import Circle, Track, evaluate, track_from_dict, tracks_schema
+from .tracks import DEFAULT_TRACK, KIND, TRACKS, Circle, Track, evaluate, track_from_dict, tracks_schema
 
 MAX_DURATION = 600.0  # s
 MAX_SAMPLE_RATE = 1000.0  # Hz
@@ -39,7 +39,7 @@ def _parse_track(value: Any, where: str) -> Track:
 
 
 def _parse_params(value: Any, where: str) -> QuadParams:
-    return value if isinstance(value, QuadParams) else QuadParams.from_overrides(value)
+    return value if isinstance(value, QuadParams) else build(QuadParams, value, where)
 
 
 def _params_overrides(params: QuadParams) -> dict[str, Any]:
@@ -179,3 +179,26 @@ def run(scenario: Scenario, *, record_states: bool = False, record_rotors: bool 
         record_rotors=record_rotors,
     )
     return Flight(scenario=scenario, design=ctl, result=result, metrics=flight_metrics(result, scenario.limits))
+
+
+def field_catalog() -> dict[str, dict[str, Any]]:
+    """Every field of a scenario by dotted path, with its unit, default, range and meaning (read
+    from the declarations); track parameters list the kinds that have them."""
+    out: dict[str, dict[str, Any]] = {}
+
+    def add(prefix: str, cls: Any) -> None:
+        for name, entry in describe(cls).items():
+            if entry["type"] not in ("nested", "custom"):
+                out[prefix + name] = entry
+
+    add("", Scenario)
+    add("formation.", Formation)
+    add("start.", Start)
+    add("controller.", ControllerConfig)
+    add("params.", QuadParams)
+    add("limits.", Limits)
+    out["track.kind"] = KIND.catalog_entry(DEFAULT_TRACK)
+    for kind, cls in TRACKS.items():
+        for name, entry in describe(cls).items():
+            out.setdefault(f"track.{name}", {**entry, "kinds": []})["kinds"].append(kind)
+    return out

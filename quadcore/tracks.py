@@ -18,7 +18,7 @@ import numpy as np
 
 from . import _kernels
 from .errors import InputError
-from .fields import build, declare, describe, dump, json_schema, validate
+from .fields import CHOICE, Spec, build, declare, describe, dump, json_schema, validate
 
 N_POWERS = 2  # polynomial part a₀ + a₁ τ
 
@@ -193,6 +193,9 @@ class Line(Track):
 TRACKS: dict[str, type[Track]] = {cls.kind: cls for cls in (Circle, Viviani, Lemniscate, Helix, Line)}
 """The registry: track kind → class. The REST schema and the GUI read it."""
 DEFAULT_TRACK = "circle"
+KIND = Spec(kind=CHOICE, choices=tuple(TRACKS), label="Track", doc="the track's kind; each kind has only its own parameters: "
+            + "; ".join(f"{k}: {c.title}" for k, c in TRACKS.items()))  # fmt: skip
+"""The declaration of ``track.kind`` (the field that selects the class)."""
 
 
 def make_track(kind: str, **params: float) -> Track:
@@ -205,9 +208,7 @@ def track_from_dict(data: Any, where: str = "track") -> Track:
     if not isinstance(data, Mapping):
         raise InputError(where, f"must be a JSON object, got {type(data).__name__}")
     data = dict(data)
-    kind = data.pop("kind", DEFAULT_TRACK)
-    if not isinstance(kind, str) or kind not in TRACKS:
-        raise InputError(f"{where}.kind", f"unknown track {kind!r}; allowed: {list(TRACKS)}")
+    kind = KIND.check(data.pop("kind", DEFAULT_TRACK), f"{where}.kind")
     return build(TRACKS[kind], data, where)
 
 

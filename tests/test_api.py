@@ -10,7 +10,7 @@ from fastapi.testclient import TestClient
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from app.server import create_app
+from app.api import create_app
 from conftest import SCENARIOS
 from quadcore import Scenario, run
 
@@ -132,7 +132,9 @@ def test_422_for_malformed_json_and_bad_options():
     r = client.post("/api/simulate", content="{nope", headers={"content-type": "application/json"})
     assert r.status_code == 422
     assert client.post("/api/simulate?include=everything", json=SMALL).status_code == 422
-    assert client.post("/api/simulate?output_rate=1000", json=SMALL).status_code == 422
+    assert client.post("/api/simulate?output_rate=0", json=SMALL).status_code == 422
+    above = client.post("/api/simulate?output_rate=1000", json=SMALL)  # above the sample rate: every sample
+    assert above.status_code == 200 and len(above.json()["t"]) == 101
     assert client.post("/api/analyze", json={"controller": {"poles": {"x": [1, 2, 3, 4]}}}).status_code == 422
     assert client.post("/api/simulate", json=[1, 2]).status_code == 422
 

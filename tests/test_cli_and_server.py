@@ -24,7 +24,7 @@ def test_cli_simulates_thesis_scenarios(path, tmp_path):
     out = tmp_path / "flight.csv"
     r = _cli("simulate", str(path), "--model", "linear", "--out", str(out))
     assert r.returncode == 0, r.stderr
-    assert "status:          ok" in r.stdout and "min separation" in r.stdout and "max tilt" in r.stdout
+    assert re.search(r"^status: +OK|^status: +WARNINGS", r.stdout, re.M) and "min separation" in r.stdout and "max tilt" in r.stdout
     lines = out.read_text().splitlines()
     n = json.loads(path.read_text())["n_drones"]
     assert lines[1].startswith("t,drone,x,y,z")
@@ -40,7 +40,7 @@ def test_cli_json_out_and_bad_input(tmp_path):
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({"n_drones": 3, "track": {"kind": "circle", "radius": -2}}))
     r = _cli("simulate", str(bad))
-    assert r.returncode == 2 and "track.radius" in r.stderr and "(0.0, 500.0]" in r.stderr
+    assert r.returncode == 2 and "track.radius" in r.stderr and "(0, 500] m" in r.stderr
     assert _cli("simulate", str(tmp_path / "missing.json")).returncode == 2
     r = _cli("serve", "--port", "0", "--scenario", str(bad), timeout=60)
     assert r.returncode == 2 and "track.radius" in r.stderr

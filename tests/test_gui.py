@@ -6,16 +6,17 @@ import numpy as np
 import pytest
 import viser
 
-from app.examples import DEFAULT_EXAMPLE
+from app.resources import default_example
 from app.gui import poles as pole_patterns
-from app.gui.session import Session, wait_until
+from app.gui.session import Session
+from conftest import wait_until
 from quadcore import Scenario, design
 
 
 @pytest.fixture()
 def session():
     srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    s = Session(srv, DEFAULT_EXAMPLE)
+    s = Session(srv, default_example())
     assert wait_until(lambda: s.runs >= 1, 90), s.error
     yield s
     s.close()
@@ -28,6 +29,7 @@ def test_default_design_is_the_thesis_21_drone_3d_v(session):
     assert session.drawer.drones is not None
     assert len(session.drawer.drones.batched_positions) == 21
     assert "Ranks**: controllability 12, observability 12" in session.analysis.content
+    assert not session.control("track.speed").visible and session.control("track.radius").visible
 
 
 def test_changing_n_resimulates_and_rebuilds_the_batch(session):
@@ -100,7 +102,7 @@ def test_only_changed_geometry_is_resent(session):
     assert wait_until(lambda: session.runs > runs, 30)
     assert session.drawer.reference_key == key
     runs = session.runs
-    session.radius.value = 5.0  # the track changes the references
+    session.control("track.radius").value = 5.0  # the track changes the references
     assert wait_until(lambda: session.runs > runs, 30)
     assert session.drawer.reference_key != key
 
@@ -108,8 +110,8 @@ def test_only_changed_geometry_is_resent(session):
 def test_both_models_and_drone_size(session):
     runs = session.runs
     session.both.value = True
-    assert wait_until(lambda: session.runs > runs and session.linear_flight is not None, 60)
-    assert session.linear_flight.result.model.value == "linear"
+    assert wait_until(lambda: session.runs > runs and session.other_flight is not None, 60)
+    assert session.other_flight.result.model.value == "linear"
     assert session.drawer.other_paths is not None
     session.drone_size.value = 5.0
     np.testing.assert_allclose(session.drawer.drones.batched_scales, 5.0)

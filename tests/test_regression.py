@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from app.serialize import metrics_dict
+from app.outputs import metrics_dict
 from conftest import ROOT, SCENARIOS
 from quadcore import Scenario, run
 

@@ -9,7 +9,8 @@ from typing import Any
 
 import viser
 
-from ..examples import DEFAULT_EXAMPLE
+from ..resources import default_example
+from ..settings import DEFAULT_GUI_PORT, DEFAULT_HOST
 from .session import Session
 
 
@@ -27,8 +28,8 @@ class Designer:
         server.on_client_disconnect(self._disconnect)
 
     @classmethod
-    def start(cls, *, host: str = "127.0.0.1", port: int = 8080, scenario_path: str | None = None) -> "Designer":
-        initial = json.loads(Path(scenario_path).read_text()) if scenario_path else DEFAULT_EXAMPLE
+    def start(cls, *, host: str = DEFAULT_HOST, port: int = DEFAULT_GUI_PORT, scenario_path: str | None = None) -> "Designer":
+        initial = json.loads(Path(scenario_path).read_text()) if scenario_path else default_example()
         server = viser.ViserServer(host=host, port=port, label="formation-designer", verbose=False)
         return cls(server, initial)
 

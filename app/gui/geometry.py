@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from quadcore import QuadParams
+
 
 def _box(center, size):
     cx, cy, cz = center
@@ -14,7 +16,7 @@ def _box(center, size):
     return v, f
 
 
-def quad_mesh(arm: float = 0.225) -> tuple[np.ndarray, np.ndarray]:
+def quad_mesh(arm: float = QuadParams().l) -> tuple[np.ndarray, np.ndarray]:
     """Vertices (V, 3) and faces (F, 3); rotors at ±arm on x and y like the thesis's model."""
     parts = [
         _box((0, 0, 0), (2 * arm, 0.03, 0.02)),

@@ -6,6 +6,8 @@ import math
 
 from quadcore import CHAINS, InputError
 
+from ..summary import format_pole
+
 
 def pattern(*, speed: float, spread_deg: float) -> dict[str, list[complex]]:
     """Poles of magnitude ``speed`` (rad/s) fanned ±spread about the negative real axis.
@@ -15,7 +17,7 @@ def pattern(*, speed: float, spread_deg: float) -> dict[str, list[complex]]:
     """
     out = {}
     for name, n in CHAINS.items():
-        poles = []
+        poles: list[complex] = []
         for k in range(n // 2):
             frac = (n - 1 - 2 * k) / (n - 1)  # 1, 1/3 for n = 4; 1 for n = 2
             a = math.radians(spread_deg) * frac
@@ -23,15 +25,6 @@ def pattern(*, speed: float, spread_deg: float) -> dict[str, list[complex]]:
             poles += [p, p.conjugate()] if abs(p.imag) > 1e-12 else [complex(p.real), complex(p.real)]
         out[name] = poles
     return out
-
-
-def format_pole(p: complex, *, digits: int = 6, drop_imag_below: float = 0.0) -> str:
-    """A pole as text. ``drop_imag_below`` (relative to |p|) shows a tiny imaginary part as 0:
-    computed eigenvalues of a k-fold pole scatter by ~eps^(1/k)."""
-    p = complex(p)
-    if abs(p.imag) < 1e-12 or abs(p.imag) <= drop_imag_below * abs(p):
-        return f"{p.real:.{digits}g}"
-    return f"{p.real:.{digits}g}{p.imag:+.{digits}g}j"
 
 
 def format_poles(poles) -> str:

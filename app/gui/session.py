@@ -1,7 +1,9 @@
-"""One designer session: the controls, a latest-wins re-simulation worker, and playback.
+"""One designer session: controls → latest-wins re-simulation → scene and panels, playback.
 
 A session draws into a *target* with ``.gui``, ``.scene`` and ``.atomic()``: a browser tab's
 ``ClientHandle`` in the app (each tab has its own design), or the ``ViserServer`` in tests.
+Its parts: ``controls`` (widgets generated from the field declarations), ``worker`` (latest
+wins), ``panels`` (text shared with the CLI), ``playback`` and ``files``.
 """
 
 from __future__ import annotations
@@ -14,16 +16,24 @@ from typing import Any
 
 import numpy as np
 
-from quadcore import SHAPES, START_KINDS, TRACKS, Flight, InputError, Model, Scenario
+from quadcore import Flight, InputError, Model, Scenario
+from quadcore.controller import ControllerConfig
+from quadcore.fields import defaults, specs
+from quadcore.formations import Formation
+from quadcore.metrics import Limits
+from quadcore.start import Start
+from quadcore.tracks import DEFAULT_TRACK, TRACKS
+from quadcore.tracks import KIND as TRACK_KIND
 
 from ..analysis import analysis_dict
-from ..examples import load_example, scenario_files
-from ..serialize import OutputOptions, flight_csv
-from ..service import check_budget, fly
+from ..outputs import OutputOptions
+from ..runs import check_budget, fly
+from . import files, panels
 from . import poles as pole_patterns
+from .controls import Controls
+from .playback import Playback
 from .scene import SceneDrawer
-
-GUI_MAX_DRONES = 500
+from .worker import LatestWins
 
 
 @dataclass
@@ -31,6 +41,40 @@ class Timing:
     simulate_ms: float = 0.0
     send_ms: float = 0.0
     total_ms: float = 0.0  # from the value change to the scene sent
+
+
+@dataclass(frozen=True)
+class Job:
+    scenario: Scenario
+    show_other: bool
+    started: float  # perf_counter at the change
+
+
+@dataclass(frozen=True)
+class Outcome:
+    flight: Flight
+    other: Flight | None
+    analysis: dict[str, Any]
+    simulate_s: float
+
+
+def _track_defaults() -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for cls in TRACKS.values():
+        out.update({f"track.{k}": v for k, v in defaults(cls).items()})
+    return out
+
+
+FIELD_DEFAULTS = {
+    **{k: v for k, v in defaults(Scenario).items() if not hasattr(v, "__dataclass_fields__")},
+    **{f"formation.{k}": v for k, v in defaults(Formation).items()},
+    **{f"start.{k}": v for k, v in defaults(Start).items()},
+    **{f"controller.{k}": v for k, v in defaults(ControllerConfig).items() if k != "poles"},
+    **{f"limits.{k}": v for k, v in defaults(Limits).items()},
+    **_track_defaults(),
+}
+FIELD_DEFAULTS["model"] = Model.NONLINEAR.value
+FIELD_DEFAULTS["track.kind"] = DEFAULT_TRACK
 
 
 class Session:
@@ -43,72 +87,77 @@ class Session:
         # (other threads) pose its drones; reentrant because drawing also poses
         self.lock = threading.RLock()
         self.flight: Flight | None = None
-        self.linear_flight: Flight | None = None
+        self.other_flight: Flight | None = None  # the other model's flight, when shown
         self.scenario: Scenario | None = None
         self.timing = Timing()
         self.runs = 0  # completed re-simulations
         self.error: str | None = None
-        self._pending: tuple[Scenario, float] | None = None
-        self._cv = threading.Condition()
         self._closed = False
-        self._suspend = False
+        sc = Scenario.from_dict(initial)
+        self.controls = Controls(self.gui, sc.to_dict(), on_change=lambda _path: self.changed())
         self.drawer = SceneDrawer(target)
-        self._build(initial)
+        self._build(sc)
         self.drawer.size = self.drone_size.value
-        self._worker = threading.Thread(target=self._work, daemon=True, name="resim")
-        self._worker.start()
-        self._player = threading.Thread(target=self._play, daemon=True, name="playback")
-        self._player.start()
+        self.worker: LatestWins[Job, Outcome] = LatestWins(self._simulate, self._show, self._failed, name="resim")
+        self.playback = Playback(
+            playing=lambda: bool(self.playing.value) and not self._closed,
+            speed=lambda: float(self.play_speed.value),
+            end=lambda: None if self.flight is None else float(self.flight.result.t[-1]),
+            get_time=lambda: float(self.time.value),
+            set_time=self._set_time,
+        )
         self.changed()
 
     # --- controls ---------------------------------------------------------------------
-    def _build(self, d: dict[str, Any]) -> None:
+    def control(self, path: str) -> Any:
+        """The handle of the control for a scenario field (dotted path)."""
+        return self.controls.handles[path]
+
+    def _add(self, path: str, **kw: Any) -> Any:
+        head, _, name = path.rpartition(".")
+        owner = {"": Scenario, "formation": Formation, "start": Start, "controller": ControllerConfig, "limits": Limits}
+        spec = specs(owner[head])[name] if head != "track" else _track_spec(name)
+        return self.controls.add(path, spec, FIELD_DEFAULTS.get(path), **kw)
+
+    def _build(self, sc: Scenario) -> None:
         g = self.gui
-        sc = Scenario.from_dict(d)
-        self.status = g.add_markdown("**Starting…**")
-        g.add_markdown("<small>gold = leader · blue = follower · red = named in a warning · grey lines = references · "
-                       "blue lines = flown paths · orange = the other model</small>")  # fmt: skip
+        self.status = g.add_markdown("**Starting…** the first flight is being computed.")
+        g.add_markdown(panels.LEGEND)
         self.warnings = g.add_markdown("")
         tabs = g.add_tab_group()
         with tabs.add_tab("Formation"):
-            self.n = g.add_slider("N drones", min=1, max=GUI_MAX_DRONES, step=1, initial_value=sc.n_drones, hint="1 to 500")
-            self.shape = g.add_dropdown("Shape", options=tuple(SHAPES), initial_value=sc.formation.shape,
-                                        hint="; ".join(f"{k}: {v}" for k, (_, v) in SHAPES.items()))  # fmt: skip
-            self.spacing = g.add_slider("Δχ spacing (m)", min=-3.0, max=3.0, step=0.05, initial_value=sc.formation.spacing)
-            self.lag = g.add_slider("Δt lag (s)", min=0.0, max=5.0, step=0.05, initial_value=sc.formation.lag)
-            self.height_step = g.add_slider("Δh step (m)", min=-2.0, max=2.0, step=0.05, initial_value=sc.formation.height_step)
-            self.offsets = g.add_text("Custom offsets JSON", initial_value=json.dumps([list(r) for r in sc.formation.offsets or ()]),
-                                      hint="custom shape: [[Δχ m, Δt s, Δh m], …] one per drone")  # fmt: skip
-            self.start = g.add_dropdown("Start", options=tuple(START_KINDS), initial_value=sc.start.kind)
+            self.n = self._add("n_drones")
+            self.shape = self._add("formation.shape")
+            for name in ("spacing", "lag", "height_step"):
+                self._add(f"formation.{name}")
+            self._add("formation.offsets", visible=sc.formation.shape == "custom")
+            self._add("start.kind")
         with tabs.add_tab("Track"):
-            self.track = g.add_dropdown("Track", options=tuple(TRACKS), initial_value=sc.track.kind)
-            self.radius = g.add_slider("χ radius (m)", min=0.5, max=30.0, step=0.1, initial_value=sc.track.radius)
-            self.omega = g.add_slider("ω (rad/s)", min=0.02, max=2.0, step=0.01, initial_value=sc.track.angular_speed)
-            self.height = g.add_slider("Height h (m)", min=0.0, max=40.0, step=0.1, initial_value=sc.track.height)
-            self.climb = g.add_slider("Helix climb (m/s)", min=-2.0, max=2.0, step=0.05, initial_value=sc.track.climb_rate)
-            self.speed = g.add_slider("Line speed (m/s)", min=0.1, max=10.0, step=0.1, initial_value=sc.track.speed)
-            self.duration = g.add_slider("Duration (s)", min=1.0, max=120.0, step=1.0, initial_value=sc.duration)
+            self.track = self._add("track.kind")
+            own = set(specs(type(sc.track)))
+            for name in _track_param_names():
+                self._add(f"track.{name}", visible=name in own)
+            self._add("duration")
         with tabs.add_tab("Poles"):
             self.pole_speed = g.add_slider("Pattern speed σ (rad/s)", min=0.3, max=30.0, step=0.1, initial_value=2.0,
                                            hint="magnitude of every pole")  # fmt: skip
             self.pole_angle = g.add_slider("Pattern spread (deg)", min=0.0, max=80.0, step=1.0, initial_value=0.0,
                                            hint="0: repeated real poles; more: a fan of complex pairs")  # fmt: skip
             self.use_pattern = g.add_button("Apply pattern to all chains")
+            hint = specs(ControllerConfig)["poles"].doc
             self.pole_text = {
-                name: g.add_text(f"{name} poles", initial_value=pole_patterns.format_poles(getattr(sc.poles, name)),
-                                 hint="comma-separated, complex as -1+2j; real part < 0")  # fmt: skip
+                name: g.add_text(f"{name} poles (rad/s)", initial_value=pole_patterns.format_poles(getattr(sc.poles, name)), hint=hint)
                 for name in ("x", "y", "z", "yaw")
             }
-            self.cone = g.add_slider("Cone half-angle (deg)", min=5.0, max=85.0, step=1.0, initial_value=sc.cone_angle)
+            self._add("controller.cone_angle")
             self.analysis = g.add_markdown("")
         with tabs.add_tab("Model"):
-            self.model = g.add_dropdown("Model shown", options=("nonlinear", "linear"), initial_value=sc.model.value)
+            self._add("model")
+            self._add("sample_rate")
             self.both = g.add_checkbox("Also show the other model's paths", initial_value=False)
+            for name in ("safety_distance", "tilt_limit", "settle_tolerance"):
+                self._add(f"limits.{name}")
             self.drone_size = g.add_slider("Drone size × (display only)", min=1.0, max=10.0, step=0.5, initial_value=3.0)
-            self.legend = g.add_markdown(
-                "**Colours**: gold = leader, blue = followers, red = drone named in a warning. "
-                "Thin grey lines = reference tracks, blue lines = flown paths, orange = the other model."
-            )
         with tabs.add_tab("Results"):
             self.metrics = g.add_markdown("")
             self.plot = g.add_uplot(
@@ -120,7 +169,7 @@ class Session:
             )
             self.timing_md = g.add_markdown("")
         with tabs.add_tab("File"):
-            self.preset = g.add_dropdown("Thesis preset", options=tuple(scenario_files()) or ("none",))
+            self.preset = g.add_dropdown("Thesis preset", options=files.presets())
             self.reset = g.add_button("Reset to preset")
             self.download = g.add_button("Download scenario JSON")
             self.download_csv = g.add_button("Download trajectories CSV")
@@ -130,148 +179,108 @@ class Session:
             self.playing = g.add_checkbox("Play", initial_value=True)
             self.play_speed = g.add_slider("Speed ×", min=0.1, max=10.0, step=0.1, initial_value=1.0)
 
-        for h in (self.n, self.shape, self.spacing, self.lag, self.height_step, self.offsets, self.start, self.track,
-                  self.radius, self.omega, self.height, self.climb, self.speed, self.duration, self.cone, self.model,
-                  self.both, *self.pole_text.values()):  # fmt: skip
+        for h in (self.both, *self.pole_text.values()):
             h.on_update(lambda _e: self.changed())
+        self.shape.on_update(lambda _e: self._show_offsets())
+        self.track.on_update(lambda _e: self._show_track_params())
         self.pole_speed.on_update(lambda _e: self.apply_pattern())
         self.pole_angle.on_update(lambda _e: self.apply_pattern())
         self.use_pattern.on_click(lambda _e: self.apply_pattern())
         self.time.on_update(lambda _e: self._show_time())
         self.drone_size.on_update(lambda _e: self.drawer.set_size(self.drone_size.value))
         self.reset.on_click(lambda _e: self.load_preset(self.preset.value))
-        self.download.on_click(lambda e: self._send(e, "scenario.json", self._scenario_bytes()))
-        self.download_csv.on_click(lambda e: self._send(e, "flight.csv", self._csv_bytes()))
-        self.upload.on_upload(lambda e: self.load_json(e.target.value.content.decode("utf-8", "replace")))
-        self._extra = dict(params=sc.params.to_dict(), limits=sc.limits.to_dict(), description=sc.description,
-                           start_spacing=sc.start.spacing, positions=sc.start.positions)  # fmt: skip
+        self.download.on_click(lambda e: files.send(self.target, e, "scenario.json", self._scenario_bytes()))
+        self.download_csv.on_click(lambda e: files.send(self.target, e, "flight.csv", self._csv_bytes()))
+        self.upload.on_upload(lambda e: self.load_json(e.target.value.content))
+
+    def _show_offsets(self) -> None:
+        self.control("formation.offsets").visible = self.shape.value == "custom"
+
+    def _show_track_params(self) -> None:
+        own = set(specs(TRACKS[self.track.value]))
+        for name in _track_param_names():
+            self.control(f"track.{name}").visible = name in own
 
     def apply_pattern(self) -> None:
         pats = pole_patterns.pattern(speed=self.pole_speed.value, spread_deg=self.pole_angle.value)
-        self._suspend = True
-        try:
+        with self.controls.suspended():
             for name, h in self.pole_text.items():
                 h.value = pole_patterns.format_poles(pats[name])
-        finally:
-            self._suspend = False
         self.changed()
 
     # --- design <-> GUI ------------------------------------------------------------
     def design_dict(self) -> dict[str, Any]:
-        """The scenario the controls describe (may be invalid)."""
-        poles = {name: pole_patterns.parse_poles(h.value, f"controller.poles.{name}") for name, h in self.pole_text.items()}
-        shape = self.shape.value
-        offsets = None
-        if shape == "custom":
-            try:
-                offsets = json.loads(self.offsets.value or "[]")
-            except json.JSONDecodeError:
-                raise InputError("formation.offsets", "is not valid JSON: write [[Δχ, Δt, Δh], …]") from None
-        params = {k: v for k, v in self._extra["params"].items() if v is not None}  # omega_max None = derived
-        return {
-            "description": self._extra["description"],
-            "n_drones": int(self.n.value),
-            "formation": {"shape": shape, "spacing": self.spacing.value, "lag": self.lag.value,
-                          "height_step": self.height_step.value, "offsets": offsets},  # fmt: skip
-            "track": {"kind": self.track.value, "radius": self.radius.value, "angular_speed": self.omega.value,
-                      "height": self.height.value, "climb_rate": self.climb.value, "speed": self.speed.value},  # fmt: skip
-            "controller": {"poles": poles, "cone_angle": self.cone.value},
-            "model": self.model.value,
-            "start": {"kind": self.start.value, "spacing": self._extra["start_spacing"],
-                      "positions": [list(p) for p in self._extra["positions"]] if self._extra["positions"] else None},  # fmt: skip
-            "duration": self.duration.value,
-            "sample_rate": 100.0 if self.n.value <= 100 else 50.0,
-            "params": params,
-            "limits": self._extra["limits"],
+        """The scenario the controls describe (may be invalid): the loaded design with every
+        control's value at its path; the track keeps only its kind's parameters."""
+        d = self.controls.read()
+        kind = d["track"]["kind"]
+        d["track"] = {k: v for k, v in d["track"].items() if k == "kind" or k in specs(TRACKS[kind])}
+        d.setdefault("controller", {})["poles"] = {
+            name: pole_patterns.parse_poles(h.value, f"controller.poles.{name}") for name, h in self.pole_text.items()
         }
+        if d["formation"].get("shape") != "custom":
+            d["formation"].pop("offsets", None)
+        return d
 
     def set_design(self, data: dict[str, Any]) -> None:
         """Load a scenario into the controls (validated first: a bad file changes nothing)."""
         sc = Scenario.from_dict(data)
-        self._suspend = True
-        try:
-            self.n.value = min(sc.n_drones, GUI_MAX_DRONES)
-            self.shape.value = sc.formation.shape
-            self.spacing.value = sc.formation.spacing
-            self.lag.value = sc.formation.lag
-            self.height_step.value = sc.formation.height_step
-            self.offsets.value = json.dumps([list(r) for r in sc.formation.offsets or ()])
-            self.start.value = sc.start.kind
-            self.track.value = sc.track.kind
-            self.radius.value, self.omega.value, self.height.value = sc.track.radius, sc.track.angular_speed, sc.track.height
-            self.climb.value, self.speed.value = sc.track.climb_rate, sc.track.speed
-            self.duration.value = sc.duration
+        design = sc.to_dict()
+        with self.controls.suspended():
+            self.controls.load(design, FIELD_DEFAULTS)
             for name, h in self.pole_text.items():
                 h.value = pole_patterns.format_poles(getattr(sc.poles, name))
-            self.cone.value = sc.cone_angle
-            self.model.value = sc.model.value
-            self._extra = dict(params=sc.params.to_dict(), limits=sc.limits.to_dict(), description=sc.description,
-                               start_spacing=sc.start.spacing, positions=sc.start.positions)  # fmt: skip
-        finally:
-            self._suspend = False
+            self._show_offsets()
+            self._show_track_params()
         self.changed()
 
     def load_preset(self, name: str) -> None:
-        if name in scenario_files():
-            self.set_design(load_example(name))
+        data = files.preset(name)
+        if data is not None:
+            self.set_design(data)
 
-    def load_json(self, text: str) -> None:
+    def load_json(self, content: bytes | str) -> None:
         try:
-            self.set_design(json.loads(text))
+            raw = content.encode("utf-8") if isinstance(content, str) else content
+            self.set_design(files.parse_upload(raw))
         except (InputError, json.JSONDecodeError, ValueError) as exc:
             self._show_error(f"The uploaded file was not loaded: {exc}")
 
     # --- re-simulation ----------------------------------------------------------------
     def changed(self) -> None:
         """A control moved: validate and hand the design to the worker (latest wins)."""
-        if self._suspend:
-            return
         t0 = time.perf_counter()
         try:
             sc = Scenario.from_dict(self.design_dict())
             check_budget(sc)
         except InputError as exc:
-            self._show_error(f"Not simulated — {exc}. The last good flight stays on screen.")
+            self._show_error(f"{exc}. The last good flight stays on screen.")
             return
-        with self._cv:
-            self._pending = (sc, t0)
-            self._cv.notify()
+        self.worker.submit(Job(sc, bool(self.both.value), t0))
 
-    def _work(self) -> None:
-        while True:
-            with self._cv:
-                while self._pending is None and not self._closed:
-                    self._cv.wait()
-                if self._closed:
-                    return
-                sc, t0 = self._pending
-                self._pending = None
-            try:
-                self._simulate_and_draw(sc, t0)
-            except Exception as exc:  # never let one bad design kill the session
-                self._show_error(f"Simulation failed: {type(exc).__name__}: {exc}")
-
-    def _simulate_and_draw(self, sc: Scenario, t0: float) -> None:
+    def _simulate(self, job: Job) -> Outcome:
         ts = time.perf_counter()
-        flight = fly(sc)
+        sc = job.scenario
+        flight = fly(sc, OutputOptions())
         other = None
-        if self.both.value:
+        if job.show_other:
             other_model = Model.LINEAR if sc.model is Model.NONLINEAR else Model.NONLINEAR
             other = fly(sc.with_(model=other_model))
-        analysis = analysis_dict(sc)
-        t_sim = time.perf_counter() - ts
-        with self._cv:
-            if self._pending is not None:  # a newer design is waiting: drop this picture
-                return
+        return Outcome(flight, other, analysis_dict(sc), time.perf_counter() - ts)
+
+    def _failed(self, job: Job, exc: BaseException) -> None:
+        self._show_error(f"Simulation failed: {type(exc).__name__}: {exc}")
+
+    def _show(self, job: Job, out: Outcome) -> None:
         tsend = time.perf_counter()
         with self.lock:
-            self.flight, self.linear_flight, self.scenario, self.error = flight, other, sc, None
+            self.flight, self.other_flight, self.scenario, self.error = out.flight, out.other, job.scenario, None
             with self.target.atomic():
-                self.drawer.draw_flight(flight, other)
-                self._update_panels(flight, analysis)
+                self.drawer.draw_flight(out.flight, out.other)
+                self._update_panels(out.flight, out.analysis)
                 self._show_time()
         t_end = time.perf_counter()
-        self.timing = Timing(simulate_ms=1e3 * t_sim, send_ms=1e3 * (t_end - tsend), total_ms=1e3 * (t_end - t0))
+        self.timing = Timing(simulate_ms=1e3 * out.simulate_s, send_ms=1e3 * (t_end - tsend), total_ms=1e3 * (t_end - job.started))
         self.timing_md.content = (
             f"Last update: {self.timing.total_ms:.0f} ms from change to scene sent "
             f"(simulate {self.timing.simulate_ms:.0f} ms, draw/send {self.timing.send_ms:.0f} ms)."
@@ -279,33 +288,11 @@ class Session:
         self.runs += 1
 
     def _update_panels(self, flight: Flight, analysis: dict[str, Any]) -> None:
-        r, m = flight.result, flight.metrics
-        shown = "nonlinear Newton–Euler model with rotor limits" if r.model is Model.NONLINEAR else "thesis's linear hover model"
-        icon = "✅" if r.status == "ok" and not m.warnings else ("⛔" if r.status != "ok" else "⚠️")
-        self.status.content = f"{icon} **{r.status.upper()}** — {r.n_drones} drones, {shown}. {r.message}."
-        if m.warnings:
-            self.warnings.content = "\n".join(f"- ⚠️ **{w.code}**: {w.message}" for w in m.warnings)
-        else:
-            self.warnings.content = "No warnings: separation, tilt and rotors within limits."
-        settle = "never" if m.settling_time is None else f"{m.settling_time:.2f} s"
-        sep = "—" if m.min_separation is None else f"{m.min_separation:.3f} m (#{m.min_separation_pair[0]}–#{m.min_separation_pair[1]} at {m.min_separation_time:.1f} s)"
-        self.metrics.content = "\n".join([
-            f"- settling time (≤ {flight.scenario.limits.settle_tolerance:g} m): **{settle}**",
-            f"- steady error: **{m.steady_error:.3g} m**, final {m.final_error:.3g} m",
-            f"- minimum separation: **{sep}** (safety {flight.scenario.limits.safety_distance:g} m)",
-            f"- max tilt: **{m.max_tilt:.1f}°** (#{m.max_tilt_drone} at {m.max_tilt_time:.1f} s, limit {flight.scenario.limits.tilt_limit:g}°)",
-            f"- rotors: up to **{m.max_rotor_speed:.0f} rad/s** commanded (limit {m.rotor_limit:.0f}); "
-            f"saturated {100 * m.saturated_fraction:.1f} % of the time at worst",
-        ])  # fmt: skip
-        a = analysis
-        eig = ", ".join(pole_patterns.format_pole(complex(re, im), digits=4, drop_imag_below=1e-3) for re, im in a["closed_loop_eigenvalues"])
-        self.analysis.content = "\n\n".join([
-            f"**Ranks**: controllability {a['controllability_rank']}, observability {a['observability_rank']}",
-            f"**Closed-loop poles** (eig of A′ − B′K, 4 digits): {eig}",
-            f"**In the {a['cone_angle']:g}° cone**: {'yes' if a['in_cone'] else 'NO'}",
-            "**Gains**: " + "; ".join(f"{k}: [{', '.join(f'{g:.3g}' for g in v)}]" for k, v in a["gains"].items()),
-            "**Settling (2 %)**: " + ", ".join(f"{k} {v:.2f} s" for k, v in a["settling_times"].items()),
-        ])  # fmt: skip
+        r = flight.result
+        self.status.content = panels.status_text(flight)
+        self.warnings.content = panels.warnings_text(flight)
+        self.metrics.content = panels.metrics_text(flight)
+        self.analysis.content = panels.analysis_text(analysis)
         err = r.tracking_error()
         stride = max(1, len(r.t) // 600)
         if r.n_drones <= 21:  # every drone, as in the thesis's Figs. 10, 13, 15
@@ -327,57 +314,44 @@ class Session:
 
     def _show_error(self, text: str) -> None:
         self.error = text
-        self.status.content = f"⛔ **{text}**"
+        self.status.content = panels.error_text(text)
 
     # --- playback ------------------------------------------------------------------
+    def _set_time(self, t: float) -> None:
+        self.time.value = t
+
     def _show_time(self) -> None:
         with self.lock:
             if self.flight is not None:
                 self.drawer.show_time(self.flight, self.time.value)
 
-    def _play(self) -> None:
-        last = time.perf_counter()
-        while not self._closed:
-            time.sleep(0.05)
-            now = time.perf_counter()
-            if self.playing.value and self.flight is not None:
-                t = self.time.value + (now - last) * self.play_speed.value
-                end = float(self.flight.result.t[-1])
-                try:
-                    self.time.value = round(t % end if end > 0 else 0.0, 3)
-                except Exception:
-                    pass
-            last = now
-
     # --- files ---------------------------------------------------------------------
     def _scenario_bytes(self) -> bytes:
-        sc = self.scenario or Scenario.from_dict(self.design_dict())
-        return sc.to_json().encode("utf-8")
+        return files.scenario_bytes(self.scenario or Scenario.from_dict(self.design_dict()))
 
     def _csv_bytes(self) -> bytes:
-        if self.flight is None:
-            return b""
-        return flight_csv(self.flight, OutputOptions()).encode("utf-8")
-
-    def _send(self, event: Any, name: str, content: bytes) -> None:
-        """Offer a file to the tab that clicked (or to every tab when driven from Python)."""
-        client = getattr(event, "client", None) or self.target
-        client.send_file_download(name, content)
+        return b"" if self.flight is None else files.flight_bytes(self.flight, "csv")
 
     def close(self) -> None:
-        with self._cv:
-            self._closed = True
-            self._cv.notify()
+        self._closed = True
+        self.worker.close()
+        self.playback.stop()
 
 
-def wait_until(pred, timeout: float = 30.0) -> bool:
-    """Poll ``pred`` until true (tests and scripts)."""
-    end = time.time() + timeout
-    while time.time() < end:
-        if pred():
-            return True
-        time.sleep(0.02)
-    return bool(pred())
+def _track_param_names() -> list[str]:
+    names: list[str] = []
+    for cls in TRACKS.values():
+        names += [n for n in specs(cls) if n not in names]
+    return names
 
 
-__all__ = ["Session", "wait_until"]
+def _track_spec(name: str) -> Any:
+    if name == "kind":
+        return TRACK_KIND
+    for cls in TRACKS.values():
+        if name in specs(cls):
+            return specs(cls)[name]
+    raise KeyError(name)
+
+
+__all__ = ["Session"]

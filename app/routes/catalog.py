@@ -2,77 +2,90 @@
 
 from __future__ import annotations
 
-import dataclasses
+import enum
 from typing import Any
 
-from fastapi import APIRouter, HTTPException
+from fastapi import APIRouter
+from fastapi.responses import JSONResponse
 
-from quadcore import SHAPES, START_KINDS, TRACKS, Limits, Model, QuadParams, Scenario
-from quadcore.controller import CHAINS, DEFAULT_POLES
-from quadcore.formations import MAX_DRONES
-from quadcore.params import PARAM_UNITS
-from quadcore.scenario import MAX_DURATION, MAX_SAMPLE_RATE
-from quadcore.tracks import track_parameters
+from quadcore import SHAPES, START_KINDS, Scenario
+from quadcore.controller import CHAINS, DEFAULT_POLES, MAX_POLE, ControllerConfig
+from quadcore.fields import describe
+from quadcore.formations import Formation
+from quadcore.metrics import WARNING_CODES, Limits
+from quadcore.params import QuadParams
+from quadcore.scenario import field_catalog
+from quadcore.start import Start
+from quadcore.tracks import track_catalog
 
-from .. import service
-from ..examples import DEFAULT_EXAMPLE, load_example, scenario_files
+from ..resources import default_example, load_example, scenario_files
+from ..runs import Budget
+from ..schemas import Catalog, ErrorResponse, Health, outputs_catalog, without_tuples
 
 router = APIRouter(prefix="/api", tags=["catalog"])
+ScenarioName = enum.Enum("ScenarioName", {n: n for n in scenario_files()}, type=str)  # type: ignore[misc]
+"""The shipped scenarios' names: the path parameter's schema lists them."""
 
 
 def catalog() -> dict[str, Any]:
-    params = QuadParams()
+    """Read from the core's field declarations: nothing here is typed twice."""
+    top = describe(Scenario)
     return {
-        "n_drones": {"min": 1, "max": MAX_DRONES, "default": 3},
-        "tracks": {
-            kind: {"title": cls.title, "lateral_offset": cls.offset_meaning, "parameters": track_parameters(cls)}
-            for kind, cls in TRACKS.items()
-        },
-        "formations": {
-            "shapes": {name: desc for name, (_, desc) in SHAPES.items()},
-            "parameters": {
-                "spacing": {"default": 0.6, "unit": "m", "min": -50, "max": 50, "description": "Δχ, lateral step per rank"},
-                "lag": {"default": 0.5, "unit": "s", "min": 0, "max": 60, "description": "Δt, time lag per rank"},
-                "height_step": {"default": 0.3, "unit": "m", "min": -50, "max": 50, "description": "Δh per rank (heights)"},
-                "offsets": {"unit": "[m, s, m]", "description": "custom: one [Δχ, Δt, Δh] per drone"},
-            },
-        },
-        "models": [m.value for m in Model],
+        "fields": field_catalog(),
+        "n_drones": top["n_drones"],
+        "tracks": track_catalog(),
+        "formations": {"shapes": {name: desc for name, (_, desc) in SHAPES.items()}, "parameters": describe(Formation)},
+        "models": top["model"]["choices"],
         "start_kinds": START_KINDS,
+        "start": describe(Start),
         "controller": {
             "chains": CHAINS,
             "default_poles": {k: [p.real for p in v] for k, v in DEFAULT_POLES.items()},
-            "pole_rule": "real part < 0, |re|, |im| ≤ 200 rad/s, complex poles with their conjugates; "
+            "pole_rule": f"real part < 0, |re|, |im| ≤ {MAX_POLE:g} rad/s, complex poles with their conjugates; "
             "a pole is a number or [re, im]",
-            "cone_angle": {"default": 45, "unit": "deg", "min_exclusive": 0, "max_exclusive": 90},
+            "parameters": describe(ControllerConfig),
+            "cone_angle": describe(ControllerConfig)["cone_angle"],
         },
-        "duration": {"default": 30, "unit": "s", "min_exclusive": 0, "max": MAX_DURATION},
-        "sample_rate": {"default": 100, "unit": "Hz", "min_exclusive": 0, "max": MAX_SAMPLE_RATE},
-        "params": {f.name: {"default": getattr(params, f.name), "unit": PARAM_UNITS[f.name]} for f in dataclasses.fields(params)},
-        "limits": {f.name: getattr(Limits(), f.name) for f in dataclasses.fields(Limits)},
-        "budget": service.Budget().to_dict(),
-        "default_scenario": DEFAULT_EXAMPLE or Scenario().to_dict(),
+        "duration": top["duration"],
+        "sample_rate": top["sample_rate"],
+        "params": describe(QuadParams),
+        "limits": describe(Limits),
+        "cross_rules": list(Scenario.CROSS_RULES),
+        "warning_codes": WARNING_CODES,
+        "outputs": outputs_catalog(),
+        "budget": Budget().to_dict(),
+        "default_scenario": default_example(),
         "scenarios": sorted(scenario_files()),
     }
 
 
-@router.get("/catalog", summary="Tracks, formations, models, start kinds, ranges and defaults")
+@router.get("/catalog", summary="Every field with unit, default, range and meaning; registries; budget", response_model=Catalog)
 def get_catalog() -> dict[str, Any]:
     return catalog()
 
 
-@router.get("/health", summary="Liveness")
+@router.get("/health", summary="Liveness", response_model=Health)
 def health() -> dict[str, str]:
     return {"status": "ok"}
 
 
-@router.get("/scenarios", summary="The thesis scenario files")
-def list_scenarios() -> dict[str, Any]:
-    return {name: load_example(name).get("description", "") for name in scenario_files()}
+@router.get("/scenarios", summary="The thesis scenario files: name → description", response_model=dict[str, str])
+def list_scenarios() -> dict[str, str]:
+    return {name: str(load_example(name).get("description", "")) for name in scenario_files()}
 
 
-@router.get("/scenarios/{name}", summary="One thesis scenario, ready to POST to /api/simulate")
-def get_scenario(name: str) -> dict[str, Any]:
-    if name not in scenario_files():
-        raise HTTPException(404, f"no scenario {name!r}; available: {sorted(scenario_files())}")
-    return load_example(name)
+@router.get(
+    "/scenarios/{name}",
+    summary="One thesis scenario, ready to POST to /api/simulate",
+    responses={
+        200: {"content": {"application/json": {"schema": without_tuples(Scenario.schema())}}, "description": "a scenario"},
+        404: {"model": ErrorResponse, "description": "no such scenario"},
+    },
+)
+def get_scenario(name: ScenarioName) -> JSONResponse:  # type: ignore[valid-type]
+    name = name.value if isinstance(name, enum.Enum) else str(name)
+    if name not in scenario_files():  # pragma: no cover - the path's enum refuses it first
+        return JSONResponse(status_code=404, content={"detail": [{
+            "loc": ["path", "name"], "field": "name", "type": "not_found",
+            "msg": f"no scenario {name!r}; available: {sorted(scenario_files())}"}]})  # fmt: skip
+    return JSONResponse(load_example(name))

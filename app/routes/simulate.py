@@ -1,57 +1,72 @@
-"""POST /api/simulate: fly a scenario, return trajectories and metrics as JSON or CSV."""
+"""POST /api/simulate: fly a scenario, return trajectories and metrics as JSON, CSV or npz."""
 
 from __future__ import annotations
 
-from typing import Any
+import enum
+import math
 
-from fastapi import APIRouter, Body, Query, Request
+from fastapi import APIRouter, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 
-from quadcore import InputError
+from quadcore import Scenario
 
-from .. import service
-from ..examples import DEFAULT_EXAMPLE
-from ..serialize import INCLUDES, OutputOptions, flight_csv, flight_payload, to_json_bytes
+from .. import runs
+from ..outputs import EXTRAS, FORMATS, OutputOptions
+from ..schemas import ERRORS, FlightOut, scenario_body
+from .body import read_scenario
 
 router = APIRouter(prefix="/api", tags=["simulate"])
 
+_EXTRA = "|".join(EXTRAS)
+INCLUDE_PATTERN = rf"^(({_EXTRA})(,({_EXTRA}))*)?$"
+FormatName = enum.Enum("FormatName", {name: name for name in FORMATS}, type=str)  # type: ignore[misc]
 
-def _options(sc, include: str, output_rate: float | None) -> OutputOptions:
-    chosen = frozenset(x.strip() for x in include.split(",") if x.strip())
-    unknown = chosen - set(INCLUDES)
-    if unknown:
-        raise InputError("include", f"unknown {sorted(unknown)}; allowed: {list(INCLUDES)}")
-    stride = 1
-    if output_rate is not None:
-        if not (0 < output_rate <= sc.sample_rate):
-            raise InputError("output_rate", f"must be in (0, sample_rate = {sc.sample_rate:g}] Hz, got {output_rate}")
-        stride = max(1, round(sc.sample_rate / output_rate))
-    return OutputOptions(include=chosen, stride=stride)
+
+def stride_for(sc: Scenario, output_rate: float | None) -> int:
+    """Every how many samples to keep for ``output_rate`` Hz (at most the sample rate)."""
+    if output_rate is None or output_rate >= sc.sample_rate:
+        return 1
+    ratio = sc.sample_rate / output_rate
+    return sc.n_samples if not math.isfinite(ratio) or ratio >= sc.n_samples else max(1, round(ratio))
+
+
+def _chosen_format(request: Request, format: FormatName | None) -> str:
+    if format is not None:
+        return str(format.value)
+    accept = request.headers.get("accept", "")
+    for f in FORMATS.values():
+        if f.name != "json" and f.media_type in accept:
+            return f.name
+    return "json"
 
 
 @router.post(
     "/simulate",
     summary="Simulate a scenario",
-    response_description="status, warnings, t, positions, references, attitudes, tracking_error, metrics",
-    responses={200: {"content": {"application/json": {}, "text/csv": {}}}, 422: {"description": "invalid scenario"}},
+    response_model=FlightOut,
+    responses={
+        200: {
+            "description": "the flight: JSON (FlightOut), CSV (one row per time and drone) or npz (numpy archive)",
+            "content": {f.media_type: {} for f in FORMATS.values() if f.name != "json"},
+        },
+        **ERRORS,
+    },
+    openapi_extra={"requestBody": scenario_body()},
 )
 async def simulate(
     request: Request,
-    scenario: dict[str, Any] = Body(..., examples=[DEFAULT_EXAMPLE]),
-    include: str = Query("", description=f"comma-separated extras: {', '.join(INCLUDES)}"),
-    output_rate: float | None = Query(None, description="thin the output to this rate (Hz) ≤ sample_rate"),
-    format: str = Query("json", pattern="^(json|csv)$", description="json or csv (or send Accept: text/csv)"),
+    include: str = Query("", pattern=INCLUDE_PATTERN, description=f"comma-separated extras: {', '.join(EXTRAS)}"),
+    output_rate: float | None = Query(None, gt=0, description="thin the output to this rate (Hz); at or above the sample rate: every sample"),
+    format: FormatName | None = Query(None, description="json (default), csv or npz; or send Accept: text/csv / application/x-npz"),
 ) -> Response:
     """Fly the scenario. Arrays are n_times × n_drones × 3 (m); a diverged flight has
     ``status: "diverged"`` and data up to the divergence; numbers are never NaN."""
-    sc = service.parse_scenario(scenario)
-    opts = _options(sc, include, output_rate)
-    service.check_budget(sc, include=opts.include, stride=opts.stride)
-    flight = await run_in_threadpool(service.fly, sc, include=opts.include)
-    want_csv = format == "csv" or "text/csv" in request.headers.get("accept", "")
-    if want_csv:
-        text = await run_in_threadpool(flight_csv, flight, opts)
-        return Response(text, media_type="text/csv", headers={"Content-Disposition": "attachment; filename=flight.csv"})
-    body = await run_in_threadpool(lambda: to_json_bytes(flight_payload(flight, opts)))
-    return Response(body, media_type="application/json")
+    sc = await read_scenario(request)
+    opts = OutputOptions.parse(include, stride=stride_for(sc, output_rate))
+    runs.check_budget(sc, opts)
+    flight = await run_in_threadpool(runs.fly, sc, opts)
+    fmt = FORMATS[_chosen_format(request, format)]
+    body = await run_in_threadpool(fmt.write, flight, opts)
+    headers = {} if fmt.name == "json" else {"Content-Disposition": f"attachment; filename=flight{fmt.suffix}"}
+    return Response(body, media_type=fmt.media_type, headers=headers)

@@ -7,7 +7,8 @@ import socket
 
 import uvicorn
 
-from .server import create_app
+from .api import create_app
+from .settings import DEFAULT_API_PORT, DEFAULT_GUI_PORT, DEFAULT_HOST
 
 
 def _bound_socket(host: str, port: int) -> socket.socket:
@@ -20,7 +21,8 @@ def _bound_socket(host: str, port: int) -> socket.socket:
     return sock
 
 
-def serve(*, host: str = "127.0.0.1", port: int = 8000, gui_port: int = 8080, scenario: str | None = None, open_gui: bool = True) -> None:
+def serve(*, host: str = DEFAULT_HOST, port: int = DEFAULT_API_PORT, gui_port: int = DEFAULT_GUI_PORT,
+          scenario: str | None = None, open_gui: bool = True) -> None:  # fmt: skip
     sock = _bound_socket(host, port)
     api_port = sock.getsockname()[1]
     shown = f"[{host}]" if ":" in host else host

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass
-from typing import Any
 
 from quadcore import Flight, InputError, Scenario, run
+
+from .outputs import OutputOptions
 
 # Work budgets, documented in the README and served by /api/catalog.
 MAX_DRONE_SAMPLES = 3_200_000  # n_drones × n_samples simulated (1,000 drones × 30 s × 100 Hz fits)
@@ -26,14 +27,7 @@ class Budget:
 _slots = threading.BoundedSemaphore(MAX_CONCURRENT_RUNS)
 
 
-def numbers_per_sample(include: frozenset[str]) -> int:
-    """Numbers per drone and sample in a response: positions, references, attitudes (3 each),
-    the error (1), plus states (12), rotor speeds (4), inputs (4)."""
-    extra = {"states": 12, "rotors": 4, "inputs": 4}
-    return 10 + sum(extra[k] for k in include)
-
-
-def check_budget(sc: Scenario, *, include: frozenset[str] = frozenset(), stride: int = 1, budget: Budget = Budget()) -> None:
+def check_budget(sc: Scenario, opts: OutputOptions = OutputOptions(), budget: Budget = Budget()) -> None:
     """Refuse, up front, a run whose work or output would exceed the budget (InputError)."""
     work = sc.n_drones * sc.n_samples
     if work > budget.max_drone_samples:
@@ -43,7 +37,7 @@ def check_budget(sc: Scenario, *, include: frozenset[str] = frozenset(), stride:
             f"{budget.max_drone_samples:,}; lower n_drones, duration ({sc.duration:g} s) or sample_rate "
             f"({sc.sample_rate:g} Hz)",
         )
-    out = sc.n_drones * (-(-sc.n_samples // stride)) * numbers_per_sample(include)
+    out = sc.n_drones * (-(-sc.n_samples // opts.stride)) * opts.numbers_per_sample()
     if out > budget.max_output_numbers:
         raise InputError(
             "output_rate",
@@ -52,11 +46,7 @@ def check_budget(sc: Scenario, *, include: frozenset[str] = frozenset(), stride:
         )
 
 
-def fly(sc: Scenario, *, include: frozenset[str] = frozenset()) -> Flight:
+def fly(sc: Scenario, opts: OutputOptions = OutputOptions()) -> Flight:
     """Run a (budget-checked) scenario, at most MAX_CONCURRENT_RUNS at once. Blocking."""
     with _slots:
-        return run(sc, record_states="states" in include, record_rotors=bool({"rotors", "inputs"} & include))
-
-
-def parse_scenario(data: Any) -> Scenario:
-    return Scenario.from_dict(data)
+        return run(sc, record_states=opts.needs_states, record_rotors=opts.needs_rotors)

@@ -1,0 +1,149 @@
+"""Designer controls generated from the core's field declarations (label, unit, slider range,
+hint): a slider for a number with a ``ui`` range, a dropdown for a choice, a text box for rows.
+
+A :class:`Controls` keeps the scenario's JSON form (``design``) and maps each control to its
+dotted path in it; a control changes only its own path, so everything without a control
+(parameters, start positions, …) stays as loaded — nothing is held on the side.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from typing import Any, Callable
+
+from quadcore import InputError
+from quadcore.fields import CHOICE, INTEGER, NUMBER, ROWS, Spec
+
+Handle = Any  # a viser GUI handle (slider, dropdown, text)
+
+
+def get_path(data: dict[str, Any], path: str) -> Any:
+    cur: Any = data
+    for key in path.split("."):
+        if not isinstance(cur, dict) or key not in cur:
+            return None
+        cur = cur[key]
+    return cur
+
+
+def set_path(data: dict[str, Any], path: str, value: Any) -> None:
+    keys = path.split(".")
+    cur = data
+    for key in keys[:-1]:
+        nxt = cur.get(key)
+        if not isinstance(nxt, dict):
+            nxt = cur[key] = {}
+        cur = nxt
+    cur[keys[-1]] = value
+
+
+def label_of(spec: Spec, name: str) -> str:
+    label = spec.label or name
+    return f"{label} ({spec.unit})" if spec.unit and spec.unit != "1" and spec.kind in (NUMBER, INTEGER) else label
+
+
+def slider_range(spec: Spec, value: float) -> tuple[float, float, float]:
+    """The slider's (min, max, step): the declared ``ui`` range, widened to show a loaded value
+    (never past the field's own range)."""
+    assert spec.ui is not None
+    lo, hi, step = spec.ui
+    if value < lo and spec.in_range(value):
+        lo = value
+    if value > hi and spec.in_range(value):
+        hi = value
+    return lo, hi, step
+
+
+class Controls:
+    """Controls bound to paths of a scenario's JSON form."""
+
+    def __init__(self, gui: Any, design: dict[str, Any], on_change: Callable[[str], None]) -> None:
+        self.gui = gui
+        self.design = copy.deepcopy(design)
+        self.handles: dict[str, Handle] = {}
+        self.specs: dict[str, Spec] = {}
+        self._on_change = on_change
+        self._suspended = 0
+
+    # --- building --------------------------------------------------------------------
+    def add(self, path: str, spec: Spec, default: Any, *, visible: bool = True) -> Handle:
+        """A control for the field at ``path`` declared by ``spec``."""
+        name = path.rsplit(".", 1)[-1]
+        value = get_path(self.design, path)
+        value = default if value is None else value
+        hint = spec.describe_text()
+        g = self.gui
+        if spec.kind in (NUMBER, INTEGER) and spec.ui is not None:
+            lo, hi, step = slider_range(spec, float(value))
+            h = g.add_slider(label_of(spec, name), min=lo, max=hi, step=step, initial_value=value, hint=hint, visible=visible)
+        elif spec.kind == CHOICE:
+            h = g.add_dropdown(label_of(spec, name), options=spec.choices, initial_value=value, hint=hint, visible=visible)
+        elif spec.kind == ROWS:
+            h = g.add_text(label_of(spec, name), initial_value=json.dumps([list(r) for r in value or ()]), hint=hint, visible=visible)
+        else:  # pragma: no cover - a field kind the designer has no control for
+            raise ValueError(f"no control for {path} ({spec.kind})")
+        self.handles[path] = h
+        self.specs[path] = spec
+        h.on_update(lambda _e, p=path: self._changed(p))
+        return h
+
+    # --- reading and writing -----------------------------------------------------------
+    def value(self, path: str) -> Any:
+        """The control's value in the scenario's JSON form (InputError for unreadable text)."""
+        h, spec = self.handles[path], self.specs[path]
+        if spec.kind == ROWS:
+            text = h.value.strip() or "[]"
+            try:
+                rows = json.loads(text)
+            except json.JSONDecodeError:
+                raise InputError(path, "is not valid JSON: write [[…], …], one row per drone") from None
+            return rows if rows else None
+        if spec.kind == INTEGER:
+            return int(h.value)
+        return h.value
+
+    def read(self) -> dict[str, Any]:
+        """The design with every control's value written to its path (may be invalid)."""
+        for path in self.handles:
+            if self.handles[path].visible:
+                set_path(self.design, path, self.value(path))
+        return copy.deepcopy(self.design)
+
+    def load(self, design: dict[str, Any], defaults: dict[str, Any]) -> None:
+        """Show ``design`` (already validated): every control takes its path's value."""
+        self.design = copy.deepcopy(design)
+        with self.suspended():
+            for path, h in self.handles.items():
+                spec = self.specs[path]
+                v = get_path(self.design, path)
+                v = defaults.get(path) if v is None else v
+                if v is None and spec.kind != ROWS:
+                    continue
+                if spec.kind == ROWS:
+                    h.value = json.dumps([list(r) for r in v or ()])
+                elif spec.kind in (NUMBER, INTEGER) and spec.ui is not None:
+                    lo, hi, _ = slider_range(spec, float(v))
+                    h.min, h.max = min(h.min, lo), max(h.max, hi)
+                    h.value = v
+                else:
+                    h.value = v
+
+    # --- change handling -----------------------------------------------------------------
+    def suspended(self) -> "_Suspend":
+        return _Suspend(self)
+
+    def _changed(self, path: str) -> None:
+        if not self._suspended:
+            self._on_change(path)
+
+
+class _Suspend:
+    def __init__(self, c: Controls) -> None:
+        self.c = c
+
+    def __enter__(self) -> None:
+        self.c._suspended += 1
+
+    def __exit__(self, *exc: object) -> None:
+        self.c._suspended -= 1

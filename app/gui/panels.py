@@ -1,0 +1,38 @@
+"""The designer's text panels: status line, warnings, metrics and the controller analysis,
+rendered from the same rows as the CLI's summary (``app.summary``)."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from quadcore import Flight
+
+from .. import summary
+
+LEGEND = ("<small>gold = leader · blue = follower · red = named in a warning · grey lines = references · "
+          "blue lines = flown paths · orange = the other model</small>")  # fmt: skip
+
+
+def status_text(flight: Flight) -> str:
+    r = flight.result
+    return f"**{summary.status_word(flight)}** — {r.n_drones} drones, {summary.MODEL_WORDS[r.model]}. {r.message}."
+
+
+def warnings_text(flight: Flight) -> str:
+    ws = flight.metrics.warnings
+    if not ws:
+        return "No warnings: separation, tilt and rotors within limits."
+    return "\n".join(f"- **{w.code}**: {w.message}" for w in ws)
+
+
+def metrics_text(flight: Flight) -> str:
+    rows = [row for row in summary.flight_rows(flight) if row[0] not in ("status", "model")]
+    return summary.markdown(rows)
+
+
+def analysis_text(a: dict[str, Any]) -> str:
+    return "\n\n".join(f"**{k[0].upper() + k[1:]}**: {v}" for k, v in summary.analysis_rows(a))
+
+
+def error_text(text: str) -> str:
+    return f"**NOT SIMULATED** — {text}"

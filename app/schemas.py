@@ -1,0 +1,178 @@
+"""The REST API's typed shapes: request bodies read from the core's field declarations,
+response models (pydantic) for every JSON answer, one error shape for every 4xx."""
+
+from __future__ import annotations
+
+from typing import Any, Literal, Optional
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from quadcore import Scenario
+from quadcore.metrics import WARNING_CODES
+
+from .outputs import EXTRAS, FORMATS
+from .resources import default_example
+
+Num = Optional[float]  # a number, or null where it is not finite
+
+
+def scenario_body() -> dict[str, Any]:
+    """OpenAPI ``requestBody`` for a scenario: the JSON Schema read from the declarations."""
+    schema = Scenario.schema()
+    return {
+        "required": True,
+        "content": {"application/json": {"schema": schema, "example": default_example()}},
+    }
+
+
+def without_tuples(schema: Any) -> Any:
+    """The schema with every tuple (``prefixItems``) loosened to "each item is one of these":
+    still true of the data, and readable by validators that lack Draft 2020-12 tuples (used for
+    responses; schemathesis rewrites tuples in response schemas into a form it then refuses)."""
+    if isinstance(schema, list):
+        return [without_tuples(x) for x in schema]
+    if not isinstance(schema, dict):
+        return schema
+    out = {k: without_tuples(v) for k, v in schema.items()}
+    if "prefixItems" in out:
+        out["items"] = {"anyOf": out.pop("prefixItems")}
+    return out
+
+
+class ErrorDetail(BaseModel):
+    loc: list[str | int] = Field(description="where: 'body' or 'query', then the field's path")
+    field: str = Field(description="the field, as a dotted path (controller.poles.x[3])")
+    msg: str = Field(description="what is wrong and what is allowed")
+    type: str = Field(description="error kind")
+
+
+class ErrorResponse(BaseModel):
+    """A 4xx answer: each problem names its field."""
+
+    detail: list[ErrorDetail]
+
+
+ERRORS: dict[int | str, dict[str, Any]] = {
+    413: {"model": ErrorResponse, "description": "request body too large"},
+    422: {"model": ErrorResponse, "description": "invalid input: each detail names its field and what is allowed"},
+}
+
+
+class FlightWarningOut(BaseModel):
+    code: str = Field(description="one of: " + ", ".join(WARNING_CODES))
+    message: str
+    drones: list[int]
+
+
+class MetricsOut(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    status: Literal["ok", "diverged"]
+    settling_time: Num = Field(description="s, when every drone stays within the tolerance; null: never")
+    settling_times: list[Num] = Field(description="per drone, s; null: never")
+    steady_error: Num = Field(description="m, largest error over the last 10 % of the flight")
+    final_error: Num = Field(description="m, largest error at the last sample")
+    min_separation: Num = Field(description="m; null for one drone")
+    min_separation_pair: Optional[list[int]]
+    min_separation_time: Num = Field(description="s")
+    too_close: list[int]
+    max_tilt_deg: Num
+    max_tilt_drone: int
+    max_tilt_time: Num = Field(description="s")
+    max_rotor_speed: Num = Field(description="rad/s, largest commanded")
+    rotor_limit: Num = Field(description="rad/s")
+    saturated_fraction: Num
+    saturated_drones: list[int]
+    limits: dict[str, float]
+    units: dict[str, str]
+
+
+Series = list[Num]
+Grid2 = list[list[Num]]
+Grid3 = list[list[list[Num]]]
+
+
+class FlightOut(BaseModel):
+    """A flown scenario (``format=json``). Arrays are n_times × n_drones × …; see ``shapes``."""
+
+    model_config = ConfigDict(extra="forbid")
+    status: Literal["ok", "diverged"]
+    message: str
+    model: Literal["linear", "nonlinear"]
+    warnings: list[FlightWarningOut]
+    diverged_at: Num = Field(description="s, first divergence; null if none")
+    n_drones: int
+    metrics: MetricsOut
+    integrator_step: float = Field(description="s")
+    t: Series
+    positions: Grid3
+    references: Grid3
+    attitudes: Grid3
+    tracking_error: Grid2
+    states: Optional[Grid3] = None
+    rotor_speeds: Optional[Grid3] = None
+    inputs: Optional[Grid3] = None
+    shapes: dict[str, str]
+
+
+class AnalysisOut(BaseModel):
+    """The linear design of a scenario."""
+
+    model_config = ConfigDict(extra="forbid")
+    A: list[list[Num]] = Field(description="12 × 12 hover linearisation")
+    B: list[list[Num]] = Field(description="12 × 4")
+    C: list[list[float]] = Field(description="4 × 12, outputs x, y, z, ψ")
+    controllability_rank: int
+    observability_rank: int
+    poles: dict[str, list[float | list[float]]] = Field(description="the requested poles, rad/s ([re, im] when complex)")
+    gains: dict[str, list[Num]] = Field(description="per chain, k₁ … kₙ")
+    K: list[list[Num]] = Field(description="4 × 12 block-diagonal feedback")
+    closed_loop_eigenvalues: list[list[Num]] = Field(description="[re, im] pairs, rad/s")
+    cone_angle: float = Field(description="deg")
+    in_cone: bool
+    settling_times: dict[str, Num] = Field(description="per chain, 2 % settling, s; null: slower than any flight")
+    units: dict[str, str]
+
+
+class Health(BaseModel):
+    status: Literal["ok"]
+
+
+class Info(BaseModel):
+    designer_url: Optional[str]
+    docs: str
+    catalog: str
+    version: str
+
+
+class NotFound(BaseModel):
+    detail: list[ErrorDetail]
+
+
+class Catalog(BaseModel):
+    """What a client needs to build a form: every field's unit, default, range and meaning."""
+
+    fields: dict[str, dict[str, Any]] = Field(description="every scenario field by dotted path")
+    n_drones: dict[str, Any]
+    tracks: dict[str, dict[str, Any]]
+    formations: dict[str, Any]
+    models: list[str]
+    start_kinds: dict[str, str]
+    start: dict[str, dict[str, Any]]
+    controller: dict[str, Any]
+    duration: dict[str, Any]
+    sample_rate: dict[str, Any]
+    params: dict[str, dict[str, Any]]
+    limits: dict[str, dict[str, Any]]
+    cross_rules: list[str]
+    warning_codes: dict[str, str]
+    outputs: dict[str, Any]
+    budget: dict[str, int]
+    default_scenario: dict[str, Any] = Field(description="the designer's starting design (a thesis figure)")
+    scenarios: list[str]
+
+
+def outputs_catalog() -> dict[str, Any]:
+    return {
+        "formats": {f.name: {"media_type": f.media_type, "suffix": f.suffix, "description": f.description} for f in FORMATS.values()},
+        "extras": EXTRAS,
+    }

@@ -1,0 +1,77 @@
+"""What a flight and a design say, in words: one text for the CLI and the designer's panels.
+
+Each function returns ``(label, value)`` rows; :func:`plain` and :func:`markdown` render them.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from quadcore import Flight, Model
+
+Rows = list[tuple[str, str]]
+
+MODEL_WORDS = {Model.NONLINEAR: "nonlinear Newton–Euler model with rotor limits", Model.LINEAR: "thesis's linear hover model"}
+
+
+def status_word(flight: Flight) -> str:
+    """OK, WARNINGS (n) or DIVERGED: one clear word for the flight."""
+    if flight.result.status != "ok":
+        return "DIVERGED"
+    n = len(flight.metrics.warnings)
+    return f"WARNINGS ({n})" if n else "OK"
+
+
+def flight_rows(flight: Flight) -> Rows:
+    m, r, lim = flight.metrics, flight.result, flight.scenario.limits
+    if m.min_separation is None or m.min_separation_pair is None:
+        sep = "n/a (one drone)"
+    else:
+        a, b = m.min_separation_pair
+        sep = f"{m.min_separation:.3f} m between #{a} and #{b} at t = {m.min_separation_time:.2f} s (safety {lim.safety_distance:g} m)"
+    settle = "never (within the flight)" if m.settling_time is None else f"{m.settling_time:.2f} s"
+    drones = "1 drone" if r.n_drones == 1 else f"{r.n_drones} drones"
+    return [
+        ("status", f"{status_word(flight)} — {r.message}"),
+        ("model", f"{MODEL_WORDS[r.model]}, {drones}, {r.t[-1]:.1f} s"),
+        ("settling time", f"{settle} (error ≤ {lim.settle_tolerance:g} m)"),
+        ("steady error", f"{m.steady_error:.3g} m (largest over the last 10 %), final {m.final_error:.3g} m"),
+        ("min separation", sep),
+        ("max tilt", f"{m.max_tilt:.1f}° (drone #{m.max_tilt_drone} at t = {m.max_tilt_time:.2f} s, limit {lim.tilt_limit:g}°)"),
+        ("rotor speed", f"up to {m.max_rotor_speed:.0f} rad/s commanded, limit {m.rotor_limit:.0f} rad/s; "
+                        f"saturated {100 * m.saturated_fraction:.1f} % of the time at worst"),  # fmt: skip
+    ]
+
+
+def warning_rows(flight: Flight) -> Rows:
+    return [(f"warning [{w.code}]", w.message) for w in flight.metrics.warnings]
+
+
+def format_pole(p: complex, *, digits: int = 6, drop_imag_below: float = 0.0) -> str:
+    """A pole as text. ``drop_imag_below`` (relative to |p|) shows a tiny imaginary part as 0:
+    computed eigenvalues of a k-fold pole scatter by ~eps^(1/k)."""
+    p = complex(p)
+    if abs(p.imag) < 1e-12 or abs(p.imag) <= drop_imag_below * abs(p):
+        return f"{p.real:.{digits}g}"
+    return f"{p.real:.{digits}g}{p.imag:+.{digits}g}j"
+
+
+def analysis_rows(a: dict[str, Any]) -> Rows:
+    eig = ", ".join(format_pole(complex(re, im), digits=4, drop_imag_below=1e-3) for re, im in a["closed_loop_eigenvalues"])
+    settle = ", ".join(f"{k} {'never' if v is None or v == float('inf') else f'{v:.2f} s'}" for k, v in a["settling_times"].items())
+    return [
+        ("ranks", f"controllability {a['controllability_rank']}, observability {a['observability_rank']}"),
+        ("closed-loop poles", f"(eig of A′ − B′K, 4 digits): {eig}"),
+        (f"in the {a['cone_angle']:g}° cone", "yes" if a["in_cone"] else "NO"),
+        ("gains", "; ".join(f"{k}: [{', '.join(f'{g:.3g}' for g in v)}]" for k, v in a["gains"].items())),
+        ("settling (2 %)", settle),
+    ]
+
+
+def plain(rows: Rows) -> str:
+    width = max((len(k) for k, _ in rows), default=0) + 1
+    return "\n".join(f"{k + ':':<{width}} {v}" for k, v in rows)
+
+
+def markdown(rows: Rows) -> str:
+    return "\n".join(f"- {k}: **{v}**" for k, v in rows)

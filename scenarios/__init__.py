@@ -1,0 +1,1 @@
+"""The thesis scenarios as JSON files (installed as app.scenarios; see app/resources.py)."""
