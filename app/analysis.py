@@ -8,6 +8,7 @@ from typing import Any
 
 from quadcore import CHAINS, QuadParams, Scenario, hover_linearization
 from quadcore.controller import ControllerConfig
+from quadcore.model import OUTPUT_NAMES
 
 
 @lru_cache(maxsize=128)
@@ -30,6 +31,7 @@ def _analysis(controller: ControllerConfig, params: QuadParams) -> dict[str, Any
         "cone_angle": controller.cone_angle,
         "in_cone": ctl.in_cone(controller.cone_angle),
         "settling_times": ctl.settling_times(),
+        "outputs": list(OUTPUT_NAMES),
         "units": {"poles": "rad/s", "settling_times": "s", "cone_angle": "deg"},
     }
 

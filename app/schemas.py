@@ -3,7 +3,7 @@ response models (pydantic) for every JSON answer, one error shape for every 4xx.
 
 from __future__ import annotations
 
-from typing import Any, Literal, Optional
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -13,7 +13,7 @@ from quadcore.metrics import WARNING_CODES
 from .outputs import EXTRAS, FORMATS
 from .resources import default_example
 
-Num = Optional[float]  # a number, or null where it is not finite
+Num = float | None  # a number, or null where it is not finite
 
 
 def scenario_body() -> dict[str, Any]:
@@ -72,7 +72,7 @@ class MetricsOut(BaseModel):
     steady_error: Num = Field(description="m, largest error over the last 10 % of the flight")
     final_error: Num = Field(description="m, largest error at the last sample")
     min_separation: Num = Field(description="m; null for one drone")
-    min_separation_pair: Optional[list[int]]
+    min_separation_pair: list[int] | None
     min_separation_time: Num = Field(description="s")
     too_close: list[int]
     max_tilt_deg: Num
@@ -108,9 +108,9 @@ class FlightOut(BaseModel):
     references: Grid3
     attitudes: Grid3
     tracking_error: Grid2
-    states: Optional[Grid3] = None
-    rotor_speeds: Optional[Grid3] = None
-    inputs: Optional[Grid3] = None
+    states: Grid3 | None = None
+    rotor_speeds: Grid3 | None = None
+    inputs: Grid3 | None = None
     shapes: dict[str, str]
 
 
@@ -130,6 +130,7 @@ class AnalysisOut(BaseModel):
     cone_angle: float = Field(description="deg")
     in_cone: bool
     settling_times: dict[str, Num] = Field(description="per chain, 2 % settling, s; null: slower than any flight")
+    outputs: list[str] = Field(description="the rows of C: the measured outputs")
     units: dict[str, str]
 
 
@@ -138,7 +139,7 @@ class Health(BaseModel):
 
 
 class Info(BaseModel):
-    designer_url: Optional[str]
+    designer_url: str | None
     docs: str
     catalog: str
     version: str

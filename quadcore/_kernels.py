@@ -18,11 +18,11 @@ model constants) and :class:`Outputs` (the arrays they fill).
 from __future__ import annotations
 
 import math
-
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numba as nb
 import numpy as np
+
 
 class Refs(NamedTuple):
     """The drones' references: terms (``tracks.TrackTerms``) and time lags (n,), s."""
@@ -63,9 +63,9 @@ ACC_SATURATED = 3  # samples with a command outside [0, ω_max]
 ACC_STOPPED = 4  # first sample not reached (−1: flew to the end)
 N_ACC = 5
 
-JIT = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
+JIT: dict[str, Any] = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
 # small helpers are inlined into the loops: a call with array arguments costs more than their work
-INLINE = dict(JIT, inline="always")
+INLINE: dict[str, Any] = dict(JIT, inline="always")
 
 
 @nb.njit(**INLINE)

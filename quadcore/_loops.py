@@ -13,13 +13,14 @@ from __future__ import annotations
 import importlib
 import math
 import os
+from typing import Any
 
 import numba as nb
 import numpy as np
 
 from ._kernels import (
-    ACC_STOPPED,
     ACC_SATURATED,
+    ACC_STOPPED,
     ACC_TILT,
     ACC_TILT_SAMPLE,
     ACC_TOP_W2,
@@ -49,8 +50,8 @@ def _threadsafe_layer_available() -> bool:
 
 PARALLEL = os.environ.get("QUADCORE_PARALLEL", "1") != "0" and _threadsafe_layer_available()
 if PARALLEL and "NUMBA_THREADING_LAYER" not in os.environ:
-    nb.config.THREADING_LAYER = "threadsafe"
-PAR = dict(JIT, parallel=PARALLEL)
+    nb.config.THREADING_LAYER = "threadsafe"  # type: ignore[attr-defined]
+PAR: dict[str, Any] = dict(JIT, parallel=PARALLEL)
 CHUNKS = 16  # drone chunks handed to the threads
 
 

@@ -10,8 +10,9 @@ complex-conjugate poles alike (``control.place`` refuses repeated poles for a si
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Mapping, Sequence
+from typing import Any, ClassVar
 
 import numpy as np
 import scipy.linalg
@@ -96,7 +97,7 @@ class Poles:
             object.__setattr__(self, name, _check_chain(name, [complex(p) for p in getattr(self, name)]))
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, object]) -> "Poles":
+    def from_dict(cls, data: Mapping[str, object]) -> Poles:
         if not isinstance(data, Mapping):
             raise InputError("controller.poles", "must be an object {x, y, z, yaw}")
         unknown = set(data) - set(CHAINS)
@@ -260,7 +261,7 @@ class ControllerConfig:
     def __post_init__(self) -> None:
         validate(self, "controller.")
 
-    def design(self) -> "ControllerDesign":
+    def design(self) -> ControllerDesign:
         """The gains: where a new gain design (LQR, …) enters, selected by a field of this class."""
         return design(self.poles)
 

@@ -20,8 +20,9 @@ from __future__ import annotations
 import dataclasses
 import enum
 import math
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
 from .errors import InputError
 
@@ -49,7 +50,7 @@ class Spec:
     nullable: bool = False
     label: str = ""
     ui: tuple[float, float, float] | None = None
-    rows: tuple["Spec", ...] = ()
+    rows: tuple[Spec, ...] = ()
     max_rows: int | None = None
     max_length: int | None = None
     nested: Any = None
@@ -124,7 +125,7 @@ class Spec:
         for i, row in enumerate(value):
             if not isinstance(row, (list, tuple)) or len(row) != len(self.rows):
                 raise InputError(f"{where}[{i}]", f"must be [{cols}], got {row!r}")
-            rows.append(tuple(c.check(v, f"{where}[{i}][{k}]") for k, (c, v) in enumerate(zip(self.rows, row))))
+            rows.append(tuple(c.check(v, f"{where}[{i}][{k}]") for k, (c, v) in enumerate(zip(self.rows, row, strict=True))))
         return tuple(rows)
 
     # --- describing ----------------------------------------------------------------

@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar, Mapping
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -94,7 +95,7 @@ class QuadParams:
         return dump(self)
 
     @classmethod
-    def from_overrides(cls, overrides: Mapping[str, Any] | None) -> "QuadParams":
+    def from_overrides(cls, overrides: Mapping[str, Any] | None) -> QuadParams:
         """Table 1 with some fields replaced; unknown names are refused by name."""
         return build(cls, {} if overrides is None else overrides, "params")
 

@@ -20,6 +20,8 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any, ClassVar
 
+import numpy as np
+
 from .controller import ControllerConfig, ControllerDesign, Poles
 from .errors import InputError
 from .fields import CHOICE, CUSTOM, INTEGER, NESTED, TEXT, build, declare, describe, dump, json_schema, validate
@@ -104,7 +106,7 @@ class Scenario:
 
     # --- JSON ---------------------------------------------------------------------------
     @classmethod
-    def from_dict(cls, data: Any) -> "Scenario":
+    def from_dict(cls, data: Any) -> Scenario:
         """Validate and build; any error names its field (``InputError.field``)."""
         return build(cls, data, "")
 
@@ -123,7 +125,7 @@ class Scenario:
         return s
 
     @classmethod
-    def from_json(cls, text: str) -> "Scenario":
+    def from_json(cls, text: str) -> Scenario:
         try:
             data = json.loads(text)
         except json.JSONDecodeError as exc:
@@ -134,10 +136,10 @@ class Scenario:
         return json.dumps(self.to_dict(), indent=indent, ensure_ascii=False)
 
     @classmethod
-    def load(cls, path: str | Path) -> "Scenario":
+    def load(cls, path: str | Path) -> Scenario:
         return cls.from_json(Path(path).read_text(encoding="utf-8"))
 
-    def with_(self, **changes: Any) -> "Scenario":
+    def with_(self, **changes: Any) -> Scenario:
         """A copy with some fields replaced (validated again)."""
         return replace(self, **changes)
 
@@ -157,7 +159,7 @@ def prepare(scenario: Scenario):
     offsets = scenario.formation.drone_offsets(scenario.n_drones)
     terms = scenario.track.terms(offsets.lateral)
     terms.poly[:, 2, 0] += offsets.height
-    ref0 = evaluate(terms, [0.0], offsets.lag)[0, :, :3, 0]
+    ref0 = evaluate(terms, np.zeros(1), offsets.lag)[0, :, :3, 0]
     s0 = scenario.start.states(scenario.n_drones, ref0)
     return terms, offsets.lag, s0
 

@@ -186,7 +186,8 @@ def simulate(
     stopped = acc[:, _kernels.ACC_STOPPED]
     diverged = stopped >= 0
     n_valid = n_samples
-    status, message, diverged_at, bad = "ok", "flight completed", None, ()
+    status, message, diverged_at = "ok", "flight completed", None
+    bad: tuple[int, ...] = ()
     if diverged.any():
         first = int(stopped[diverged].min())
         # the sample `first` itself was not reached: keep samples [0, first)

@@ -11,8 +11,9 @@ terms; the formation supplies δ, the time lag and the height offset. ψ_r = 0 o
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar, Mapping
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -34,7 +35,7 @@ class TrackTerms:
     freqs: np.ndarray
 
     @classmethod
-    def zeros(cls, n: int, freqs: list[float]) -> "TrackTerms":
+    def zeros(cls, n: int, freqs: list[float]) -> TrackTerms:
         k = len(freqs)
         return cls(
             poly=np.zeros((n, 4, N_POWERS)),
@@ -59,11 +60,13 @@ def evaluate(terms: TrackTerms, t: np.ndarray, lag: np.ndarray | None = None) ->
     return out
 
 
-RADIUS = dict(unit="m", doc="track radius / amplitude χ", min=0.0, max=500.0, min_exclusive=True, label="χ radius", ui=(0.5, 30.0, 0.1))
-ANGULAR_SPEED = dict(unit="rad/s", doc="angular speed ω along the track", min=0.0, max=10.0, min_exclusive=True, label="ω", ui=(0.02, 2.0, 0.01))
-HEIGHT = dict(unit="m", doc="base flight height h", min=-100.0, max=500.0, label="Height h", ui=(0.0, 40.0, 0.1))
-CLIMB_RATE = dict(unit="m/s", doc="vertical speed of the helix", min=-10.0, max=10.0, label="Helix climb", ui=(-2.0, 2.0, 0.05))
-SPEED = dict(unit="m/s", doc="ground speed along x", min=0.0, max=30.0, min_exclusive=True, label="Line speed", ui=(0.1, 10.0, 0.1))
+RADIUS: dict[str, Any] = dict(unit="m", doc="track radius / amplitude χ", min=0.0, max=500.0, min_exclusive=True,
+                              label="χ radius", ui=(0.5, 30.0, 0.1))  # fmt: skip
+ANGULAR_SPEED: dict[str, Any] = dict(unit="rad/s", doc="angular speed ω along the track", min=0.0, max=10.0, min_exclusive=True,
+                                     label="ω", ui=(0.02, 2.0, 0.01))  # fmt: skip
+HEIGHT: dict[str, Any] = dict(unit="m", doc="base flight height h", min=-100.0, max=500.0, label="Height h", ui=(0.0, 40.0, 0.1))
+CLIMB_RATE: dict[str, Any] = dict(unit="m/s", doc="vertical speed of the helix", min=-10.0, max=10.0, label="Helix climb", ui=(-2.0, 2.0, 0.05))
+SPEED: dict[str, Any] = dict(unit="m/s", doc="ground speed along x", min=0.0, max=30.0, min_exclusive=True, label="Line speed", ui=(0.1, 10.0, 0.1))
 """The track parameters, each declared once and used by every kind that has it."""
 
 

@@ -18,7 +18,6 @@ import time
 from pathlib import Path
 
 import pytest
-
 from conftest import ROOT
 
 ST = Path(sys.executable).with_name("st")

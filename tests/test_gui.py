@@ -5,11 +5,11 @@ import json
 import numpy as np
 import pytest
 import viser
+from conftest import wait_until
 
-from app.resources import default_example
 from app.gui import poles as pole_patterns
 from app.gui.session import Session
-from conftest import wait_until
+from app.resources import default_example
 from quadcore import Scenario, design
 
 

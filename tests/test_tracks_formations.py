@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from quadcore.errors import InputError
-from quadcore.formations import Formation, ranks_and_sides
 from quadcore.fields import specs
+from quadcore.formations import Formation, ranks_and_sides
 from quadcore.tracks import TRACKS, evaluate, make_track
 
 

@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import copy
 import json
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from quadcore import InputError
 from quadcore.fields import CHOICE, INTEGER, NUMBER, ROWS, Spec
@@ -118,7 +119,9 @@ class Controls:
                 spec = self.specs[path]
                 v = get_path(self.design, path)
                 v = defaults.get(path) if v is None else v
-                if v is None and spec.kind != ROWS:
+                if v is None:
+                    if spec.kind == ROWS:
+                        h.value = "[]"
                     continue
                 if spec.kind == ROWS:
                     h.value = json.dumps([list(r) for r in v or ()])
@@ -130,7 +133,7 @@ class Controls:
                     h.value = v
 
     # --- change handling -----------------------------------------------------------------
-    def suspended(self) -> "_Suspend":
+    def suspended(self) -> _Suspend:
         return _Suspend(self)
 
     def _changed(self, path: str) -> None:

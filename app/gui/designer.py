@@ -28,7 +28,7 @@ class Designer:
         server.on_client_disconnect(self._disconnect)
 
     @classmethod
-    def start(cls, *, host: str = DEFAULT_HOST, port: int = DEFAULT_GUI_PORT, scenario_path: str | None = None) -> "Designer":
+    def start(cls, *, host: str = DEFAULT_HOST, port: int = DEFAULT_GUI_PORT, scenario_path: str | None = None) -> Designer:
         initial = json.loads(Path(scenario_path).read_text()) if scenario_path else default_example()
         server = viser.ViserServer(host=host, port=port, label="formation-designer", verbose=False)
         return cls(server, initial)

@@ -4,7 +4,8 @@ is run, and a result is dropped if a newer job arrived while it ran. Needs no vi
 from __future__ import annotations
 
 import threading
-from typing import Callable, Generic, TypeVar
+from collections.abc import Callable
+from typing import Generic, TypeVar
 
 Job = TypeVar("Job")
 Result = TypeVar("Result")

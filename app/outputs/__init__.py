@@ -1,161 +1,18 @@
 """A flown scenario as a file: JSON, CSV or npz — one module per format, registered here.
 
-Every format carries the same data, read from :func:`arrays` and :func:`summary`; numbers are
-never NaN or Infinity in JSON (they become null). A new format is one module with a
+Every format carries the same data, read from :func:`arrays` and :func:`summary` (``_data``);
+numbers are never NaN or Infinity in JSON (they become null). A new format is one module with a
 ``FORMAT = OutputFormat(...)`` and one line in :data:`FORMATS`.
 """
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
 
-import numpy as np
+from quadcore import InputError
 
-from quadcore import Flight, InputError
-
-EXTRAS: dict[str, int] = {"states": 12, "rotors": 4, "inputs": 4}
-"""Optional arrays a client may ask for → numbers per drone and sample."""
-BASE_NUMBERS = 10  # positions, references, attitudes (3 each) and the tracking error
-
-
-@dataclass(frozen=True)
-class OutputOptions:
-    """What an output carries: extra arrays, and every ``stride``-th sample only."""
-
-    include: frozenset[str] = frozenset()
-    stride: int = 1
-
-    @classmethod
-    def parse(cls, include: str = "", *, stride: int = 1) -> "OutputOptions":
-        chosen = frozenset(x.strip() for x in include.split(",") if x.strip())
-        unknown = chosen - set(EXTRAS)
-        if unknown:
-            raise InputError("include", f"unknown {sorted(unknown)}; allowed: {list(EXTRAS)}")
-        return cls(include=chosen, stride=stride)
-
-    def numbers_per_sample(self) -> int:
-        return BASE_NUMBERS + sum(EXTRAS[k] for k in self.include)
-
-    @property
-    def needs_states(self) -> bool:
-        return "states" in self.include
-
-    @property
-    def needs_rotors(self) -> bool:
-        return bool({"rotors", "inputs"} & self.include)
-
-
-@dataclass(frozen=True)
-class OutputFormat:
-    """A file format: its name, media type, file suffix and writer."""
-
-    name: str
-    media_type: str
-    suffix: str
-    write: Callable[[Flight, OutputOptions], bytes]
-    description: str
-
-
-def number(x: Any) -> float | None:
-    """A finite float, or None."""
-    if x is None:
-        return None
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
-def metrics_dict(flight: Flight) -> dict[str, Any]:
-    m = flight.metrics
-    return {
-        "status": m.status,
-        "settling_time": number(m.settling_time),
-        "settling_times": [number(v) for v in m.settling_times],
-        "steady_error": number(m.steady_error),
-        "final_error": number(m.final_error),
-        "min_separation": number(m.min_separation),
-        "min_separation_pair": list(m.min_separation_pair) if m.min_separation_pair else None,
-        "min_separation_time": number(m.min_separation_time),
-        "too_close": list(m.too_close),
-        "max_tilt_deg": number(m.max_tilt),
-        "max_tilt_drone": m.max_tilt_drone,
-        "max_tilt_time": number(m.max_tilt_time),
-        "max_rotor_speed": number(m.max_rotor_speed),
-        "rotor_limit": number(m.rotor_limit),
-        "saturated_fraction": number(m.saturated_fraction),
-        "saturated_drones": list(m.saturated_drones),
-        "limits": flight.scenario.limits.to_dict(),
-        "units": {"time": "s", "distance": "m", "angle": "deg", "rotor_speed": "rad/s"},
-    }
-
-
-def warnings_list(flight: Flight) -> list[dict[str, Any]]:
-    return [{"code": w.code, "message": w.message, "drones": list(w.drones)} for w in flight.metrics.warnings]
-
-
-def summary(flight: Flight) -> dict[str, Any]:
-    """Everything but the arrays: status, message, model, warnings, metrics."""
-    r = flight.result
-    return {
-        "status": r.status,
-        "message": r.message,
-        "model": r.model.value,
-        "warnings": warnings_list(flight),
-        "diverged_at": number(r.diverged_at),
-        "n_drones": r.n_drones,
-        "metrics": metrics_dict(flight),
-        "integrator_step": r.step,
-    }
-
-
-SHAPES = {
-    "t": "n_times (s)",
-    "positions": "n_times x n_drones x 3 (m)",
-    "references": "n_times x n_drones x 3 (m)",
-    "attitudes": "n_times x n_drones x 3 (phi, theta, psi; rad)",
-    "tracking_error": "n_times x n_drones (m)",
-    "states": "n_times x n_drones x 12 (quadcore.model.STATE_NAMES)",
-    "rotor_speeds": "n_times x n_drones x 4 (rad/s)",
-    "inputs": "n_times x n_drones x 4 (T - m g in N; torques in N m)",
-}
-
-
-def inputs_from_rotors(flight: Flight, rotors: np.ndarray) -> np.ndarray:
-    """u = [T − m g, τφ, τθ, τψ] (N, N·m) realised by the rotor speeds (n_t, n, 4)."""
-    p = flight.scenario.params
-    u = (rotors**2) @ p.mixer().T
-    u[..., 0] -= p.m * p.g
-    return u
-
-
-def arrays(flight: Flight, opts: OutputOptions) -> dict[str, np.ndarray]:
-    """The flight's arrays, thinned, C-contiguous float64 (shapes in :data:`SHAPES`)."""
-    r = flight.result
-    s = slice(None, None, opts.stride)
-
-    def c(a: np.ndarray) -> np.ndarray:
-        return np.ascontiguousarray(a, dtype=np.float64)
-
-    out = {
-        "t": c(r.t[s]),
-        "positions": c(r.positions[s]),
-        "references": c(r.references[s]),
-        "attitudes": c(r.attitudes[s]),
-        "tracking_error": c(r.tracking_error()[s]),
-    }
-    if "states" in opts.include and r.states is not None:
-        out["states"] = c(r.states[s])
-    if r.rotor_speeds is not None:
-        if "rotors" in opts.include:
-            out["rotor_speeds"] = c(r.rotor_speeds[s])
-        if "inputs" in opts.include:
-            out["inputs"] = c(inputs_from_rotors(flight, r.rotor_speeds[s]))
-    return out
-
-
-from . import csv_out, json_out, npz_out  # noqa: E402  (the formats import the helpers above)
+from . import csv_out, json_out, npz_out
+from ._data import EXTRAS, SHAPES, OutputFormat, OutputOptions, arrays, metrics_dict, number, summary, warnings_list
 
 FORMATS: dict[str, OutputFormat] = {f.name: f for f in (json_out.FORMAT, csv_out.FORMAT, npz_out.FORMAT)}
 """The registry: format name → OutputFormat. API (``format=``), CLI (``--out`` suffix) and GUI read it."""

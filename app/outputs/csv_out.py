@@ -8,7 +8,7 @@ import numpy as np
 
 from quadcore import Flight
 
-from . import OutputFormat, OutputOptions, arrays
+from ._data import OutputFormat, OutputOptions, arrays
 
 HEADER = "t,drone,x,y,z,x_ref,y_ref,z_ref,error,phi,theta,psi"
 

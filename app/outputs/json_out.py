@@ -8,7 +8,7 @@ import orjson
 
 from quadcore import Flight
 
-from . import SHAPES, OutputFormat, OutputOptions, arrays, summary
+from ._data import SHAPES, OutputFormat, OutputOptions, arrays, summary
 
 
 def payload(flight: Flight, opts: OutputOptions) -> dict[str, Any]:

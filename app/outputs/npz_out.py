@@ -13,17 +13,19 @@ from __future__ import annotations
 
 import io
 import json
+from typing import Any
 
 import numpy as np
 
 from quadcore import Flight
 
-from . import OutputFormat, OutputOptions, arrays, summary
+from ._data import OutputFormat, OutputOptions, arrays, summary
 
 
 def write(flight: Flight, opts: OutputOptions) -> bytes:
     buf = io.BytesIO()
-    np.savez(buf, **arrays(flight, opts), summary=np.array(json.dumps(summary(flight))))
+    data: dict[str, Any] = {**arrays(flight, opts), "summary": np.array(json.dumps(summary(flight)))}
+    np.savez(buf, **data)
     return buf.getvalue()
 
 

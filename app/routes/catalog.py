@@ -82,10 +82,10 @@ def list_scenarios() -> dict[str, str]:
         404: {"model": ErrorResponse, "description": "no such scenario"},
     },
 )
-def get_scenario(name: ScenarioName) -> JSONResponse:  # type: ignore[valid-type]
-    name = name.value if isinstance(name, enum.Enum) else str(name)
-    if name not in scenario_files():  # pragma: no cover - the path's enum refuses it first
+def get_scenario(name: ScenarioName) -> JSONResponse:
+    key = str(name.value)
+    if key not in scenario_files():  # pragma: no cover - the path's enum refuses it first
         return JSONResponse(status_code=404, content={"detail": [{
             "loc": ["path", "name"], "field": "name", "type": "not_found",
-            "msg": f"no scenario {name!r}; available: {sorted(scenario_files())}"}]})  # fmt: skip
-    return JSONResponse(load_example(name))
+            "msg": f"no scenario {key!r}; available: {sorted(scenario_files())}"}]})  # fmt: skip
+    return JSONResponse(load_example(key))
