@@ -127,3 +127,41 @@ def test_error_plot_summarises_large_formations(session):
     worst = np.asarray(session.plot.data[3])
     stride = max(1, len(session.flight.result.t) // 600)
     np.testing.assert_allclose(worst, err[::stride].max(axis=1))
+
+
+def test_controls_come_from_the_declarations(session):
+    """Every slider bound to a scenario field uses the field's label and lies inside its range."""
+    from quadcore.fields import NUMBER, INTEGER
+
+    assert len(session.controls.handles) >= 15
+    for path, h in session.controls.handles.items():
+        spec = session.controls.specs[path]
+        if spec.kind in (NUMBER, INTEGER):
+            assert spec.in_range(h.min) and spec.in_range(h.max), path
+            assert spec.unit in h.label or spec.unit in ("", "1"), (path, h.label)
+            assert h.hint and spec.doc in h.hint
+
+
+def test_switching_track_shows_only_its_parameters_and_flies(session):
+    runs = session.runs
+    session.control("track.kind").value = "line"
+    assert wait_until(lambda: session.runs > runs and session.flight.scenario.track.kind == "line", 30), session.error
+    assert session.control("track.speed").visible and session.control("track.height").visible
+    assert not session.control("track.radius").visible and not session.control("track.climb_rate").visible
+    assert set(session.flight.scenario.track.to_dict()) == {"kind", "height", "speed"}
+    session.control("track.kind").value = "helix"
+    assert wait_until(lambda: session.flight.scenario.track.kind == "helix", 30), session.error
+    assert session.control("track.climb_rate").visible and not session.control("track.speed").visible
+
+
+def test_fields_without_a_control_survive_a_change(session):
+    """Parameters and limits loaded from a file are kept (no hidden state to forget)."""
+    data = default_example()
+    data["params"] = {"m": 0.5}
+    data["description"] = "heavier"
+    session.set_design(data)
+    assert wait_until(lambda: session.flight.scenario.params.m == 0.5, 30)
+    runs = session.runs
+    session.n.value = 5
+    assert wait_until(lambda: session.runs > runs and session.flight.result.n_drones == 5, 30)
+    assert session.flight.scenario.params.m == 0.5 and session.flight.scenario.description == "heavier"

@@ -23,8 +23,10 @@ class Playback:
         self._thread = threading.Thread(target=self._loop, daemon=True, name="playback")
         self._thread.start()
 
-    def stop(self) -> None:
+    def stop(self, timeout: float | None = None) -> None:
         self._stop.set()
+        if timeout is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout)
 
     @property
     def running(self) -> bool:

@@ -334,8 +334,8 @@ class Session:
 
     def close(self) -> None:
         self._closed = True
-        self.worker.close()
-        self.playback.stop()
+        self.worker.close(timeout=5.0)
+        self.playback.stop(timeout=1.0)
 
 
 def _track_param_names() -> list[str]:

@@ -1,0 +1,65 @@
+"""The designer's latest-wins worker and playback, without viser."""
+
+import threading
+import time
+
+from app.gui.playback import Playback
+from app.gui.worker import LatestWins
+from conftest import wait_until
+
+
+def test_only_the_latest_job_is_delivered():
+    gate = threading.Event()
+    ran, delivered, failed = [], [], []
+
+    def work(job):
+        ran.append(job)
+        if job == 0:
+            gate.wait(5)  # hold the first job while newer ones arrive
+        return job * 10
+
+    w = LatestWins(work, lambda j, r: delivered.append((j, r)), lambda j, e: failed.append((j, e)))
+    w.submit(0)
+    assert wait_until(lambda: ran == [0], 5)
+    for j in range(1, 6):
+        w.submit(j)  # each replaces the last one waiting
+    gate.set()
+    assert wait_until(lambda: w.idle() and delivered, 5)
+    assert ran == [0, 5]  # 1..4 never ran
+    assert delivered == [(5, 50)]  # 0's result was stale: 5 was waiting when it finished
+    assert not failed
+    w.close(timeout=2)
+
+
+def test_a_failing_job_does_not_kill_the_worker():
+    out, errs = [], []
+
+    def work(job):
+        if job == "bad":
+            raise ValueError("boom")
+        return job
+
+    w = LatestWins(work, lambda j, r: out.append(r), lambda j, e: errs.append(str(e)))
+    w.submit("bad")
+    assert wait_until(lambda: errs == ["boom"], 5)
+    w.submit("good")
+    assert wait_until(lambda: out == ["good"], 5)
+    w.close(timeout=2)
+
+
+def test_playback_advances_loops_and_stops_when_the_view_is_gone():
+    state = {"t": 0.0, "sets": 0}
+
+    def set_time(t):
+        state["sets"] += 1
+        if state["sets"] > 20:
+            raise RuntimeError("tab closed")
+        state["t"] = t
+
+    p = Playback(playing=lambda: True, speed=lambda: 10.0, end=lambda: 1.0, get_time=lambda: state["t"], set_time=set_time, period=0.01)
+    assert wait_until(lambda: not p.running, 5)  # it stopped on the error instead of spinning
+    assert 0.0 <= state["t"] < 1.0 and state["sets"] == 21
+    q = Playback(playing=lambda: False, speed=lambda: 1.0, end=lambda: 1.0, get_time=lambda: 0.0, set_time=set_time, period=0.01)
+    time.sleep(0.05)
+    q.stop()
+    assert wait_until(lambda: not q.running, 2)
