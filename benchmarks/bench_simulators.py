@@ -96,7 +96,7 @@ class Baselines:
     def python_control(self, drones: int) -> None:
         for j in range(drones):
             f = self.rhs(j, True)
-            sys_ = control.nlsys(lambda t, x, u_, params: f(t, x), None, inputs=0, states=12, outputs=12)
+            sys_ = control.nlsys(lambda t, x, u_, params, f=f: f(t, x), None, inputs=0, states=12, outputs=12)
             control.input_output_response(sys_, self.t, 0, X0=self.s0[j])
 
 
@@ -120,7 +120,7 @@ def main() -> None:
         terms, lag, s0 = prepare(sc)
         ctl = design(sc.poles)
 
-        def ours(model):
+        def ours(model, sc=sc, ctl=ctl, terms=terms, lag=lag, s0=s0):
             return lambda: simulate(model=model, params=sc.params, design=ctl, terms=terms, lag=lag,
                                     start_states=s0, duration=DURATION, sample_rate=RATE)  # fmt: skip
 
@@ -133,14 +133,14 @@ def main() -> None:
         scale = n / k
         mark = "*" if k < n else " "
 
-        def once(fn):
+        def once(fn, scale=scale):
             t0 = time.perf_counter()
             fn()
             return 1e3 * (time.perf_counter() - t0) * scale
 
-        pc = once(lambda: b.python_control(k))
-        il = once(lambda: b.solve_ivp(k, True))
-        inl = once(lambda: b.solve_ivp(k, False))
+        pc = once(lambda b=b, k=k: b.python_control(k))
+        il = once(lambda b=b, k=k: b.solve_ivp(k, True))
+        inl = once(lambda b=b, k=k: b.solve_ivp(k, False))
         print(
             f"{n:>5} | {lin:>10.1f} {non:>10.1f} | {pc:>10.0f}{mark} {il:>9.0f}{mark} {inl:>10.0f}{mark} |"
             f" {pc / lin:>14.0f} {il / lin:>8.0f} | {inl / non:>14.0f} | {mb:>7.1f}",
