@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 import enum
+import json
 import math
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -229,10 +230,14 @@ def _obj(data: Any, where: str) -> dict[str, Any]:
 
 
 def refuse_unknown(data: Mapping[str, Any], allowed: Sequence[str], where: str) -> None:
-    extra = sorted(set(data) - set(allowed))
+    extra = sorted(set(data) - set(allowed), key=str)
     if extra:
-        prefix = f"{where}." if where else ""
-        raise InputError(f"{prefix}{extra[0]}", f"unknown field; allowed: {list(allowed)}")
+        key = str(extra[0])
+        if key.isidentifier():
+            name = f"{where}.{key}" if where else key
+        else:  # "" or "a b": quoted, so that the field is never empty
+            name = f"{where or 'scenario'}[{json.dumps(key)}]"
+        raise InputError(name, f"unknown field; allowed: {list(allowed)}")
 
 
 def build(cls: Any, data: Any, where: str) -> Any:

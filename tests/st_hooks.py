@@ -54,3 +54,14 @@ def filter_case(ctx, case):
     if case.meta is not None and case.meta.generation.mode.is_positive:
         return rules_between_fields_hold(case.body if isinstance(case.body, dict) else None)
     return True
+
+
+@schemathesis.check
+def every_4xx_names_its_field(ctx, response, case):
+    """A refusal says which field is wrong and what is allowed ({detail: [{field, msg, …}]})."""
+    if 400 <= response.status_code < 500 and response.status_code != 405:
+        body = response.json()
+        details = body.get("detail") if isinstance(body, dict) else None
+        if not details or not all(isinstance(d, dict) and d.get("field") and d.get("msg") for d in details):
+            raise AssertionError(f"{response.status_code} without a field: {response.text[:200]}")
+    return None

@@ -3,6 +3,7 @@
 import csv
 import io
 import json
+import re
 
 import numpy as np
 import pytest
@@ -24,7 +25,12 @@ def test_health_and_home():
     assert client.get("/api/health").json() == {"status": "ok"}
     r = client.get("/")
     assert r.status_code == 200 and "formation-designer" in r.text and "/docs" in r.text
-    assert client.get("/docs").status_code == 200
+    docs = client.get("/docs")
+    assert docs.status_code == 200
+    assets = re.findall(r'(?:src|href)="([^"]+)"', docs.text) + re.findall(r"url: '([^']+)'", docs.text)
+    assert assets and not [a for a in assets if a.startswith(("http:", "https:", "//"))], assets  # works offline
+    for a in assets:
+        assert client.get(a).status_code == 200, a
     assert "/api/simulate" in client.get("/openapi.json").json()["paths"]
 
 
