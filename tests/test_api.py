@@ -7,12 +7,12 @@ import re
 
 import numpy as np
 import pytest
-from conftest import SCENARIOS
 from fastapi.testclient import TestClient
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from app.api import create_app
+from conftest import SCENARIOS
 from quadcore import Scenario, run
 
 client = TestClient(create_app())

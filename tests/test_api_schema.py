@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 import pytest
+
 from conftest import ROOT
 
 ST = Path(sys.executable).with_name("st")

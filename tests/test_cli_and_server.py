@@ -9,6 +9,7 @@ import time
 import urllib.request
 
 import pytest
+
 from conftest import ROOT, SCENARIOS
 
 CLI = [sys.executable, "-m", "app.cli"]

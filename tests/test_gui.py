@@ -5,11 +5,11 @@ import json
 import numpy as np
 import pytest
 import viser
-from conftest import wait_until
 
 from app.gui import poles as pole_patterns
 from app.gui.session import Session
 from app.resources import default_example
+from conftest import wait_until
 from quadcore import Scenario, design
 
 
@@ -131,7 +131,7 @@ def test_error_plot_summarises_large_formations(session):
 
 def test_controls_come_from_the_declarations(session):
     """Every slider bound to a scenario field uses the field's label and lies inside its range."""
-    from quadcore.fields import NUMBER, INTEGER
+    from quadcore.fields import INTEGER, NUMBER
 
     assert len(session.controls.handles) >= 15
     for path, h in session.controls.handles.items():

@@ -7,9 +7,9 @@ import json
 
 import numpy as np
 import pytest
-from conftest import ROOT, SCENARIOS
 
 from app.outputs import metrics_dict
+from conftest import ROOT, SCENARIOS
 from quadcore import Scenario, run
 
 DATA = ROOT / "tests" / "data"

@@ -5,8 +5,8 @@ import subprocess
 import sys
 
 import pytest
-from conftest import ROOT, SCENARIOS
 
+from conftest import ROOT, SCENARIOS
 from quadcore import InputError, Model, Scenario, run
 
 FILES = sorted(SCENARIOS.glob("*.json"))
