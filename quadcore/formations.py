@@ -15,6 +15,7 @@ import numpy as np
 
 from .errors import InputError
 from .fields import CHOICE, NUMBER, ROWS, Spec, declare, dump, validate
+from .tracks import OFFSET_MODES
 
 MAX_DRONES = 5000
 
@@ -90,6 +91,8 @@ class Formation:
     lag: float = declare(0.5, unit="s", doc="Δt, time lag per rank", min=0.0, max=60.0, label="Δt lag", ui=(0.0, 5.0, 0.05))
     height_step: float = declare(0.3, unit="m", doc="Δh, height step per rank (heights)", min=-50.0, max=50.0,
                                  label="Δh step", ui=(-2.0, 2.0, 0.05))  # fmt: skip
+    offset_mode: str = declare("radius", kind=CHOICE, choices=tuple(OFFSET_MODES), label="Offset mode",
+                               doc="; ".join(f"{k}: {v}" for k, v in OFFSET_MODES.items()))  # fmt: skip
     offsets: tuple[tuple[float, float, float], ...] | None = declare(
         None, kind=ROWS, rows=OFFSET_ROW, nullable=True, max_rows=MAX_DRONES, unit="[m, s, m]", label="Custom offsets",
         doc="custom shape: one [Δχ, Δt, Δh] per drone",
@@ -97,6 +100,7 @@ class Formation:
 
     CROSS_RULES: ClassVar[tuple[str, ...]] = (
         "formation.offsets: the custom shape needs them, one row per drone (n_drones rows)",
+        "formation.offset_mode 'normal' is not available on the lemniscate track",
     )
 
     def __post_init__(self) -> None:
@@ -123,6 +127,8 @@ class Formation:
         out = dump(self)
         if out["offsets"] is None:
             del out["offsets"]
+        if out["offset_mode"] == "radius":  # the default: files keep their form
+            del out["offset_mode"]
         return out
 
     @classmethod

@@ -73,6 +73,15 @@ class FlightMetrics:
     warnings: tuple[FlightWarning, ...] = ()
 
 
+def _count(n: int, noun: str = "drone") -> str:
+    """"1 drone", "3 drones"."""
+    return f"{n} {noun}" if n == 1 else f"{n} {noun}s"
+
+
+def _apostrophe(n: int) -> str:
+    return "'s" if n == 1 else "'"
+
+
 def _names(drones: tuple[int, ...] | list[int], limit: int = 8) -> str:
     shown = ", ".join(f"#{d}" for d in list(drones)[:limit])
     return shown + (f" and {len(drones) - limit} more" if len(drones) > limit else "")
@@ -81,15 +90,14 @@ def _names(drones: tuple[int, ...] | list[int], limit: int = 8) -> str:
 def flight_metrics(result: FlightResult, limits: Limits | None = None) -> FlightMetrics:
     """Metrics and warnings of a flight (drone 0 is the leader)."""
     limits = limits or Limits()
-    t = result.t
+    t = result.t  # on the sample grid: k / sample_rate
     err = result.tracking_error()  # (n_t, n)
     n_t, n = err.shape
-    dt = float(t[1] - t[0]) if n_t > 1 else 0.0
 
     above = err > limits.settle_tolerance
     last_above = np.where(above.any(axis=0), n_t - 1 - np.argmax(above[::-1], axis=0), -1)
     settled = ~above[-1] if result.success else np.zeros(n, dtype=bool)
-    settling = np.where(settled, (last_above + 1) * dt, np.inf)
+    settling = np.where(settled, (last_above + 1) / result.sample_rate, np.inf)
     settling_time = float(settling.max()) if np.all(np.isfinite(settling)) else None
 
     tail = max(1, n_t // 10)
@@ -102,6 +110,7 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None) -> Flight
     )
     too_close = tuple(int(q) for q in np.flatnonzero(close >= 0))
     has_pair = n > 1 and math.isfinite(d)
+    where = 0.5 * (result.positions[k, i] + result.positions[k, j]) if has_pair else np.zeros(3)
 
     tilt_deg = np.degrees(result.max_tilt)
     worst = int(np.argmax(tilt_deg))
@@ -114,8 +123,9 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None) -> Flight
         warnings.append(
             FlightWarning(
                 "separation",
-                f"{len(too_close)} drones came closer than {limits.safety_distance:g} m "
-                f"(closest: #{i} and #{j}, {d:.3f} m at t = {k * dt:.2f} s): {_names(too_close)}",
+                f"{_count(len(too_close))} came closer than {limits.safety_distance:g} m "
+                f"(closest: #{i} and #{j}, {d:.3f} m at t = {t[k]:.2f} s): {_names(too_close)}; "
+                f"they met near ({where[0]:.2f}, {where[1]:.2f}, {where[2]:.2f}) m.",
                 too_close,
             )
         )
@@ -124,7 +134,7 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None) -> Flight
         warnings.append(
             FlightWarning(
                 "tilt",
-                f"{len(tilted)} drones tilted past {limits.tilt_limit:g}° (worst #{worst}: "
+                f"{_count(len(tilted))} tilted past {limits.tilt_limit:g}° (worst #{worst}: "
                 f"{tilt_deg[worst]:.1f}° at t = {result.max_tilt_time[worst]:.2f} s): {_names(tilted)}",
                 tilted,
             )
@@ -134,7 +144,7 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None) -> Flight
         warnings.append(
             FlightWarning(
                 "saturation",
-                f"{len(sat_drones)} drones' rotors {verb}: commanded up to "
+                f"{_count(len(sat_drones))}{_apostrophe(len(sat_drones))} rotors {verb}: commanded up to "
                 f"{result.max_rotor_speed.max():.0f} rad/s, limit {result.rotor_limit:.0f} rad/s, "
                 f"{100 * result.saturated_fraction.max():.1f} % of the time at worst: {_names(sat_drones)}",
                 sat_drones,
@@ -143,13 +153,13 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None) -> Flight
     low = result.positions[1:, :, 2].min(axis=0) < -0.01 if n_t > 1 else np.zeros(n, dtype=bool)
     ground = tuple(int(q) for q in np.flatnonzero(low))
     if ground:
-        warnings.append(FlightWarning("ground", f"{len(ground)} drones went below the ground (z < 0): {_names(ground)}", ground))
+        warnings.append(FlightWarning("ground", f"{_count(len(ground))} went below the ground (z < 0): {_names(ground)}", ground))
     unsettled = tuple(int(q) for q in np.flatnonzero(~np.isfinite(settling)))
     if result.success and unsettled:
         warnings.append(
             FlightWarning(
                 "not_settled",
-                f"{len(unsettled)} drones still miss their reference by more than "
+                f"{_count(len(unsettled))} still miss their reference by more than "
                 f"{limits.settle_tolerance:g} m at the end (worst {final:.3f} m): {_names(unsettled)}",
                 unsettled,
             )
@@ -163,7 +173,7 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None) -> Flight
         final_error=final,
         min_separation=float(d) if has_pair else None,
         min_separation_pair=(int(i), int(j)) if has_pair else None,
-        min_separation_time=float(k * dt) if has_pair else None,
+        min_separation_time=float(t[k]) if has_pair else None,
         too_close=too_close,
         max_tilt=float(tilt_deg[worst]),
         max_tilt_drone=worst,

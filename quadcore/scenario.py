@@ -30,7 +30,7 @@ from .metrics import FlightMetrics, Limits, flight_metrics
 from .params import QuadParams
 from .simulate import FlightResult, Model, simulate
 from .start import Start
-from .tracks import DEFAULT_TRACK, KIND, TRACKS, Circle, Track, evaluate, track_from_dict, tracks_schema
+from .tracks import DEFAULT_TRACK, KIND, NO_NORMAL, TRACKS, Circle, Track, evaluate, track_from_dict, tracks_schema
 
 MAX_DURATION = 600.0  # s
 MAX_SAMPLE_RATE = 1000.0  # Hz
@@ -84,8 +84,10 @@ class Scenario:
         object.__setattr__(self, "model", Model(self.model))
         if self.duration * self.sample_rate < 1:
             raise InputError("sample_rate", "duration × sample_rate must be ≥ 1 (at least two samples)")
-        # cross-field checks: custom offsets and start positions must match N
+        # cross-field checks: custom offsets and start positions must match N; normal offsets need a track that has them
         self.formation.drone_offsets(self.n_drones)
+        if self.formation.offset_mode == "normal" and not self.track.normal_offsets:
+            raise InputError("formation.offset_mode", NO_NORMAL.format(kind=self.track.kind))
         if self.start.kind == "positions" and len(self.start.positions or ()) != self.n_drones:
             raise InputError(
                 "start.positions",
@@ -157,7 +159,7 @@ class Flight:
 def prepare(scenario: Scenario):
     """The reference terms, lags and start states of a scenario's drones."""
     offsets = scenario.formation.drone_offsets(scenario.n_drones)
-    terms = scenario.track.terms(offsets.lateral)
+    terms = scenario.track.terms(offsets.lateral, scenario.formation.offset_mode)
     terms.poly[:, 2, 0] += offsets.height
     ref0 = evaluate(terms, np.zeros(1), offsets.lag)[0, :, :3, 0]
     s0 = scenario.start.states(scenario.n_drones, ref0)
@@ -180,7 +182,25 @@ def run(scenario: Scenario, *, record_states: bool = False, record_rotors: bool 
         record_states=record_states,
         record_rotors=record_rotors,
     )
-    return Flight(scenario=scenario, design=ctl, result=result, metrics=flight_metrics(result, scenario.limits))
+    metrics = explain(scenario, flight_metrics(result, scenario.limits))
+    return Flight(scenario=scenario, design=ctl, result=result, metrics=metrics)
+
+
+VIVIANI_WHY = (" Why: on Viviani's curve the thesis's offsets (offset_mode 'radius') scale x and y by χ + δ, so every "
+               "lateral offset passes through x = y = 0 where cos ωτ = 0; formation.offset_mode 'normal' keeps the distance.")  # fmt: skip
+
+
+def explain(scenario: Scenario, metrics: FlightMetrics) -> FlightMetrics:
+    """Warnings that the design itself explains get the reason: the thesis's Viviani V brings
+    drones with different lateral offsets together where cos ωτ = 0."""
+    pair = metrics.min_separation_pair
+    if scenario.track.kind != "viviani" or scenario.formation.offset_mode != "radius" or pair is None:
+        return metrics
+    lateral = scenario.formation.drone_offsets(scenario.n_drones).lateral
+    if lateral[pair[0]] == lateral[pair[1]]:
+        return metrics
+    warnings = tuple(replace(w, message=w.message + VIVIANI_WHY) if w.code == "separation" else w for w in metrics.warnings)
+    return replace(metrics, warnings=warnings)
 
 
 def field_catalog() -> dict[str, dict[str, Any]]:

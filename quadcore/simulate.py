@@ -41,8 +41,8 @@ class FlightResult:
     rad/s only when asked for. Per drone (n,): ``max_tilt`` rad, ``max_tilt_time`` s,
     ``max_rotor_speed`` rad/s (the largest *commanded* speed; the nonlinear model clips at
     ``rotor_limit``, the linear one ignores the limit), ``saturated_fraction`` (share of samples
-    with a command outside [0, ω_max]). These per-drone figures cover each drone's own flight:
-    after a divergence the arrays stop at the first one, while the other drones flew on.
+    with a command outside [0, ω_max]). After a divergence the arrays stop at the first one;
+    the tilt and its time cover the data kept, the rotor figures each drone's own flight.
     """
 
     model: Model
@@ -60,6 +60,7 @@ class FlightResult:
     saturated_fraction: np.ndarray
     rotor_limit: float  # rad/s
     step: float  # s, integrator step (the sample step for the exact linear solution)
+    sample_rate: float  # Hz: sample k is at t = k / sample_rate
     diverged_at: float | None = None  # s, first divergence
     diverged_drones: tuple[int, ...] = ()
     _error: list = field(default_factory=list, init=False, repr=False, compare=False)  # memo
@@ -193,15 +194,21 @@ def simulate(
         # the sample `first` itself was not reached: keep samples [0, first)
         n_valid = max(1, first)
         bad = tuple(int(j) for j in np.flatnonzero(diverged & (stopped == first)))
-        diverged_at = first * dt  # s: the divergence happened within the step before
+        diverged_at = first / sample_rate  # s: the divergence happened within the step before
         status = "diverged"
         names = ", ".join(f"#{j}" for j in bad[:5]) + ("…" if len(bad) > 5 else "")
         message = (
             f"drone {names} diverged near t = {diverged_at:.2f} s (tilt past 90°, Euler "
-            f"singularity or runaway error); data end at t = {(n_valid - 1) * dt:.2f} s"
+            f"singularity or runaway error); data end at t = {(n_valid - 1) / sample_rate:.2f} s"
         )
-    t = np.arange(n_valid) * dt
+    t = np.arange(n_valid) / sample_rate  # on the sample grid, correctly rounded (0.7, not 0.7000000000000001)
     flown = np.where(diverged, stopped, n_samples)  # samples each drone itself flew
+    tilt, tilt_sample = acc[:, _kernels.ACC_TILT].copy(), acc[:, _kernels.ACC_TILT_SAMPLE].copy()
+    if n_valid < n_samples:  # after a divergence the data end: no time past their end is reported
+        att = out.att[:n_valid]
+        tilts = np.arccos(np.clip(np.cos(att[..., 0]) * np.cos(att[..., 1]), -1.0, 1.0))
+        tilt_sample = np.argmax(tilts, axis=0).astype(float)
+        tilt = tilts.max(axis=0)
     return FlightResult(
         model=model,
         status=status,
@@ -212,12 +219,13 @@ def simulate(
         references=out.ref[:n_valid],
         states=out.state[:n_valid] if record_states else None,
         rotor_speeds=out.rotor[:n_valid] if record_rotors else None,
-        max_tilt=acc[:, _kernels.ACC_TILT].copy(),
-        max_tilt_time=acc[:, _kernels.ACC_TILT_SAMPLE] * dt,
+        max_tilt=tilt,
+        max_tilt_time=tilt_sample / sample_rate,
         max_rotor_speed=np.sqrt(acc[:, _kernels.ACC_TOP_W2]),
         saturated_fraction=acc[:, _kernels.ACC_SATURATED] / np.maximum(flown, 1),
         rotor_limit=params.omega_limit,
         step=step,
+        sample_rate=float(sample_rate),
         diverged_at=diverged_at,
         diverged_drones=bad,
     )

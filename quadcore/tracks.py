@@ -7,6 +7,11 @@ Every track is written as exact *terms*: for each channel c ∈ (x, y, z, ψ),
 so all derivatives up to 4th order are exact (the controller needs x_r⁽⁴⁾, y_r⁽⁴⁾). A track
 knows nothing of controllers or formations: it maps a *lateral offset* δ (m, one per drone) to
 terms; the formation supplies δ, the time lag and the height offset. ψ_r = 0 on every track.
+
+How δ moves a drone is the *offset mode* (``OFFSET_MODES``): ``radius`` (the thesis's: δ is added
+to the track's radius χ, eqs. 47–48) or ``normal`` (the curve offset by δ along its horizontal
+normal, so neighbours keep their distance). They differ only on Viviani's curve, whose x and y
+scale with χ + δ in ``radius`` mode, so that every lateral offset meets where cos ωτ = 0.
 """
 
 from __future__ import annotations
@@ -60,6 +65,13 @@ def evaluate(terms: TrackTerms, t: np.ndarray, lag: np.ndarray | None = None) ->
     return out
 
 
+OFFSET_MODES: dict[str, str] = {
+    "radius": "the thesis's: δ is added to the track's radius χ (Viviani: x and y scale with χ + δ)",
+    "normal": "the curve offset by δ along its horizontal normal: neighbours keep their distance",
+}
+NO_NORMAL = ("'normal' offsets are not available on the {kind} track: its parallel curve has no exact form as a "
+             "finite sum of harmonics (the controller needs exact 4th derivatives); use 'radius'")  # fmt: skip
+
 RADIUS: dict[str, Any] = dict(unit="m", doc="track radius / amplitude χ", min=0.0, max=500.0, min_exclusive=True,
                               label="χ radius", ui=(0.5, 30.0, 0.1))  # fmt: skip
 ANGULAR_SPEED: dict[str, Any] = dict(unit="rad/s", doc="angular speed ω along the track", min=0.0, max=10.0, min_exclusive=True,
@@ -77,12 +89,13 @@ class Track:
     kind: ClassVar[str] = ""
     title: ClassVar[str] = ""
     offset_meaning: ClassVar[str] = ""
+    normal_offsets: ClassVar[bool] = True  # whether offset_mode "normal" has an exact form here
 
     def __post_init__(self) -> None:
         validate(self, "track.")
 
-    def terms(self, offsets: np.ndarray) -> TrackTerms:  # pragma: no cover - abstract
-        """Terms for drones with lateral offsets ``offsets`` (n,), m."""
+    def terms(self, offsets: np.ndarray, mode: str = "radius") -> TrackTerms:  # pragma: no cover - abstract
+        """Terms for drones with lateral offsets ``offsets`` (n,), m, applied as ``mode``."""
         raise NotImplementedError
 
     def to_dict(self) -> dict[str, Any]:
@@ -104,9 +117,9 @@ class Circle(_Periodic):
 
     kind: ClassVar[str] = "circle"
     title: ClassVar[str] = "Horizontal circle (eq. 46)"
-    offset_meaning: ClassVar[str] = "radius χ + δ: a concentric circle"
+    offset_meaning: ClassVar[str] = "radius χ + δ: a concentric circle (both modes)"
 
-    def terms(self, offsets: np.ndarray) -> TrackTerms:
+    def terms(self, offsets: np.ndarray, mode: str = "radius") -> TrackTerms:
         w = self.angular_speed
         r = self.radius + np.asarray(offsets, dtype=float)
         tt = TrackTerms.zeros(r.shape[0], [w])
@@ -122,16 +135,24 @@ class Viviani(_Periodic):
 
     kind: ClassVar[str] = "viviani"
     title: ClassVar[str] = "3-D circle, Viviani's curve (eq. 49)"
-    offset_meaning: ClassVar[str] = "scale χ + δ of x and y; z keeps amplitude χ"
+    offset_meaning: ClassVar[str] = ("radius: scale χ + δ of x and y (z keeps amplitude χ), all offsets meet where cos ωτ = 0; "
+                                      "normal: the ground circle (centre (χ/2, 0), radius χ/2) grows to radius χ/2 + δ")  # fmt: skip
 
-    def terms(self, offsets: np.ndarray) -> TrackTerms:
+    def terms(self, offsets: np.ndarray, mode: str = "radius") -> TrackTerms:
         w = self.angular_speed
-        r = self.radius + np.asarray(offsets, dtype=float)
-        tt = TrackTerms.zeros(r.shape[0], [w, 2 * w])
-        # x = R cos² ωτ = R/2 + R/2 cos 2ωτ ; y = R cos ωτ sin ωτ = R/2 sin 2ωτ
-        tt.poly[:, 0, 0] = r / 2
-        tt.cos_amp[:, 0, 1] = r / 2
-        tt.sin_amp[:, 1, 1] = r / 2
+        d = np.asarray(offsets, dtype=float)
+        tt = TrackTerms.zeros(d.shape[0], [w, 2 * w])
+        if mode == "normal":
+            # x = χ/2 + (χ/2 + δ) cos 2ωτ ; y = (χ/2 + δ) sin 2ωτ: concentric ground circles
+            tt.poly[:, 0, 0] = self.radius / 2
+            tt.cos_amp[:, 0, 1] = self.radius / 2 + d
+            tt.sin_amp[:, 1, 1] = self.radius / 2 + d
+        else:
+            r = self.radius + d
+            # x = R cos² ωτ = R/2 + R/2 cos 2ωτ ; y = R cos ωτ sin ωτ = R/2 sin 2ωτ
+            tt.poly[:, 0, 0] = r / 2
+            tt.cos_amp[:, 0, 1] = r / 2
+            tt.sin_amp[:, 1, 1] = r / 2
         # z = h + χ sin ωτ
         tt.poly[:, 2, 0] = self.height
         tt.sin_amp[:, 2, 0] = self.radius
@@ -144,9 +165,12 @@ class Lemniscate(_Periodic):
 
     kind: ClassVar[str] = "lemniscate"
     title: ClassVar[str] = "Figure-eight (lemniscate of Gerono)"
-    offset_meaning: ClassVar[str] = "scale χ + δ of the whole figure about its centre"
+    offset_meaning: ClassVar[str] = "radius: scale χ + δ of the whole figure about its centre; normal: not available"
+    normal_offsets: ClassVar[bool] = False  # its parallel curve is no finite sum of harmonics
 
-    def terms(self, offsets: np.ndarray) -> TrackTerms:
+    def terms(self, offsets: np.ndarray, mode: str = "radius") -> TrackTerms:
+        if mode == "normal":
+            raise InputError("formation.offset_mode", NO_NORMAL.format(kind=self.kind))
         w = self.angular_speed
         r = self.radius + np.asarray(offsets, dtype=float)
         tt = TrackTerms.zeros(r.shape[0], [w, 2 * w])
@@ -163,12 +187,12 @@ class Helix(_Periodic):
 
     kind: ClassVar[str] = "helix"
     title: ClassVar[str] = "Helix (climbing circle)"
-    offset_meaning: ClassVar[str] = "radius χ + δ: a concentric helix"
+    offset_meaning: ClassVar[str] = "radius χ + δ: a concentric helix (both modes)"
 
     climb_rate: float = declare(0.1, **CLIMB_RATE)
 
-    def terms(self, offsets: np.ndarray) -> TrackTerms:
-        tt = Circle(radius=self.radius, angular_speed=self.angular_speed, height=self.height).terms(offsets)
+    def terms(self, offsets: np.ndarray, mode: str = "radius") -> TrackTerms:
+        tt = Circle(radius=self.radius, angular_speed=self.angular_speed, height=self.height).terms(offsets, mode)
         tt.poly[:, 2, 1] = self.climb_rate  # z = h + c τ
         return tt
 
@@ -184,7 +208,7 @@ class Line(Track):
     height: float = declare(3.0, **HEIGHT)
     speed: float = declare(1.0, **SPEED)
 
-    def terms(self, offsets: np.ndarray) -> TrackTerms:
+    def terms(self, offsets: np.ndarray, mode: str = "radius") -> TrackTerms:
         d = np.asarray(offsets, dtype=float)
         tt = TrackTerms.zeros(d.shape[0], [])
         tt.poly[:, 0, 1] = self.speed  # x = v τ
@@ -230,5 +254,6 @@ def tracks_schema() -> dict[str, Any]:
 
 def track_catalog() -> dict[str, dict[str, Any]]:
     """Per kind: title, what the lateral offset means, and its parameters (fields.describe)."""
-    return {kind: {"title": cls.title, "lateral_offset": cls.offset_meaning, "parameters": describe(cls)}
+    return {kind: {"title": cls.title, "lateral_offset": cls.offset_meaning, "normal_offsets": cls.normal_offsets,
+                   "parameters": describe(cls)}
             for kind, cls in TRACKS.items()}  # fmt: skip

@@ -34,6 +34,8 @@ def rules_between_fields_hold(body) -> bool:
     f = body.get("formation") or {}
     if f.get("shape") == "custom" and len(f.get("offsets") or ()) != n:
         return False
+    if f.get("offset_mode") == "normal" and (body.get("track") or {}).get("kind") == "lemniscate":
+        return False
     s = body.get("start") or {}
     if s.get("kind") == "positions" and len(s.get("positions") or ()) != n:
         return False

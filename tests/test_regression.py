@@ -30,5 +30,14 @@ def test_thesis_flight_is_as_recorded(key):
     assert hashlib.sha256(np.ascontiguousarray(r.positions).tobytes()).hexdigest() == want["sha256_positions"]
     got = metrics_dict(flight)
     for k, v in want["metrics"].items():
-        assert got[k] == v, k
-    assert [w.message for w in flight.metrics.warnings] == want["warnings"]
+        if k.endswith("_time") or k.startswith("settling"):
+            # times are now k / sample_rate instead of k · (1 / sample_rate): equal to the sample
+            assert got[k] == pytest.approx(v, abs=1e-9, rel=0), k
+        else:
+            assert got[k] == v, k
+    # the warnings say what they said, and now also where (and, for the thesis's Viviani V, why)
+    messages = [w.message for w in flight.metrics.warnings]
+    assert len(messages) == len(want["warnings"])
+    for got_m, want_m in zip(messages, want["warnings"], strict=True):
+        assert got_m.startswith(want_m.rsplit(":", 1)[0]), (got_m, want_m)
+        assert want_m.rsplit(":", 1)[1].strip() in got_m

@@ -91,3 +91,15 @@ def test_core_never_imports_the_app_layer():
            "bad = [m for m in ('app', 'viser', 'fastapi', 'pydantic', 'uvicorn') if m in sys.modules]; " \
            "assert not bad, bad"
     subprocess.run([sys.executable, "-c", code], check=True, cwd=ROOT)
+
+
+def test_normal_offsets_keep_the_thesis_v_apart():
+    """fig14's design with offset_mode "normal", linear model from the reference start: no pair
+    closer than 0.25 m (the thesis's radius mode brings #1 and #2 to 0.000 m at t ≈ 26.7 s)."""
+    base = Scenario.load(SCENARIOS / "fig14_viviani_v21.json").to_dict()
+    base.update(model="linear", start={"kind": "reference"})
+    radius = run(Scenario.from_dict(base)).metrics
+    base["formation"]["offset_mode"] = "normal"
+    normal = run(Scenario.from_dict(base)).metrics
+    assert radius.min_separation < 0.01
+    assert normal.min_separation > 0.25, normal.min_separation

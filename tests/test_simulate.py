@@ -1,10 +1,13 @@
 """Simulators: exact linear = solve_ivp; fixed-step nonlinear = tight solve_ivp;
 vectorised = one drone at a time; divergence is a status, never NaN."""
 
+import re
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+from conftest import ROOT
 from quadcore import _kernels
 from quadcore.controller import ControllerConfig, Poles, design
 from quadcore.model import hover_linearization, physics_vector
@@ -215,3 +218,27 @@ def test_tracking_error_is_the_distance_to_the_reference(model):
     assert err.shape == (len(res.t), 5) and not err.flags.writeable
     np.testing.assert_allclose(err, np.sqrt(((res.references - res.positions) ** 2).sum(axis=2)), rtol=1e-15, atol=0)
     assert res.tracking_error() is err  # computed once
+
+
+@pytest.mark.parametrize("model", ["linear", "nonlinear"])
+def test_no_metric_reports_a_time_after_the_data_end(model):
+    """Pattern speed 6 diverges within a second on the nonlinear model; every time a metric or
+    warning names lies within the data kept."""
+    from quadcore import run
+
+    fast = Poles(x=(-6,) * 4, y=(-6,) * 4, z=(-6,) * 2, yaw=(-6,) * 2)
+    sc = Scenario.load(ROOT / "scenarios" / "fig14_viviani_v21.json").with_(controller=ControllerConfig(poles=fast), model=model)
+    f = run(sc)
+    end = f.result.t[-1]
+    if model == "nonlinear":
+        assert f.result.status == "diverged" and end < 2.0
+    assert f.metrics.max_tilt_time <= end and np.all(f.result.max_tilt_time <= end)
+    assert f.metrics.min_separation_time is None or f.metrics.min_separation_time <= end
+    if f.result.diverged_at is not None:  # the divergence itself happened within the step after the last sample
+        assert end < f.result.diverged_at <= end + 1 / sc.sample_rate + 1e-12
+    for w in f.metrics.warnings:
+        if w.code == "diverged":
+            continue
+        for m in re.finditer(r"t = ([0-9.]+) s", w.message):
+            assert float(m.group(1)) <= end + 0.005, w.message
+    assert np.all(np.diff(f.result.t) > 0) and all(round(x, 9) == x for x in f.result.t[:50])  # on the sample grid

@@ -6,18 +6,21 @@ import pytest
 from quadcore.errors import InputError
 from quadcore.fields import specs
 from quadcore.formations import Formation, ranks_and_sides
-from quadcore.tracks import TRACKS, evaluate, make_track
+from quadcore.tracks import OFFSET_MODES, TRACKS, evaluate, make_track
 
 
 def track_params(kind):
     return list(specs(TRACKS[kind]))
 
 
-@pytest.mark.parametrize("kind", sorted(TRACKS))
-def test_derivatives_match_finite_differences(kind):
+MODES = [(k, m) for k in sorted(TRACKS) for m in OFFSET_MODES if m == "radius" or TRACKS[k].normal_offsets]
+
+
+@pytest.mark.parametrize("kind, mode", MODES)
+def test_derivatives_match_finite_differences(kind, mode):
     own = dict(radius=3.0, angular_speed=0.7, height=2.0, climb_rate=0.3, speed=1.3)
     track = make_track(kind, **{k: v for k, v in own.items() if k in track_params(kind)})
-    terms = track.terms(np.array([0.0, 0.8, -1.1]))
+    terms = track.terms(np.array([0.0, 0.8, -1.1]), mode)
     lag = np.array([0.0, 0.4, 1.3])
     t = np.array([0.0, 0.37, 2.9, 11.0])
     h = 1e-3
@@ -46,6 +49,51 @@ def test_circle_and_viviani_are_the_thesis_formulas():
     np.testing.assert_allclose(v[..., 1], R * np.cos(w * tau) * np.sin(w * tau), atol=1e-12)
     np.testing.assert_allclose(v[..., 2], h + chi * np.sin(w * tau), atol=1e-12)  # χ, not R
     np.testing.assert_allclose(v[..., 3], 0.0)
+
+
+def test_normal_offsets_on_viviani_are_concentric_ground_circles():
+    chi, w, h = 4.0, 0.3, 6.0
+    t = np.linspace(0, 40, 801)
+    offs = np.array([0.0, 0.3, -0.3, 0.6, -0.6])
+    lag = np.array([0.0, 0.5, 0.5, 1.0, 1.0])
+    tau = t[:, None] - lag
+    v = evaluate(make_track("viviani", radius=chi, angular_speed=w, height=h).terms(offs, "normal"), t, lag)[..., 0]
+    rad = chi / 2 + offs
+    np.testing.assert_allclose(v[..., 0], chi / 2 + rad * np.cos(2 * w * tau), atol=1e-12)
+    np.testing.assert_allclose(v[..., 1], rad * np.sin(2 * w * tau), atol=1e-12)
+    np.testing.assert_allclose(v[..., 2], h + chi * np.sin(w * tau), atol=1e-12)
+    # every drone stays on its circle about (χ/2, 0): horizontal distances are at least |δi − δj|
+    ground = np.hypot(v[..., 0] - chi / 2, v[..., 1])
+    np.testing.assert_allclose(ground, np.abs(rad) * np.ones_like(ground), atol=1e-12)
+    for i in range(5):
+        for j in range(i + 1, 5):
+            d = np.hypot(v[:, i, 0] - v[:, j, 0], v[:, i, 1] - v[:, j, 1])
+            assert d.min() >= abs(offs[i] - offs[j]) - 1e-12
+    # the thesis's radius mode lets them meet where cos ωτ = 0 (x = y = 0)
+    r = evaluate(make_track("viviani", radius=chi, angular_speed=w, height=h).terms(offs[1:3]), t, np.zeros(2))[..., 0]
+    assert np.hypot(r[:, 0, 0] - r[:, 1, 0], r[:, 0, 1] - r[:, 1, 1]).min() < 1e-3
+
+
+@pytest.mark.parametrize("kind", [k for k in sorted(TRACKS) if k != "viviani" and TRACKS[k].normal_offsets])
+def test_normal_equals_radius_where_the_offset_already_keeps_its_distance(kind):
+    own = dict(radius=3.0, angular_speed=0.7, height=2.0, climb_rate=0.3, speed=1.3)
+    track = make_track(kind, **{k: v for k, v in own.items() if k in track_params(kind)})
+    offs = np.array([0.0, 0.4, -0.4])
+    a, b = track.terms(offs, "radius"), track.terms(offs, "normal")
+    for x, y in ((a.poly, b.poly), (a.cos_amp, b.cos_amp), (a.sin_amp, b.sin_amp)):
+        np.testing.assert_array_equal(x, y)
+
+
+def test_normal_offsets_are_refused_where_they_have_no_exact_form():
+    with pytest.raises(InputError) as err:
+        make_track("lemniscate").terms(np.zeros(2), "normal")
+    assert err.value.field == "formation.offset_mode" and "radius" in err.value.message
+    from quadcore import Scenario
+
+    with pytest.raises(InputError) as err:
+        Scenario.from_dict({"track": {"kind": "lemniscate"}, "formation": {"offset_mode": "normal"}})
+    assert err.value.field == "formation.offset_mode"
+    assert "offset_mode" not in Scenario().to_dict()["formation"]  # the default keeps files as they were
 
 
 def test_other_tracks_shapes():

@@ -128,7 +128,7 @@ class Session:
         with tabs.add_tab("Formation"):
             self.n = self._add("n_drones")
             self.shape = self._add("formation.shape")
-            for name in ("spacing", "lag", "height_step"):
+            for name in ("spacing", "lag", "height_step", "offset_mode"):
                 self._add(f"formation.{name}")
             self._add("formation.offsets", visible=sc.formation.shape == "custom")
             self._add("start.kind")
