@@ -213,7 +213,7 @@ def nonlinear_rhs(s, w2, phys, mix, ds):
     ds[11] = (sf * v2 + cf * v3) / ct
 
 
-@nb.njit(**INLINE)
+@nb.njit(**JIT)
 def closed_loop_rhs(s, ref, gains, phys, mix, mix_inv, e, u, w2, ds):
     """Controller + saturation + nonlinear model; returns True where a rotor saturated."""
     errors_from_state(s, ref, phys[0], e)

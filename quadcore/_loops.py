@@ -207,21 +207,27 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
             diverged = False
             for q in range(n_sub):
                 ts = t0 + q * h - lj
-                for i in range(12):
-                    k1[i] = F[j, i]
-                sat = _rk4(refs, j, ts, h, s, k1, law, cs, rm, r1, e, u, w2, k2, k3, k4, tmp, snew)
-                if sat:
-                    # a rotor hit its limit inside the step: the right-hand side has a kink there,
-                    # so redo the step in REFINE pieces to keep the accuracy of the smooth parts
-                    hr = h / REFINE
-                    for r in range(REFINE):
-                        _rhs(s, _ref(refs, j, ts + r * hr, cs, rq), law, e, u, w2, k1)
-                        _rk4(refs, j, ts + r * hr, hr, s, k1, law, cs, rm, r1, e, u, w2, k2, k3, k4, tmp, snew)
+                # one RK4 step; where a rotor hits its limit inside it, the right-hand side has a
+                # kink there, so the step is redone in REFINE pieces to keep the accuracy of the
+                # smooth parts (one call site of _rk4: its inlined code is compiled once)
+                pieces = 1
+                r = 0
+                while r < pieces:
+                    if pieces == 1:
                         for i in range(12):
-                            s[i] = snew[i]
-                else:
+                            k1[i] = F[j, i]
+                        tr, hr = ts, h
+                    else:
+                        hr = h / REFINE
+                        tr = ts + r * hr
+                        _rhs(s, _ref(refs, j, tr, cs, rq), law, e, u, w2, k1)
+                    sat = _rk4(refs, j, tr, hr, s, k1, law, cs, rm, r1, e, u, w2, k2, k3, k4, tmp, snew)
+                    if pieces == 1 and sat:
+                        pieces = REFINE  # s is untouched: start again from it
+                        continue
                     for i in range(12):
                         s[i] = snew[i]
+                    r += 1
                 finite = True
                 for i in range(12):
                     if not math.isfinite(s[i]):
@@ -251,8 +257,12 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
                 k = step * per_step + qq
                 if k >= n_samples:
                     break
-                if qq == per_step:
-                    _record(k, j, s, r1, law, e, u, w2, out)
+                if qq == per_step:  # the step's end: its state and reference as they are
+                    for i in range(12):
+                        si[i] = s[i]
+                    for c in range(4):
+                        for d in range(5):
+                            rq[c, d] = r1[c, d]
                 else:
                     th = qq / per_step
                     h00 = (1.0 + 2.0 * th) * (1.0 - th) * (1.0 - th)
@@ -262,7 +272,7 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
                     for i in range(12):
                         si[i] = h00 * sa[i] + H * h10 * fa[i] + h01 * s[i] + H * h11 * F[j, i]
                     _ref(refs, j, k * dt - lj, cs, rq)
-                    _record(k, j, si, rq, law, e, u, w2, out)
+                _record(k, j, si, rq, law, e, u, w2, out)  # one call site: inlined once
 
 
 @nb.njit(**PAR)

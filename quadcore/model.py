@@ -8,7 +8,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import control
 import numpy as np
 
 from . import _kernels
@@ -70,11 +69,15 @@ class LinearModel:
 
     @property
     def controllability_rank(self) -> int:
+        import control  # 1 s to import (scipy.signal, matplotlib): only where a rank is asked for
+
         with single_threaded_blas():
             return int(np.linalg.matrix_rank(control.ctrb(self.A, self.B)))
 
     @property
     def observability_rank(self) -> int:
+        import control
+
         with single_threaded_blas():
             return int(np.linalg.matrix_rank(control.obsv(self.A, self.C)))
 
