@@ -64,7 +64,9 @@ ACC_STOPPED = 4  # first sample not reached (−1: flew to the end)
 N_ACC = 5
 
 JIT: dict[str, Any] = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
-# small helpers are inlined into the loops: a call with array arguments costs more than their work
+# The small helpers are inlined into the loops at numba's IR level: without it the nonlinear loop
+# runs 4x slower (21 drones 39 ms instead of 9.4). Each inlined copy costs compile time on a
+# user's first flight, so the loops keep few call sites (_loops: one RK4 stage call, one recorder).
 INLINE: dict[str, Any] = dict(JIT, inline="always")
 
 
@@ -117,7 +119,9 @@ def reference_grid(poly, cos_amp, sin_amp, freqs, lag, t, out):
     for j in range(poly.shape[0]):
         for k in range(t.shape[0]):
             reference_at(poly, cos_amp, sin_amp, j, freqs, t[k] - lag[j], cs, ref)
-            out[k, j] = ref
+            for c in range(4):
+                for d in range(5):
+                    out[k, j, c, d] = ref[c, d]
 
 
 @nb.njit(**INLINE)
@@ -213,7 +217,7 @@ def nonlinear_rhs(s, w2, phys, mix, ds):
     ds[11] = (sf * v2 + cf * v3) / ct
 
 
-@nb.njit(**JIT)
+@nb.njit(**INLINE)
 def closed_loop_rhs(s, ref, gains, phys, mix, mix_inv, e, u, w2, ds):
     """Controller + saturation + nonlinear model; returns True where a rotor saturated."""
     errors_from_state(s, ref, phys[0], e)

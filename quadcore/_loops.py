@@ -109,7 +109,15 @@ def _reset(acc, j0, j1):
 
 @nb.njit(**INLINE)
 def _rhs(s, ref, law, e, u, w2, ds):
+    """The closed loop's right-hand side, inlined: for the hot calls (the RK4 stages, the next step's first stage)."""
     return closed_loop_rhs(s, ref, law.gains, law.phys, law.mix, law.mix_inv, e, u, w2, ds)
+
+
+@nb.njit(**JIT)
+def _rhs_call(s, ref, law, e, u, w2, ds):
+    """The same as a plain call, for the rare ones (a drone's start, a refined step): each inlined
+    copy of the right-hand side costs seconds of compile time on a user's first flight."""
+    return _rhs(s, ref, law, e, u, w2, ds)
 
 
 REFINE = 8  # RK4 pieces a step is split into when a rotor saturates inside it
@@ -122,22 +130,26 @@ def _ref(refs, j, tau, cs, ref):
 
 
 @nb.njit(**INLINE)
-def _rk4(refs, j, tau, h, s, k1, law, cs, rm, r1, e, u, w2, k2, k3, k4, tmp, out):
+def _rk4(refs, j, tau, h, s, k1, law, cs, rm, r1, e, u, w2, stages, tmp, out):
     """One RK4 step of the closed loop from (τ, s) with first stage k1 = f(τ, s) into ``out``;
-    ``r1`` is left holding the reference at τ + h. Returns True if any stage saturated."""
+    stages 2-4 go to ``stages`` (3, 12) from one call site of the right-hand side. ``r1`` is left
+    holding the reference at τ + h. Returns True if any stage saturated."""
     _ref(refs, j, tau + 0.5 * h, cs, rm)
     _ref(refs, j, tau + h, cs, r1)
+    sat = False
+    for st in range(3):
+        if st == 0:
+            for i in range(12):
+                tmp[i] = s[i] + 0.5 * h * k1[i]
+        elif st == 1:
+            for i in range(12):
+                tmp[i] = s[i] + 0.5 * h * stages[0, i]
+        else:
+            for i in range(12):
+                tmp[i] = s[i] + h * stages[1, i]
+        sat |= _rhs(tmp, rm if st < 2 else r1, law, e, u, w2, stages[st])
     for i in range(12):
-        tmp[i] = s[i] + 0.5 * h * k1[i]
-    sat = _rhs(tmp, rm, law, e, u, w2, k2)
-    for i in range(12):
-        tmp[i] = s[i] + 0.5 * h * k2[i]
-    sat |= _rhs(tmp, rm, law, e, u, w2, k3)
-    for i in range(12):
-        tmp[i] = s[i] + h * k3[i]
-    sat |= _rhs(tmp, r1, law, e, u, w2, k4)
-    for i in range(12):
-        out[i] = s[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        out[i] = s[i] + h / 6.0 * (k1[i] + 2.0 * stages[0, i] + 2.0 * stages[1, i] + stages[2, i])
     return sat
 
 
@@ -172,8 +184,7 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
     k1 = np.empty(12)
     snew = np.empty(12)
     k2 = np.empty(12)
-    k3 = np.empty(12)
-    k4 = np.empty(12)
+    stages = np.empty((3, 12))
     tmp = np.empty(12)
     si = np.empty(12)
     e = np.empty(12)
@@ -189,7 +200,7 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
         _ref(refs, j, -lag[j], cs, r1)
         for i in range(12):
             s[i] = S[j, i]
-        _rhs(s, r1, law, e, u, w2, k2)
+        _rhs_call(s, r1, law, e, u, w2, k2)
         for i in range(12):
             F[j, i] = k2[i]
         _record(0, j, s, r1, law, e, u, w2, out)
@@ -209,7 +220,7 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
                 ts = t0 + q * h - lj
                 # one RK4 step; where a rotor hits its limit inside it, the right-hand side has a
                 # kink there, so the step is redone in REFINE pieces to keep the accuracy of the
-                # smooth parts (one call site of _rk4: its inlined code is compiled once)
+                # smooth parts (one call site of _rk4, so that its code is compiled once)
                 pieces = 1
                 r = 0
                 while r < pieces:
@@ -220,8 +231,8 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
                     else:
                         hr = h / REFINE
                         tr = ts + r * hr
-                        _rhs(s, _ref(refs, j, tr, cs, rq), law, e, u, w2, k1)
-                    sat = _rk4(refs, j, tr, hr, s, k1, law, cs, rm, r1, e, u, w2, k2, k3, k4, tmp, snew)
+                        _rhs_call(s, _ref(refs, j, tr, cs, rq), law, e, u, w2, k1)
+                    sat = _rk4(refs, j, tr, hr, s, k1, law, cs, rm, r1, e, u, w2, stages, tmp, snew)
                     if pieces == 1 and sat:
                         pieces = REFINE  # s is untouched: start again from it
                         continue
@@ -272,7 +283,7 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
                     for i in range(12):
                         si[i] = h00 * sa[i] + H * h10 * fa[i] + h01 * s[i] + H * h11 * F[j, i]
                     _ref(refs, j, k * dt - lj, cs, rq)
-                _record(k, j, si, rq, law, e, u, w2, out)  # one call site: inlined once
+                _record(k, j, si, rq, law, e, u, w2, out)  # one call site for both kinds of sample
 
 
 @nb.njit(**PAR)
@@ -501,7 +512,7 @@ def min_separation(pos, n_valid, safety, close):
     if n < 2 or n_valid < 1:
         return best, bk, bi, bj
     s2 = safety * safety
-    order = np.argsort(pos[0, :, 0])
+    order = np.arange(n)  # sorted by x at sample 0 by the insertion sort below (np.argsort costs 1.5 s to compile)
     for k in range(n_valid):
         for a in range(1, n):  # insertion sort by x at sample k
             v = order[a]
