@@ -165,3 +165,28 @@ def test_fields_without_a_control_survive_a_change(session):
     session.n.value = 5
     assert wait_until(lambda: session.runs > runs and session.flight.result.n_drones == 5, 30)
     assert session.flight.scenario.params.m == 0.5 and session.flight.scenario.description == "heavier"
+
+
+def test_first_start_shows_the_linear_model_until_the_nonlinear_is_ready(monkeypatch):
+    """While serve's warm-up still compiles the nonlinear simulator, a new tab gets a linear
+    picture at once, says so, and flies the design again when the nonlinear one is ready."""
+    import threading as th
+
+    from app import warmup
+    from quadcore import Model
+
+    monkeypatch.setattr(warmup, "_thread", th.current_thread())
+    monkeypatch.setattr(warmup, "_state", {Model.LINEAR: "ready", Model.NONLINEAR: "preparing"})
+    monkeypatch.setattr(warmup, "_since", {Model.NONLINEAR: 0.0})
+    srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    s = Session(srv, default_example())
+    try:
+        assert wait_until(lambda: s.runs >= 1, 60), s.error
+        assert s.flight.result.model is Model.LINEAR and s.scenario.model is Model.NONLINEAR
+        assert "for now" in s.status.content and "Preparing the nonlinear simulator" in s.status.content
+        warmup._state[Model.NONLINEAR] = "ready"
+        assert wait_until(lambda: s.flight.result.model is Model.NONLINEAR, 60), s.status.content
+        assert "for now" not in s.status.content
+    finally:
+        s.close()
+        srv.stop()

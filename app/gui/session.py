@@ -25,6 +25,7 @@ from quadcore.start import Start
 from quadcore.tracks import DEFAULT_TRACK, TRACKS
 from quadcore.tracks import KIND as TRACK_KIND
 
+from .. import summary, warmup
 from ..analysis import analysis_dict
 from ..outputs import OutputOptions
 from ..runs import check_budget, fly
@@ -56,6 +57,7 @@ class Outcome:
     other: Flight | None
     analysis: dict[str, Any]
     simulate_s: float
+    note: str | None = None  # shown after the status: why this flight is not quite the design's
 
 
 def _track_defaults() -> dict[str, Any]:
@@ -93,6 +95,7 @@ class Session:
         self.runs = 0  # completed re-simulations
         self.error: str | None = None
         self._closed = False
+        self._refly: threading.Thread | None = None
         sc = Scenario.from_dict(initial)
         self.controls = Controls(self.gui, sc.to_dict(), on_change=lambda _path: self.changed())
         self.drawer = SceneDrawer(target)
@@ -259,14 +262,39 @@ class Session:
         self.worker.submit(Job(sc, bool(self.both.value), t0))
 
     def _simulate(self, job: Job) -> Outcome:
-        ts = time.perf_counter()
         sc = job.scenario
+        other_model = Model.LINEAR if sc.model is Model.NONLINEAR else Model.NONLINEAR
+        note = None
+        if sc.model is Model.NONLINEAR and not warmup.ready(Model.NONLINEAR):
+            # a first start: show the linear model (prepared first, in half the time) until the
+            # nonlinear simulator is ready, then fly the design again
+            note = (f"Showing the {summary.MODEL_WORDS[Model.LINEAR]} for now. {warmup.describe(Model.NONLINEAR) or ''} "
+                    "The nonlinear flight replaces this one when it is ready.")  # fmt: skip
+            self.status.content = "**Computing a first picture…** " + (warmup.describe(Model.LINEAR) or note)
+            self._refly_when_ready(Model.NONLINEAR)
+            sc = sc.with_(model=Model.LINEAR)
+        else:
+            waits = [w for w in (warmup.describe(sc.model), warmup.describe(other_model) if job.show_other else None) if w]
+            if waits:
+                self.status.content = "**Computing the flight…** " + " ".join(waits)
+        ts = time.perf_counter()
         flight = fly(sc, OutputOptions())
         other = None
-        if job.show_other:
-            other_model = Model.LINEAR if sc.model is Model.NONLINEAR else Model.NONLINEAR
+        if job.show_other and note is None:
             other = fly(sc.with_(model=other_model))
-        return Outcome(flight, other, analysis_dict(sc), time.perf_counter() - ts)
+        return Outcome(flight, other, analysis_dict(sc), time.perf_counter() - ts, note)
+
+    def _refly_when_ready(self, model: Model) -> None:
+        if self._refly is not None:
+            return
+
+        def wait_then_refly() -> None:
+            if warmup.wait(model) and not self._closed:
+                self._refly = None
+                self.changed()
+
+        self._refly = threading.Thread(target=wait_then_refly, daemon=True, name="refly")
+        self._refly.start()
 
     def _failed(self, job: Job, exc: BaseException) -> None:
         self._show_error(f"Simulation failed: {type(exc).__name__}: {exc}")
@@ -278,8 +306,11 @@ class Session:
             with self.target.atomic():
                 self.drawer.draw_flight(out.flight, out.other)
                 self._update_panels(out.flight, out.analysis)
+                if out.note:
+                    self.status.content += f" {out.note}"
                 self._show_time()
         t_end = time.perf_counter()
+        warmup.first_picture_sent()
         self.timing = Timing(simulate_ms=1e3 * out.simulate_s, send_ms=1e3 * (t_end - tsend), total_ms=1e3 * (t_end - job.started))
         self.timing_md.content = (
             f"Last update: {self.timing.total_ms:.0f} ms from change to scene sent "

@@ -1,0 +1,85 @@
+"""Compile the simulators when ``serve`` starts, not when the first browser tab asks for a flight.
+
+numba compiles each simulator on its first use on a machine (then loads it from its cache in
+well under a second). :func:`start` flies a tiny flight per model in a background thread, the
+linear model first (it compiles in about half the time, so the designer can show a first
+picture with it); :func:`describe` says, while that runs, what is being prepared and about how
+long it takes, so that no wait is silent.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+
+from quadcore import Model, Scenario, run
+
+# seconds to compile on the 2-core development machine, empty cache (benchmarks/bench_first_start.py)
+EXPECTED_S = {Model.NONLINEAR: 12.0, Model.LINEAR: 5.0}
+
+_lock = threading.Lock()
+_state: dict[Model, str] = {}  # model → "preparing" | "ready"
+_since: dict[Model, float] = {}
+_thread: threading.Thread | None = None
+
+
+_first_picture = threading.Event()
+FIRST_PICTURE_WAIT_S = 15.0  # the nonlinear compile waits this long at most for the first picture
+
+
+def first_picture_sent() -> None:
+    """A designer tab has its first picture: compiling the next model may take the CPU now
+    (compiling holds Python's GIL and would slow the drawing of that picture)."""
+    _first_picture.set()
+
+
+def _prepare(order: list[Model]) -> None:
+    for n, model in enumerate(order):
+        if n > 0:
+            _first_picture.wait(FIRST_PICTURE_WAIT_S)
+        with _lock:
+            _state[model], _since[model] = "preparing", time.perf_counter()
+        run(Scenario(duration=1.0, model=model))  # compiles (or loads) the loop, the references and the metrics
+        with _lock:
+            _state[model] = "ready"
+
+
+def start() -> threading.Thread:
+    """Prepare the linear, then the nonlinear simulator in a daemon thread (once per process)."""
+    global _thread
+    with _lock:
+        if _thread is None:
+            order = [Model.LINEAR, Model.NONLINEAR]
+            for m in order:
+                _state.setdefault(m, "waiting")
+            _thread = threading.Thread(target=_prepare, args=(order,), daemon=True, name="warmup")
+            _thread.start()
+        return _thread
+
+
+def ready(model: Model | str) -> bool:
+    with _lock:
+        return _thread is None or _state.get(Model(model)) == "ready"
+
+
+def wait(model: Model | str, timeout: float = 600.0) -> bool:
+    """Block until ``model`` is prepared (True) or ``timeout`` s pass."""
+    end = time.perf_counter() + timeout
+    while not ready(model):
+        if time.perf_counter() > end:
+            return False
+        time.sleep(0.1)
+    return True
+
+
+def describe(model: Model | str) -> str | None:
+    """What the first flight of ``model`` waits for, in words; None when nothing."""
+    model = Model(model)
+    with _lock:
+        state = _state.get(model)
+        if _thread is None or state == "ready":
+            return None
+        waited = time.perf_counter() - _since[model] if state == "preparing" else 0.0
+    expected = EXPECTED_S[model]
+    return (f"Preparing the {model.value} simulator: numba compiles it for this machine on a first start "
+            f"(about {expected:.0f} s on a 2-core machine; {waited:.0f} s so far), later starts load it in under a second.")  # fmt: skip

@@ -1,0 +1,101 @@
+"""A new user's first minute: cold (empty numba cache) against warm, side by side.
+
+Rows: the CLI's ``simulate scenarios/fig09_circle_v3.json`` (nonlinear, then linear), and
+``serve`` with a real headless Chromium opening the designer: seconds from the printed URLs to
+the panel's first words and to the first picture (the default design's 21 drones in the scene).
+Each is run on an empty cache (``NUMBA_CACHE_DIR`` a fresh folder, as after ``pip install``) and
+again on the cache that run left. Needs Debian's ``chromium`` for the designer rows.
+
+    python benchmarks/bench_first_start.py [--repeats 1] [--no-browser]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+CLI = [sys.executable, "-m", "app.cli"]
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-background-networking",
+         "--disable-component-update", "--disable-sync", "--no-first-run"]  # fmt: skip
+STATUS = ("Starting…", "Computing", "Preparing", "WARNINGS", "OK —", "DIVERGED")
+STATUS_JS = " || ".join(f"document.body.innerText.includes({w!r})" for w in STATUS)
+COUNT_JS = """() => { const m = window.__viserMutable; if (!m || !m.nodeRefFromName) return -1;
+  const node = m.nodeRefFromName["/drones"]; if (!node) return -1; let c = -1;
+  node.traverse(o => { if (o.isInstancedMesh) c = Math.max(c, o._instancesCount !== undefined ? o._instancesCount : o.count); });
+  return c; }"""
+
+
+def cli(cache: str, *args: str) -> float:
+    t0 = time.perf_counter()
+    subprocess.run([*CLI, "simulate", "scenarios/fig09_circle_v3.json", *args], cwd=ROOT, check=True,
+                   capture_output=True, env=dict(os.environ, NUMBA_CACHE_DIR=cache))  # fmt: skip
+    return time.perf_counter() - t0
+
+
+def designer(cache: str, chromium: str) -> tuple[float, float, str]:
+    """Seconds from the printed URLs to the panel's first words and to the first picture."""
+    from playwright.sync_api import sync_playwright
+
+    proc = subprocess.Popen([*CLI, "serve", "--port", "0", "--gui-port", "0"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env=dict(os.environ, NUMBA_CACHE_DIR=cache))  # fmt: skip
+    try:
+        url = None
+        while url is None:
+            line = proc.stdout.readline() if proc.stdout else ""
+            if not line:
+                raise RuntimeError("serve exited")
+            m = re.search(r"designer:\s+(\S+)", line)
+            url = m.group(1) if m else None
+        t0 = time.perf_counter()
+        threading.Thread(target=proc.stdout.read, daemon=True).start()  # type: ignore[union-attr]
+        with sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=chromium, args=FLAGS)
+            page = browser.new_page(viewport={"width": 1400, "height": 900})
+            page.goto(url)
+            page.wait_for_function(f"() => {STATUS_JS}", timeout=120000, polling=100)
+            t_words = time.perf_counter() - t0
+            text = page.inner_text("body")
+            i = max(text.find(w) for w in STATUS)
+            words = text[max(0, i) : i + 220].replace("\n", " ")
+            page.wait_for_function(f"({COUNT_JS})() === 21", timeout=180000, polling=200)
+            t_pic = time.perf_counter() - t0
+            browser.close()
+        return t_words, t_pic, words
+    finally:
+        proc.terminate()
+        proc.wait(10)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--no-browser", action="store_true")
+    args = ap.parse_args()
+    chromium = shutil.which("chromium") or shutil.which("chromium-browser")
+    print(f"{'what':<44} | {'cold (empty cache) s':>20} | {'warm s':>7}")
+    print("-" * 78)
+    with tempfile.TemporaryDirectory() as cache:
+        cold = cli(cache)
+        print(f"{'CLI simulate fig09 (nonlinear)':<44} | {cold:>20.1f} | {cli(cache):>7.2f}", flush=True)
+    with tempfile.TemporaryDirectory() as cache:
+        cold = cli(cache, "--model", "linear")
+        print(f"{'CLI simulate fig09 --model linear':<44} | {cold:>20.1f} | {cli(cache, '--model', 'linear'):>7.2f}", flush=True)
+    if chromium and not args.no_browser:
+        with tempfile.TemporaryDirectory() as cache:
+            w0, p0, words = designer(cache, chromium)
+            w1, p1, _ = designer(cache, chromium)
+        print(f"{'designer: URLs printed -> first words':<44} | {w0:>20.1f} | {w1:>7.1f}")
+        print(f"{'designer: URLs printed -> first picture':<44} | {p0:>20.1f} | {p1:>7.1f}")
+        print(f"first words on a cold start: {words!r}")
+
+
+if __name__ == "__main__":
+    main()
