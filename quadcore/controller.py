@@ -55,25 +55,31 @@ def _parse_pole(value: object, where: str) -> complex:
 
 
 def _check_chain(name: str, poles: Sequence[complex]) -> tuple[complex, ...]:
+    """The chain's poles, or one InputError that lists every problem of the chain (its field is
+    the pole's index when there is one problem at one pole)."""
     where = f"controller.poles.{name}"
     n = CHAINS[name]
+    problems: list[tuple[str, str]] = []  # (field, message)
     if len(poles) != n:
-        raise InputError(where, f"needs exactly {n} poles, got {len(poles)}")
+        problems.append((where, f"needs exactly {n} poles, got {len(poles)}"))
     for i, p in enumerate(poles):
         if p.real >= 0:
-            raise InputError(
-                f"{where}[{i}]", f"real part must be < 0 (stable), got {_fmt(p)}"
-            )
-        if abs(p.real) > MAX_POLE or abs(p.imag) > MAX_POLE:
-            raise InputError(f"{where}[{i}]", f"|re| and |im| must be ≤ {MAX_POLE:g} rad/s, got {_fmt(p)}")
+            problems.append((f"{where}[{i}]", f"real part must be < 0 (stable), got {_fmt(p)}"))
+        elif abs(p.real) > MAX_POLE or abs(p.imag) > MAX_POLE:
+            problems.append((f"{where}[{i}]", f"|re| and |im| must be ≤ {MAX_POLE:g} rad/s, got {_fmt(p)}"))
     # complex poles must come with their conjugates (a real polynomial)
     remaining = [p for p in poles if abs(p.imag) > 1e-12]
     while remaining:
         p = remaining.pop(0)
         match = [i for i, q in enumerate(remaining) if abs(q - p.conjugate()) <= 1e-9 * max(1, abs(p))]
         if not match:
-            raise InputError(where, f"complex pole {_fmt(p)} needs its conjugate {_fmt(p.conjugate())}")
+            problems.append((where, f"complex pole {_fmt(p)} needs its conjugate {_fmt(p.conjugate())}"))
+            continue
         remaining.pop(match[0])
+    if len(problems) == 1:
+        raise InputError(*problems[0])
+    if problems:
+        raise InputError(where, "; ".join(m if f == where else f"{f[len(where):]} {m}" for f, m in problems))
     return tuple(complex(p.real, 0.0) if abs(p.imag) <= 1e-12 else p for p in poles)
 
 

@@ -164,7 +164,8 @@ def test_fields_without_a_control_survive_a_change(session):
     runs = session.runs
     session.n.value = 5
     assert wait_until(lambda: session.runs > runs and session.flight.result.n_drones == 5, 30)
-    assert session.flight.scenario.params.m == 0.5 and session.flight.scenario.description == "heavier"
+    assert session.flight.scenario.params.m == 0.5
+    assert session.flight.scenario.description == "heavier (changed in the designer)"  # a changed design says so
 
 
 def test_first_start_shows_the_linear_model_until_the_nonlinear_is_ready(monkeypatch):
@@ -185,8 +186,35 @@ def test_first_start_shows_the_linear_model_until_the_nonlinear_is_ready(monkeyp
         assert s.flight.result.model is Model.LINEAR and s.scenario.model is Model.NONLINEAR
         assert "for now" in s.status.content and "Preparing the nonlinear simulator" in s.status.content
         warmup._state[Model.NONLINEAR] = "ready"
-        assert wait_until(lambda: s.flight.result.model is Model.NONLINEAR, 60), s.status.content
-        assert "for now" not in s.status.content
+        assert wait_until(lambda: s.flight.result.model is Model.NONLINEAR and "for now" not in s.status.content, 60), s.status.content
     finally:
         s.close()
         srv.stop()
+
+
+def test_presets_load_when_chosen_and_the_list_shows_what_is_loaded():
+    srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    s = Session(srv, default_example(), preset="fig14_viviani_v21")
+    try:
+        assert wait_until(lambda: s.runs >= 1, 60)
+        assert s.preset.value == "fig14_viviani_v21"
+        assert s.flight.scenario.description.startswith("Thesis Fig. 14")  # unchanged: as in the file
+        s.preset.value = "fig09_circle_v3"  # choosing loads it, no second button
+        assert wait_until(lambda: s.flight.result.n_drones == 3 and s.flight.scenario.track.kind == "circle", 30)
+        assert "changed" not in s.flight.scenario.description
+        s.load_json(json.dumps(default_example()))
+        assert wait_until(lambda: s.flight.result.n_drones == 21, 30)
+        assert s.preset.value == "(your design)"  # an upload is not a preset
+    finally:
+        s.close()
+        srv.stop()
+
+
+def test_bad_poles_name_every_problem_and_mark_their_box(session):
+    session.pole_text["x"].value = "1, -2"
+    assert wait_until(lambda: session.error is not None and "needs exactly 4" in session.error, 10)
+    assert "real part must be < 0" in session.error  # both problems of the field, not only the count
+    assert "invalid" in session.pole_text["x"].label and "invalid" not in session.pole_text["y"].label
+    session.pole_text["x"].value = "-1.6, -1.8, -2, -2.2"
+    assert wait_until(lambda: "invalid" not in session.pole_text["x"].label, 10)
+    assert "custom" in session.pole_source.content or "pattern" in session.pole_source.content

@@ -9,15 +9,16 @@ from typing import Any
 
 import viser
 
-from ..resources import default_example
+from ..resources import DEFAULT_SCENARIO, default_example
 from ..settings import DEFAULT_GUI_PORT, DEFAULT_HOST
 from .session import Session
 
 
 class Designer:
-    def __init__(self, server: viser.ViserServer, initial: dict[str, Any]) -> None:
+    def __init__(self, server: viser.ViserServer, initial: dict[str, Any], preset: str | None = None) -> None:
         self.server = server
         self.initial = initial
+        self.preset = preset  # the shipped scenario the initial design is, if it is one
         self.sessions: dict[int, Session] = {}
         self._lock = threading.Lock()
         server.gui.configure_theme(control_width="large")
@@ -31,14 +32,14 @@ class Designer:
     def start(cls, *, host: str = DEFAULT_HOST, port: int = DEFAULT_GUI_PORT, scenario_path: str | None = None) -> Designer:
         initial = json.loads(Path(scenario_path).read_text()) if scenario_path else default_example()
         server = viser.ViserServer(host=host, port=port, label="formation-designer", verbose=False)
-        return cls(server, initial)
+        return cls(server, initial, preset=None if scenario_path else DEFAULT_SCENARIO)
 
     @property
     def port(self) -> int:
         return self.server.get_port()
 
     def _connect(self, client: viser.ClientHandle) -> None:
-        session = Session(client, self.initial)
+        session = Session(client, self.initial, preset=self.preset)
         with self._lock:
             self.sessions[client.client_id] = session
 

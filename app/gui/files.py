@@ -38,4 +38,4 @@ def parse_upload(content: bytes) -> dict[str, Any]:
 def send(target: Any, event: Any, name: str, content: bytes) -> None:
     """Offer a file to the tab that clicked (or to every tab when driven from Python)."""
     client = getattr(event, "client", None) or target
-    client.send_file_download(name, content)
+    client.send_file_download(name, content, save_immediately=True)  # one click: the browser saves it

@@ -67,6 +67,9 @@ def _track_defaults() -> dict[str, Any]:
     return out
 
 
+CUSTOM = "(your design)"  # the preset list's entry for a design that is not a shipped file
+CHANGED = "(changed in the designer)"
+
 FIELD_DEFAULTS = {
     **{k: v for k, v in defaults(Scenario).items() if not hasattr(v, "__dataclass_fields__")},
     **{f"formation.{k}": v for k, v in defaults(Formation).items()},
@@ -82,7 +85,7 @@ FIELD_DEFAULTS["track.kind"] = DEFAULT_TRACK
 class Session:
     """The designer for one target (client tab or server)."""
 
-    def __init__(self, target: Any, initial: dict[str, Any]) -> None:
+    def __init__(self, target: Any, initial: dict[str, Any], preset: str | None = None) -> None:
         self.target = target
         self.gui = target.gui
         # guards the drawn flight: the worker replaces it while playback and the time slider
@@ -100,6 +103,10 @@ class Session:
         self.controls = Controls(self.gui, sc.to_dict(), on_change=lambda _path: self.changed())
         self.drawer = SceneDrawer(target)
         self._build(sc)
+        with self.controls.suspended():
+            self.preset.value = preset if preset in files.presets() else CUSTOM
+        self._show_pole_source(sc)
+        self.loaded = self._comparable(sc.to_dict())
         self.drawer.size = self.drone_size.value
         self.worker: LatestWins[Job, Outcome] = LatestWins(self._simulate, self._show, self._failed, name="resim")
         self.playback = Playback(
@@ -147,9 +154,10 @@ class Session:
             self.pole_angle = g.add_slider("Pattern spread (deg)", min=0.0, max=80.0, step=1.0, initial_value=0.0,
                                            hint="0: repeated real poles; more: a fan of complex pairs")  # fmt: skip
             self.use_pattern = g.add_button("Apply pattern to all chains")
+            self.pole_source = g.add_markdown("")
             hint = specs(ControllerConfig)["poles"].doc
             self.pole_text = {
-                name: g.add_text(f"{name} poles (rad/s)", initial_value=pole_patterns.format_poles(getattr(sc.poles, name)), hint=hint)
+                name: g.add_text(_pole_label(name), initial_value=pole_patterns.format_poles(getattr(sc.poles, name)), hint=hint)
                 for name in ("x", "y", "z", "yaw")
             }
             self._add("controller.cone_angle")
@@ -172,7 +180,8 @@ class Session:
             )
             self.timing_md = g.add_markdown("")
         with tabs.add_tab("File"):
-            self.preset = g.add_dropdown("Thesis preset", options=files.presets())
+            self.preset = g.add_dropdown("Thesis preset", options=(CUSTOM, *files.presets()), initial_value=CUSTOM,
+                                         hint="choosing one loads it")  # fmt: skip
             self.reset = g.add_button("Reset to preset")
             self.download = g.add_button("Download scenario JSON")
             self.download_csv = g.add_button("Download trajectories CSV")
@@ -192,6 +201,7 @@ class Session:
         self.time.on_update(lambda _e: self._show_time())
         self.drone_size.on_update(lambda _e: self.drawer.set_size(self.drone_size.value))
         self.reset.on_click(lambda _e: self.load_preset(self.preset.value))
+        self.preset.on_update(lambda _e: self.load_preset(self.preset.value) if not self.controls._suspended else None)
         self.download.on_click(lambda e: files.send(self.target, e, "scenario.json", self._scenario_bytes()))
         self.download_csv.on_click(lambda e: files.send(self.target, e, "flight.csv", self._csv_bytes()))
         self.upload.on_upload(lambda e: self.load_json(e.target.value.content))
@@ -223,9 +233,17 @@ class Session:
         }
         if d["formation"].get("shape") != "custom":
             d["formation"].pop("offsets", None)
+        loaded = getattr(self, "loaded", None)
+        desc = d.get("description", "")
+        if loaded is not None and not desc.endswith(CHANGED):
+            try:
+                if self._comparable(d) != loaded:
+                    d["description"] = f"{desc} {CHANGED}".strip() if desc else CHANGED.strip("()")
+            except InputError:
+                pass  # an invalid design is refused by the caller
         return d
 
-    def set_design(self, data: dict[str, Any]) -> None:
+    def set_design(self, data: dict[str, Any], *, preset: str = CUSTOM) -> None:
         """Load a scenario into the controls (validated first: a bad file changes nothing)."""
         sc = Scenario.from_dict(data)
         design = sc.to_dict()
@@ -233,14 +251,37 @@ class Session:
             self.controls.load(design, FIELD_DEFAULTS)
             for name, h in self.pole_text.items():
                 h.value = pole_patterns.format_poles(getattr(sc.poles, name))
+                h.label = _pole_label(name)
             self._show_offsets()
             self._show_track_params()
+            self.preset.value = preset
+            self._show_pole_source(sc)
+        self.loaded = self._comparable(self.design_dict())
         self.changed()
+
+    @staticmethod
+    def _comparable(d: dict[str, Any]) -> str:
+        """The design as it compares for "was it changed?" (description and timing aside)."""
+        d = {k: v for k, v in Scenario.from_dict(d).to_dict().items() if k != "description"}
+        return json.dumps(d, sort_keys=True)
+
+    def _show_pole_source(self, sc: Scenario) -> None:
+        """Say whether the poles shown are a pattern of the two sliders or custom ones."""
+        mags = [abs(p) for p in sc.poles.all()]
+        speed = round(float(np.median(mags)), 1)
+        pats = pole_patterns.pattern(speed=speed, spread_deg=self.pole_angle.value)
+        same = all(np.allclose(sorted(getattr(sc.poles, k), key=lambda z: (z.real, z.imag)),
+                               sorted(v, key=lambda z: (z.real, z.imag))) for k, v in pats.items())  # fmt: skip
+        with self.controls.suspended():
+            self.pole_speed.value = min(max(speed, self.pole_speed.min), self.pole_speed.max)
+        lo, hi = min(p.real for p in sc.poles.all()), max(p.real for p in sc.poles.all())
+        self.pole_source.content = (f"Poles: the pattern σ = {speed:g} rad/s." if same else
+                                    f"Poles: custom (real parts {lo:g} … {hi:g} rad/s); the pattern sliders replace them when moved.")  # fmt: skip
 
     def load_preset(self, name: str) -> None:
         data = files.preset(name)
         if data is not None:
-            self.set_design(data)
+            self.set_design(data, preset=name)
 
     def load_json(self, content: bytes | str) -> None:
         try:
@@ -257,9 +298,19 @@ class Session:
             sc = Scenario.from_dict(self.design_dict())
             check_budget(sc)
         except InputError as exc:
+            self._mark_poles(exc.field)
             self._show_error(f"{exc}. The last good flight stays on screen.")
             return
+        self._mark_poles(None)
         self.worker.submit(Job(sc, bool(self.both.value), t0))
+
+    def _mark_poles(self, field: str | None) -> None:
+        """The pole box with unreadable or invalid poles says so in its label."""
+        for name, h in self.pole_text.items():
+            bad = field is not None and (field == f"controller.poles.{name}" or field.startswith(f"controller.poles.{name}["))
+            label = _pole_label(name) + (" ⚠ invalid" if bad else "")
+            if h.label != label:
+                h.label = label
 
     def _simulate(self, job: Job) -> Outcome:
         sc = job.scenario
@@ -367,6 +418,10 @@ class Session:
         self._closed = True
         self.worker.close(timeout=5.0)
         self.playback.stop(timeout=1.0)
+
+
+def _pole_label(chain: str) -> str:
+    return f"{chain} poles (rad/s)"
 
 
 def _track_param_names() -> list[str]:
