@@ -37,14 +37,29 @@ def test_changing_n_resimulates_and_rebuilds_the_batch(session):
     session.n.value = 9
     assert wait_until(lambda: session.flight.result.n_drones == 9 and session.runs > runs, 30)
     assert len(session.drawer.drones.batched_positions) == 9
-    warned = set()
-    for w in session.flight.metrics.warnings:
-        if w.code != "not_settled":
-            warned |= set(w.drones)
-    colors = np.asarray(session.drawer.drones.batched_colors)
-    for j in range(9):
-        want = (220, 50, 47) if j in warned else ((212, 160, 23) if j == 0 else (60, 130, 220))
-        assert tuple(colors[j]) == want
+    # a drone is red exactly while it breaks a limit at the shown time, orange if only at another time
+    session.playing.value = False
+    f = session.flight
+    seen = set()
+    for t in (0.0, 1.0, 15.0):
+        session.time.value = t
+        k = int(round(t * f.result.sample_rate))
+        pos = f.result.positions[k]
+        att = f.result.attitudes[k]
+        tilt = np.degrees(np.arccos(np.cos(att[:, 0]) * np.cos(att[:, 1]))) > f.scenario.limits.tilt_limit
+        w = f.result.rotor_speeds[k]
+        sat = ((w >= f.result.rotor_limit) | (w <= 0)).any(axis=1)
+        d = np.linalg.norm(pos[:, None] - pos[None], axis=2) + np.eye(9) * 1e9
+        close = d.min(axis=1) < f.scenario.limits.safety_distance
+        now = tilt | sat | close
+        ever = set(f.metrics.too_close) | set(f.metrics.saturated_drones) | {
+            j for w_ in f.metrics.warnings if w_.code == "tilt" for j in w_.drones}
+        colors = np.asarray(session.drawer.drones.batched_colors)
+        for j in range(9):
+            want = (200, 0, 0) if now[j] else ((255, 140, 0) if j in ever else ((212, 160, 23) if j == 0 else (60, 130, 220)))
+            assert tuple(colors[j]) == want, (t, j, tuple(colors[j]), want)
+            seen.add(want)
+    assert (200, 0, 0) in seen and len(seen) >= 2  # the test saw drones breaking a limit now and drones that did not
 
 
 def test_pole_pattern_and_text(session):

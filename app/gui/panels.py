@@ -9,8 +9,9 @@ from quadcore import Flight
 
 from .. import summary
 
-LEGEND = ("<small>gold = leader · blue = follower · red = named in a warning · grey lines = references · "
-          "blue lines = flown paths · orange = the other model</small>")  # fmt: skip
+LEGEND = ("<small>Drones: gold = leader · blue = follower · <b>red = breaks a limit now</b> (too close, tilted past "
+          "the limit, a rotor saturated) · orange = breaks one at another time. Lines: grey = references · "
+          "blue = flown paths · orange = the other model · thin grey = drop lines to the ground</small>")  # fmt: skip
 
 
 def status_text(flight: Flight) -> str:

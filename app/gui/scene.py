@@ -1,10 +1,14 @@
 """Drawing a flight: one batched mesh for all drones, thin lines for tracks and paths.
 
-Geometry is re-sent only when it changed (new flight); playback sends poses only.
+Geometry is re-sent only when it changed (new flight); playback sends poses (and colours when
+they change). A drone is red while it breaks a limit at the time shown (closer than the safety
+distance to another, tilted past the limit, a rotor saturated), orange if it does so at some
+other time of the flight.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -16,8 +20,11 @@ from .geometry import quad_mesh
 
 LEADER = (212, 160, 23)
 FOLLOWER = (60, 130, 220)
-WARNED = (220, 50, 47)
+NOW = (200, 0, 0)  # breaks a limit at the shown time (a deep red: light makes it paler)
+OTHER_TIME = (255, 140, 0)  # breaks a limit at some other time of the flight
 MAX_SEGMENTS = 24_000  # lines drawn per flight: enough for smooth paths, light for software WebGL
+MAX_DROP_LINES = 200  # drones that get a line down to the ground (depth cue)
+PANEL_SHIFT = 0.22  # of the framed span: the look-at point moves right so the scene clears the panel
 
 
 def _segments(paths: np.ndarray, budget: int) -> np.ndarray:
@@ -31,6 +38,49 @@ def _segments(paths: np.ndarray, budget: int) -> np.ndarray:
     return seg.reshape(-1, 2, 3).astype(np.float32)
 
 
+@dataclass(frozen=True)
+class Violations:
+    """Which drone breaks which limit when: tilt and saturation per sample (n_t, n), the
+    drones that ever do (n,), and the safety distance for the per-time separation check."""
+
+    tilt: np.ndarray
+    saturated: np.ndarray
+    ever: np.ndarray
+    safety: float
+
+    @classmethod
+    def of(cls, flight: Flight) -> Violations:
+        r, lim = flight.result, flight.scenario.limits
+        att = r.attitudes
+        tilt = np.degrees(np.arccos(np.clip(np.cos(att[..., 0]) * np.cos(att[..., 1]), -1.0, 1.0))) > lim.tilt_limit
+        if r.rotor_speeds is not None:  # recorded clipped: a command outside [0, ω_max] shows as 0 or ω_max
+            top = np.sqrt(r.rotor_limit * r.rotor_limit)
+            saturated = ((r.rotor_speeds >= top) | (r.rotor_speeds <= 0.0)).any(axis=2)
+        else:
+            saturated = np.zeros(tilt.shape, dtype=bool)
+        ever = tilt.any(axis=0) | saturated.any(axis=0)
+        ever[list(flight.metrics.too_close)] = True
+        return cls(tilt=tilt, saturated=saturated, ever=ever, safety=lim.safety_distance)
+
+    def at(self, positions: np.ndarray, k: int) -> np.ndarray:
+        """(n,) drones breaking a limit at sample k, whose positions are ``positions`` (n, 3)."""
+        now = self.tilt[k] | self.saturated[k]
+        n = positions.shape[0]
+        if n > 1 and self.safety > 0:
+            d2 = ((positions[:, None, :] - positions[None, :, :]) ** 2).sum(axis=2)
+            np.fill_diagonal(d2, np.inf)
+            now = now | (d2.min(axis=1) < self.safety * self.safety)
+        return now
+
+
+def colors(n: int, now: np.ndarray, ever: np.ndarray) -> np.ndarray:
+    c = np.tile(np.array(FOLLOWER, dtype=np.uint8), (n, 1))
+    c[0] = LEADER
+    c[ever & ~now] = OTHER_TIME
+    c[now] = NOW
+    return c
+
+
 class SceneDrawer:
     def __init__(self, target: Any) -> None:
         self.scene = target.scene
@@ -42,34 +92,31 @@ class SceneDrawer:
         self.n = -1
         self.size = 1.0  # visual scale of the drone models (1 = true size, arm 0.225 m)
         self.reference_key: object = None  # what the drawn reference lines were made from
+        self.frame_key: object = None  # what the camera was last framed for (N, shape, track)
         self.other_paths = None  # the other model's paths, when shown
-        self.framed = False
-
-    def colors(self, flight: Flight) -> np.ndarray:
-        n = flight.result.n_drones
-        c = np.tile(np.array(FOLLOWER, dtype=np.uint8), (n, 1))
-        c[0] = LEADER
-        for w in flight.metrics.warnings:
-            if w.code in ("separation", "tilt", "saturation", "diverged", "ground"):
-                idx = np.array(w.drones, dtype=int)
-                c[idx[idx < n]] = WARNED
-        return c
+        self.follow = False  # the camera follows the formation during playback
+        self.violations: Violations | None = None
+        self.now: np.ndarray | None = None  # drones shown red now
+        self._offset = np.array([1.2, -1.2, 0.9])  # camera position − look-at, set by framing
 
     def draw_flight(self, flight: Flight, other: Flight | None = None) -> None:
         """Send a new flight: the batch (rebuilt only if N changed), paths, and the reference
         lines only when the references changed (track, formation, N, timing)."""
         r = flight.result
         n = r.n_drones
+        self.violations = Violations.of(flight)
+        self.now = self.violations.at(r.positions[0], 0)
         pos0 = r.positions[0].astype(np.float32)
         wxyz0 = euler_to_wxyz(r.attitudes[0]).astype(np.float32)
+        col = colors(n, self.now, self.violations.ever)
         if self.drones is None or n != self.n:
             self.drones = self.scene.add_batched_meshes_simple(
                 "/drones", self.verts, self.faces, batched_wxyzs=wxyz0, batched_positions=pos0,
-                batched_colors=self.colors(flight), batched_scales=np.full(n, self.size, dtype=np.float32), lod="off",
+                batched_colors=col, batched_scales=np.full(n, self.size, dtype=np.float32), lod="off",
             )  # fmt: skip
             self.n = n
         else:
-            self.drones.batched_colors = self.colors(flight)
+            self.drones.batched_colors = col
         budget = MAX_SEGMENTS // (3 if other is not None else 2)
         sc = flight.scenario
         key = (sc.n_drones, sc.formation, sc.track, sc.duration, sc.sample_rate, len(r.t), other is not None)
@@ -84,8 +131,12 @@ class SceneDrawer:
         elif self.other_paths is not None:
             self.other_paths.remove()
             self.other_paths = None
-        if not self.framed:
-            self.frame(r.references)
+        self._drop_lines(r.positions[0])
+        # frame the whole flight on a new kind of design (N, shape, track kind), not on every nudge
+        frame_key = (sc.n_drones, sc.formation.shape, sc.formation.offset_mode, sc.track.kind)
+        if frame_key != self.frame_key:
+            self.frame(np.concatenate([r.references.reshape(-1, 3), r.positions.reshape(-1, 3)]))
+            self.frame_key = frame_key
 
     def set_size(self, size: float) -> None:
         """Draw every drone ``size`` times its true size (instance scales, not node scale)."""
@@ -93,24 +144,50 @@ class SceneDrawer:
         if self.drones is not None:
             self.drones.batched_scales = np.full(self.n, self.size, dtype=np.float32)
 
-    def frame(self, refs: np.ndarray) -> None:
-        """Point every camera at the formation's tracks."""
-        centre = refs.reshape(-1, 3).mean(axis=0)
-        span = float(np.ptp(refs.reshape(-1, 3), axis=0).max()) + 2.0
+    def _cameras(self) -> list[Any]:
         clients = self.target.get_clients().values() if hasattr(self.target, "get_clients") else [self.target]
-        for c in clients:
-            if hasattr(c, "camera"):
-                # position first: viser's position setter drags look_at along with it
-                c.camera.position = tuple(centre + np.array([1.2, -1.2, 0.9]) * span)
-                c.camera.look_at = tuple(centre)
-                self.framed = True
+        return [c for c in clients if hasattr(c, "camera")]
+
+    def frame(self, points: np.ndarray) -> None:
+        """Point every camera at ``points`` (m, (P, 3)), the scene shifted left of the panel."""
+        lo, hi = points.min(axis=0), points.max(axis=0)
+        centre = (lo + hi) / 2
+        span = float((hi - lo).max()) + 2.0
+        self._offset = np.array([1.2, -1.2, 0.9]) * span
+        right = np.cross(-self._offset, [0.0, 0.0, 1.0])
+        right /= np.linalg.norm(right)
+        look = centre + PANEL_SHIFT * span * right  # the panel covers the right of the view
+        for c in self._cameras():
+            # position first: viser's position setter drags look_at along with it
+            c.camera.position = tuple(look + self._offset)
+            c.camera.look_at = tuple(look)
+
+    def _drop_lines(self, positions: np.ndarray) -> None:
+        if positions.shape[0] > MAX_DROP_LINES:
+            return
+        top = positions.astype(np.float32)
+        ground = top.copy()
+        ground[:, 2] = 0.0
+        self.scene.add_line_segments("/drop_lines", np.stack([top, ground], axis=1), colors=(120, 120, 120), thickness=0.01)
 
     def show_time(self, flight: Flight, t: float) -> None:
-        """Poses at time t (s): positions and attitude quaternions only."""
+        """Poses at time t (s): positions, attitudes, colours when they change, the camera if following."""
         if self.drones is None:
             return
         r = flight.result
-        k = int(np.clip(round(t / max(r.t[1] - r.t[0], 1e-9)) if len(r.t) > 1 else 0, 0, len(r.t) - 1))
+        k = int(np.clip(round(t * r.sample_rate), 0, len(r.t) - 1))
+        pos = r.positions[k]
         with self.target.atomic():
-            self.drones.batched_positions = r.positions[k].astype(np.float32)
+            self.drones.batched_positions = pos.astype(np.float32)
             self.drones.batched_wxyzs = euler_to_wxyz(r.attitudes[k]).astype(np.float32)
+            if self.violations is not None and self.violations.tilt.shape[1] == r.n_drones:
+                now = self.violations.at(pos, k)
+                if self.now is None or not np.array_equal(now, self.now):
+                    self.now = now
+                    self.drones.batched_colors = colors(r.n_drones, now, self.violations.ever)
+            self._drop_lines(pos)
+            if self.follow:
+                look = pos.mean(axis=0)
+                for c in self._cameras():
+                    c.camera.position = tuple(look + self._offset)
+                    c.camera.look_at = tuple(look)

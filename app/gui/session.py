@@ -67,6 +67,7 @@ def _track_defaults() -> dict[str, Any]:
     return out
 
 
+DRAWN = OutputOptions(include=frozenset({"rotors"}))  # rotor speeds: the drones show saturation when it happens
 CUSTOM = "(your design)"  # the preset list's entry for a design that is not a shipped file
 CHANGED = "(changed in the designer)"
 
@@ -166,6 +167,8 @@ class Session:
             self._add("model")
             self._add("sample_rate")
             self.both = g.add_checkbox("Also show the other model's paths", initial_value=False)
+            self.follow = g.add_checkbox("Camera follows the formation", initial_value=False,
+                                         hint="during playback the view moves with the drones' centre")  # fmt: skip
             for name in ("safety_distance", "tilt_limit", "settle_tolerance"):
                 self._add(f"limits.{name}")
             self.drone_size = g.add_slider("Drone size × (display only)", min=1.0, max=10.0, step=0.5, initial_value=3.0)
@@ -200,6 +203,7 @@ class Session:
         self.use_pattern.on_click(lambda _e: self.apply_pattern())
         self.time.on_update(lambda _e: self._show_time())
         self.drone_size.on_update(lambda _e: self.drawer.set_size(self.drone_size.value))
+        self.follow.on_update(lambda _e: setattr(self.drawer, "follow", bool(self.follow.value)))
         self.reset.on_click(lambda _e: self.load_preset(self.preset.value))
         self.preset.on_update(lambda _e: self.load_preset(self.preset.value) if not self.controls._suspended else None)
         self.download.on_click(lambda e: files.send(self.target, e, "scenario.json", self._scenario_bytes()))
@@ -329,7 +333,7 @@ class Session:
             if waits:
                 self.status.content = "**Computing the flight…** " + " ".join(waits)
         ts = time.perf_counter()
-        flight = fly(sc, OutputOptions())
+        flight = fly(sc, DRAWN)
         other = None
         if job.show_other and note is None:
             other = fly(sc.with_(model=other_model))
