@@ -52,13 +52,24 @@ VIEW_JS = """() => {
   }
   return out;
 }"""
+STATUS = ("Starting", "Computing", "Preparing", "WARNINGS", "OK —", "DIVERGED")
+STATUS_JS = " || ".join(f"document.body.innerText.includes({w!r})" for w in STATUS)
+# instance colours as the page holds them (sRGB hex), per drone
+COLORS_JS = """() => { const node = window.__viserMutable.nodeRefFromName["/drones"]; let mesh = null;
+  node.traverse(o => { if (o.isInstancedMesh) mesh = o; });
+  const n = mesh._instancesCount !== undefined ? mesh._instancesCount : mesh.count; const out = [];
+  const c = mesh.instanceColor ? null : null;
+  for (let i = 0; i < n; i++) { const col = new mesh.material.color.constructor(); mesh.getColorAt(i, col); out.push(col.getHexString()); }
+  return out; }"""
 RENDER_JS = "() => { const r = window.__viserTestpoints.rendererInfo.render; return [r.frame, r.calls, r.triangles]; }"
 
 
 @pytest.fixture(scope="module")
-def server():
+def server(tmp_path_factory):
+    """serve on an empty numba cache, as after a fresh install: the first tab meets a first start."""
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path_factory.mktemp("numba-cache")))
     proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", "0", "--gui-port", "0"], cwd=ROOT,
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)  # fmt: skip
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)  # fmt: skip
     urls = {}
     deadline = time.time() + 90
     while time.time() < deadline and len(urls) < 3:
@@ -67,6 +78,7 @@ def server():
         if m:
             urls[m.group(1)] = m.group(2)
     assert len(urls) == 3, urls
+    urls["printed_at"] = time.perf_counter()
     threading.Thread(target=proc.stdout.read, daemon=True).start()
     yield urls
     proc.terminate()
@@ -84,11 +96,24 @@ def test_designer_in_chromium(server):
         assert "formation-designer" in page.content()
         page.wait_for_function("() => document.getElementById('designer').href.includes(':')", timeout=10000, polling=200)
         page.goto(server["designer"])
+        # a first start: the panel says what it is preparing before the first picture arrives
+        page.wait_for_function(f"() => {STATUS_JS}", timeout=150000, polling=200)
+        said = page.inner_text("body")
+        drones_then = page.evaluate(COUNT_JS)
         page.wait_for_function(f"({COUNT_JS})() === 21", timeout=150000, polling=500)
+        first_picture = time.perf_counter() - server["printed_at"]
+        print(f"first picture {first_picture:.1f} s after serve printed its URLs (empty compile cache)")
+        assert drones_then == -1 or any(w in said for w in ("Preparing", "Computing", "Starting")), said[:300]
         # generous timeouts: software WebGL draws the whole scene on the CPU, and the CI machine is shared
         # pause playback: software WebGL re-renders every pose update, starving the page
         play = page.get_by_text("Play", exact=True).first.locator("xpath=ancestor::*[.//input[@type='checkbox']][1]")
-        play.locator("input[type='checkbox']").first.uncheck(force=True)
+        box = play.locator("input[type='checkbox']").first
+        for _ in range(20):  # the server owns the state: click, then wait for it to come back (it may be busy compiling)
+            if not box.is_checked():
+                break
+            box.click(force=True)
+            time.sleep(1.5)
+        assert not box.is_checked()
         # set the N slider through its number box (arrow keys would also steer viser's camera)
         row = page.get_by_text("N drones", exact=True).first.locator("xpath=ancestor::*[.//input[not(@type='hidden')]][1]")
         n_box = row.locator("input:not([type='hidden'])").first
@@ -118,4 +143,97 @@ def test_designer_in_chromium(server):
         frame, calls, triangles = page.evaluate(RENDER_JS)
         assert frame > 0 and calls > 0 and triangles > 0, (frame, calls, triangles)
         page.screenshot(path=str(OUT / "designer.png"))
+        check_line_track_stays_in_view(page)
+        check_red_means_now(page, server)
+        check_one_click_download(page)
+        check_choosing_a_preset_loads_it(page)
         browser.close()
+
+
+def _row_input(page, label):
+    row = page.get_by_text(label, exact=True).last.locator("xpath=ancestor::*[.//input[not(@type='hidden')]][1]")
+    return row.locator("input:not([type='hidden'])").first
+
+
+def _choose(page, label, option):
+    """Pick ``option`` in the dropdown labelled ``label`` (a Mantine select)."""
+    _row_input(page, label).click()
+    page.get_by_role("option", name=option, exact=True).click()
+
+
+def _show_time(page, t):
+    box = _row_input(page, "Time (s)")
+    box.fill(f"{t:g}")
+    box.press("Tab")
+
+
+def _all_in_view(page):
+    ndc = page.evaluate(VIEW_JS)
+    return [i for i, (x, y, depth) in enumerate(ndc) if not (abs(x) < 1 and abs(y) < 1 and depth > 0)], ndc
+
+
+def check_line_track_stays_in_view(page):
+    """After a switch to the line track every drone is in view at the start, middle and end."""
+    page.get_by_role("tab", name="Track").click()
+    _choose(page, "Track", "line")
+    page.wait_for_function("() => document.body.innerText.includes('Line speed')", timeout=150000, polling=500)
+    page.wait_for_function(f"({COUNT_JS})() === 23", timeout=150000, polling=500)
+    time.sleep(3)  # the new flight and the framing arrive together; let the page apply them
+    for t in (0.0, 15.0, 30.0):
+        _show_time(page, t)
+        time.sleep(2)
+        outside, ndc = _all_in_view(page)
+        assert not outside, f"t = {t}: drones {outside} out of view: {ndc}"
+
+
+def check_red_means_now(page, server):
+    """The page's colours: red exactly for the drones that break a limit at the shown time, as
+    computed here from the same design flown through the REST API."""
+    import json as _json
+    import urllib.request
+
+    import numpy as np
+
+    design = page.evaluate("() => null")  # the page does not expose the design: fly the one we know we set
+    body = _json.loads(urllib.request.urlopen(server["home"] + "api/scenarios/fig14_viviani_v21", timeout=30).read())
+    body.update(n_drones=23, track={"kind": "line", "height": body["track"]["height"]})
+    body["controller"]["poles"] = {**body["controller"]["poles"], "x": [-3, -3.5, -4, -4.5]}
+    req = urllib.request.Request(server["home"] + "api/simulate?include=rotors", data=_json.dumps(body).encode(),
+                                 headers={"content-type": "application/json"})  # fmt: skip
+    f = _json.loads(urllib.request.urlopen(req, timeout=120).read())
+    pos, att, rot = (np.array(f[k], dtype=float) for k in ("positions", "attitudes", "rotor_speeds"))
+    lim = f["metrics"]["limits"]
+    for t in (0.5, 2.0, 20.0):
+        _show_time(page, t)
+        time.sleep(2)
+        k = int(round(t * 100))
+        tilt = np.degrees(np.arccos(np.cos(att[k, :, 0]) * np.cos(att[k, :, 1]))) > lim["tilt_limit"]
+        sat = ((rot[k] >= f["metrics"]["rotor_limit"]) | (rot[k] <= 0)).any(axis=1)
+        d = np.linalg.norm(pos[k][:, None] - pos[k][None], axis=2) + np.eye(len(pos[k])) * 1e9
+        now = tilt | sat | (d.min(axis=1) < lim["safety_distance"])
+        hexes = page.evaluate(COLORS_JS)
+        red = [h for h in hexes]
+        assert len(red) == len(now) and design is None
+        page_red = np.array([_is_red(h) for h in hexes])
+        assert np.array_equal(page_red, now), (t, np.flatnonzero(page_red), np.flatnonzero(now), hexes)
+
+
+def _is_red(hexstr):
+    r, g, b = (int(hexstr[i : i + 2], 16) for i in (0, 2, 4))
+    return r > 150 and g < 40 and b < 40
+
+
+def check_one_click_download(page):
+    page.get_by_role("tab", name="File").click()
+    with page.expect_download(timeout=60000) as dl:
+        page.get_by_text("Download scenario JSON", exact=True).click()
+    path = dl.value.path()
+    import json as _json
+
+    data = _json.loads(open(path, encoding="utf-8").read())
+    assert data["n_drones"] == 23 and data["track"]["kind"] == "line" and "changed in the designer" in data["description"]
+
+
+def check_choosing_a_preset_loads_it(page):
+    _choose(page, "Thesis preset", "fig09_circle_v3")
+    page.wait_for_function(f"({COUNT_JS})() === 3", timeout=150000, polling=500)
