@@ -80,7 +80,7 @@ def parser() -> argparse.ArgumentParser:
     v.add_argument("--host", default=DEFAULT_HOST, help=f"address to bind (default {DEFAULT_HOST})")
     v.add_argument("--port", type=int, default=DEFAULT_API_PORT, help=f"REST API and home page port (default {DEFAULT_API_PORT}; 0 = any free)")
     v.add_argument("--gui-port", type=int, default=DEFAULT_GUI_PORT, help=f"3-D designer port (default {DEFAULT_GUI_PORT}; 0 = any free)")
-    v.add_argument("--scenario", help="initial design (default: the thesis's 21-drone 3-D V)")
+    v.add_argument("--scenario", help="initial design (default: scenarios/designer_default.json, the thesis's 21-drone 3-D V with normal offsets)")
     v.add_argument("--no-gui", action="store_true", help="serve the REST API only")
     v.set_defaults(fn=cmd_serve)
     return ap

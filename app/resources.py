@@ -13,7 +13,7 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
-DEFAULT_SCENARIO = "fig14_viviani_v21"  # the designer's first design: the thesis's 21-drone 3-D V
+DEFAULT_SCENARIO = "designer_default"  # the designer's first design: the thesis's 3-D V, flying without a separation warning
 
 
 def _dir(package: str, fallback: str) -> Path:

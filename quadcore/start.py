@@ -15,6 +15,7 @@ from .formations import MAX_DRONES
 START_KINDS: dict[str, str] = {
     "reference": "at rest, level, at each drone's reference position at t = 0",
     "ground": "at rest, level, on a square grid on the ground (z = 0) centred on the origin",
+    "below": "at rest, level, on the ground (z = 0) directly below each drone's reference position at t = 0",
     "positions": "at rest, level, at the given positions (one [x, y, z] in m per drone)",
 }
 """The registry of start kinds → meaning."""
@@ -56,6 +57,9 @@ class Start:
             xyz = reference_positions
         elif self.kind == "ground":
             xyz = ground_grid(n_drones, self.spacing)
+        elif self.kind == "below":
+            xyz = np.array(reference_positions, dtype=float).reshape(n_drones, 3).copy()
+            xyz[:, 2] = 0.0
         else:
             assert self.positions is not None
             if len(self.positions) != n_drones:

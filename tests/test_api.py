@@ -39,7 +39,7 @@ def test_catalog_lists_registries_and_default():
     assert set(cat["tracks"]) == {"circle", "viviani", "lemniscate", "helix", "line"}
     assert set(cat["formations"]["shapes"]) == {"v", "line", "heights", "column", "custom"}
     assert cat["models"] == ["linear", "nonlinear"]
-    assert set(cat["start_kinds"]) == {"reference", "ground", "positions"}
+    assert set(cat["start_kinds"]) == {"reference", "ground", "below", "positions"}
     assert cat["tracks"]["circle"]["parameters"]["radius"]["unit"] == "m"
     Scenario.from_dict(cat["default_scenario"])  # the default is itself valid
     assert cat["budget"]["max_drone_samples"] >= 1000 * 3001

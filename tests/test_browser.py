@@ -195,7 +195,7 @@ def check_red_means_now(page, server):
     import numpy as np
 
     design = page.evaluate("() => null")  # the page does not expose the design: fly the one we know we set
-    body = _json.loads(urllib.request.urlopen(server["home"] + "api/scenarios/fig14_viviani_v21", timeout=30).read())
+    body = _json.loads(urllib.request.urlopen(server["home"] + "api/scenarios/designer_default", timeout=30).read())
     body.update(n_drones=23, track={"kind": "line", "height": body["track"]["height"]})
     body["controller"]["poles"] = {**body["controller"]["poles"], "x": [-3, -3.5, -4, -4.5]}
     req = urllib.request.Request(server["home"] + "api/simulate?include=rotors", data=_json.dumps(body).encode(),

@@ -209,11 +209,11 @@ def test_first_start_shows_the_linear_model_until_the_nonlinear_is_ready(monkeyp
 
 def test_presets_load_when_chosen_and_the_list_shows_what_is_loaded():
     srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
-    s = Session(srv, default_example(), preset="fig14_viviani_v21")
+    s = Session(srv, default_example(), preset="designer_default")
     try:
         assert wait_until(lambda: s.runs >= 1, 60)
-        assert s.preset.value == "fig14_viviani_v21"
-        assert s.flight.scenario.description.startswith("Thesis Fig. 14")  # unchanged: as in the file
+        assert s.preset.value == "designer_default"
+        assert s.flight.scenario.description.startswith("The designer's first design")  # unchanged: as in the file
         s.preset.value = "fig09_circle_v3"  # choosing loads it, no second button
         assert wait_until(lambda: s.flight.result.n_drones == 3 and s.flight.scenario.track.kind == "circle", 30)
         assert "changed" not in s.flight.scenario.description

@@ -4,12 +4,13 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from conftest import ROOT, SCENARIOS
 from quadcore import InputError, Model, Scenario, run
 
-FILES = sorted(SCENARIOS.glob("*.json"))
+FILES = sorted(p for p in SCENARIOS.glob("*.json") if p.stem.startswith("fig"))  # the thesis's figures
 
 
 def test_there_are_thesis_scenarios():
@@ -103,3 +104,19 @@ def test_normal_offsets_keep_the_thesis_v_apart():
     normal = run(Scenario.from_dict(base)).metrics
     assert radius.min_separation < 0.01
     assert normal.min_separation > 0.25, normal.min_separation
+
+
+def test_the_designers_default_flies_without_a_separation_warning():
+    sc = Scenario.load(SCENARIOS / "designer_default.json")
+    assert sc.n_drones == 21 and sc.track.kind == "viviani" and sc.formation.offset_mode == "normal"
+    for model in (Model.NONLINEAR, Model.LINEAR):
+        m = run(sc.with_(model=model)).metrics
+        assert "separation" not in {w.code for w in m.warnings}, [w.message for w in m.warnings]
+        assert m.min_separation > sc.limits.safety_distance
+
+
+def test_below_start_puts_each_drone_under_its_reference():
+    sc = Scenario.load(SCENARIOS / "designer_default.json")
+    f = run(sc.with_(duration=1.0))
+    np.testing.assert_allclose(f.result.positions[0, :, :2], f.result.references[0, :, :2], atol=1e-12)
+    np.testing.assert_allclose(f.result.positions[0, :, 2], 0.0)
