@@ -229,7 +229,7 @@ def test_bad_poles_name_every_problem_and_mark_their_box(session):
     session.pole_text["x"].value = "1, -2"
     assert wait_until(lambda: session.error is not None and "needs exactly 4" in session.error, 10)
     assert "real part must be < 0" in session.error  # both problems of the field, not only the count
-    assert "invalid" in session.pole_text["x"].label and "invalid" not in session.pole_text["y"].label
+    assert "INVALID" in session.pole_text["x"].label and "INVALID" not in session.pole_text["y"].label
     session.pole_text["x"].value = "-1.6, -1.8, -2, -2.2"
-    assert wait_until(lambda: "invalid" not in session.pole_text["x"].label, 10)
+    assert wait_until(lambda: "INVALID" not in session.pole_text["x"].label, 10)
     assert "custom" in session.pole_source.content or "pattern" in session.pole_source.content

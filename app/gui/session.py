@@ -312,7 +312,7 @@ class Session:
         """The pole box with unreadable or invalid poles says so in its label."""
         for name, h in self.pole_text.items():
             bad = field is not None and (field == f"controller.poles.{name}" or field.startswith(f"controller.poles.{name}["))
-            label = _pole_label(name) + (" ⚠ invalid" if bad else "")
+            label = _pole_label(name) + (" — INVALID" if bad else "")
             if h.label != label:
                 h.label = label
 
