@@ -14,6 +14,11 @@ Rows = list[tuple[str, str]]
 MODEL_WORDS = {Model.NONLINEAR: "nonlinear Newton–Euler model with rotor limits", Model.LINEAR: "thesis's linear hover model"}
 
 
+def drones(n: int) -> str:
+    """"1 drone", "21 drones"."""
+    return "1 drone" if n == 1 else f"{n} drones"
+
+
 def status_word(flight: Flight) -> str:
     """OK, WARNINGS (n) or DIVERGED: one clear word for the flight."""
     if flight.result.status != "ok":
@@ -30,10 +35,9 @@ def flight_rows(flight: Flight) -> Rows:
         a, b = m.min_separation_pair
         sep = f"{m.min_separation:.3f} m between #{a} and #{b} at t = {m.min_separation_time:.2f} s (safety {lim.safety_distance:g} m)"
     settle = "never (within the flight)" if m.settling_time is None else f"{m.settling_time:.2f} s"
-    drones = "1 drone" if r.n_drones == 1 else f"{r.n_drones} drones"
     return [
         ("status", f"{status_word(flight)} — {r.message}"),
-        ("model", f"{MODEL_WORDS[r.model]}, {drones}, {r.t[-1]:.1f} s"),
+        ("model", f"{MODEL_WORDS[r.model]}, {drones(r.n_drones)}, {r.t[-1]:.1f} s"),
         ("settling time", f"{settle} (error ≤ {lim.settle_tolerance:g} m)"),
         ("steady error", f"{m.steady_error:.3g} m (largest over the last 10 %), final {m.final_error:.3g} m"),
         ("min separation", sep),

@@ -186,7 +186,7 @@ class Spec:
         if self.ui is not None:
             out["ui"] = {"min": self.ui[0], "max": self.ui[1], "step": self.ui[2]}
         if default is not dataclasses.MISSING:
-            out["default"] = _plain(default)
+            out["default"] = plain(default)
         return out
 
 
@@ -242,10 +242,7 @@ def refuse_unknown(data: Mapping[str, Any], allowed: Sequence[str], where: str) 
 
 def build(cls: Any, data: Any, where: str) -> Any:
     """An instance of ``cls`` from JSON ``data``: unknown names refused, absent ones default.
-
-    A class may define ``from_fields(**values)`` to build itself from checked values (a
-    polymorphic field such as the track does so by ``kind``).
-    """
+    (A field whose class is chosen by a value, the track by its kind, is a ``custom`` field.)"""
     data = _obj(data, where)
     declared = specs(cls)
     refuse_unknown(data, list(declared), where)
@@ -257,18 +254,19 @@ def build(cls: Any, data: Any, where: str) -> Any:
         raise InputError(where or "scenario", str(exc)) from None
 
 
-def _plain(value: Any) -> Any:
+def plain(value: Any) -> Any:
+    """A default or value in its JSON form (enums by value, dataclasses dumped, tuples as lists)."""
     if isinstance(value, enum.Enum):
         return value.value
     if dataclasses.is_dataclass(value) and not isinstance(value, type):
         return dump(value)
     if isinstance(value, tuple):
-        return [_plain(v) for v in value]
+        return [plain(v) for v in value]
     return value
 
 
 def dump(obj: Any) -> dict[str, Any]:
-    """The JSON form of a declared dataclass instance (``to_json`` hooks respected)."""
+    """The JSON form of a declared dataclass instance (a nested class's own ``to_dict`` is used)."""
     out = {}
     for name, spec in specs(obj).items():
         v = getattr(obj, name)
@@ -277,21 +275,21 @@ def dump(obj: Any) -> dict[str, Any]:
         elif spec.kind == NESTED and hasattr(v, "to_dict"):
             out[name] = v.to_dict()
         else:
-            out[name] = _plain(v)
+            out[name] = plain(v)
     return out
 
 
 def json_schema(cls: Any) -> dict[str, Any]:
     """JSON Schema of a declared dataclass: an object with every field, none required, no
     others. A class may refine it with ``schema_extra()`` (rules between fields)."""
-    props = {name: spec.schema() for name, spec in specs(cls).items()}
-    dflt = defaults(cls)
-    for name, value in dflt.items():
-        spec = specs(cls)[name]
+    declared = specs(cls)
+    props = {name: spec.schema() for name, spec in declared.items()}
+    for name, value in defaults(cls).items():
+        spec = declared[name]
         if spec.kind == CUSTOM and spec.custom is not None:
             props[name]["default"] = spec.custom[1](value)
         elif spec.kind != NESTED:
-            props[name]["default"] = _plain(value)
+            props[name]["default"] = plain(value)
     s: dict[str, Any] = {"type": "object", "properties": props, "additionalProperties": False}
     if cls.__doc__:
         s["description"] = cls.__doc__.strip().splitlines()[0]
@@ -307,16 +305,5 @@ def describe(cls: Any) -> dict[str, dict[str, Any]]:
     return {name: spec.catalog_entry(dflt.get(name, dataclasses.MISSING)) for name, spec in specs(cls).items()}
 
 
-def numeric_fields(cls: Any, prefix: str = "") -> dict[str, Spec]:
-    """Every numeric field reachable from ``cls``, by dotted path (nested classes followed)."""
-    out: dict[str, Spec] = {}
-    for name, spec in specs(cls).items():
-        if spec.kind in (NUMBER, INTEGER):
-            out[f"{prefix}{name}"] = spec
-        elif spec.kind == NESTED and spec.nested is not None and dataclasses.is_dataclass(spec.nested):
-            out.update(numeric_fields(spec.nested, f"{prefix}{name}."))
-    return out
-
-
-__all__ = ["Spec", "declare", "specs", "defaults", "validate", "build", "dump", "json_schema", "describe",
-           "numeric_fields", "refuse_unknown", "NUMBER", "INTEGER", "CHOICE", "TEXT", "ROWS", "NESTED", "CUSTOM"]  # fmt: skip
+__all__ = ["Spec", "declare", "specs", "defaults", "validate", "build", "dump", "plain", "json_schema", "describe",
+           "refuse_unknown", "NUMBER", "INTEGER", "CHOICE", "TEXT", "ROWS", "NESTED", "CUSTOM"]  # fmt: skip

@@ -18,13 +18,13 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
 from .controller import ControllerConfig, ControllerDesign, Poles
 from .errors import InputError
-from .fields import CHOICE, CUSTOM, INTEGER, NESTED, TEXT, build, declare, describe, dump, json_schema, validate
+from .fields import CHOICE, CUSTOM, INTEGER, NESTED, TEXT, Spec, build, declare, defaults, dump, json_schema, plain, specs, validate
 from .formations import MAX_DRONES, Formation
 from .metrics import FlightMetrics, Limits, flight_metrics
 from .params import QuadParams
@@ -203,24 +203,37 @@ def explain(scenario: Scenario, metrics: FlightMetrics) -> FlightMetrics:
     return replace(metrics, warnings=warnings)
 
 
+class Leaf(NamedTuple):
+    """A scenario field that holds a value: its declaration, its default (JSON form) and, for a
+    track parameter, the track kinds that have it."""
+
+    spec: Spec
+    default: Any
+    kinds: tuple[str, ...] = ()
+
+
+def leaf_fields() -> dict[str, Leaf]:
+    """Every value-holding field of a scenario by dotted path (``formation.spacing``,
+    ``track.radius``, …), read from the declarations: the one walk the catalog and the designer share."""
+    out: dict[str, Leaf] = {}
+    for prefix, cls in (("", Scenario), ("formation.", Formation), ("start.", Start), ("controller.", ControllerConfig),
+                        ("params.", QuadParams), ("limits.", Limits)):  # fmt: skip
+        dflt = defaults(cls)
+        for name, spec in specs(cls).items():
+            if spec.kind not in (NESTED, CUSTOM):
+                out[prefix + name] = Leaf(spec, plain(dflt[name]))
+    out["track.kind"] = Leaf(KIND, DEFAULT_TRACK)
+    for kind, track_cls in TRACKS.items():
+        dflt = defaults(track_cls)
+        for name, spec in specs(track_cls).items():
+            path = f"track.{name}"
+            leaf = out.get(path) or Leaf(spec, plain(dflt[name]))
+            out[path] = leaf._replace(kinds=(*leaf.kinds, kind))
+    return out
+
+
 def field_catalog() -> dict[str, dict[str, Any]]:
     """Every field of a scenario by dotted path, with its unit, default, range and meaning (read
     from the declarations); track parameters list the kinds that have them."""
-    out: dict[str, dict[str, Any]] = {}
-
-    def add(prefix: str, cls: Any) -> None:
-        for name, entry in describe(cls).items():
-            if entry["type"] not in ("nested", "custom"):
-                out[prefix + name] = entry
-
-    add("", Scenario)
-    add("formation.", Formation)
-    add("start.", Start)
-    add("controller.", ControllerConfig)
-    add("params.", QuadParams)
-    add("limits.", Limits)
-    out["track.kind"] = KIND.catalog_entry(DEFAULT_TRACK)
-    for kind, cls in TRACKS.items():
-        for name, entry in describe(cls).items():
-            out.setdefault(f"track.{name}", {**entry, "kinds": []})["kinds"].append(kind)
-    return out
+    return {path: {**leaf.spec.catalog_entry(leaf.default), **({"kinds": list(leaf.kinds)} if leaf.kinds else {})}
+            for path, leaf in leaf_fields().items()}  # fmt: skip

@@ -58,7 +58,6 @@ STATUS_JS = " || ".join(f"document.body.innerText.includes({w!r})" for w in STAT
 COLORS_JS = """() => { const node = window.__viserMutable.nodeRefFromName["/drones"]; let mesh = null;
   node.traverse(o => { if (o.isInstancedMesh) mesh = o; });
   const n = mesh._instancesCount !== undefined ? mesh._instancesCount : mesh.count; const out = [];
-  const c = mesh.instanceColor ? null : null;
   for (let i = 0; i < n; i++) { const col = new mesh.material.color.constructor(); mesh.getColorAt(i, col); out.push(col.getHexString()); }
   return out; }"""
 RENDER_JS = "() => { const r = window.__viserTestpoints.rendererInfo.render; return [r.frame, r.calls, r.triangles]; }"
@@ -194,7 +193,7 @@ def check_red_means_now(page, server):
 
     import numpy as np
 
-    design = page.evaluate("() => null")  # the page does not expose the design: fly the one we know we set
+    # the page does not expose its design: fly the one this test set up (default, 23 drones, line, x poles)
     body = _json.loads(urllib.request.urlopen(server["home"] + "api/scenarios/designer_default", timeout=30).read())
     body.update(n_drones=23, track={"kind": "line", "height": body["track"]["height"]})
     body["controller"]["poles"] = {**body["controller"]["poles"], "x": [-3, -3.5, -4, -4.5]}
@@ -212,8 +211,7 @@ def check_red_means_now(page, server):
         d = np.linalg.norm(pos[k][:, None] - pos[k][None], axis=2) + np.eye(len(pos[k])) * 1e9
         now = tilt | sat | (d.min(axis=1) < lim["safety_distance"])
         hexes = page.evaluate(COLORS_JS)
-        red = [h for h in hexes]
-        assert len(red) == len(now) and design is None
+        assert len(hexes) == len(now)
         page_red = np.array([_is_red(h) for h in hexes])
         assert np.array_equal(page_red, now), (t, np.flatnonzero(page_red), np.flatnonzero(now), hexes)
 

@@ -16,9 +16,8 @@ LEGEND = ("<small>Drones: gold = leader · blue = follower · <b>red = breaks a 
 
 def status_text(flight: Flight) -> str:
     r = flight.result
-    drones = "1 drone" if r.n_drones == 1 else f"{r.n_drones} drones"
     message = r.message[:1].upper() + r.message[1:]
-    return f"**{summary.status_word(flight)}** — {drones}, {summary.MODEL_WORDS[r.model]}. {message}."
+    return f"**{summary.status_word(flight)}** — {summary.drones(r.n_drones)}, {summary.MODEL_WORDS[r.model]}. {message}."
 
 
 def warnings_text(flight: Flight) -> str:

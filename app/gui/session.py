@@ -18,12 +18,9 @@ import numpy as np
 
 from quadcore import Flight, InputError, Model, Scenario
 from quadcore.controller import ControllerConfig
-from quadcore.fields import defaults, specs
-from quadcore.formations import Formation
-from quadcore.metrics import Limits
-from quadcore.start import Start
-from quadcore.tracks import DEFAULT_TRACK, TRACKS
-from quadcore.tracks import KIND as TRACK_KIND
+from quadcore.fields import specs
+from quadcore.scenario import leaf_fields
+from quadcore.tracks import TRACKS
 
 from .. import summary, warmup
 from ..analysis import analysis_dict
@@ -60,27 +57,13 @@ class Outcome:
     note: str | None = None  # shown after the status: why this flight is not quite the design's
 
 
-def _track_defaults() -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for cls in TRACKS.values():
-        out.update({f"track.{k}": v for k, v in defaults(cls).items()})
-    return out
-
-
 DRAWN = OutputOptions(include=frozenset({"rotors"}))  # rotor speeds: the drones show saturation when it happens
 CUSTOM = "(your design)"  # the preset list's entry for a design that is not a shipped file
 CHANGED = "(changed in the designer)"
 
-FIELD_DEFAULTS = {
-    **{k: v for k, v in defaults(Scenario).items() if not hasattr(v, "__dataclass_fields__")},
-    **{f"formation.{k}": v for k, v in defaults(Formation).items()},
-    **{f"start.{k}": v for k, v in defaults(Start).items()},
-    **{f"controller.{k}": v for k, v in defaults(ControllerConfig).items() if k != "poles"},
-    **{f"limits.{k}": v for k, v in defaults(Limits).items()},
-    **_track_defaults(),
-}
-FIELD_DEFAULTS["model"] = Model.NONLINEAR.value
-FIELD_DEFAULTS["track.kind"] = DEFAULT_TRACK
+LEAVES = leaf_fields()  # every scenario field by dotted path: declaration, default, track kinds
+FIELD_DEFAULTS = {path: leaf.default for path, leaf in LEAVES.items()}
+TRACK_PARAMS = [path.split(".", 1)[1] for path, leaf in LEAVES.items() if leaf.kinds]  # every kind's, in order
 
 
 class Session:
@@ -107,7 +90,7 @@ class Session:
         with self.controls.suspended():
             self.preset.value = preset if preset in files.presets() else CUSTOM
         self._show_pole_source(sc)
-        self.loaded = self._comparable(sc.to_dict())
+        self.loaded = self._comparable(sc)
         self.drawer.size = self.drone_size.value
         self.worker: LatestWins[Job, Outcome] = LatestWins(self._simulate, self._show, self._failed, name="resim")
         self.playback = Playback(
@@ -125,10 +108,8 @@ class Session:
         return self.controls.handles[path]
 
     def _add(self, path: str, **kw: Any) -> Any:
-        head, _, name = path.rpartition(".")
-        owner = {"": Scenario, "formation": Formation, "start": Start, "controller": ControllerConfig, "limits": Limits}
-        spec = specs(owner[head])[name] if head != "track" else _track_spec(name)
-        return self.controls.add(path, spec, FIELD_DEFAULTS.get(path), **kw)
+        leaf = LEAVES[path]
+        return self.controls.add(path, leaf.spec, leaf.default, **kw)
 
     def _build(self, sc: Scenario) -> None:
         g = self.gui
@@ -146,7 +127,7 @@ class Session:
         with tabs.add_tab("Track"):
             self.track = self._add("track.kind")
             own = set(specs(type(sc.track)))
-            for name in _track_param_names():
+            for name in TRACK_PARAMS:
                 self._add(f"track.{name}", visible=name in own)
             self._add("duration")
         with tabs.add_tab("Poles"):
@@ -215,7 +196,7 @@ class Session:
 
     def _show_track_params(self) -> None:
         own = set(specs(TRACKS[self.track.value]))
-        for name in _track_param_names():
+        for name in TRACK_PARAMS:
             self.control(f"track.{name}").visible = name in own
 
     def apply_pattern(self) -> None:
@@ -237,15 +218,15 @@ class Session:
         }
         if d["formation"].get("shape") != "custom":
             d["formation"].pop("offsets", None)
-        loaded = getattr(self, "loaded", None)
-        desc = d.get("description", "")
-        if loaded is not None and not desc.endswith(CHANGED):
-            try:
-                if self._comparable(d) != loaded:
-                    d["description"] = f"{desc} {CHANGED}".strip() if desc else CHANGED.strip("()")
-            except InputError:
-                pass  # an invalid design is refused by the caller
         return d
+
+    def design(self) -> Scenario:
+        """The scenario the controls describe (InputError if invalid); a design changed since it
+        was loaded says so in its description."""
+        sc = Scenario.from_dict(self.design_dict())
+        if self._comparable(sc) == self.loaded or sc.description.endswith(CHANGED):
+            return sc
+        return sc.with_(description=f"{sc.description} {CHANGED}" if sc.description else CHANGED.strip("()"))
 
     def set_design(self, data: dict[str, Any], *, preset: str = CUSTOM) -> None:
         """Load a scenario into the controls (validated first: a bad file changes nothing)."""
@@ -260,14 +241,13 @@ class Session:
             self._show_track_params()
             self.preset.value = preset
             self._show_pole_source(sc)
-        self.loaded = self._comparable(self.design_dict())
+        self.loaded = self._comparable(Scenario.from_dict(self.design_dict()))
         self.changed()
 
     @staticmethod
-    def _comparable(d: dict[str, Any]) -> str:
-        """The design as it compares for "was it changed?" (description and timing aside)."""
-        d = {k: v for k, v in Scenario.from_dict(d).to_dict().items() if k != "description"}
-        return json.dumps(d, sort_keys=True)
+    def _comparable(sc: Scenario) -> str:
+        """The design as it compares for "was it changed?" (the description aside)."""
+        return json.dumps({k: v for k, v in sc.to_dict().items() if k != "description"}, sort_keys=True)
 
     def _show_pole_source(self, sc: Scenario) -> None:
         """Say whether the poles shown are a pattern of the two sliders or custom ones."""
@@ -299,7 +279,7 @@ class Session:
         """A control moved: validate and hand the design to the worker (latest wins)."""
         t0 = time.perf_counter()
         try:
-            sc = Scenario.from_dict(self.design_dict())
+            sc = self.design()
             check_budget(sc)
         except InputError as exc:
             self._mark_poles(exc.field)
@@ -413,7 +393,7 @@ class Session:
 
     # --- files ---------------------------------------------------------------------
     def _scenario_bytes(self) -> bytes:
-        return files.scenario_bytes(self.scenario or Scenario.from_dict(self.design_dict()))
+        return files.scenario_bytes(self.scenario or self.design())
 
     def _csv_bytes(self) -> bytes:
         return b"" if self.flight is None else files.flight_bytes(self.flight, "csv")
@@ -426,22 +406,6 @@ class Session:
 
 def _pole_label(chain: str) -> str:
     return f"{chain} poles (rad/s)"
-
-
-def _track_param_names() -> list[str]:
-    names: list[str] = []
-    for cls in TRACKS.values():
-        names += [n for n in specs(cls) if n not in names]
-    return names
-
-
-def _track_spec(name: str) -> Any:
-    if name == "kind":
-        return TRACK_KIND
-    for cls in TRACKS.values():
-        if name in specs(cls):
-            return specs(cls)[name]
-    raise KeyError(name)
 
 
 __all__ = ["Session"]
