@@ -87,6 +87,15 @@ def _names(drones: tuple[int, ...] | list[int], limit: int = 8) -> str:
     return shown + (f" and {len(drones) - limit} more" if len(drones) > limit else "")
 
 
+def within_safety(positions: np.ndarray, safety: float) -> np.ndarray:
+    """(n,) bool: which drones are closer than ``safety`` m to another at ``positions`` (n, 3), m
+    (the flight's separation sweep on one sample)."""
+    n = positions.shape[0]
+    close = np.empty(n, dtype=np.int64)
+    _loops.min_separation(np.ascontiguousarray(positions[None], dtype=np.float64), 1, float(safety), close)
+    return close >= 0
+
+
 def flight_metrics(result: FlightResult, limits: Limits | None = None) -> FlightMetrics:
     """Metrics and warnings of a flight (drone 0 is the leader)."""
     limits = limits or Limits()

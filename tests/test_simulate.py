@@ -242,3 +242,14 @@ def test_no_metric_reports_a_time_after_the_data_end(model):
         for m in re.finditer(r"t = ([0-9.]+) s", w.message):
             assert float(m.group(1)) <= end + 0.005, w.message
     assert np.all(np.diff(f.result.t) > 0) and all(round(x, 9) == x for x in f.result.t[:50])  # on the sample grid
+
+
+def test_within_safety_is_the_brute_force_pairwise_check():
+    from quadcore.metrics import within_safety
+
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 7, 60):
+        pos = rng.uniform(-1.5, 1.5, (n, 3))
+        d = np.linalg.norm(pos[:, None] - pos[None], axis=2) + np.eye(n) * 1e9
+        for safety in (0.0, 0.3, 0.8):
+            np.testing.assert_array_equal(within_safety(pos, safety), d.min(axis=1) < safety)

@@ -15,6 +15,7 @@ import numpy as np
 
 from quadcore import Flight
 from quadcore.frames import euler_to_wxyz
+from quadcore.metrics import within_safety
 
 from .geometry import quad_mesh
 
@@ -64,13 +65,7 @@ class Violations:
 
     def at(self, positions: np.ndarray, k: int) -> np.ndarray:
         """(n,) drones breaking a limit at sample k, whose positions are ``positions`` (n, 3)."""
-        now = self.tilt[k] | self.saturated[k]
-        n = positions.shape[0]
-        if n > 1 and self.safety > 0:
-            d2 = ((positions[:, None, :] - positions[None, :, :]) ** 2).sum(axis=2)
-            np.fill_diagonal(d2, np.inf)
-            now = now | (d2.min(axis=1) < self.safety * self.safety)
-        return now
+        return self.tilt[k] | self.saturated[k] | within_safety(positions, self.safety)
 
 
 def colors(n: int, now: np.ndarray, ever: np.ndarray) -> np.ndarray:
