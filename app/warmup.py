@@ -39,9 +39,11 @@ def _prepare(order: list[Model]) -> None:
             _first_picture.wait(FIRST_PICTURE_WAIT_S)
         with _lock:
             _state[model], _since[model] = "preparing", time.perf_counter()
-        run(Scenario(duration=1.0, model=model))  # compiles (or loads) the loop, the references and the metrics
-        with _lock:
-            _state[model] = "ready"
+        try:
+            run(Scenario(duration=1.0, model=model))  # compiles (or loads) the loop, the references and the metrics
+        finally:  # should it fail, the sessions stop waiting: their own flight then reports the error
+            with _lock:
+                _state[model] = "ready"
 
 
 def start() -> threading.Thread:

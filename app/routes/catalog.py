@@ -29,7 +29,7 @@ ScenarioName = enum.Enum("ScenarioName", {n: n for n in scenario_files()}, type=
 
 def catalog() -> dict[str, Any]:
     """Read from the core's field declarations: nothing here is typed twice."""
-    top = describe(Scenario)
+    top, controller = describe(Scenario), describe(ControllerConfig)
     return {
         "fields": field_catalog(),
         "n_drones": top["n_drones"],
@@ -43,8 +43,8 @@ def catalog() -> dict[str, Any]:
             "default_poles": {k: [p.real for p in v] for k, v in DEFAULT_POLES.items()},
             "pole_rule": f"real part < 0, |re|, |im| ≤ {MAX_POLE:g} rad/s, complex poles with their conjugates; "
             "a pole is a number or [re, im]",
-            "parameters": describe(ControllerConfig),
-            "cone_angle": describe(ControllerConfig)["cone_angle"],
+            "parameters": controller,
+            "cone_angle": controller["cone_angle"],
         },
         "duration": top["duration"],
         "sample_rate": top["sample_rate"],
