@@ -15,7 +15,7 @@ from quadcore.model import OUTPUT_NAMES
 def _analysis(controller: ControllerConfig, params: QuadParams) -> dict[str, Any]:
     """Depends only on the controller and the parameters: the GUI re-simulates on every
     slider move, most of which leave these alone."""
-    ctl = controller.design()
+    ctl = controller.designed()
     lin = hover_linearization(params)
     eig = ctl.closed_loop_eigenvalues()
     return {

@@ -28,6 +28,7 @@ from typing import Any
 from .errors import InputError
 
 NUMBER, INTEGER, CHOICE, TEXT, ROWS, NESTED, CUSTOM = "number", "integer", "choice", "text", "rows", "nested", "custom"
+BOOLEAN = "boolean"
 
 
 @dataclass(frozen=True)
@@ -97,6 +98,10 @@ class Spec:
             if not self.in_range(value):
                 raise InputError(where, f"must be in {self.range_text()}, got {value:g}")
             return value
+        if self.kind == BOOLEAN:
+            if not isinstance(value, bool):
+                raise InputError(where, f"must be true or false, got {value!r}")
+            return value
         if self.kind == CHOICE:
             if not isinstance(value, str) or value not in self.choices:
                 raise InputError(where, f"unknown value {value!r}; allowed: {list(self.choices)}")
@@ -139,6 +144,8 @@ class Spec:
                 s["exclusiveMinimum" if self.min_exclusive else "minimum"] = self.min
             if self.max is not None:
                 s["exclusiveMaximum" if self.max_exclusive else "maximum"] = self.max
+        elif self.kind == BOOLEAN:
+            s = {"type": "boolean"}
         elif self.kind == CHOICE:
             s = {"type": "string", "enum": list(self.choices)}
         elif self.kind == TEXT:
@@ -306,4 +313,4 @@ def describe(cls: Any) -> dict[str, dict[str, Any]]:
 
 
 __all__ = ["Spec", "declare", "specs", "defaults", "validate", "build", "dump", "plain", "json_schema", "describe",
-           "refuse_unknown", "NUMBER", "INTEGER", "CHOICE", "TEXT", "ROWS", "NESTED", "CUSTOM"]  # fmt: skip
+           "refuse_unknown", "NUMBER", "INTEGER", "BOOLEAN", "CHOICE", "TEXT", "ROWS", "NESTED", "CUSTOM"]  # fmt: skip

@@ -168,7 +168,7 @@ def prepare(scenario: Scenario):
 
 def run(scenario: Scenario, *, record_states: bool = False, record_rotors: bool = False) -> Flight:
     """Fly a scenario: design the controller, simulate, and measure."""
-    ctl = scenario.controller.design()
+    ctl = scenario.controller.designed()
     terms, lag, s0 = prepare(scenario)
     result = simulate(
         model=scenario.model,

@@ -56,6 +56,7 @@ CROSS = {
     ("params.omega_max", "min"): "must exceed the hover speed",
     ("duration", "min"): "duration × sample_rate",
     ("sample_rate", "min"): "duration × sample_rate",
+    ("controller.pole_scale", "max"): "the fastest pole",
 }
 
 

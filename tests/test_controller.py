@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from quadcore.controller import CHAIN_SLICES, CHAINS, Poles, chain_gains, chain_matrices, design
+from quadcore.controller import CHAIN_SLICES, CHAINS, ControllerConfig, Poles, chain_gains, chain_matrices, design
 from quadcore.errors import InputError
 
 CASES = {
@@ -58,11 +58,12 @@ def test_in_cone_and_settling_time():
         (dict(y=(-1 + 1j, -2, -3, -4)), "controller.poles.y", "needs its conjugate"),
         (dict(x=(-1, -2, -3)), "controller.poles.x", "exactly 4"),
         (dict(yaw=(-1, -2, -3)), "controller.poles.yaw", "exactly 2"),
+        (dict(yaw=(-1, -2, -3, -4)), "controller.poles.yaw", "exactly 2 poles (3 with controller.integral)"),
     ],
 )
 def test_bad_poles_are_refused_by_name(poles, field, phrase):
     with pytest.raises(InputError) as err:
-        Poles(**poles)
+        ControllerConfig(poles=Poles(**poles))
     assert err.value.field == field
     assert phrase in str(err.value)
 
