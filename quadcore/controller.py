@@ -397,7 +397,8 @@ def _weights_schema() -> dict[str, Any]:
         "type": "object",
         "properties": {
             name: {"type": "array", "items": w, "minItems": n, "maxItems": n + 1, "default": list(DEFAULT_Q[name]),
-                   "description": f"{n} weights of the {name} chain's error states ({n + 1} with controller.integral, the integrator's last)"}  # fmt: skip
+                   "description": f"{n} weights of the {name} chain's error states "
+                                  f"({n + 1} with controller.integral, the integrator's last)"}  # fmt: skip
             for name, n in CHAINS.items()
         },
         "additionalProperties": False,
@@ -600,8 +601,8 @@ class ControllerConfig:
                 _check_chain(name, getattr(self.poles, name), extra=(1,) if self.integral else (0,))
             fastest = float(np.max(np.abs(self.poles.all())))
             if fastest * self.pole_scale > MAX_POLE:
-                raise InputError("controller.pole_scale", f"must be ≤ {MAX_POLE / fastest:.4g}: the fastest pole "
-                                                          f"({fastest:.4g} rad/s) times it must stay ≤ {MAX_POLE:g} rad/s, got {self.pole_scale:g}")  # fmt: skip
+                raise InputError("controller.pole_scale", f"must be ≤ {MAX_POLE / fastest:.4g}: the fastest pole ({fastest:.4g} "
+                                                          f"rad/s) times it must stay ≤ {MAX_POLE:g} rad/s, got {self.pole_scale:g}")  # fmt: skip
         else:
             for name in CHAINS:
                 _check_weights(name, getattr(self.lqr.q, name), self.integral)
