@@ -6,9 +6,12 @@ import copy
 from functools import lru_cache
 from typing import Any
 
+import numpy as np
+
 from quadcore import CHAINS, QuadParams, Scenario, hover_linearization
 from quadcore.controller import ControllerConfig
 from quadcore.model import OUTPUT_NAMES
+from quadcore.robustness import flown_eigenvalues, margins
 
 
 @lru_cache(maxsize=128)
@@ -18,21 +21,33 @@ def _analysis(controller: ControllerConfig, params: QuadParams) -> dict[str, Any
     ctl = controller.designed()
     lin = hover_linearization(params)
     eig = ctl.closed_loop_eigenvalues()
+    flown = flown_eigenvalues(ctl, params, controller.design_params)
+    nominal = controller.design_params or params
     return {
+        "design": controller.design,
+        "integral": controller.integral,
+        "feedforward": controller.feedforward,
+        "pole_scale": controller.pole_scale,
+        "designed_for_flown_drone": controller.design_params is None or controller.design_params == params,
         "A": lin.A.tolist(),
         "B": lin.B.tolist(),
         "C": lin.C.tolist(),
         "controllability_rank": lin.controllability_rank,
         "observability_rank": lin.observability_rank,
-        "poles": controller.poles.to_dict(),
+        "poles": ctl.poles.to_dict(),
         "gains": {name: ctl.gains[name].tolist() for name in CHAINS},
         "K": ctl.K.tolist(),
         "closed_loop_eigenvalues": [[float(e.real), float(e.imag)] for e in eig],
+        "flown_closed_loop_eigenvalues": [[float(e.real), float(e.imag)] for e in flown],
+        "flown_stable": bool(np.all(flown.real < 0)),
+        "margins": {k: m.to_dict() for k, m in margins(ctl, params, controller.design_params).items()},
+        "nominal_margins": {k: m.to_dict() for k, m in margins(ctl, nominal, None).items()},
         "cone_angle": controller.cone_angle,
         "in_cone": ctl.in_cone(controller.cone_angle),
         "settling_times": ctl.settling_times(),
         "outputs": list(OUTPUT_NAMES),
-        "units": {"poles": "rad/s", "settling_times": "s", "cone_angle": "deg"},
+        "units": {"poles": "rad/s", "settling_times": "s", "cone_angle": "deg", "phase_margin": "deg",
+                  "delay_margin": "s", "gain_crossover": "rad/s", "phase_crossover": "rad/s"},
     }
 
 

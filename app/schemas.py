@@ -123,10 +123,23 @@ class AnalysisOut(BaseModel):
     C: list[list[float]] = Field(description="4 × 12, outputs x, y, z, ψ")
     controllability_rank: int
     observability_rank: int
-    poles: dict[str, list[float | list[float]]] = Field(description="the requested poles, rad/s ([re, im] when complex)")
-    gains: dict[str, list[Num]] = Field(description="per chain, k₁ … kₙ")
-    K: list[list[Num]] = Field(description="4 × 12 block-diagonal feedback")
-    closed_loop_eigenvalues: list[list[Num]] = Field(description="[re, im] pairs, rad/s")
+    design: Literal["poles", "lqr"] = Field(description="how the gains were designed")
+    integral: bool = Field(description="integral action: one more state per chain")
+    feedforward: Literal["hover", "flat"]
+    pole_scale: float = Field(description="factor on every pole")
+    designed_for_flown_drone: bool = Field(description="false when controller.design_params differ from params")
+    poles: dict[str, list[float | list[float]]] = Field(
+        description="the closed-loop poles of the design (placed, or LQR's), after pole_scale; rad/s ([re, im] when complex)")
+    gains: dict[str, list[Num]] = Field(description="per chain, k₁ … kₙ (with integral action the integrator's gain first)")
+    K: list[list[Num]] = Field(description="4 × 12 (4 × 16 with integral action) block-diagonal feedback")
+    closed_loop_eigenvalues: list[list[Num]] = Field(description="eig(A′ − B′K), [re, im] pairs, rad/s")
+    flown_closed_loop_eigenvalues: list[list[Num]] = Field(
+        description="the flown drone's hover linearisation under the design's gains, [re, im] pairs, rad/s")
+    flown_stable: bool = Field(description="every flown closed-loop pole has a negative real part")
+    margins: dict[str, dict[str, Num]] = Field(
+        description="per chain, of the flown drone's loop: gain_margin (factor), phase_margin (deg), delay_margin (s), "
+                    "gain_crossover and phase_crossover (rad/s); null: infinite or none")
+    nominal_margins: dict[str, dict[str, Num]] = Field(description="the same for the drone the controller was designed for")
     cone_angle: float = Field(description="deg")
     in_cone: bool
     settling_times: dict[str, Num] = Field(description="per chain, 2 % settling, s; null: slower than any flight")

@@ -63,13 +63,35 @@ def format_pole(p: complex, *, digits: int = 6, drop_imag_below: float = 0.0) ->
 def analysis_rows(a: dict[str, Any]) -> Rows:
     eig = ", ".join(format_pole(complex(re, im), digits=4, drop_imag_below=1e-3) for re, im in a["closed_loop_eigenvalues"])
     settle = ", ".join(f"{k} {'never' if v is None or v == float('inf') else f'{v:.2f} s'}" for k, v in a["settling_times"].items())
-    return [
+    design = {"poles": "placed poles", "lqr": "LQR"}[a["design"]]
+    extras = [w for w, on in (("integral action", a["integral"]), (f"poles × {a['pole_scale']:g}", a["pole_scale"] != 1),
+                              ("flat feedforward", a["feedforward"] == "flat")) if on]  # fmt: skip
+    rows = [
+        ("design", ", ".join([design, *extras]) + ("" if a["designed_for_flown_drone"] else "; designed for other parameters than the drone flown")),
         ("ranks", f"controllability {a['controllability_rank']}, observability {a['observability_rank']}"),
         ("closed-loop poles", f"(eig of A′ − B′K, 4 digits): {eig}"),
         (f"in the {a['cone_angle']:g}° cone", "yes" if a["in_cone"] else "NO"),
         ("gains", "; ".join(f"{k}: [{', '.join(f'{g:.3g}' for g in v)}]" for k, v in a["gains"].items())),
         ("settling (2 %)", settle),
     ]
+    if not a["designed_for_flown_drone"]:
+        flown = ", ".join(format_pole(complex(re, im), digits=4, drop_imag_below=1e-3) for re, im in a["flown_closed_loop_eigenvalues"])
+        rows.append(("flown drone's poles", f"{flown}" + ("" if a["flown_stable"] else " — UNSTABLE")))
+    rows.append(("margins", margins_text(a["margins"])))
+    return rows
+
+
+def margins_text(margins: dict[str, dict[str, float | None]]) -> str:
+    """Gain, phase and delay margin per chain, in words."""
+
+    def one(m: dict[str, float | None]) -> str:
+        gm, pm, dm = m["gain_margin"], m["phase_margin"], m["delay_margin"]
+        gain = "gain ∞" if gm is None else f"gain × {gm:.3g}"
+        phase = "phase ∞" if pm is None else f"phase {pm:.1f}°"
+        delay = "" if dm is None else f", delay {1e3 * dm:.0f} ms"
+        return f"{gain}, {phase}{delay}"
+
+    return "; ".join(f"{k}: {one(m)}" for k, m in margins.items())
 
 
 def plain(rows: Rows) -> str:

@@ -7,9 +7,13 @@ Packed layouts shared by the kernels
 - reference terms (see ``tracks.TrackTerms``): ``poly`` (n, 4 channels, 2 powers),
   ``cos_amp``, ``sin_amp`` (n, 4, K) and ``freqs`` (K,), evaluated at τ = t − ``lag[j]``.
   Channels are (x, y, z, ψ); ``ref`` is (4 channels, 5 derivative orders).
-- ``phys``: [g, m, Ixx, Iyy, Izz, I_M, omega_max] (SI units).
-- ``gains``: 12 numbers, [kx1..kx4, ky1..ky4, kz1, kz2, kψ1, kψ2] with ε = −K e (eq. 43).
-- ``mix`` (4, 4): ω² → [T, τφ, τθ, τψ]; ``mix_inv`` its inverse.
+- ``phys``: [g, m, Ixx, Iyy, Izz, I_M, omega_max] (SI units) of the drone flown; ``cphys`` the
+  same for the drone the controller was designed for (``controller.design_params``).
+- ``gains``: 16 numbers, [kx1..kx4, ky1..ky4, kz1, kz2, kψ1, kψ2] with ε = −K e (eq. 43), then
+  the integrators' [kx0, ky0, kz0, kψ0] (used only with integral action).
+- ``mix`` (4, 4): ω² → [T, τφ, τθ, τψ] of the drone flown; ``mix_inv`` the controller's inverse.
+- a state is 12 numbers (``model.STATE_NAMES``), or 16 with integral action: the integrals of
+  the position errors e₁, e₅, e₉ and of the yaw error e₁₁ appended.
 
 The loops take these grouped: :class:`Refs` (the references), :class:`Law` (controller and
 model constants) and :class:`Outputs` (the arrays they fill).
@@ -35,12 +39,16 @@ class Refs(NamedTuple):
 
 
 class Law(NamedTuple):
-    """What the control law and the model need: gains (12,), phys (7,), mix and mix_inv (4, 4)."""
+    """What the control law and the model need: gains (16,), phys and cphys (7,), mix and
+    mix_inv (4, 4), and the law's options: integral action, flat (exact) feedforward."""
 
     gains: np.ndarray
     phys: np.ndarray
     mix: np.ndarray
     mix_inv: np.ndarray
+    cphys: np.ndarray
+    integral: bool
+    flat: bool
 
 
 class Outputs(NamedTuple):
@@ -142,28 +150,156 @@ def errors_from_state(s, ref, g, e):
 
 
 @nb.njit(**INLINE)
-def law_inputs(ex, ey, ez, ep, ref_x4, ref_y4, ref_z2, ref_psi2, gains, phys):
-    """The thesis's control law, the one place it is written (eq. 36 corrected, ε = −K e).
-
-    ``ex``, ``ey`` (4 errors each), ``ez``, ``ep`` (2 each) are the chains' error states;
-    ``ref_x4``, ``ref_y4`` the references' 4th derivatives, ``ref_z2``, ``ref_psi2`` the 2nd.
-    Returns u = (T − m g, τφ, τθ, τψ). Both simulators call it.
-    """
-    g, m, Ixx, Iyy, Izz = phys[0], phys[1], phys[2], phys[3], phys[4]
+def feedback(ex, ey, ez, ep, zi, integral, gains):
+    """ε = −K e per chain (eq. 43): ``ex``, ``ey`` (4 errors each), ``ez``, ``ep`` (2 each) are
+    the chains' error states, ``zi`` their integrals (used only with ``integral``)."""
     eps1 = -(gains[0] * ex[0] + gains[1] * ex[1] + gains[2] * ex[2] + gains[3] * ex[3])
     eps2 = -(gains[4] * ey[0] + gains[5] * ey[1] + gains[6] * ey[2] + gains[7] * ey[3])
     eps3 = -(gains[8] * ez[0] + gains[9] * ez[1])
     eps4 = -(gains[10] * ep[0] + gains[11] * ep[1])
+    if integral:
+        eps1 -= gains[12] * zi[0]
+        eps2 -= gains[13] * zi[1]
+        eps3 -= gains[14] * zi[2]
+        eps4 -= gains[15] * zi[3]
+    return eps1, eps2, eps3, eps4
+
+
+@nb.njit(**INLINE)
+def law_inputs(ex, ey, ez, ep, zi, integral, ref_x4, ref_y4, ref_z2, ref_psi2, gains, phys):
+    """The thesis's control law, the one place it is written (eq. 36 corrected, ε = −K e).
+
+    Errors as in :func:`feedback`; ``ref_x4``, ``ref_y4`` the references' 4th derivatives,
+    ``ref_z2``, ``ref_psi2`` the 2nd (the hover feedforward). Returns u = (T − m g, τφ, τθ, τψ).
+    Both simulators call it.
+    """
+    g, m, Ixx, Iyy, Izz = phys[0], phys[1], phys[2], phys[3], phys[4]
+    eps1, eps2, eps3, eps4 = feedback(ex, ey, ez, ep, zi, integral, gains)
     return m * (ref_z2 - eps3), -(Ixx / g) * (ref_y4 - eps2), (Iyy / g) * (ref_x4 - eps1), Izz * (ref_psi2 - eps4)
 
 
 @nb.njit(**INLINE)
 def input_law(e, ref, gains, phys, u):
-    """:func:`law_inputs` for an error vector ``e`` (12,) and a reference ``ref`` (4, 5), into ``u``."""
+    """:func:`law_inputs` for an error vector ``e`` (12,) and a reference ``ref`` (4, 5), into ``u``
+    (no integral action)."""
     u[0], u[1], u[2], u[3] = law_inputs(
-        (e[0], e[1], e[2], e[3]), (e[4], e[5], e[6], e[7]), (e[8], e[9]), (e[10], e[11]),
+        (e[0], e[1], e[2], e[3]), (e[4], e[5], e[6], e[7]), (e[8], e[9]), (e[10], e[11]), (0.0, 0.0, 0.0, 0.0), False,
         ref[0, 4], ref[1, 4], ref[2, 2], ref[3, 2], gains, phys,
     )  # fmt: skip
+
+
+@nb.njit(**INLINE)
+def _atan2_jet(y0, y1, y2, x0, x1, x2):
+    """atan2(y, x) and its first two time derivatives from those of y and x."""
+    d = x0 * x0 + y0 * y0
+    n = x0 * y1 - y0 * x1
+    dn = x0 * y2 - y0 * x2
+    dd = 2.0 * (x0 * x1 + y0 * y1)
+    return math.atan2(y0, x0), n / d, (dn * d - n * dd) / (d * d)
+
+
+@nb.njit(**INLINE)
+def flat_reference(ref, phys, mix_inv, out):
+    """The state and input that fly ``ref`` (4, 5) exactly on the Newton–Euler model (differential
+    flatness, Mellinger & Kumar 2011): ``out[0:12]`` the reference state, ``out[12:16]`` the input
+    u = (T − m g, τφ, τθ, τψ).
+
+    Thrust m‖a + g e_z‖ along the body z axis; with b = Rz(−ψ)(a + g e_z) = ‖·‖ (sθ cφ, −sφ, cθ cφ)
+    (thesis eq. 3), θ = atan2(b_x, b_z) and φ = atan2(−b_y, √(b_x² + b_z²)), differentiated
+    twice through jerk and snap; torques by Euler's equation inverted, the rotors' gyroscopic
+    term from the speeds the torques ask for (one fixed-point pass: I_M is 0.7 % of I_xx).
+    """
+    g, m, Ixx, Iyy, Izz, IM = phys[0], phys[1], phys[2], phys[3], phys[4], phys[5]
+    ax, jx, sx = ref[0, 2], ref[0, 3], ref[0, 4]
+    ay, jy, sy = ref[1, 2], ref[1, 3], ref[1, 4]
+    az, jz, sz = ref[2, 2] + g, ref[2, 3], ref[2, 4]
+    psi, dpsi, ddpsi = ref[3, 0], ref[3, 1], ref[3, 2]
+    c0, s0 = math.cos(psi), math.sin(psi)
+    c1, s1 = -s0 * dpsi, c0 * dpsi
+    c2, s2 = -c0 * dpsi * dpsi - s0 * ddpsi, -s0 * dpsi * dpsi + c0 * ddpsi
+    bx0 = c0 * ax + s0 * ay
+    bx1 = c1 * ax + c0 * jx + s1 * ay + s0 * jy
+    bx2 = c2 * ax + 2.0 * c1 * jx + c0 * sx + s2 * ay + 2.0 * s1 * jy + s0 * sy
+    by0 = -s0 * ax + c0 * ay
+    by1 = -s1 * ax - s0 * jx + c1 * ay + c0 * jy
+    by2 = -s2 * ax - 2.0 * s1 * jx - s0 * sx + c2 * ay + 2.0 * c1 * jy + c0 * sy
+    th0, th1, th2 = _atan2_jet(bx0, bx1, bx2, az, jz, sz)
+    q0 = bx0 * bx0 + az * az
+    q1 = 2.0 * (bx0 * bx1 + az * jz)
+    q2 = 2.0 * (bx1 * bx1 + bx0 * bx2 + jz * jz + az * sz)
+    h0 = math.sqrt(q0)
+    h1 = q1 / (2.0 * h0)
+    h2 = (q2 - 2.0 * h1 * h1) / (2.0 * h0)
+    ph0, ph1, ph2 = _atan2_jet(-by0, -by1, -by2, h0, h1, h2)
+    thrust = m * math.sqrt(ax * ax + ay * ay + az * az)
+    cf, sf = math.cos(ph0), math.sin(ph0)
+    ct, st = math.cos(th0), math.sin(th0)
+    # body rates ν = W η̇ and their derivative ν̇ = W η̈ + Ẇ η̇ (the model's eq. 5 and its inverse)
+    p = ph1 - st * dpsi
+    q = cf * th1 + ct * sf * dpsi
+    r = -sf * th1 + cf * ct * dpsi
+    v1 = ph2 - st * ddpsi
+    v2 = cf * th2 + sf * ct * ddpsi
+    v3 = -sf * th2 + cf * ct * ddpsi
+    dp = v1 - ct * th1 * dpsi
+    dq = v2 - sf * ph1 * th1 + (ct * cf * ph1 - st * sf * th1) * dpsi
+    dr = v3 - cf * ph1 * th1 - (sf * ct * ph1 + cf * st * th1) * dpsi
+    tphi = Ixx * dp - (Iyy - Izz) * q * r
+    tth = Iyy * dq - (Izz - Ixx) * p * r
+    tpsi = Izz * dr - (Ixx - Iyy) * p * q
+    og = 0.0
+    for i in range(4):
+        w2 = mix_inv[i, 0] * thrust + mix_inv[i, 1] * tphi + mix_inv[i, 2] * tth + mix_inv[i, 3] * tpsi
+        og += (1.0 if i % 2 == 0 else -1.0) * math.sqrt(max(w2, 0.0))
+    tphi += IM * og * q
+    tth -= IM * og * p
+    for c in range(3):
+        out[2 * c] = ref[c, 0]
+        out[2 * c + 1] = ref[c, 1]
+    out[6], out[7], out[8], out[9], out[10], out[11] = ph0, ph1, th0, th1, psi, dpsi
+    out[12], out[13], out[14], out[15] = thrust - m * g, tphi, tth, tpsi
+
+
+@nb.njit(**INLINE)
+def control_input(s, ref, law, e, u, wk):
+    """The controller of the nonlinear loop: the errors of state ``s`` against ``ref`` into ``e``
+    (12,) and the input u = (T − m g, τφ, τθ, τψ) into ``u``, by the controller's own parameters
+    (``law.cphys``). Hover feedforward: :func:`law_inputs`; flat feedforward: the input of
+    :func:`flat_reference` plus the same feedback on the errors from its state (``wk`` (16,) holds it)."""
+    cp = law.cphys
+    g = cp[0]
+    zi = (0.0, 0.0, 0.0, 0.0)
+    if law.integral:
+        zi = (s[12], s[13], s[14], s[15])
+    if not law.flat:
+        errors_from_state(s, ref, g, e)
+        u[0], u[1], u[2], u[3] = law_inputs(
+            (e[0], e[1], e[2], e[3]), (e[4], e[5], e[6], e[7]), (e[8], e[9]), (e[10], e[11]), zi, law.integral,
+            ref[0, 4], ref[1, 4], ref[2, 2], ref[3, 2], law.gains, cp,
+        )  # fmt: skip
+        return
+    flat_reference(ref, cp, law.mix_inv, wk)
+    # the thesis's error states, about the flat reference state (equal to eqs. 31–34 at hover)
+    e[0] = wk[0] - s[0]
+    e[1] = wk[1] - s[1]
+    e[2] = g * (wk[8] - s[8])
+    e[3] = g * (wk[9] - s[9])
+    e[4] = wk[2] - s[2]
+    e[5] = wk[3] - s[3]
+    e[6] = g * (s[6] - wk[6])
+    e[7] = g * (s[7] - wk[7])
+    e[8] = wk[4] - s[4]
+    e[9] = wk[5] - s[5]
+    e[10] = wk[10] - s[10]
+    e[11] = wk[11] - s[11]
+    eps1, eps2, eps3, eps4 = feedback(
+        (e[0], e[1], e[2], e[3]), (e[4], e[5], e[6], e[7]), (e[8], e[9]), (e[10], e[11]), zi, law.integral, law.gains
+    )
+    m, Ixx, Iyy, Izz = cp[1], cp[2], cp[3], cp[4]
+    u[0] = wk[12] - m * eps3
+    u[1] = wk[13] + (Ixx / g) * eps2
+    u[2] = wk[14] - (Iyy / g) * eps1
+    u[3] = wk[15] - Izz * eps4
 
 
 @nb.njit(**INLINE)
@@ -218,12 +354,12 @@ def nonlinear_rhs(s, w2, phys, mix, ds):
 
 
 @nb.njit(**INLINE)
-def closed_loop_rhs(s, ref, gains, phys, mix, mix_inv, e, u, w2, ds):
-    """Controller + saturation + nonlinear model; returns True where a rotor saturated."""
-    errors_from_state(s, ref, phys[0], e)
-    input_law(e, ref, gains, phys, u)
-    rotor_command(u, phys, mix_inv, w2)
-    wmax2 = phys[6] * phys[6]
+def closed_loop_rhs(s, ref, law, e, u, w2, wk, ds):
+    """Controller + saturation + nonlinear model (+ the error integrals with integral action);
+    returns True where a rotor saturated."""
+    control_input(s, ref, law, e, u, wk)
+    rotor_command(u, law.cphys, law.mix_inv, w2)
+    wmax2 = law.phys[6] * law.phys[6]
     sat = False
     for i in range(4):
         if w2[i] < 0.0:
@@ -232,5 +368,10 @@ def closed_loop_rhs(s, ref, gains, phys, mix, mix_inv, e, u, w2, ds):
         elif w2[i] > wmax2:
             w2[i] = wmax2
             sat = True
-    nonlinear_rhs(s, w2, phys, mix, ds)
+    nonlinear_rhs(s, w2, law.phys, law.mix, ds)
+    if law.integral:
+        ds[12] = e[0]
+        ds[13] = e[4]
+        ds[14] = e[8]
+        ds[15] = e[10]
     return sat

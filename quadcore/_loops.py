@@ -27,8 +27,7 @@ from ._kernels import (
     INLINE,
     JIT,
     closed_loop_rhs,
-    errors_from_state,
-    input_law,
+    control_input,
     law_inputs,
     reference_at,
     rotor_command,
@@ -56,11 +55,10 @@ CHUNKS = 16  # drone chunks handed to the threads
 
 
 @nb.njit(**INLINE)
-def _record(k, j, s, ref, law, e, u, w2, out):
+def _record(k, j, s, ref, law, e, u, w2, wk, out):
     """Write sample k of drone j (state ``s``, reference ``ref``) and update its accumulators."""
-    errors_from_state(s, ref, law.phys[0], e)
-    input_law(e, ref, law.gains, law.phys, u)
-    rotor_command(u, law.phys, law.mix_inv, w2)
+    control_input(s, ref, law, e, u, wk)
+    rotor_command(u, law.cphys, law.mix_inv, w2)
     acc = out.acc
     wmax2 = law.phys[6] * law.phys[6]
     sat = False
@@ -108,16 +106,16 @@ def _reset(acc, j0, j1):
 
 
 @nb.njit(**INLINE)
-def _rhs(s, ref, law, e, u, w2, ds):
+def _rhs(s, ref, law, e, u, w2, wk, ds):
     """The closed loop's right-hand side, inlined: for the hot calls (the RK4 stages, the next step's first stage)."""
-    return closed_loop_rhs(s, ref, law.gains, law.phys, law.mix, law.mix_inv, e, u, w2, ds)
+    return closed_loop_rhs(s, ref, law, e, u, w2, wk, ds)
 
 
 @nb.njit(**JIT)
-def _rhs_call(s, ref, law, e, u, w2, ds):
+def _rhs_call(s, ref, law, e, u, w2, wk, ds):
     """The same as a plain call, for the rare ones (a drone's start, a refined step): each inlined
     copy of the right-hand side costs seconds of compile time on a user's first flight."""
-    return _rhs(s, ref, law, e, u, w2, ds)
+    return _rhs(s, ref, law, e, u, w2, wk, ds)
 
 
 REFINE = 8  # RK4 pieces a step is split into when a rotor saturates inside it
@@ -130,25 +128,26 @@ def _ref(refs, j, tau, cs, ref):
 
 
 @nb.njit(**INLINE)
-def _rk4(refs, j, tau, h, s, k1, law, cs, rm, r1, e, u, w2, stages, tmp, out):
+def _rk4(refs, j, tau, h, s, k1, law, cs, rm, r1, e, u, w2, wk, stages, tmp, out):
     """One RK4 step of the closed loop from (τ, s) with first stage k1 = f(τ, s) into ``out``;
-    stages 2-4 go to ``stages`` (3, 12) from one call site of the right-hand side. ``r1`` is left
-    holding the reference at τ + h. Returns True if any stage saturated."""
+    stages 2-4 go to ``stages`` (3, n_state) from one call site of the right-hand side. ``r1`` is
+    left holding the reference at τ + h. Returns True if any stage saturated."""
+    ns = s.shape[0]
     _ref(refs, j, tau + 0.5 * h, cs, rm)
     _ref(refs, j, tau + h, cs, r1)
     sat = False
     for st in range(3):
         if st == 0:
-            for i in range(12):
+            for i in range(ns):
                 tmp[i] = s[i] + 0.5 * h * k1[i]
         elif st == 1:
-            for i in range(12):
+            for i in range(ns):
                 tmp[i] = s[i] + 0.5 * h * stages[0, i]
         else:
-            for i in range(12):
+            for i in range(ns):
                 tmp[i] = s[i] + h * stages[1, i]
-        sat |= _rhs(tmp, rm if st < 2 else r1, law, e, u, w2, stages[st])
-    for i in range(12):
+        sat |= _rhs(tmp, rm if st < 2 else r1, law, e, u, w2, wk, stages[st])
+    for i in range(ns):
         out[i] = s[i] + h / 6.0 * (k1[i] + 2.0 * stages[0, i] + 2.0 * stages[1, i] + stages[2, i])
     return sat
 
@@ -176,17 +175,19 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
     lag = refs.lag
     H = dt * per_step
     h = H / n_sub
+    ns = s0.shape[1]  # 12, or 16 with integral action
     S = s0.copy()
-    F = np.empty((n, 12))
-    s = np.empty(12)
-    sa = np.empty(12)
-    fa = np.empty(12)
-    k1 = np.empty(12)
-    snew = np.empty(12)
-    k2 = np.empty(12)
-    stages = np.empty((3, 12))
-    tmp = np.empty(12)
-    si = np.empty(12)
+    F = np.empty((n, ns))
+    s = np.empty(ns)
+    sa = np.empty(ns)
+    fa = np.empty(ns)
+    k1 = np.empty(ns)
+    snew = np.empty(ns)
+    k2 = np.empty(ns)
+    stages = np.empty((3, ns))
+    tmp = np.empty(ns)
+    si = np.empty(ns)
+    wk = np.empty(16)
     e = np.empty(12)
     u = np.empty(4)
     w2 = np.empty(4)
@@ -198,12 +199,12 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
     _reset(out.acc, j0, j1)
     for j in range(j0, j1):
         _ref(refs, j, -lag[j], cs, r1)
-        for i in range(12):
+        for i in range(ns):
             s[i] = S[j, i]
-        _rhs_call(s, r1, law, e, u, w2, k2)
-        for i in range(12):
+        _rhs_call(s, r1, law, e, u, w2, wk, k2)
+        for i in range(ns):
             F[j, i] = k2[i]
-        _record(0, j, s, r1, law, e, u, w2, out)
+        _record(0, j, s, r1, law, e, u, w2, wk, out)
     n_macro = (n_samples - 1 + per_step - 1) // per_step
     for step in range(n_macro):
         t0 = step * H
@@ -211,7 +212,7 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
             if not alive[j]:
                 continue
             lj = lag[j]
-            for i in range(12):
+            for i in range(ns):
                 s[i] = S[j, i]
                 sa[i] = s[i]
                 fa[i] = F[j, i]
@@ -225,22 +226,22 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
                 r = 0
                 while r < pieces:
                     if pieces == 1:
-                        for i in range(12):
+                        for i in range(ns):
                             k1[i] = F[j, i]
                         tr, hr = ts, h
                     else:
                         hr = h / REFINE
                         tr = ts + r * hr
-                        _rhs_call(s, _ref(refs, j, tr, cs, rq), law, e, u, w2, k1)
-                    sat = _rk4(refs, j, tr, hr, s, k1, law, cs, rm, r1, e, u, w2, stages, tmp, snew)
+                        _rhs_call(s, _ref(refs, j, tr, cs, rq), law, e, u, w2, wk, k1)
+                    sat = _rk4(refs, j, tr, hr, s, k1, law, cs, rm, r1, e, u, w2, wk, stages, tmp, snew)
                     if pieces == 1 and sat:
                         pieces = REFINE  # s is untouched: start again from it
                         continue
-                    for i in range(12):
+                    for i in range(ns):
                         s[i] = snew[i]
                     r += 1
                 finite = True
-                for i in range(12):
+                for i in range(ns):
                     if not math.isfinite(s[i]):
                         finite = False
                 dx = r1[0, 0] - s[0]
@@ -255,21 +256,21 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
                     diverged = True
                     break
                 # f at the new state is the next step's first stage (and the Hermite slope)
-                _rhs(s, r1, law, e, u, w2, k2)
-                for i in range(12):
+                _rhs(s, r1, law, e, u, w2, wk, k2)
+                for i in range(ns):
                     F[j, i] = k2[i]
             if diverged:
                 alive[j] = False
                 out.acc[j, ACC_STOPPED] = step * per_step + 1
                 continue
-            for i in range(12):
+            for i in range(ns):
                 S[j, i] = s[i]
             for qq in range(1, per_step + 1):
                 k = step * per_step + qq
                 if k >= n_samples:
                     break
                 if qq == per_step:  # the step's end: its state and reference as they are
-                    for i in range(12):
+                    for i in range(ns):
                         si[i] = s[i]
                     for c in range(4):
                         for d in range(5):
@@ -280,38 +281,39 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
                     h10 = th * (1.0 - th) * (1.0 - th)
                     h01 = th * th * (3.0 - 2.0 * th)
                     h11 = th * th * (th - 1.0)
-                    for i in range(12):
+                    for i in range(ns):
                         si[i] = h00 * sa[i] + H * h10 * fa[i] + h01 * s[i] + H * h11 * F[j, i]
                     _ref(refs, j, k * dt - lj, cs, rq)
-                _record(k, j, si, rq, law, e, u, w2, out)  # one call site for both kinds of sample
+                _record(k, j, si, rq, law, e, u, w2, wk, out)  # one call site for both kinds of sample
 
 
 @nb.njit(**PAR)
-def simulate_linear(refs, law, e0, phi, dt, n_samples, out):
+def simulate_linear(refs, law, e0, phi, blocks, dt, n_samples, out):
     """Every drone's exact linear flight; chunks of drones in parallel where possible."""
     n = refs.poly.shape[0]
     chunks = min(n, CHUNKS)
     for c in nb.prange(chunks):
-        linear_range(c * n // chunks, (c + 1) * n // chunks, refs, law, e0, phi, dt, n_samples, out)
+        linear_range(c * n // chunks, (c + 1) * n // chunks, refs, law, e0, phi, blocks, dt, n_samples, out)
 
 
 BLOCK = 64  # drones flown together: their working arrays stay in the L1/L2 cache
 
 
 @nb.njit(**JIT)
-def linear_range(j0, j1, refs, law, e0, phi, dt, n_samples, out):
+def linear_range(j0, j1, refs, law, e0, phi, blocks, dt, n_samples, out):
     """Drones j0..j1, a block of at most BLOCK drones at a time."""
     for b0 in range(j0, j1, BLOCK):
-        _linear_block(b0, min(b0 + BLOCK, j1), refs, law, e0, phi, dt, n_samples, out)
+        _linear_block(b0, min(b0 + BLOCK, j1), refs, law, e0, phi, blocks, dt, n_samples, out)
 
 
 @nb.njit(**JIT)
-def _linear_block(j0, j1, refs, law, e0, phi, dt, n_samples, out):
+def _linear_block(j0, j1, refs, law, e0, phi, blocks, dt, n_samples, out):
     """Exact sampled solution of the linear closed loop: e_{k+1} = Φ e_k, Φ = exp(A_cl dt).
 
     With perfect feedforward the thesis's linear model has error dynamics ė = A_cl e exactly, so
     the state follows from the reference and the error (eqs. 31–34 inverted). ``phi`` is 12×12
-    block-diagonal with blocks (0:4, 4:8, 8:10, 10:12). Each harmonic of each reference channel
+    (16×16 with integral action) block-diagonal by chain; ``blocks`` (4, 5) lists each chain's
+    error indices (−1 padded), (0:4, 4:8, 8:10, 10:12) without integral action. Each harmonic of each reference channel
     is held as the pair (v0, v1) = (a cos θ + b sin θ, b cos θ − a sin θ), θ = ω(t − lag), which
     advances by one rotation per sample instead of new sines and cosines; only the derivatives
     the outputs need are summed. Drones j0..j1 are held as structure of arrays (quantity, drone),
@@ -320,15 +322,16 @@ def _linear_block(j0, j1, refs, law, e0, phi, dt, n_samples, out):
     law ``law_inputs``.
     """
     poly, cos_amp, sin_amp, freqs, lag = refs.poly, refs.cos_amp, refs.sin_amp, refs.freqs, refs.lag
-    gains, phys, mix_inv = law.gains, law.phys, law.mix_inv
+    gains, phys, mix_inv, integral = law.gains, law.cphys, law.mix_inv, law.integral
     out_pos, out_ref, out_att, out_state, out_rotor, acc = out.pos, out.ref, out.att, out.state, out.rotor, out.acc
     width = j1 - j0
     K = freqs.shape[0]
-    g, mass, wmax2 = phys[0], phys[1], phys[6] * phys[6]
+    g, mass, wmax2 = phys[0], phys[1], law.phys[6] * law.phys[6]
+    ne = e0.shape[1]  # 12, or 16 with the integrals of the errors
     full_state = out_state.shape[0] > 1
     rotors = out_rotor.shape[0] > 1
-    E = np.empty((12, width))
-    En = np.empty((12, width))
+    E = np.empty((ne, width))
+    En = np.empty((ne, width))
     V0 = np.empty((4, K, width))
     V1 = np.empty((4, K, width))
     P0 = np.empty((4, width))
@@ -350,7 +353,7 @@ def _linear_block(j0, j1, refs, law, e0, phi, dt, n_samples, out):
     for q in range(width):
         j = j0 + q
         lg[q] = lag[j]
-        for i in range(12):
+        for i in range(ne):
             E[i, q] = e0[j, i]
         for c in range(4):
             P0[c, q] = poly[j, c, 0]
@@ -414,9 +417,12 @@ def _linear_block(j0, j1, refs, law, e0, phi, dt, n_samples, out):
             Y[7, q] = (X2[0, q] - E[2, q]) / g
             Y[8, q] = X0[3, q] - E[10, q]
         for q in range(width):
+            zi = (0.0, 0.0, 0.0, 0.0)
+            if integral:
+                zi = (E[12, q], E[13, q], E[14, q], E[15, q])
             u0, u1, u2, u3 = law_inputs(
                 (E[0, q], E[1, q], E[2, q], E[3, q]), (E[4, q], E[5, q], E[6, q], E[7, q]), (E[8, q], E[9, q]),
-                (E[10, q], E[11, q]), X4[0, q], X4[1, q], X2[2, q], X2[3, q], gains, phys,
+                (E[10, q], E[11, q]), zi, integral, X4[0, q], X4[1, q], X2[2, q], X2[3, q], gains, phys,
             )  # fmt: skip
             thrust = mass * g + u0
             Y[9, q] = m00 * thrust + m01 * u1 + m02 * u2 + m03 * u3
@@ -462,11 +468,17 @@ def _linear_block(j0, j1, refs, law, e0, phi, dt, n_samples, out):
                     acc[j, ACC_TILT] = tilt
                     acc[j, ACC_TILT_SAMPLE] = k
         # advance the errors exactly, block by block, and the harmonics by one rotation
-        for b0, bn in ((0, 4), (4, 4), (8, 2), (10, 2)):
-            for r in range(b0, b0 + bn):
+        for b in range(4):
+            for ri in range(5):
+                r = blocks[b, ri]
+                if r < 0:
+                    break
                 for q in range(width):
                     En[r, q] = 0.0
-                for c in range(b0, b0 + bn):
+                for ci in range(5):
+                    c = blocks[b, ci]
+                    if c < 0:
+                        break
                     p = phi[r, c]
                     for q in range(width):
                         En[r, q] += p * E[c, q]

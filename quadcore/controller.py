@@ -389,6 +389,7 @@ class StateWeights:
 
 
 DEFAULT_WEIGHTS = StateWeights()
+_DEFAULT_INTEGRAL_WEIGHTS = StateWeights(**DEFAULT_Q_INTEGRAL)
 
 
 def _weights_schema() -> dict[str, Any]:
@@ -595,7 +596,7 @@ class ControllerConfig:
         if self.integral and self.poles is DEFAULT:  # no poles given: the thesis's and an integrator's
             object.__setattr__(self, "poles", DEFAULT_INTEGRAL)
         if self.integral and self.lqr.q is DEFAULT_WEIGHTS:
-            object.__setattr__(self, "lqr", LqrWeights(q=StateWeights(**DEFAULT_Q_INTEGRAL), r=self.lqr.r))
+            object.__setattr__(self, "lqr", LqrWeights(q=_DEFAULT_INTEGRAL_WEIGHTS, r=self.lqr.r))
         if self.design == "poles":
             for name in CHAINS:
                 _check_chain(name, getattr(self.poles, name), extra=(1,) if self.integral else (0,))
@@ -619,7 +620,14 @@ class ControllerConfig:
         return _cached_design(self.design, self.poles, self.lqr, self.integral, self.pole_scale)
 
     def to_dict(self) -> dict[str, Any]:
-        return dump(self)
+        """The JSON form; the LQR weights and the design parameters only where they say something
+        (weights in use or changed, parameters given), so that a file stays as short as its design."""
+        out = dump(self)
+        if self.design != "lqr" and self.lqr.q in (DEFAULT_WEIGHTS, _DEFAULT_INTEGRAL_WEIGHTS) and self.lqr.r == InputWeights():
+            del out["lqr"]
+        if self.design_params is None:
+            del out["design_params"]
+        return out
 
 
 @functools.lru_cache(maxsize=256)

@@ -181,6 +181,8 @@ def run(scenario: Scenario, *, record_states: bool = False, record_rotors: bool 
         sample_rate=scenario.sample_rate,
         record_states=record_states,
         record_rotors=record_rotors,
+        design_params=scenario.controller.design_params,
+        feedforward=scenario.controller.feedforward,
     )
     metrics = explain(scenario, flight_metrics(result, scenario.limits))
     return Flight(scenario=scenario, design=ctl, result=result, metrics=metrics)

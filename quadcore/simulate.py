@@ -133,6 +133,8 @@ def simulate(
     sample_rate: float,
     record_states: bool = False,
     record_rotors: bool = False,
+    design_params: QuadParams | None = None,
+    feedforward: str = "hover",
 ) -> FlightResult:
     """Fly n drones with the same controller, each on its own reference.
 
@@ -144,6 +146,10 @@ def simulate(
     start_states : (n, 12) states at t = 0.
     duration : s; sample_rate : Hz. Samples at k / sample_rate, k = 0 … duration·rate.
     record_states, record_rotors : also return full states / rotor speeds (memory ∝ output).
+    design_params : the parameters the controller was designed for (its feedforward, error
+        states and mixer); None: ``params``, the drone flown.
+    feedforward : ``"hover"`` (the thesis's) or ``"flat"`` (exact for the nonlinear model; the
+        linear model's hover feedforward is already exact for it).
     """
     model = Model(model)
     n_samples = _check_run(duration, sample_rate)
@@ -152,7 +158,17 @@ def simulate(
     s0 = np.ascontiguousarray(start_states, dtype=float).reshape(n, 12)
     lag = np.ascontiguousarray(lag, dtype=float).reshape(n)
     refs = _kernels.Refs(terms.poly, terms.cos_amp, terms.sin_amp, terms.freqs, lag)
-    law = _kernels.Law(design.gain_vector, physics_vector(params), params.mixer(), params.mixer_inverse())
+    cparams = params if design_params is None else design_params
+    if feedforward not in ("hover", "flat"):
+        raise InputError("controller.feedforward", f"unknown value {feedforward!r}; allowed: ['hover', 'flat']")
+    if model is Model.LINEAR and cparams != params:
+        raise InputError("controller.design_params", "differs from params: the linear model flies the drone the "
+                                                     "controller was designed for; choose the nonlinear model to fly another")  # fmt: skip
+    law = _kernels.Law(design.gain_vector, physics_vector(params), params.mixer(), cparams.mixer_inverse(),
+                       physics_vector(cparams), bool(design.integral), feedforward == "flat" and model is Model.NONLINEAR)  # fmt: skip
+    ns = 16 if design.integral else 12
+    if design.integral:  # the error integrals start at zero
+        s0 = np.concatenate([s0, np.zeros((n, 4))], axis=1)
     out = _kernels.Outputs(
         pos=np.empty((n_samples, n, 3)),
         ref=np.empty((n_samples, n, 3)),
@@ -164,14 +180,15 @@ def simulate(
     ref0 = evaluate(terms, np.zeros(1), lag)[0]  # (n, 4, 5) at t = 0
 
     if model is Model.LINEAR:
-        e0 = np.empty((n, 12))
+        e0 = np.zeros((n, ns))
         for j in range(n):  # start errors only: O(n), not in the time loop
             _kernels.errors_from_state(s0[j], ref0[j], params.g, e0[j])
         phi = design.transition_matrix(dt)
+        blocks = design.chain_blocks()
         if _parallel_pays(n * n_samples):
-            _loops.simulate_linear(refs, law, e0, phi, dt, n_samples, out)
+            _loops.simulate_linear(refs, law, e0, phi, blocks, dt, n_samples, out)
         else:
-            _loops.linear_range(0, n, refs, law, e0, phi, dt, n_samples, out)
+            _loops.linear_range(0, n, refs, law, e0, phi, blocks, dt, n_samples, out)
         step = dt
     else:
         step, per_step, n_sub = integrator_step(design, terms, dt)

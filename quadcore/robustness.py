@@ -1,0 +1,108 @@
+"""Robustness of a design: the drone flown differs from the one the controller was designed for.
+
+The controller computes its error states, feedforward and rotor commands from its design
+parameters (``controller.design_params``, index n below); the drone flown has its own (index t).
+Linearised at hover, each chain of the flown drone under the nominal controller is
+
+    x, y: ė₂ = γ e₃ + …,  ė₄ = β ε     (γ = g_t / g_n; β = (I_n / I_t)(l_t k_t / l_n k_n))
+    z:    ė₂ = μ ε + …                 (μ = (m_n / m_t)(k_t / k_n))
+    yaw:  ė₂ = β_ψ ε + …               (β_ψ = (Izz_n / Izz_t)(b_t / b_n))
+
+the dots being reference and gravity terms that drive the errors but leave the poles alone.
+So the flown closed loop is A_t − B_t K with A_t the chain's shift matrix carrying γ, and
+B_t = β B′. The loop broken at the chain's input, L(s) = K (sI − A_t)⁻¹ B_t, gives the gain,
+phase and delay margins (python-control's ``stability_margins``).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from ._blas import single_threaded_blas
+from .controller import CHAINS, ControllerDesign, chain_matrices
+from .params import QuadParams
+
+
+def chain_factors(params: QuadParams, design_params: QuadParams | None) -> dict[str, tuple[float, float]]:
+    """Per chain (γ, β): the flown drone's gain on the chain's acceleration state and on its input,
+    relative to the design (both 1 for the same drone)."""
+    n, t = design_params or params, params
+    gamma = t.g / n.g
+    return {
+        "x": (gamma, (n.Iyy / t.Iyy) * (t.l * t.k) / (n.l * n.k)),
+        "y": (gamma, (n.Ixx / t.Ixx) * (t.l * t.k) / (n.l * n.k)),
+        "z": (1.0, (n.m / t.m) * (t.k / n.k)),
+        "yaw": (1.0, (n.Izz / t.Izz) * (t.b / n.b)),
+    }
+
+
+def flown_chain(design: ControllerDesign, name: str, params: QuadParams,
+                design_params: QuadParams | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """(A_t, B_t, K) of one chain of the flown drone, chain order (the integrator first)."""
+    gamma, beta = chain_factors(params, design_params)[name]
+    N = len(design.index(name))
+    A, B = chain_matrices(N)
+    if name in ("x", "y"):  # ė₂ = γ e₃: the velocity error's row, the acceleration error's column
+        row = 2 if design.integral else 1
+        A[row, row + 1] = gamma
+    return A, beta * B, design.gains[name].reshape(1, N)
+
+
+def flown_eigenvalues(design: ControllerDesign, params: QuadParams, design_params: QuadParams | None) -> np.ndarray:
+    """Closed-loop poles of the flown drone's hover linearisation under the design's gains,
+    complex, by chain (equal to ``design.closed_loop_eigenvalues()`` for the designed drone)."""
+    out = []
+    with single_threaded_blas():
+        for name in CHAINS:
+            A, B, K = flown_chain(design, name, params, design_params)
+            out.append(np.linalg.eigvals(A - B @ K))
+    return np.concatenate(out)
+
+
+@dataclass(frozen=True)
+class Margins:
+    """Stability margins of one chain's loop L(s) = K (sI − A)⁻¹ B broken at its input.
+
+    ``gain_margin``: the factor on the loop gain at the phase crossover (None: no crossover,
+    infinite); below 1 it is the factor by which the gain may *drop* (a chain of integrators is
+    conditionally stable). ``phase_margin`` deg at the gain crossover ``gain_crossover`` rad/s;
+    ``delay_margin`` s, the input delay that destabilises the loop (phase margin / crossover).
+    """
+
+    gain_margin: float | None
+    phase_margin: float | None  # deg
+    delay_margin: float | None  # s
+    gain_crossover: float | None  # rad/s
+    phase_crossover: float | None  # rad/s
+
+    def to_dict(self) -> dict[str, float | None]:
+        return {"gain_margin": self.gain_margin, "phase_margin": self.phase_margin, "delay_margin": self.delay_margin,
+                "gain_crossover": self.gain_crossover, "phase_crossover": self.phase_crossover}  # fmt: skip
+
+
+def _finite(v: float) -> float | None:
+    v = float(v)
+    return v if math.isfinite(v) else None
+
+
+def margins(design: ControllerDesign, params: QuadParams, design_params: QuadParams | None = None) -> dict[str, Margins]:
+    """Per chain, the margins of the flown drone's loop under the design's gains."""
+    import control  # 1 s to import: only where margins are asked for
+
+    out = {}
+    with single_threaded_blas(), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)  # python-control compares NaN where a crossover is absent
+        for name in CHAINS:
+            A, B, K = flown_chain(design, name, params, design_params)
+            gm, pm, _sm, wpc, wgc, _wms = control.stability_margins(control.ss(A, B, K, 0))
+            pm_f, wgc_f = _finite(pm), _finite(wgc)
+            delay = None if pm_f is None or not wgc_f else math.radians(pm_f) / wgc_f
+            out[name] = Margins(_finite(gm), pm_f, delay, wgc_f, _finite(wpc))
+    return out
+
+
+__all__ = ["Margins", "chain_factors", "flown_chain", "flown_eigenvalues", "margins"]
