@@ -13,7 +13,7 @@ from quadcore import InputError
 
 from . import __version__
 from .resources import static_dir
-from .routes import analyze, catalog, simulate
+from .routes import analyze, catalog, simulate, tune
 from .routes.body import BodyTooLarge
 from .schemas import Info
 
@@ -62,6 +62,7 @@ def create_app(*, designer_url: str | None = None) -> FastAPI:
     app.include_router(simulate.router)
     app.include_router(analyze.router)
     app.include_router(catalog.router)
+    app.include_router(tune.router)
 
     @app.get("/api/info", tags=["catalog"], summary="Where the designer runs", response_model=Info)
     def info() -> dict:

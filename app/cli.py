@@ -48,6 +48,30 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_tune(args: argparse.Namespace) -> int:
+    from quadcore.tune import fastest_safe
+
+    from .runs import tune_dict
+
+    sc = _load(args.scenario)
+    done = [0]
+
+    def progress(trial) -> None:  # one line per flight, on stderr, so that --json stays clean
+        done[0] += 1
+        verdict = "safe" if trial.safe else "breaks " + ", ".join(trial.broken)
+        print(f"  flight {done[0]:2d}: pole_scale {trial.pole_scale:.4g} — {verdict}", file=sys.stderr)
+
+    r = fastest_safe(sc, max_saturation=args.max_saturation, time_limit=args.time_limit, progress=progress)
+    if args.json:
+        print(json.dumps(tune_dict(r), indent=2))
+    else:
+        print(summary.plain(summary.tune_rows(r)))
+    if args.out and r.scenario is not None:
+        Path(args.out).write_text(r.scenario.to_json(), encoding="utf-8")
+        print(f"wrote {args.out} (the design at pole_scale {r.pole_scale:.4g})")
+    return 0 if r.pole_scale is not None else 3
+
+
 def cmd_serve(args: argparse.Namespace) -> int:
     from .launcher import serve
 
@@ -76,6 +100,13 @@ def parser() -> argparse.ArgumentParser:
     a.add_argument("scenario")
     a.add_argument("--json", action="store_true", help="print JSON instead of a summary")
     a.set_defaults(fn=cmd_analyze)
+    t = sub.add_parser("tune", help="find the fastest safe speed of the design's poles (nonlinear model)")
+    t.add_argument("scenario")
+    t.add_argument("--max-saturation", type=float, default=0.05, help="largest allowed share of the time a rotor saturates (default 0.05)")
+    t.add_argument("--time-limit", type=float, default=5.0, help="s, wall time of the search (default 5)")
+    t.add_argument("--out", help="write the tuned scenario JSON here")
+    t.add_argument("--json", action="store_true", help="print the result as JSON (as POST /api/tune)")
+    t.set_defaults(fn=cmd_tune)
     v = sub.add_parser("serve", help="start the REST API and the browser designer")
     v.add_argument("--host", default=DEFAULT_HOST, help=f"address to bind (default {DEFAULT_HOST})")
     v.add_argument("--port", type=int, default=DEFAULT_API_PORT, help=f"REST API and home page port (default {DEFAULT_API_PORT}; 0 = any free)")

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import threading
 from dataclasses import dataclass
+from typing import Any
 
 from quadcore import Flight, InputError, Scenario, run
+from quadcore.tune import LIMITS, TuneResult, fastest_safe
 
 from .outputs import OutputOptions
 
@@ -50,3 +52,28 @@ def fly(sc: Scenario, opts: OutputOptions = OutputOptions()) -> Flight:
     """Run a (budget-checked) scenario, at most MAX_CONCURRENT_RUNS at once. Blocking."""
     with _slots:
         return run(sc, record_states=opts.needs_states, record_rotors=opts.needs_rotors)
+
+
+MAX_TUNE_SECONDS = 10.0  # a tune request's search time (the search returns its best when it runs out)
+
+
+def tune(sc: Scenario, *, max_saturation: float, time_limit: float, progress=None) -> TuneResult:
+    """The fastest safe design of a (budget-checked) scenario, holding one run slot throughout. Blocking."""
+    check_budget(sc)
+    with _slots:
+        return fastest_safe(sc, max_saturation=max_saturation, time_limit=min(time_limit, MAX_TUNE_SECONDS), progress=progress)
+
+
+def tune_dict(r: TuneResult) -> dict[str, Any]:
+    """The search's answer as JSON (shared by the API and the CLI's --json)."""
+    return {
+        "pole_scale": r.pole_scale,
+        "scenario": None if r.scenario is None else r.scenario.to_dict(),
+        "binding": list(r.binding),
+        "beyond": None if r.beyond is None else r.beyond.to_dict(),
+        "trials": [t.to_dict() for t in r.trials],
+        "converged": r.converged,
+        "elapsed": r.elapsed,
+        "message": r.message,
+        "limits": LIMITS,
+    }

@@ -147,6 +147,29 @@ class AnalysisOut(BaseModel):
     units: dict[str, str]
 
 
+class TrialOut(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    pole_scale: float
+    safe: bool
+    broken: list[str] = Field(description="limits broken: keys of limits")
+    details: list[str] = Field(description="what was measured against which limit")
+
+
+class TuneOut(BaseModel):
+    """The fastest safe speed of a design's pole pattern."""
+
+    model_config = ConfigDict(extra="forbid")
+    pole_scale: float | None = Field(description="the fastest safe controller.pole_scale; null: none found")
+    scenario: dict[str, Any] | None = Field(description="the design at that pole_scale")
+    binding: list[str] = Field(description="the limits broken 5 % faster (keys of limits)")
+    beyond: TrialOut | None = Field(description="the flight 5 % faster than the answer")
+    trials: list[TrialOut] = Field(description="every flight of the search, in order")
+    converged: bool = Field(description="false when the search ran out of time")
+    elapsed: float = Field(description="s")
+    message: str
+    limits: dict[str, str] = Field(description="limit key → meaning")
+
+
 class Health(BaseModel):
     status: Literal["ok"]
 

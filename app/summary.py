@@ -101,3 +101,13 @@ def plain(rows: Rows) -> str:
 
 def markdown(rows: Rows) -> str:
     return "\n".join(f"- {k}: **{v}**" for k, v in rows)
+
+
+def tune_rows(r: Any) -> Rows:
+    """What the fastest-safe-design search found (``quadcore.tune.TuneResult``)."""
+    rows = [("result", r.message)]
+    if r.pole_scale is not None and r.scenario is not None:
+        poles = ", ".join(format_pole(p, digits=4) for p in r.scenario.controller.designed().poles.all())
+        rows.append(("poles at the answer", poles))
+    rows.append(("search", f"{len(r.trials)} nonlinear flights in {r.elapsed:.2f} s" + ("" if r.converged else " (stopped by its time limit)")))
+    return rows

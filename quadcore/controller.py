@@ -148,7 +148,8 @@ DEFAULT = Poles()
 """The thesis's poles (the default of ``controller.poles``)."""
 INTEGRAL_POLE: dict[str, float] = {"x": -1.4, "y": -1.4, "z": -1.4, "yaw": -1.5}
 """The integrator's pole appended to the thesis's poles when ``controller.integral`` is on and no poles are given."""
-DEFAULT_INTEGRAL = Poles(**{name: (*DEFAULT_POLES[name], complex(INTEGRAL_POLE[name])) for name in CHAINS})
+DEFAULT_INTEGRAL_POLES: dict[str, tuple[complex, ...]] = {name: (*DEFAULT_POLES[name], INTEGRAL_POLE[name]) for name in CHAINS}
+DEFAULT_INTEGRAL = Poles(**DEFAULT_INTEGRAL_POLES)
 
 
 def chain_gains(poles: Sequence[complex]) -> np.ndarray:
@@ -571,7 +572,8 @@ class ControllerConfig:
                               doc="LQR weights per chain (design 'lqr'): Q per error state, R per input")  # fmt: skip
     integral: bool = declare(False, kind=BOOLEAN, label="Integral action",
                              doc="each chain also feeds back the integral of its position (yaw) error: one more pole "
-                                 "(or Q weight) per chain, and no steady error under a constant disturbance")  # fmt: skip
+                                 "(or Q weight) per chain, and no steady error under a constant disturbance; a chain "
+                                 "whose poles (weights) are the defaults gets the integrator's default one appended")  # fmt: skip
     feedforward: str = declare("hover", kind=CHOICE, choices=tuple(FEEDFORWARDS), label="Feedforward",
                                doc="; ".join(f"{k}: {v}" for k, v in FEEDFORWARDS.items()))  # fmt: skip
     pole_scale: float = declare(1.0, unit="1", doc="factor on every closed-loop pole (the LQR weights scaled to match): "
@@ -593,10 +595,13 @@ class ControllerConfig:
 
     def __post_init__(self) -> None:
         validate(self, "controller.")
-        if self.integral and self.poles is DEFAULT:  # no poles given: the thesis's and an integrator's
-            object.__setattr__(self, "poles", DEFAULT_INTEGRAL)
-        if self.integral and self.lqr.q is DEFAULT_WEIGHTS:
-            object.__setattr__(self, "lqr", LqrWeights(q=_DEFAULT_INTEGRAL_WEIGHTS, r=self.lqr.r))
+        if self.integral:  # a chain left at its default gets the integrator's default pole (weight) appended
+            poles = {name: DEFAULT_INTEGRAL_POLES[name] if getattr(self.poles, name) == DEFAULT_POLES[name]
+                     else getattr(self.poles, name) for name in CHAINS}  # fmt: skip
+            q = {name: DEFAULT_Q_INTEGRAL[name] if getattr(self.lqr.q, name) == DEFAULT_Q[name]
+                 else getattr(self.lqr.q, name) for name in CHAINS}  # fmt: skip
+            object.__setattr__(self, "poles", DEFAULT_INTEGRAL if poles == DEFAULT_INTEGRAL_POLES else Poles(**poles))
+            object.__setattr__(self, "lqr", LqrWeights(q=StateWeights(**q), r=self.lqr.r))
         if self.design == "poles":
             for name in CHAINS:
                 _check_chain(name, getattr(self.poles, name), extra=(1,) if self.integral else (0,))

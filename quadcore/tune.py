@@ -1,0 +1,195 @@
+"""The fastest safe design: the largest speed of a design's pole pattern that its limits allow.
+
+All poles are scaled together (``controller.pole_scale``; for LQR the weights are scaled so that
+the poles scale exactly). A speed is *safe* when the nonlinear flight does not diverge, stays
+within the tilt limit and the safety distance, and saturates its rotors at most
+``max_saturation`` of the time. The search scans the speeds at steps of √2 from an eighth of the
+design's own, takes the fastest safe one, bisects the boundary above it to ``tolerance``, and
+flies 5 % beyond the answer to report what breaks there (a safe stretch narrower than a √2 step
+above the answer can be missed). Each trial is one flight of the fast simulator, and the whole search is bounded in
+time (``time_limit``): an unfinished search says so and returns the best speed found.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, replace
+
+from .controller import MAX_POLE
+from .errors import InputError
+from .scenario import Flight, Scenario, run
+from .simulate import Model
+
+LIMITS: dict[str, str] = {
+    "diverged": "the flight diverged",
+    "tilt": "a drone tilted past limits.tilt_limit",
+    "separation": "two drones came within limits.safety_distance",
+    "saturation": "a rotor saturated more than max_saturation of the time",
+    "pole_limit": "the fastest pole reached 200 rad/s, the largest allowed",
+}
+"""The registry of limits a tuned design can meet → meaning."""
+
+BEYOND = 1.05  # the check past the answer
+MIN_SCAN = 1.0 / 8.0  # the scan starts at this share of the design's own speed
+SCAN_STEP = math.sqrt(2.0)
+
+
+@dataclass(frozen=True)
+class Trial:
+    """One flight of the search: the pole scale flown and the limits it broke (empty: safe)."""
+
+    pole_scale: float
+    broken: tuple[str, ...]
+    details: tuple[str, ...]  # what was measured against which limit, in words
+
+    @property
+    def safe(self) -> bool:
+        return not self.broken
+
+    def to_dict(self) -> dict[str, object]:
+        return {"pole_scale": self.pole_scale, "safe": self.safe, "broken": list(self.broken), "details": list(self.details)}
+
+
+@dataclass(frozen=True)
+class TuneResult:
+    """The answer: the fastest safe ``pole_scale`` (None if none was found), the scenario with it,
+    the limit that binds (what breaks 5 % faster, ``beyond``), every trial, and whether the
+    search converged within its time."""
+
+    pole_scale: float | None
+    scenario: Scenario | None
+    binding: tuple[str, ...]
+    beyond: Trial | None
+    trials: tuple[Trial, ...]
+    converged: bool
+    elapsed: float  # s
+    message: str
+
+
+def judge(flight: Flight, max_saturation: float) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The limits a flight breaks, and what was measured, in words."""
+    m, lim = flight.metrics, flight.scenario.limits
+    broken, details = [], []
+    if flight.result.status != "ok":
+        broken.append("diverged")
+        details.append(flight.result.message)
+    if m.max_tilt > lim.tilt_limit:
+        broken.append("tilt")
+        details.append(f"tilt {m.max_tilt:.1f}° > {lim.tilt_limit:g}° (drone #{m.max_tilt_drone} at t = {m.max_tilt_time:.2f} s)")
+    if m.min_separation is not None and m.min_separation < lim.safety_distance:
+        a, b = m.min_separation_pair or (0, 0)
+        broken.append("separation")
+        details.append(f"separation {m.min_separation:.3f} m < {lim.safety_distance:g} m (#{a} and #{b} at t = {m.min_separation_time:.2f} s)")
+    if m.saturated_fraction > max_saturation:
+        broken.append("saturation")
+        details.append(f"rotors saturated {100 * m.saturated_fraction:.1f} % of the time > {100 * max_saturation:g} %")
+    return tuple(broken), tuple(details)
+
+
+def fastest_safe(
+    scenario: Scenario,
+    *,
+    max_saturation: float = 0.05,
+    tolerance: float = 0.01,
+    time_limit: float = 5.0,
+    progress: Callable[[Trial], None] | None = None,
+) -> TuneResult:
+    """Search the largest safe ``controller.pole_scale`` of ``scenario`` on the nonlinear model.
+
+    Parameters
+    ----------
+    max_saturation : largest allowed share of samples with a rotor command outside [0, ω_max], in [0, 1].
+    tolerance : relative width of the final bracket (0.01: within 1 %).
+    time_limit : s, wall time of the whole search; past it the best safe speed found is returned.
+    progress : called with every trial as it is flown.
+    """
+    if not (isinstance(max_saturation, (int, float)) and 0.0 <= max_saturation <= 1.0):
+        raise InputError("max_saturation", f"must be a share in [0, 1], got {max_saturation!r}")
+    if not (isinstance(tolerance, (int, float)) and 1e-4 <= tolerance <= 0.04):
+        raise InputError("tolerance", f"must be in [0.0001, 0.04] (finer than the 5 % check beyond), got {tolerance!r}")
+    if not (isinstance(time_limit, (int, float)) and 0.1 <= time_limit <= 60.0):
+        raise InputError("time_limit", f"must be in [0.1, 60] s, got {time_limit!r}")
+    t0 = time.perf_counter()
+    base = scenario.with_(model=Model.NONLINEAR)
+    own = base.controller.pole_scale
+    unit = base.controller.designed().fastest_rate / own  # the fastest pole at pole_scale 1
+    top = MAX_POLE / unit  # the largest scale the declarations allow
+    trials: list[Trial] = []
+    cache: dict[float, Trial] = {}
+
+    def fly(scale: float) -> Trial:
+        scale = min(scale, top)
+        if scale in cache:
+            return cache[scale]
+        flight = run(base.with_(controller=replace(base.controller, pole_scale=scale)))
+        broken, details = judge(flight, max_saturation)
+        trial = Trial(scale, broken, details)
+        trials.append(trial)
+        cache[scale] = trial
+        if progress is not None:
+            progress(trial)
+        return trial
+
+    def out_of_time() -> bool:
+        return time.perf_counter() - t0 > time_limit
+
+    # scan upward at steps of √2 from an eighth of the design's speed: the safe speeds need not be
+    # one interval (too slow a controller lags into its neighbours, too fast a one tilts and
+    # saturates), so the answer is the top of the fastest safe stretch the scan finds. Above two
+    # diverged trials in a row every faster design diverges too (and such flights end early).
+    scan: list[Trial] = []
+    s = own * MIN_SCAN
+    diverged_in_a_row = 0
+    while s <= top * (1 + 1e-12) and diverged_in_a_row < 2 and not out_of_time():
+        t = fly(s)
+        scan.append(t)
+        diverged_in_a_row = diverged_in_a_row + 1 if "diverged" in t.broken else 0
+        s *= SCAN_STEP
+    safe = [t for t in scan if t.safe]
+    if not safe:
+        slowest = scan[0]
+        return TuneResult(None, None, slowest.broken, slowest, tuple(trials), not out_of_time(), time.perf_counter() - t0,
+                          f"no safe speed from pole_scale {slowest.pole_scale:.4g} up; at the slowest: {'; '.join(slowest.details)}")  # fmt: skip
+    lo = safe[-1].pole_scale
+    above = [t for t in scan if t.pole_scale > lo]
+    hi: float | None = above[0].pole_scale if above else (None if lo >= top else top)
+    converged = True
+    beyond: Trial | None = None
+    while True:
+        while hi is not None and hi / lo > 1.0 + tolerance and not out_of_time():
+            mid = math.sqrt(lo * hi)
+            if fly(mid).safe:
+                lo = mid
+            else:
+                hi = mid
+        if hi is None:  # safe up to the largest allowed poles
+            break
+        if hi / lo > 1.0 + tolerance:
+            converged = False
+            beyond = cache[min(hi, top)]
+            break
+        beyond = fly(lo * BEYOND)
+        if not beyond.safe or out_of_time():
+            break
+        lo = beyond.pole_scale  # a safe stretch beyond the boundary: its top is further up
+        higher = [t.pole_scale for t in scan if t.pole_scale > lo and not t.safe]
+        hi = higher[0] if higher else (None if lo >= top else top)
+    best = base.with_(controller=replace(base.controller, pole_scale=lo), model=scenario.model)
+    elapsed = time.perf_counter() - t0
+    if beyond is None or beyond.safe:
+        binding: tuple[str, ...] = ("pole_limit",) if lo >= top else ()
+        msg = (f"safe up to the largest allowed poles: pole_scale {lo:.4g}" if lo >= top else
+               f"safe at pole_scale {lo:.4g}; the search ran out of time before finding a limit")  # fmt: skip
+        converged = converged and lo >= top
+    else:
+        binding = beyond.broken
+        msg = (f"fastest safe pole_scale {lo:.4g} (×{lo / own:.3g} the design's); at ×{beyond.pole_scale / lo:.3g} "
+               f"faster: {'; '.join(beyond.details)}")  # fmt: skip
+        if not converged and hi is not None:
+            msg += f" (the search stopped after {time_limit:g} s with the limit bracketed within {100 * (hi / lo - 1):.0f} %)"
+    return TuneResult(lo, best, binding, beyond, tuple(trials), converged, elapsed, msg)
+
+
+__all__ = ["LIMITS", "Trial", "TuneResult", "fastest_safe", "judge"]
