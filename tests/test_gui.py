@@ -233,3 +233,42 @@ def test_bad_poles_name_every_problem_and_mark_their_box(session):
     session.pole_text["x"].value = "-1.6, -1.8, -2, -2.2"
     assert wait_until(lambda: "INVALID" not in session.pole_text["x"].label, 10)
     assert "custom" in session.pole_source.content or "pattern" in session.pole_source.content
+
+
+def test_controller_tab_lqr_integral_flat_and_tune(session):
+    """The controller section reaches the flight: LQR with its weights, integral action (one more
+    pole per chain in the pole boxes), flat feedforward, a design mass error; the tune button
+    loads the fastest safe pole scale the core finds for the same design."""
+    c = session.ctl_tab
+    runs = session.runs
+    c.design.value = "lqr"
+    c.q["x"][0].value = 3.0  # Q x position = 1000
+    assert wait_until(lambda: session.runs > runs and session.flight.scenario.controller.design == "lqr", 30), session.error
+    sc = session.flight.scenario
+    assert sc.controller.lqr.q.x[0] == pytest.approx(1000.0)
+    assert "LQR" in session.analysis.content and "margins" in session.analysis.content.lower()
+    runs = session.runs
+    c.design.value = "poles"
+    c.integral.value = True
+    assert wait_until(lambda: session.runs > runs and session.flight.scenario.controller.integral, 30), session.error
+    assert len(session.flight.scenario.poles.x) == 5 and len(pole_patterns.parse_poles(session.pole_text["z"].value, "z")) == 3
+    runs = session.runs
+    c.feedforward.value = "flat"
+    c.mass_error.value = 20.0
+    assert wait_until(lambda: session.runs > runs and session.flight.scenario.controller.design_params is not None, 30), session.error
+    sc = session.flight.scenario
+    assert sc.controller.feedforward == "flat" and sc.controller.design_params.m == pytest.approx(sc.params.m * 1.2)
+    assert "Flown drone's poles" in session.analysis.content
+    c.integral.value = False  # the extra poles go again
+    assert wait_until(lambda: len(pole_patterns.parse_poles(session.pole_text["x"].value, "x")) == 4, 10)
+    c.mass_error.value = 0.0
+    c.feedforward.value = "hover"
+    assert wait_until(lambda: session.flight.scenario.controller.design_params is None and not session.flight.scenario.controller.integral, 30)
+    from quadcore.tune import fastest_safe
+
+    want = fastest_safe(session.design(), time_limit=20.0).pole_scale
+    th = session.tune()
+    th.join(60)
+    assert want is not None and c.last_tune.pole_scale == pytest.approx(want, rel=1e-12)
+    assert wait_until(lambda: session.flight.scenario.controller.pole_scale == pytest.approx(want, rel=1e-12), 30)
+    assert "fastest safe pole_scale" in c.tune_md.content

@@ -1,5 +1,6 @@
 """Designer controls generated from the core's field declarations (label, unit, slider range,
-hint): a slider for a number with a ``ui`` range, a dropdown for a choice, a text box for rows.
+hint): a slider for a number with a ``ui`` range, a dropdown for a choice, a checkbox for a
+yes/no, a text box for rows.
 
 A :class:`Controls` keeps the scenario's JSON form (``design``) and maps each control to its
 dotted path in it; a control changes only its own path, so everything without a control
@@ -14,7 +15,7 @@ from collections.abc import Callable
 from typing import Any
 
 from quadcore import InputError
-from quadcore.fields import CHOICE, INTEGER, NUMBER, ROWS, Spec
+from quadcore.fields import BOOLEAN, CHOICE, INTEGER, NUMBER, ROWS, Spec
 
 Handle = Any  # a viser GUI handle (slider, dropdown, text)
 
@@ -78,6 +79,8 @@ class Controls:
         if spec.kind in (NUMBER, INTEGER) and spec.ui is not None:
             lo, hi, step = slider_range(spec, float(value))
             h = g.add_slider(label_of(spec, name), min=lo, max=hi, step=step, initial_value=value, hint=hint, visible=visible)
+        elif spec.kind == BOOLEAN:
+            h = g.add_checkbox(label_of(spec, name), initial_value=bool(value), hint=hint, visible=visible)
         elif spec.kind == CHOICE:
             h = g.add_dropdown(label_of(spec, name), options=spec.choices, initial_value=value, hint=hint, visible=visible)
         elif spec.kind == ROWS:

@@ -28,6 +28,7 @@ from ..outputs import OutputOptions
 from ..runs import check_budget, fly
 from . import files, panels
 from . import poles as pole_patterns
+from .controller_tab import ControllerTab
 from .controls import Controls
 from .playback import Playback
 from .scene import SceneDrawer
@@ -144,6 +145,8 @@ class Session:
             }
             self._add("controller.cone_angle")
             self.analysis = g.add_markdown("")
+        with tabs.add_tab("Controller"):
+            self.ctl_tab = ControllerTab(g, self._add, self.pole_text, on_change=self.changed, set_pole_scale=self._set_pole_scale)
         with tabs.add_tab("Model"):
             self._add("model")
             self._add("sample_rate")
@@ -190,6 +193,7 @@ class Session:
         self.download.on_click(lambda e: files.send(self.target, e, "scenario.json", self._scenario_bytes()))
         self.download_csv.on_click(lambda e: files.send(self.target, e, "flight.csv", self._csv_bytes()))
         self.upload.on_upload(lambda e: self.load_json(e.target.value.content))
+        self.ctl_tab.tune.on_click(lambda _e: self.tune())
 
     def _show_offsets(self) -> None:
         self.control("formation.offsets").visible = self.shape.value == "custom"
@@ -201,6 +205,8 @@ class Session:
 
     def apply_pattern(self) -> None:
         pats = pole_patterns.pattern(speed=self.pole_speed.value, spread_deg=self.pole_angle.value)
+        if self.control("controller.integral").value:  # the integrator's pole: real, at the pattern's speed
+            pats = {name: [*ps, complex(-self.pole_speed.value)] for name, ps in pats.items()}
         with self.controls.suspended():
             for name, h in self.pole_text.items():
                 h.value = pole_patterns.format_poles(pats[name])
@@ -218,6 +224,7 @@ class Session:
         }
         if d["formation"].get("shape") != "custom":
             d["formation"].pop("offsets", None)
+        self.ctl_tab.read(d)
         return d
 
     def design(self) -> Scenario:
@@ -241,6 +248,7 @@ class Session:
             self._show_track_params()
             self.preset.value = preset
             self._show_pole_source(sc)
+            self.ctl_tab.load(sc)
         self.loaded = self._comparable(Scenario.from_dict(self.design_dict()))
         self.changed()
 
@@ -261,6 +269,21 @@ class Session:
         lo, hi = min(p.real for p in sc.poles.all()), max(p.real for p in sc.poles.all())
         self.pole_source.content = (f"Poles: the pattern σ = {speed:g} rad/s." if same else
                                     f"Poles: custom (real parts {lo:g} … {hi:g} rad/s); the pattern sliders replace them when moved.")  # fmt: skip
+
+    def _set_pole_scale(self, value: float) -> None:
+        """Load a pole scale (the tune search's answer): the slider widens to show it."""
+        h = self.control("controller.pole_scale")
+        h.max = max(h.max, value)
+        h.min = min(h.min, value)
+        h.value = value
+
+    def tune(self) -> threading.Thread | None:
+        """Search the fastest safe pole speed of the design shown; its answer loads when found."""
+        try:
+            sc = self.design()
+        except InputError:
+            sc = None
+        return self.ctl_tab.start_tune(sc)
 
     def load_preset(self, name: str) -> None:
         data = files.preset(name)
