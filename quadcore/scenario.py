@@ -22,7 +22,7 @@ from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
-from .controller import ControllerConfig, ControllerDesign, Poles
+from .controller import ControllerConfig, ControllerDesign, InputWeights, Poles
 from .errors import InputError
 from .fields import CHOICE, CUSTOM, INTEGER, NESTED, TEXT, Spec, build, declare, defaults, dump, json_schema, plain, specs, validate
 from .formations import MAX_DRONES, Formation
@@ -219,7 +219,7 @@ def leaf_fields() -> dict[str, Leaf]:
     ``track.radius``, …), read from the declarations: the one walk the catalog and the designer share."""
     out: dict[str, Leaf] = {}
     for prefix, cls in (("", Scenario), ("formation.", Formation), ("start.", Start), ("controller.", ControllerConfig),
-                        ("params.", QuadParams), ("limits.", Limits)):  # fmt: skip
+                        ("controller.lqr.r.", InputWeights), ("params.", QuadParams), ("limits.", Limits)):  # fmt: skip
         dflt = defaults(cls)
         for name, spec in specs(cls).items():
             if spec.kind not in (NESTED, CUSTOM):

@@ -140,7 +140,7 @@ def fastest_safe(
     # saturates), so the answer is the top of the fastest safe stretch the scan finds. Above two
     # diverged trials in a row every faster design diverges too (and such flights end early).
     scan: list[Trial] = []
-    s = own * MIN_SCAN
+    s = max(own * MIN_SCAN, min(own, 1e-6))  # (a design slower than 1e-6 × its poles starts at its own speed)
     diverged_in_a_row = 0
     while s <= top * (1 + 1e-12) and diverged_in_a_row < 2 and not out_of_time():
         t = fly(s)
@@ -159,7 +159,7 @@ def fastest_safe(
     beyond: Trial | None = None
     while True:
         while hi is not None and hi / lo > 1.0 + tolerance and not out_of_time():
-            mid = math.sqrt(lo * hi)
+            mid = lo * math.sqrt(hi / lo)  # the geometric mean, without underflow at tiny scales
             if fly(mid).safe:
                 lo = mid
             else:

@@ -2,7 +2,12 @@
 
 import cmath
 
+import numpy as np
 import schemathesis
+
+CHAIN_LENGTHS = {"x": 4, "y": 4, "z": 2, "yaw": 2}
+THESIS_POLES = {"x": [-1.6, -1.8, -2.0, -2.2], "y": [-1.6, -1.8, -2.0, -2.2], "z": [-1.8, -2.2], "yaw": [-2.0, -2.5]}
+THESIS_Q = {"x": [256.0, 64.0, 16.0, 4.0], "y": [256.0, 64.0, 16.0, 4.0], "z": [16.0, 4.0], "yaw": [16.0, 4.0]}
 
 TEST_WORK = 60_000  # drone-samples: positive cases flying more than this are skipped (the test's time bound)
 
@@ -39,13 +44,56 @@ def rules_between_fields_hold(body) -> bool:
     s = body.get("start") or {}
     if s.get("kind") == "positions" and len(s.get("positions") or ()) != n:
         return False
-    poles = (body.get("controller") or {}).get("poles") or {}
+    c = body.get("controller") or {}
+    poles = c.get("poles") or {}
     if not all(_poles_pair(chain) for chain in poles.values()):
         return False
-    p = body.get("params") or {}
-    if p.get("omega_max") is not None:
-        hover = cmath.sqrt(p.get("m", 0.468) * p.get("g", 9.81) / (4 * p.get("k", 2.98e-6))).real
-        if p["omega_max"] <= hover:
+    if not _controller_rules_hold(c):
+        return False
+    for p in (body.get("params") or {}, c.get("design_params") or {}):
+        if p.get("omega_max") is not None:
+            hover = cmath.sqrt(p.get("m", 0.468) * p.get("g", 9.81) / (4 * p.get("k", 2.98e-6))).real
+            if p["omega_max"] <= hover:
+                return False
+    if c.get("design_params") is not None and body.get("model") == "linear":
+        return False  # the linear model flies only the drone the controller was designed for
+    return True
+
+
+def _controller_rules_hold(c) -> bool:
+    """One more pole (Q weight) per chain exactly with integral action (a chain left at the thesis's
+    default gets the integrator's); the fastest pole times pole_scale, and LQR's poles, ≤ 200 rad/s."""
+    integral = c.get("integral", False)
+    scale = c.get("pole_scale", 1.0)
+    if c.get("design", "poles") == "poles":
+        given = c.get("poles") or {}
+        chains = {k: given.get(k, THESIS_POLES[k]) for k in CHAIN_LENGTHS}
+        for k, chain in chains.items():
+            if integral and [complex(*p) if isinstance(p, list) else p for p in chain] == THESIS_POLES[k]:
+                continue
+            if len(chain) != CHAIN_LENGTHS[k] + integral:
+                return False
+        fastest = max(abs(complex(*p) if isinstance(p, list) else complex(p)) for ch in chains.values() for p in ch)
+        return fastest * scale <= 200.0
+    import control  # the LQR poles, computed here with python-control itself
+
+    q = ((c.get("lqr") or {}).get("q")) or {}
+    r = ((c.get("lqr") or {}).get("r")) or {}
+    for k, n in CHAIN_LENGTHS.items():
+        w = list(q.get(k, THESIS_Q[k]))
+        if integral and w == THESIS_Q[k]:
+            w = w + [4.0 ** (n + 1)]
+        if len(w) != n + integral:
+            return False
+        N = n + integral
+        A, B = np.eye(N, k=1), np.zeros((N, 1))
+        B[-1, 0] = 1.0
+        chain_order = w[-1:] + w[:-1] if integral else w
+        try:
+            _K, _S, E = control.lqr(A, B, np.diag(chain_order), np.array([[r.get(k, 1.0)]]))
+        except Exception:  # noqa: BLE001 - an ill-conditioned weight set the core refuses too
+            return False
+        if np.max(np.abs(np.asarray(E).real)) * scale > 199.0 or np.max(np.abs(np.asarray(E).imag)) * scale > 199.0:
             return False
     return True
 
