@@ -264,20 +264,31 @@ def flat_reference(ref, phys, mix_inv, out):
 def control_input(s, ref, law, e, u, wk):
     """The controller of the nonlinear loop: the errors of state ``s`` against ``ref`` into ``e``
     (12,) and the input u = (T − m g, τφ, τθ, τψ) into ``u``, by the controller's own parameters
-    (``law.cphys``). Hover feedforward: :func:`law_inputs`; flat feedforward: the input of
-    :func:`flat_reference` plus the same feedback on the errors from its state (``wk`` (16,) holds it)."""
+    (``law.cphys``). Hover feedforward: :func:`law_inputs`; flat feedforward: :func:`flat_input`
+    (``wk`` (16,) holds its reference state and input)."""
+    if law.flat:
+        flat_input(s, ref, law, e, u, wk)
+        return
+    cp = law.cphys
+    zi = (0.0, 0.0, 0.0, 0.0)
+    if law.integral:
+        zi = (s[12], s[13], s[14], s[15])
+    errors_from_state(s, ref, cp[0], e)
+    u[0], u[1], u[2], u[3] = law_inputs(
+        (e[0], e[1], e[2], e[3]), (e[4], e[5], e[6], e[7]), (e[8], e[9]), (e[10], e[11]), zi, law.integral,
+        ref[0, 4], ref[1, 4], ref[2, 2], ref[3, 2], law.gains, cp,
+    )  # fmt: skip
+
+
+@nb.njit(**JIT)
+def flat_input(s, ref, law, e, u, wk):
+    """The input of :func:`flat_reference` plus the thesis's feedback on the errors from its state
+    (a plain call, not inlined: each inlined copy costs compile time on a user's first flight)."""
     cp = law.cphys
     g = cp[0]
     zi = (0.0, 0.0, 0.0, 0.0)
     if law.integral:
         zi = (s[12], s[13], s[14], s[15])
-    if not law.flat:
-        errors_from_state(s, ref, g, e)
-        u[0], u[1], u[2], u[3] = law_inputs(
-            (e[0], e[1], e[2], e[3]), (e[4], e[5], e[6], e[7]), (e[8], e[9]), (e[10], e[11]), zi, law.integral,
-            ref[0, 4], ref[1, 4], ref[2, 2], ref[3, 2], law.gains, cp,
-        )  # fmt: skip
-        return
     flat_reference(ref, cp, law.mix_inv, wk)
     # the thesis's error states, about the flat reference state (equal to eqs. 31–34 at hover)
     e[0] = wk[0] - s[0]
