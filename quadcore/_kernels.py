@@ -40,15 +40,22 @@ class Refs(NamedTuple):
 
 class Law(NamedTuple):
     """What the control law and the model need: gains (16,), phys and cphys (7,), mix and
-    mix_inv (4, 4), and the law's options: integral action, flat (exact) feedforward."""
+    mix_inv (4, 4), and the law's options, integral action and flat (exact) feedforward, each
+    ``ON`` or ``OFF``: arrays whose *type* (ndim) differs, so that numba compiles a loop per
+    option set and the default one carries no trace of the others (a run-time flag made the
+    nonlinear loop 3-4x slower)."""
 
     gains: np.ndarray
     phys: np.ndarray
     mix: np.ndarray
     mix_inv: np.ndarray
     cphys: np.ndarray
-    integral: bool
-    flat: bool
+    integral: np.ndarray
+    flat: np.ndarray
+
+
+ON = np.zeros((1, 1))  # an option that is on: 2-d (the kernels test .ndim, known when compiling)
+OFF = np.zeros(1)
 
 
 class Outputs(NamedTuple):
@@ -266,16 +273,16 @@ def control_input(s, ref, law, e, u, wk):
     (12,) and the input u = (T − m g, τφ, τθ, τψ) into ``u``, by the controller's own parameters
     (``law.cphys``). Hover feedforward: :func:`law_inputs`; flat feedforward: :func:`flat_input`
     (``wk`` (16,) holds its reference state and input)."""
-    if law.flat:
+    if law.flat.ndim > 1:
         flat_input(s, ref, law, e, u, wk)
         return
     cp = law.cphys
     zi = (0.0, 0.0, 0.0, 0.0)
-    if law.integral:
+    if law.integral.ndim > 1:
         zi = (s[12], s[13], s[14], s[15])
     errors_from_state(s, ref, cp[0], e)
     u[0], u[1], u[2], u[3] = law_inputs(
-        (e[0], e[1], e[2], e[3]), (e[4], e[5], e[6], e[7]), (e[8], e[9]), (e[10], e[11]), zi, law.integral,
+        (e[0], e[1], e[2], e[3]), (e[4], e[5], e[6], e[7]), (e[8], e[9]), (e[10], e[11]), zi, law.integral.ndim > 1,
         ref[0, 4], ref[1, 4], ref[2, 2], ref[3, 2], law.gains, cp,
     )  # fmt: skip
 
@@ -287,7 +294,7 @@ def flat_input(s, ref, law, e, u, wk):
     cp = law.cphys
     g = cp[0]
     zi = (0.0, 0.0, 0.0, 0.0)
-    if law.integral:
+    if law.integral.ndim > 1:
         zi = (s[12], s[13], s[14], s[15])
     flat_reference(ref, cp, law.mix_inv, wk)
     # the thesis's error states, about the flat reference state (equal to eqs. 31–34 at hover)
@@ -304,7 +311,7 @@ def flat_input(s, ref, law, e, u, wk):
     e[10] = wk[10] - s[10]
     e[11] = wk[11] - s[11]
     eps1, eps2, eps3, eps4 = feedback(
-        (e[0], e[1], e[2], e[3]), (e[4], e[5], e[6], e[7]), (e[8], e[9]), (e[10], e[11]), zi, law.integral, law.gains
+        (e[0], e[1], e[2], e[3]), (e[4], e[5], e[6], e[7]), (e[8], e[9]), (e[10], e[11]), zi, law.integral.ndim > 1, law.gains
     )
     m, Ixx, Iyy, Izz = cp[1], cp[2], cp[3], cp[4]
     u[0] = wk[12] - m * eps3
@@ -380,7 +387,7 @@ def closed_loop_rhs(s, ref, law, e, u, w2, wk, ds):
             w2[i] = wmax2
             sat = True
     nonlinear_rhs(s, w2, law.phys, law.mix, ds)
-    if law.integral:
+    if law.integral.ndim > 1:
         ds[12] = e[0]
         ds[13] = e[4]
         ds[14] = e[8]

@@ -322,7 +322,7 @@ def _linear_block(j0, j1, refs, law, e0, phi, blocks, dt, n_samples, out):
     law ``law_inputs``.
     """
     poly, cos_amp, sin_amp, freqs, lag = refs.poly, refs.cos_amp, refs.sin_amp, refs.freqs, refs.lag
-    gains, phys, mix_inv, integral = law.gains, law.cphys, law.mix_inv, law.integral
+    gains, phys, mix_inv, integral = law.gains, law.cphys, law.mix_inv, law.integral.ndim > 1
     out_pos, out_ref, out_att, out_state, out_rotor, acc = out.pos, out.ref, out.att, out.state, out.rotor, out.acc
     width = j1 - j0
     K = freqs.shape[0]

@@ -165,7 +165,8 @@ def simulate(
         raise InputError("controller.design_params", "differs from params: the linear model flies the drone the "
                                                      "controller was designed for; choose the nonlinear model to fly another")  # fmt: skip
     law = _kernels.Law(design.gain_vector, physics_vector(params), params.mixer(), cparams.mixer_inverse(),
-                       physics_vector(cparams), bool(design.integral), feedforward == "flat" and model is Model.NONLINEAR)  # fmt: skip
+                       physics_vector(cparams), _kernels.ON if design.integral else _kernels.OFF,
+                       _kernels.ON if feedforward == "flat" and model is Model.NONLINEAR else _kernels.OFF)  # fmt: skip
     ns = 16 if design.integral else 12
     if design.integral:  # the error integrals start at zero
         s0 = np.concatenate([s0, np.zeros((n, 4))], axis=1)

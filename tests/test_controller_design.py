@@ -185,7 +185,7 @@ def test_flown_poles_are_the_nonlinear_closed_loops_jacobian_at_its_equilibrium(
     t = QuadParams(m=0.468 * 1.2, Ixx=4.856e-3 * 0.8, Iyy=4.856e-3 * 1.3, Izz=8.801e-3 * 0.9, k=2.98e-6 * 1.1, l=0.2, b=1.0e-7)
     cfg = ControllerConfig(design_params=n)
     d = cfg.designed()
-    law = _kernels.Law(d.gain_vector, physics_vector(t), t.mixer(), n.mixer_inverse(), physics_vector(n), False, False)
+    law = _kernels.Law(d.gain_vector, physics_vector(t), t.mixer(), n.mixer_inverse(), physics_vector(n), _kernels.OFF, _kernels.OFF)
     ref = np.zeros((4, 5))
     ref[2, 0] = 5.0
     eps3 = n.g - t.m * t.g * n.k / (t.k * n.m)  # the thrust balance
