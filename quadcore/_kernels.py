@@ -26,6 +26,7 @@ from typing import Any, NamedTuple
 
 import numba as nb
 import numpy as np
+from numba.extending import overload
 
 
 class Refs(NamedTuple):
@@ -156,20 +157,94 @@ def errors_from_state(s, ref, g, e):
     e[11] = ref[3, 1] - s[11]
 
 
+def _on(option_type) -> bool:
+    """Whether an option array's type says "on" (``ON`` is 2-d, ``OFF`` 1-d)."""
+    return option_type.ndim > 1
+
+
+# Integral action, chosen when compiling by the type of ``law.integral`` (see ``Law``): the
+# default loops never compile its code (each inlined copy costs a user's first flight seconds).
+def with_integral(eps1, eps2, eps3, eps4, zi, gains, integral):  # pragma: no cover - compiled via its overload
+    """ε with the integrators' feedback −k₀∫e added when integral action is on."""
+    raise NotImplementedError
+
+
+@overload(with_integral, inline="always")
+def _with_integral(eps1, eps2, eps3, eps4, zi, gains, integral):
+    if not _on(integral):
+        return lambda eps1, eps2, eps3, eps4, zi, gains, integral: (eps1, eps2, eps3, eps4)
+
+    def on(eps1, eps2, eps3, eps4, zi, gains, integral):
+        return eps1 - gains[12] * zi[0], eps2 - gains[13] * zi[1], eps3 - gains[14] * zi[2], eps4 - gains[15] * zi[3]
+
+    return on
+
+
+def integral_states(s, integral):  # pragma: no cover - compiled via its overload
+    """The error integrals held in state ``s`` (zeros without integral action)."""
+    raise NotImplementedError
+
+
+@overload(integral_states, inline="always")
+def _integral_states(s, integral):
+    if not _on(integral):
+        return lambda s, integral: (0.0, 0.0, 0.0, 0.0)
+    return lambda s, integral: (s[12], s[13], s[14], s[15])
+
+
+def state_size(integral):  # pragma: no cover - compiled via its overload
+    """12 numbers in a state, or 16 with the error integrals (a constant when compiling)."""
+    raise NotImplementedError
+
+
+@overload(state_size, inline="always")
+def _state_size(integral):
+    if not _on(integral):
+        return lambda integral: 12
+    return lambda integral: 16
+
+
+def integral_rows(E, q, integral):  # pragma: no cover - compiled via its overload
+    """The error integrals of drone column ``q`` of the linear loop's errors ``E`` (16, width)."""
+    raise NotImplementedError
+
+
+@overload(integral_rows, inline="always")
+def _integral_rows(E, q, integral):
+    if not _on(integral):
+        return lambda E, q, integral: (0.0, 0.0, 0.0, 0.0)
+    return lambda E, q, integral: (E[12, q], E[13, q], E[14, q], E[15, q])
+
+
+def integral_rates(ds, e, integral):  # pragma: no cover - compiled via its overload
+    """d/dt of the error integrals into ``ds[12:16]`` (nothing without integral action)."""
+    raise NotImplementedError
+
+
+@overload(integral_rates, inline="always")
+def _integral_rates(ds, e, integral):
+    if not _on(integral):
+        return lambda ds, e, integral: None
+
+    def on(ds, e, integral):
+        ds[12] = e[0]
+        ds[13] = e[4]
+        ds[14] = e[8]
+        ds[15] = e[10]
+
+    return on
+
+
 @nb.njit(**INLINE)
 def feedback(ex, ey, ez, ep, zi, integral, gains):
     """ε = −K e per chain (eq. 43): ``ex``, ``ey`` (4 errors each), ``ez``, ``ep`` (2 each) are
-    the chains' error states, ``zi`` their integrals (used only with ``integral``)."""
+    the chains' error states, ``zi`` their integrals (fed back only when the option array
+    ``integral`` is ``ON``)."""
     eps1 = -(gains[0] * ex[0] + gains[1] * ex[1] + gains[2] * ex[2] + gains[3] * ex[3])
     eps2 = -(gains[4] * ey[0] + gains[5] * ey[1] + gains[6] * ey[2] + gains[7] * ey[3])
     eps3 = -(gains[8] * ez[0] + gains[9] * ez[1])
     eps4 = -(gains[10] * ep[0] + gains[11] * ep[1])
-    if integral:
-        eps1 -= gains[12] * zi[0]
-        eps2 -= gains[13] * zi[1]
-        eps3 -= gains[14] * zi[2]
-        eps4 -= gains[15] * zi[3]
-    return eps1, eps2, eps3, eps4
+    return with_integral(eps1, eps2, eps3, eps4, zi, gains, integral)
 
 
 @nb.njit(**INLINE)
@@ -190,7 +265,7 @@ def input_law(e, ref, gains, phys, u):
     """:func:`law_inputs` for an error vector ``e`` (12,) and a reference ``ref`` (4, 5), into ``u``
     (no integral action)."""
     u[0], u[1], u[2], u[3] = law_inputs(
-        (e[0], e[1], e[2], e[3]), (e[4], e[5], e[6], e[7]), (e[8], e[9]), (e[10], e[11]), (0.0, 0.0, 0.0, 0.0), False,
+        (e[0], e[1], e[2], e[3]), (e[4], e[5], e[6], e[7]), (e[8], e[9]), (e[10], e[11]), (0.0, 0.0, 0.0, 0.0), OFF,
         ref[0, 4], ref[1, 4], ref[2, 2], ref[3, 2], gains, phys,
     )  # fmt: skip
 
@@ -273,18 +348,34 @@ def control_input(s, ref, law, e, u, wk):
     (12,) and the input u = (T − m g, τφ, τθ, τψ) into ``u``, by the controller's own parameters
     (``law.cphys``). Hover feedforward: :func:`law_inputs`; flat feedforward: :func:`flat_input`
     (``wk`` (16,) holds its reference state and input)."""
-    if law.flat.ndim > 1:
-        flat_input(s, ref, law, e, u, wk)
+    if flat_if_on(s, ref, law, e, u, wk):
         return
     cp = law.cphys
-    zi = (0.0, 0.0, 0.0, 0.0)
-    if law.integral.ndim > 1:
-        zi = (s[12], s[13], s[14], s[15])
+    zi = integral_states(s, law.integral)
     errors_from_state(s, ref, cp[0], e)
     u[0], u[1], u[2], u[3] = law_inputs(
-        (e[0], e[1], e[2], e[3]), (e[4], e[5], e[6], e[7]), (e[8], e[9]), (e[10], e[11]), zi, law.integral.ndim > 1,
+        (e[0], e[1], e[2], e[3]), (e[4], e[5], e[6], e[7]), (e[8], e[9]), (e[10], e[11]), zi, law.integral,
         ref[0, 4], ref[1, 4], ref[2, 2], ref[3, 2], law.gains, cp,
     )  # fmt: skip
+
+
+def flat_if_on(s, ref, law, e, u, wk):  # pragma: no cover - compiled only through its overload below
+    """With flat feedforward on: :func:`flat_input` and True; otherwise False (and no code)."""
+    raise NotImplementedError
+
+
+@overload(flat_if_on, inline="always")
+def _flat_if_on(s, ref, law, e, u, wk):
+    """Chosen by the type of ``law.flat`` when compiling: the default loop never compiles the
+    flat feedforward (it would add seconds to a user's first flight)."""
+    if not _on(law.types[law.fields.index("flat")]):
+        return lambda s, ref, law, e, u, wk: False
+
+    def on(s, ref, law, e, u, wk):
+        flat_input(s, ref, law, e, u, wk)
+        return True
+
+    return on
 
 
 @nb.njit(**JIT)
@@ -293,9 +384,7 @@ def flat_input(s, ref, law, e, u, wk):
     (a plain call, not inlined: each inlined copy costs compile time on a user's first flight)."""
     cp = law.cphys
     g = cp[0]
-    zi = (0.0, 0.0, 0.0, 0.0)
-    if law.integral.ndim > 1:
-        zi = (s[12], s[13], s[14], s[15])
+    zi = integral_states(s, law.integral)
     flat_reference(ref, cp, law.mix_inv, wk)
     # the thesis's error states, about the flat reference state (equal to eqs. 31–34 at hover)
     e[0] = wk[0] - s[0]
@@ -311,7 +400,7 @@ def flat_input(s, ref, law, e, u, wk):
     e[10] = wk[10] - s[10]
     e[11] = wk[11] - s[11]
     eps1, eps2, eps3, eps4 = feedback(
-        (e[0], e[1], e[2], e[3]), (e[4], e[5], e[6], e[7]), (e[8], e[9]), (e[10], e[11]), zi, law.integral.ndim > 1, law.gains
+        (e[0], e[1], e[2], e[3]), (e[4], e[5], e[6], e[7]), (e[8], e[9]), (e[10], e[11]), zi, law.integral, law.gains
     )
     m, Ixx, Iyy, Izz = cp[1], cp[2], cp[3], cp[4]
     u[0] = wk[12] - m * eps3
@@ -387,9 +476,5 @@ def closed_loop_rhs(s, ref, law, e, u, w2, wk, ds):
             w2[i] = wmax2
             sat = True
     nonlinear_rhs(s, w2, law.phys, law.mix, ds)
-    if law.integral.ndim > 1:
-        ds[12] = e[0]
-        ds[13] = e[4]
-        ds[14] = e[8]
-        ds[15] = e[10]
+    integral_rates(ds, e, law.integral)
     return sat

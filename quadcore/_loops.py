@@ -28,9 +28,11 @@ from ._kernels import (
     JIT,
     closed_loop_rhs,
     control_input,
+    integral_rows,
     law_inputs,
     reference_at,
     rotor_command,
+    state_size,
 )
 
 
@@ -132,7 +134,7 @@ def _rk4(refs, j, tau, h, s, k1, law, cs, rm, r1, e, u, w2, wk, stages, tmp, out
     """One RK4 step of the closed loop from (τ, s) with first stage k1 = f(τ, s) into ``out``;
     stages 2-4 go to ``stages`` (3, n_state) from one call site of the right-hand side. ``r1`` is
     left holding the reference at τ + h. Returns True if any stage saturated."""
-    ns = s.shape[0]
+    ns = state_size(law.integral)
     _ref(refs, j, tau + 0.5 * h, cs, rm)
     _ref(refs, j, tau + h, cs, r1)
     sat = False
@@ -175,7 +177,7 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
     lag = refs.lag
     H = dt * per_step
     h = H / n_sub
-    ns = s0.shape[1]  # 12, or 16 with integral action
+    ns = state_size(law.integral)  # 12, or 16 with integral action (s0 has as many columns)
     S = s0.copy()
     F = np.empty((n, ns))
     s = np.empty(ns)
@@ -322,7 +324,7 @@ def _linear_block(j0, j1, refs, law, e0, phi, blocks, dt, n_samples, out):
     law ``law_inputs``.
     """
     poly, cos_amp, sin_amp, freqs, lag = refs.poly, refs.cos_amp, refs.sin_amp, refs.freqs, refs.lag
-    gains, phys, mix_inv, integral = law.gains, law.cphys, law.mix_inv, law.integral.ndim > 1
+    gains, phys, mix_inv, integral = law.gains, law.cphys, law.mix_inv, law.integral
     out_pos, out_ref, out_att, out_state, out_rotor, acc = out.pos, out.ref, out.att, out.state, out.rotor, out.acc
     width = j1 - j0
     K = freqs.shape[0]
@@ -417,9 +419,7 @@ def _linear_block(j0, j1, refs, law, e0, phi, blocks, dt, n_samples, out):
             Y[7, q] = (X2[0, q] - E[2, q]) / g
             Y[8, q] = X0[3, q] - E[10, q]
         for q in range(width):
-            zi = (0.0, 0.0, 0.0, 0.0)
-            if integral:
-                zi = (E[12, q], E[13, q], E[14, q], E[15, q])
+            zi = integral_rows(E, q, integral)
             u0, u1, u2, u3 = law_inputs(
                 (E[0, q], E[1, q], E[2, q], E[3, q]), (E[4, q], E[5, q], E[6, q], E[7, q]), (E[8, q], E[9, q]),
                 (E[10, q], E[11, q]), zi, integral, X4[0, q], X4[1, q], X2[2, q], X2[3, q], gains, phys,
