@@ -335,8 +335,13 @@ class Session:
             waits = [w for w in (warmup.describe(sc.model), warmup.describe(other_model) if job.show_other else None) if w]
             if waits:
                 self.status.content = "**Computing the flight…** " + " ".join(waits)
+        variant = _variant(sc)
+        if variant and variant not in _FLOWN_VARIANTS:  # its own compiled loop: say why the wait
+            self.status.content = (f"**Computing the flight…** the first flight with {variant} on this server: its "
+                                   "simulator is compiled once (up to about 20 s on a new machine; cached afterwards).")  # fmt: skip
         ts = time.perf_counter()
         flight = fly(sc, DRAWN)
+        _FLOWN_VARIANTS.add(variant)
         other = None
         if job.show_other and note is None:
             other = fly(sc.with_(model=other_model))
@@ -425,6 +430,16 @@ class Session:
         self._closed = True
         self.worker.close(timeout=5.0)
         self.playback.stop(timeout=1.0)
+
+
+_FLOWN_VARIANTS: set[str] = set()  # the compiled loop variants flown in this process
+
+
+def _variant(sc: Scenario) -> str:
+    """The options that select their own compiled loop ('' for the default one)."""
+    c = sc.controller
+    words = [w for w, on in (("integral action", c.integral), ("flat feedforward", c.feedforward == "flat" and sc.model is Model.NONLINEAR)) if on]
+    return " and ".join(words) + (f" ({sc.model.value})" if words else "")
 
 
 def _pole_label(chain: str) -> str:
