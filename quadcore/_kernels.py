@@ -372,20 +372,21 @@ def _flat_if_on(s, ref, law, e, u, wk):
         return lambda s, ref, law, e, u, wk: False
 
     def on(s, ref, law, e, u, wk):
-        flat_input(s, ref, law, e, u, wk)
+        flat_input(s, ref, law.cphys, law.mix_inv, law.gains, law.integral, e, u, wk)
         return True
 
     return on
 
 
 @nb.njit(**JIT)
-def flat_input(s, ref, law, e, u, wk):
-    """The input of :func:`flat_reference` plus the thesis's feedback on the errors from its state
-    (a plain call, not inlined: each inlined copy costs compile time on a user's first flight)."""
-    cp = law.cphys
+def flat_input(s, ref, cp, mix_inv, gains, integral, e, u, wk):
+    """The input of :func:`flat_reference` (controller parameters ``cp``, its inverse mixer) plus
+    the thesis's feedback on the errors from its state. A plain call: inlined into the four
+    right-hand-side sites it made a first flat flight compile for 40 s (21 ms instead of 80 ms
+    for fig14's 21 drones once compiled)."""
     g = cp[0]
-    zi = integral_states(s, law.integral)
-    flat_reference(ref, cp, law.mix_inv, wk)
+    zi = integral_states(s, integral)
+    flat_reference(ref, cp, mix_inv, wk)
     # the thesis's error states, about the flat reference state (equal to eqs. 31–34 at hover)
     e[0] = wk[0] - s[0]
     e[1] = wk[1] - s[1]
@@ -400,7 +401,7 @@ def flat_input(s, ref, law, e, u, wk):
     e[10] = wk[10] - s[10]
     e[11] = wk[11] - s[11]
     eps1, eps2, eps3, eps4 = feedback(
-        (e[0], e[1], e[2], e[3]), (e[4], e[5], e[6], e[7]), (e[8], e[9]), (e[10], e[11]), zi, law.integral, law.gains
+        (e[0], e[1], e[2], e[3]), (e[4], e[5], e[6], e[7]), (e[8], e[9]), (e[10], e[11]), zi, integral, gains
     )
     m, Ixx, Iyy, Izz = cp[1], cp[2], cp[3], cp[4]
     u[0] = wk[12] - m * eps3
