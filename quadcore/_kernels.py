@@ -192,18 +192,6 @@ def _integral_states(s, integral):
     return lambda s, integral: (s[12], s[13], s[14], s[15])
 
 
-def state_size(integral):  # pragma: no cover - compiled via its overload
-    """12 numbers in a state, or 16 with the error integrals (a constant when compiling)."""
-    raise NotImplementedError
-
-
-@overload(state_size, inline="always")
-def _state_size(integral):
-    if not _on(integral):
-        return lambda integral: 12
-    return lambda integral: 16
-
-
 def integral_rows(E, q, integral):  # pragma: no cover - compiled via its overload
     """The error integrals of drone column ``q`` of the linear loop's errors ``E`` (16, width)."""
     raise NotImplementedError

@@ -32,7 +32,6 @@ from ._kernels import (
     law_inputs,
     reference_at,
     rotor_command,
-    state_size,
 )
 
 
@@ -134,7 +133,7 @@ def _rk4(refs, j, tau, h, s, k1, law, cs, rm, r1, e, u, w2, wk, stages, tmp, out
     """One RK4 step of the closed loop from (τ, s) with first stage k1 = f(τ, s) into ``out``;
     stages 2-4 go to ``stages`` (3, n_state) from one call site of the right-hand side. ``r1`` is
     left holding the reference at τ + h. Returns True if any stage saturated."""
-    ns = state_size(law.integral)
+    ns = s.shape[0]
     _ref(refs, j, tau + 0.5 * h, cs, rm)
     _ref(refs, j, tau + h, cs, r1)
     sat = False
@@ -177,7 +176,7 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
     lag = refs.lag
     H = dt * per_step
     h = H / n_sub
-    ns = state_size(law.integral)  # 12, or 16 with integral action (s0 has as many columns)
+    ns = s0.shape[1]  # 12, or 16 with integral action
     S = s0.copy()
     F = np.empty((n, ns))
     s = np.empty(ns)
