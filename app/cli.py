@@ -41,8 +41,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def cmd_analyze(args: argparse.Namespace) -> int:
     a = analysis_dict(_load(args.scenario))
     if args.json:
-        keys = ("controllability_rank", "observability_rank", "gains", "closed_loop_eigenvalues", "in_cone", "settling_times")
-        print(json.dumps({k: a[k] for k in keys}, indent=2))
+        drop = ("A", "B", "C", "K", "outputs", "units")  # the matrices: /api/analyze has them
+        print(json.dumps({k: v for k, v in a.items() if k not in drop}, indent=2))
     else:
         print(summary.plain(summary.analysis_rows(a)))
     return 0

@@ -48,6 +48,17 @@ def test_cli_json_out_and_bad_input(tmp_path):
     assert "--out" in h.stdout and "--model" in h.stdout
 
 
+def test_cli_analyze_prints_the_design_its_margins_and_json(tmp_path):
+    sc = tmp_path / "lqr.json"
+    sc.write_text(json.dumps({"controller": {"design": "lqr", "integral": True, "design_params": {"m": 0.55}}}))
+    r = _cli("analyze", str(sc))
+    assert r.returncode == 0, r.stderr
+    assert "LQR, integral action; designed for other parameters" in r.stdout and "margins:" in r.stdout
+    j = json.loads(_cli("analyze", str(sc), "--json").stdout)
+    assert j["design"] == "lqr" and len(j["closed_loop_eigenvalues"]) == 16 and set(j["margins"]) == {"x", "y", "z", "yaw"}
+    assert j["flown_closed_loop_eigenvalues"] != j["closed_loop_eigenvalues"] and "A" not in j
+
+
 def _get(url, data=None, timeout=30):
     req = urllib.request.Request(url, data=data, headers={"content-type": "application/json"} if data else {})
     with urllib.request.urlopen(req, timeout=timeout) as resp:

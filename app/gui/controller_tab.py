@@ -55,8 +55,10 @@ class ControllerTab:
                                              hint="the controller assumes this much more mass than the drone flown has")  # fmt: skip
             self.inertia_error = gui.add_slider("Design inertia error (%)", min=-50.0, max=50.0, step=1.0, initial_value=0.0,
                                                 hint="the controller assumes this much more inertia (all axes)")  # fmt: skip
+        self.max_saturation = gui.add_slider("Tune: rotors saturated at most (%)", min=0.0, max=50.0, step=0.5, initial_value=5.0,
+                                             hint="the share of the flight a tuned design may saturate a rotor")  # fmt: skip
         self.tune = gui.add_button("Find the fastest safe pole speed", hint="scale every pole together as fast as the "
-                                   "limits allow (tilt, safety distance, rotors saturated ≤ 5 % of the time), nonlinear model")  # fmt: skip
+                                   "limits allow (tilt, safety distance, the saturation share above), nonlinear model")  # fmt: skip
         self.tune_md = gui.add_markdown("")
         for h in (*[s for v in self.q.values() for s in v], *self.r.values(), self.mass_error, self.inertia_error):
             h.on_update(lambda _e: self._changed())
@@ -145,7 +147,7 @@ class ControllerTab:
 
         def work() -> None:
             try:
-                r = fastest_safe(sc, time_limit=TUNE_SECONDS, progress=progress)
+                r = fastest_safe(sc, max_saturation=self.max_saturation.value / 100.0, time_limit=TUNE_SECONDS, progress=progress)
                 self.last_tune = r
                 self.tune_md.content = "\n\n".join(f"**{k[0].upper() + k[1:]}**: {v}" for k, v in summary.tune_rows(r))
                 if r.pole_scale is not None:

@@ -9,7 +9,7 @@ from fastapi import APIRouter
 from fastapi.responses import JSONResponse
 
 from quadcore import SHAPES, START_KINDS, Scenario
-from quadcore.controller import CHAINS, DEFAULT_POLES, MAX_POLE, ControllerConfig
+from quadcore.controller import CHAINS, DEFAULT_POLES, DEFAULT_Q, DEFAULT_Q_INTEGRAL, DESIGNS, FEEDFORWARDS, INTEGRAL_POLE, MAX_POLE, ControllerConfig
 from quadcore.fields import describe
 from quadcore.formations import Formation
 from quadcore.metrics import WARNING_CODES, Limits
@@ -17,6 +17,7 @@ from quadcore.params import QuadParams
 from quadcore.scenario import field_catalog
 from quadcore.start import Start
 from quadcore.tracks import track_catalog
+from quadcore.tune import LIMITS as TUNE_LIMITS
 
 from ..resources import default_example, load_example, scenario_files
 from ..runs import Budget
@@ -45,6 +46,12 @@ def catalog() -> dict[str, Any]:
             "a pole is a number or [re, im]",
             "parameters": controller,
             "cone_angle": controller["cone_angle"],
+            "designs": DESIGNS,
+            "feedforwards": FEEDFORWARDS,
+            "default_lqr_q": {k: list(v) for k, v in DEFAULT_Q.items()},
+            "default_lqr_q_integral": {k: list(v) for k, v in DEFAULT_Q_INTEGRAL.items()},
+            "integral_poles": INTEGRAL_POLE,
+            "tune_limits": TUNE_LIMITS,
         },
         "duration": top["duration"],
         "sample_rate": top["sample_rate"],
