@@ -172,6 +172,8 @@ class TuneOut(BaseModel):
 
 class Health(BaseModel):
     status: Literal["ok"]
+    compiled: bool = Field(description="every simulator loop is compiled for this machine (false while serve's "
+                                       "background warm-up runs; a request meanwhile may wait for numba)")
 
 
 class Info(BaseModel):

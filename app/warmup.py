@@ -4,7 +4,9 @@ numba compiles each simulator on its first use on a machine (then loads it from 
 well under a second). :func:`start` flies a tiny flight per model in a background thread, the
 linear model first (it compiles in about half the time, so the designer can show a first
 picture with it); :func:`describe` says, while that runs, what is being prepared and about how
-long it takes, so that no wait is silent.
+long it takes, so that no wait is silent. Then it compiles the loops of the controller options
+(integral action, flat feedforward: each its own compiled loop), so that their first request on
+a new machine does not wait 15-20 s for numba; :func:`all_ready` says when everything is.
 """
 
 from __future__ import annotations
@@ -13,6 +15,14 @@ import threading
 import time
 
 from quadcore import Model, Scenario, run
+from quadcore.controller import ControllerConfig
+
+VARIANTS = (  # (model, controller) of each compiled loop beyond the two defaults
+    (Model.NONLINEAR, ControllerConfig(feedforward="flat")),
+    (Model.NONLINEAR, ControllerConfig(integral=True)),
+    (Model.LINEAR, ControllerConfig(integral=True)),
+    (Model.NONLINEAR, ControllerConfig(integral=True, feedforward="flat")),
+)
 
 # seconds to compile on the 2-core development machine, empty cache (benchmarks/bench_first_start.py)
 EXPECTED_S = {Model.NONLINEAR: 12.0, Model.LINEAR: 5.0}
@@ -24,6 +34,7 @@ _thread: threading.Thread | None = None
 
 
 _first_picture = threading.Event()
+_all_done = threading.Event()
 FIRST_PICTURE_WAIT_S = 15.0  # the nonlinear compile waits this long at most for the first picture
 
 
@@ -44,6 +55,17 @@ def _prepare(order: list[Model]) -> None:
         finally:  # should it fail, the sessions stop waiting: their own flight then reports the error
             with _lock:
                 _state[model] = "ready"
+    try:
+        for model, controller in VARIANTS:
+            run(Scenario(duration=1.0, model=model, controller=controller))
+    finally:
+        _all_done.set()
+
+
+def all_ready() -> bool:
+    """Whether every compiled loop, the options' too, is prepared (True without a warm-up)."""
+    with _lock:
+        return _thread is None or _all_done.is_set()
 
 
 def start() -> threading.Thread:

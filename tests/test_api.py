@@ -22,7 +22,7 @@ SMALL["sample_rate"] = 20.0
 
 
 def test_health_and_home():
-    assert client.get("/api/health").json() == {"status": "ok"}
+    assert client.get("/api/health").json() == {"status": "ok", "compiled": True}  # no warm-up in this process
     r = client.get("/")
     assert r.status_code == 200 and "formation-designer" in r.text and "/docs" in r.text
     docs = client.get("/docs")

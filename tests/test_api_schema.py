@@ -15,6 +15,7 @@ import subprocess
 import sys
 import threading
 import time
+import urllib.request
 from pathlib import Path
 
 import pytest
@@ -35,6 +36,13 @@ def api_url():
         url = m.group(1) if m else None
     assert url, "server did not start"
     threading.Thread(target=proc.stdout.read, daemon=True).start()
+    # requests must answer within schemathesis's response-time limit: let serve's background
+    # warm-up compile every loop first (on a fresh clone numba compiles each for 15-20 s, once)
+    t0 = time.time()
+    while not json.loads(urllib.request.urlopen(f"{url}/api/health", timeout=10).read())["compiled"]:
+        assert time.time() - t0 < 600, "the warm-up did not finish in 600 s"
+        time.sleep(1.0)
+    print(f"warm-up finished {time.time() - t0:.0f} s after the server started")
     yield url
     proc.terminate()
     proc.wait(10)

@@ -19,6 +19,7 @@ from quadcore.start import Start
 from quadcore.tracks import track_catalog
 from quadcore.tune import LIMITS as TUNE_LIMITS
 
+from .. import warmup
 from ..resources import default_example, load_example, scenario_files
 from ..runs import Budget
 from ..schemas import Catalog, ErrorResponse, Health, outputs_catalog, without_tuples
@@ -71,9 +72,9 @@ def get_catalog() -> dict[str, Any]:
     return catalog()
 
 
-@router.get("/health", summary="Liveness", response_model=Health)
-def health() -> dict[str, str]:
-    return {"status": "ok"}
+@router.get("/health", summary="Liveness, and whether the simulators are compiled yet", response_model=Health)
+def health() -> dict[str, Any]:
+    return {"status": "ok", "compiled": warmup.all_ready()}
 
 
 @router.get("/scenarios", summary="The thesis scenario files: name → description", response_model=dict[str, str])
