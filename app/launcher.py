@@ -24,10 +24,9 @@ def _bound_socket(host: str, port: int) -> socket.socket:
 def serve(*, host: str = DEFAULT_HOST, port: int = DEFAULT_API_PORT, gui_port: int = DEFAULT_GUI_PORT,
           scenario: str | None = None, open_gui: bool = True) -> None:  # fmt: skip
     sock = _bound_socket(host, port)
-    if open_gui:  # compile the simulators now, while the user opens the browser
-        from . import warmup
+    from . import warmup
 
-        warmup.start()
+    warmup.start(gui=open_gui)  # compile the simulators now, while the user opens the browser (or writes a request)
     api_port = sock.getsockname()[1]
     shown = f"[{host}]" if ":" in host else host
     designer_url = None

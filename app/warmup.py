@@ -68,10 +68,13 @@ def all_ready() -> bool:
         return _thread is None or _all_done.is_set()
 
 
-def start() -> threading.Thread:
-    """Prepare the linear, then the nonlinear simulator in a daemon thread (once per process)."""
+def start(*, gui: bool = True) -> threading.Thread:
+    """Prepare the linear, then the nonlinear simulator, then the options' loops in a daemon
+    thread (once per process). Without a designer (``gui`` False) nothing waits for a first picture."""
     global _thread
     with _lock:
+        if not gui:
+            _first_picture.set()
         if _thread is None:
             order = [Model.LINEAR, Model.NONLINEAR]
             for m in order:
