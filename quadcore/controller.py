@@ -64,13 +64,7 @@ def _check_chain(name: str, poles: Sequence[complex], *, extra: tuple[int, ...] 
     n = CHAINS[name]
     problems: list[tuple[str, str]] = []  # (field, message)
     if len(poles) - n not in extra:
-        if extra == (0, 1):
-            problems.append((where, f"needs exactly {n} poles ({n + 1} with controller.integral), got {len(poles)}"))
-        elif extra == (1,):
-            problems.append((where, f"needs exactly {n + 1} poles with controller.integral true (the chain's {n} and "
-                                    f"its integrator's), got {len(poles)}"))  # fmt: skip
-        else:
-            problems.append((where, f"needs exactly {n} poles (controller.integral is false), got {len(poles)}"))
+        problems.append((where, _count_message(n, len(poles), extra, "poles", " and its integrator's")))
     for i, p in enumerate(poles):
         if p.real >= 0:
             problems.append((f"{where}[{i}]", f"real part must be < 0 (stable), got {_fmt(p)}"))
@@ -90,6 +84,32 @@ def _check_chain(name: str, poles: Sequence[complex], *, extra: tuple[int, ...] 
     if problems:
         raise InputError(where, "; ".join(m if f == where else f"{f[len(where):]} {m}" for f, m in problems))
     return tuple(complex(p.real, 0.0) if abs(p.imag) <= 1e-12 else p for p in poles)
+
+
+def _count_message(n: int, got: int, extra: tuple[int, ...], noun: str, integrator: str, last: str = "") -> str:
+    """"needs exactly …" for a chain of length ``n`` given ``got`` entries, where ``extra`` says how
+    many beyond ``n`` are allowed: (0, 1) either, (1,) with integral action, (0,) without."""
+    what = {(0, 1): f"{n} {noun} ({n + 1} with controller.integral{last})",
+            (1,): f"{n + 1} {noun} with controller.integral true (the chain's {n}{integrator})",
+            (0,): f"{n} {noun} (controller.integral is false)"}[extra]  # fmt: skip
+    return f"needs exactly {what}, got {got}"
+
+
+def _chain_lists(data: Any, where: str, defaults: Mapping[str, Sequence[Any]], noun: str, shape: str) -> dict[str, list[Any]]:
+    """A JSON object of one list per chain (poles, weights): unknown chains refused by name,
+    absent ones at ``defaults``; ``shape`` says what the object must be."""
+    if not isinstance(data, Mapping):
+        raise InputError(where, f"must be an object {shape}")
+    unknown = set(data) - set(CHAINS)
+    if unknown:
+        raise InputError(f"{where}.{sorted(unknown, key=str)[0]}", f"unknown chain; allowed: {list(CHAINS)}")
+    out = {}
+    for name in CHAINS:
+        raw = data.get(name, defaults[name])
+        if not isinstance(raw, (list, tuple)):
+            raise InputError(f"{where}.{name}", f"must be a list of {CHAINS[name]} {noun}")
+        out[name] = list(raw)
+    return out
 
 
 def _fmt(p: complex) -> str:
@@ -114,18 +134,9 @@ class Poles:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, object]) -> Poles:
-        if not isinstance(data, Mapping):
-            raise InputError("controller.poles", "must be an object {x, y, z, yaw}")
-        unknown = set(data) - set(CHAINS)
-        if unknown:
-            raise InputError(f"controller.poles.{sorted(unknown)[0]}", f"unknown chain; allowed: {list(CHAINS)}")
-        chains = {}
-        for name in CHAINS:
-            raw = data.get(name, DEFAULT_POLES[name])
-            if not isinstance(raw, (list, tuple)):
-                raise InputError(f"controller.poles.{name}", f"must be a list of {CHAINS[name]} poles")
-            chains[name] = tuple(_parse_pole(v, f"controller.poles.{name}[{i}]") for i, v in enumerate(raw))
-        return cls(**chains)
+        lists = _chain_lists(data, "controller.poles", DEFAULT_POLES, "poles", "{x, y, z, yaw}")
+        return cls(**{name: tuple(_parse_pole(v, f"controller.poles.{name}[{i}]") for i, v in enumerate(raw))
+                      for name, raw in lists.items()})  # fmt: skip
 
     def to_dict(self) -> dict[str, list[float | list[float]]]:
         return {
@@ -319,6 +330,18 @@ MAX_WEIGHT = 1e12
 MIN_WEIGHT = 1e-9
 
 
+def _chain_order(weights: Sequence[float], integral: bool) -> list[float]:
+    """JSON order (integrator's weight last) → chain order (integrator first)."""
+    w = list(weights)
+    return w[-1:] + w[:-1] if integral else w
+
+
+def _json_order(chain: Sequence[float], integral: bool) -> tuple[float, ...]:
+    """Chain order → JSON order: the inverse of :func:`_chain_order`."""
+    w = list(chain)
+    return tuple(w[1:] + w[:1]) if integral else tuple(w)
+
+
 def _default_q(integral: bool) -> dict[str, tuple[float, ...]]:
     """Q whose LQR poles all have magnitude 2 rad/s (R = 1): for a chain of N integrators
     Q = diag(2^(2N), 2^(2N−2), …, 2^2) in chain order, listed here in the JSON order (the
@@ -326,8 +349,7 @@ def _default_q(integral: bool) -> dict[str, tuple[float, ...]]:
     out = {}
     for name, n in CHAINS.items():
         N = n + integral
-        chain_order = [2.0 ** (2 * (N - i)) for i in range(N)]
-        out[name] = tuple(chain_order[1:] + chain_order[:1]) if integral else tuple(chain_order)
+        out[name] = _json_order([2.0 ** (2 * (N - i)) for i in range(N)], integral)
     return out
 
 
@@ -338,12 +360,9 @@ DEFAULT_Q_INTEGRAL = _default_q(True)
 def _check_weights(name: str, values: Sequence[float], integral: bool | None) -> tuple[float, ...]:
     where = f"controller.lqr.q.{name}"
     n = CHAINS[name]
-    allowed = (n, n + 1) if integral is None else ((n + 1,) if integral else (n,))
-    if len(values) not in allowed:
-        what = {(n, n + 1): f"{n} weights ({n + 1} with controller.integral, the integrator's last)",
-                (n + 1,): f"{n + 1} weights with controller.integral true (the chain's {n}, then its integrator's)",
-                (n,): f"{n} weights (controller.integral is false)"}[allowed]  # fmt: skip
-        raise InputError(where, f"needs exactly {what}, got {len(values)}")
+    extra = (0, 1) if integral is None else ((1,) if integral else (0,))
+    if len(values) - n not in extra:
+        raise InputError(where, _count_message(n, len(values), extra, "weights", ", then its integrator's", last=", the integrator's last"))
     out = []
     for i, v in enumerate(values):
         if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) or not math.isfinite(v):
@@ -372,18 +391,8 @@ class StateWeights:
     def from_dict(cls, data: Any, where: str = "controller.lqr.q") -> StateWeights:
         if isinstance(data, StateWeights):
             return data
-        if not isinstance(data, Mapping):
-            raise InputError(where, "must be an object {x, y, z, yaw} of weight lists")
-        unknown = set(data) - set(CHAINS)
-        if unknown:
-            raise InputError(f"{where}.{sorted(unknown, key=str)[0]}", f"unknown chain; allowed: {list(CHAINS)}")
-        chains = {}
-        for name in CHAINS:
-            raw = data.get(name, DEFAULT_Q[name])
-            if not isinstance(raw, (list, tuple)):
-                raise InputError(f"{where}.{name}", f"must be a list of {CHAINS[name]} positive weights")
-            chains[name] = _check_weights(name, list(raw), None)
-        return cls(**chains)
+        lists = _chain_lists(data, where, DEFAULT_Q, "positive weights", "{x, y, z, yaw} of weight lists")
+        return cls(**{name: _check_weights(name, raw, None) for name, raw in lists.items()})
 
     def to_dict(self) -> dict[str, list[float]]:
         return {name: list(getattr(self, name)) for name in CHAINS}
@@ -455,8 +464,7 @@ class LqrWeights:
         for name in CHAINS:
             chain = _chain_order(getattr(self.q, name), integral)
             N = len(chain)
-            scaled = [w * factor ** (2 * (N - i)) for i, w in enumerate(chain)]
-            q[name] = tuple(scaled[1:] + scaled[:1]) if integral else tuple(scaled)
+            q[name] = _json_order([w * factor ** (2 * (N - i)) for i, w in enumerate(chain)], integral)
         return LqrWeights(q=_unchecked_weights(q), r=self.r)
 
 
@@ -466,12 +474,6 @@ def _unchecked_weights(q: dict[str, tuple[float, ...]]) -> StateWeights:
     for name in CHAINS:
         object.__setattr__(w, name, q[name])
     return w
-
-
-def _chain_order(weights: Sequence[float], integral: bool) -> list[float]:
-    """JSON order (integrator's weight last) → chain order (integrator first)."""
-    w = list(weights)
-    return w[-1:] + w[:-1] if integral else w
 
 
 def lqr_design(weights: LqrWeights, integral: bool) -> ControllerDesign:
@@ -550,10 +552,7 @@ def _parse_design_params(value: Any, where: str) -> QuadParams | None:
 
 
 def _dump_design_params(value: QuadParams | None) -> dict[str, Any] | None:
-    if value is None:
-        return None
-    table = QuadParams().to_dict()
-    return {k: v for k, v in value.to_dict().items() if v != table[k]}
+    return None if value is None else value.overrides()
 
 
 MAX_POLE_SCALE = 100.0

@@ -94,6 +94,12 @@ class QuadParams:
     def to_dict(self) -> dict[str, float | None]:
         return dump(self)
 
+    def overrides(self) -> dict[str, float | None]:
+        """Only the parameters that differ from Table 1 (the JSON form of ``params`` and
+        ``controller.design_params``)."""
+        table = QuadParams().to_dict()
+        return {k: v for k, v in self.to_dict().items() if v != table[k]}
+
     @classmethod
     def from_overrides(cls, overrides: Mapping[str, Any] | None) -> QuadParams:
         """Table 1 with some fields replaced; unknown names are refused by name."""

@@ -44,12 +44,6 @@ def _parse_params(value: Any, where: str) -> QuadParams:
     return value if isinstance(value, QuadParams) else build(QuadParams, value, where)
 
 
-def _params_overrides(params: QuadParams) -> dict[str, Any]:
-    """Only the parameters that differ from Table 1 (the JSON form of ``params``)."""
-    table = QuadParams().to_dict()
-    return {k: v for k, v in params.to_dict().items() if v != table[k]}
-
-
 @dataclass(frozen=True)
 class Scenario:
     """A whole design: what to fly, how, and for how long."""
@@ -70,7 +64,7 @@ class Scenario:
     sample_rate: float = declare(100.0, unit="Hz", doc="output samples per second", min=0.0, max=MAX_SAMPLE_RATE,
                                  min_exclusive=True, label="Sample rate", ui=(10.0, 200.0, 10.0))  # fmt: skip
     params: QuadParams = declare(kind=CUSTOM, factory=QuadParams, doc="quadcopter parameters that differ from Table 1",
-                                 custom=(_parse_params, _params_overrides, json_schema(QuadParams)))  # fmt: skip
+                                 custom=(_parse_params, QuadParams.overrides, json_schema(QuadParams)))  # fmt: skip
     limits: Limits = declare(kind=NESTED, nested=Limits, factory=Limits, doc="the safety limits a flight is judged by")
 
     CROSS_RULES: ClassVar[tuple[str, ...]] = (

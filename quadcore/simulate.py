@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _kernels, _loops
-from .controller import ControllerDesign
+from .controller import FEEDFORWARDS, ControllerDesign
 from .errors import InputError
 from .model import physics_vector
 from .params import QuadParams
@@ -159,8 +159,8 @@ def simulate(
     lag = np.ascontiguousarray(lag, dtype=float).reshape(n)
     refs = _kernels.Refs(terms.poly, terms.cos_amp, terms.sin_amp, terms.freqs, lag)
     cparams = params if design_params is None else design_params
-    if feedforward not in ("hover", "flat"):
-        raise InputError("controller.feedforward", f"unknown value {feedforward!r}; allowed: ['hover', 'flat']")
+    if feedforward not in FEEDFORWARDS:
+        raise InputError("controller.feedforward", f"unknown value {feedforward!r}; allowed: {list(FEEDFORWARDS)}")
     if model is Model.LINEAR and cparams != params:
         raise InputError("controller.design_params", "differs from params: the linear model flies the drone the "
                                                      "controller was designed for; choose the nonlinear model to fly another")  # fmt: skip
