@@ -22,13 +22,14 @@ def _analysis(controller: ControllerConfig, params: QuadParams) -> dict[str, Any
     lin = hover_linearization(params)
     eig = ctl.closed_loop_eigenvalues()
     flown = flown_eigenvalues(ctl, params, controller.design_params)
-    nominal = controller.design_params or params
+    same_drone = controller.design_params is None or controller.design_params == params
+    flown_margins = {k: m.to_dict() for k, m in margins(ctl, params, controller.design_params).items()}
     return {
         "design": controller.design,
         "integral": controller.integral,
         "feedforward": controller.feedforward,
         "pole_scale": controller.pole_scale,
-        "designed_for_flown_drone": controller.design_params is None or controller.design_params == params,
+        "designed_for_flown_drone": same_drone,
         "A": lin.A.tolist(),
         "B": lin.B.tolist(),
         "C": lin.C.tolist(),
@@ -40,8 +41,8 @@ def _analysis(controller: ControllerConfig, params: QuadParams) -> dict[str, Any
         "closed_loop_eigenvalues": [[float(e.real), float(e.imag)] for e in eig],
         "flown_closed_loop_eigenvalues": [[float(e.real), float(e.imag)] for e in flown],
         "flown_stable": bool(np.all(flown.real < 0)),
-        "margins": {k: m.to_dict() for k, m in margins(ctl, params, controller.design_params).items()},
-        "nominal_margins": {k: m.to_dict() for k, m in margins(ctl, nominal, None).items()},
+        "margins": flown_margins,
+        "nominal_margins": flown_margins if same_drone else {k: m.to_dict() for k, m in margins(ctl, controller.design_params or params).items()},
         "cone_angle": controller.cone_angle,
         "in_cone": ctl.in_cone(controller.cone_angle),
         "settling_times": ctl.settling_times(),

@@ -116,8 +116,7 @@ def fastest_safe(
     own = base.controller.pole_scale
     unit = base.controller.designed().fastest_rate / own  # the fastest pole at pole_scale 1
     top = MAX_POLE / unit  # the largest scale the declarations allow
-    trials: list[Trial] = []
-    cache: dict[float, Trial] = {}
+    cache: dict[float, Trial] = {}  # pole scale → its trial, in the order flown
 
     def fly(scale: float) -> Trial:
         scale = min(scale, top)
@@ -126,7 +125,6 @@ def fastest_safe(
         flight = run(base.with_(controller=replace(base.controller, pole_scale=scale)))
         broken, details = judge(flight, max_saturation)
         trial = Trial(scale, broken, details)
-        trials.append(trial)
         cache[scale] = trial
         if progress is not None:
             progress(trial)
@@ -134,6 +132,12 @@ def fastest_safe(
 
     def out_of_time() -> bool:
         return time.perf_counter() - t0 > time_limit
+
+    def next_unsafe(scale: float) -> float | None:
+        """The first unsafe scan speed above ``scale``; the largest allowed one if none (it may be
+        safe: the bisection then confirms it), None at the top."""
+        higher = [t.pole_scale for t in scan if t.pole_scale > scale and not t.safe]
+        return higher[0] if higher else (None if scale >= top else top)
 
     # scan upward at steps of √2 from an eighth of the design's speed: the safe speeds need not be
     # one interval (too slow a controller lags into its neighbours, too fast a one tilts and
@@ -150,11 +154,10 @@ def fastest_safe(
     safe = [t for t in scan if t.safe]
     if not safe:
         slowest = scan[0]
-        return TuneResult(None, None, slowest.broken, slowest, tuple(trials), not out_of_time(), time.perf_counter() - t0,
+        return TuneResult(None, None, slowest.broken, slowest, tuple(cache.values()), not out_of_time(), time.perf_counter() - t0,
                           f"no safe speed from pole_scale {slowest.pole_scale:.4g} up; at the slowest: {'; '.join(slowest.details)}")  # fmt: skip
     lo = safe[-1].pole_scale
-    above = [t for t in scan if t.pole_scale > lo]
-    hi: float | None = above[0].pole_scale if above else (None if lo >= top else top)
+    hi = next_unsafe(lo)
     converged = True
     beyond: Trial | None = None
     while True:
@@ -174,8 +177,7 @@ def fastest_safe(
         if not beyond.safe or out_of_time():
             break
         lo = beyond.pole_scale  # a safe stretch beyond the boundary: its top is further up
-        higher = [t.pole_scale for t in scan if t.pole_scale > lo and not t.safe]
-        hi = higher[0] if higher else (None if lo >= top else top)
+        hi = next_unsafe(lo)
     best = base.with_(controller=replace(base.controller, pole_scale=lo), model=scenario.model)
     elapsed = time.perf_counter() - t0
     if beyond is None or beyond.safe:
@@ -189,7 +191,7 @@ def fastest_safe(
                f"faster: {'; '.join(beyond.details)}")  # fmt: skip
         if not converged and hi is not None:
             msg += f" (the search stopped after {time_limit:g} s with the limit bracketed within {100 * (hi / lo - 1):.0f} %)"
-    return TuneResult(lo, best, binding, beyond, tuple(trials), converged, elapsed, msg)
+    return TuneResult(lo, best, binding, beyond, tuple(cache.values()), converged, elapsed, msg)
 
 
 __all__ = ["LIMITS", "Trial", "TuneResult", "fastest_safe", "judge"]
