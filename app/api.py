@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.openapi.docs import get_swagger_ui_html
@@ -10,10 +13,12 @@ from fastapi.staticfiles import StaticFiles
 from swagger_ui_bundle import swagger_ui_path
 
 from quadcore import InputError
+from quadcore.sweep import Engine
 
-from . import __version__
+from . import __version__, sweeps
 from .resources import static_dir
 from .routes import analyze, catalog, simulate, tune
+from .routes import sweeps as sweep_routes
 from .routes.body import BodyTooLarge
 from .schemas import Info
 
@@ -40,9 +45,20 @@ def validation_error_response(exc: RequestValidationError) -> JSONResponse:
     return JSONResponse(status_code=422, content={"detail": detail})
 
 
-def create_app(*, designer_url: str | None = None) -> FastAPI:
-    """Build the app. ``designer_url`` is where the browser designer runs (for the home page)."""
+def create_app(*, designer_url: str | None = None, engine: Engine | None = None,
+               sweep_seconds: float = sweeps.MAX_JOB_SECONDS) -> FastAPI:  # fmt: skip
+    """Build the app. ``designer_url`` is where the browser designer runs (for the home page);
+    ``engine`` where sweeps run (None: an embedded Dask cluster, made on the first sweep);
+    ``sweep_seconds`` the wall time of one sweep job."""
+    jobs = sweeps.Jobs(engine, time_limit=sweep_seconds)
+
+    @asynccontextmanager
+    async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
+        yield
+        jobs.shutdown()  # running sweeps are cancelled; jobs live in memory only
+
     app = FastAPI(
+        lifespan=lifespan,
         title="formation-designer",
         version=__version__,
         description="Quadcopter formation flight after Hesselmar & Brodin (KTH 2015): simulate the linear "
@@ -50,6 +66,7 @@ def create_app(*, designer_url: str | None = None) -> FastAPI:
         docs_url=None,  # served below from the package's Swagger UI, not a CDN
     )
     app.state.designer_url = designer_url
+    app.state.jobs = jobs
 
     @app.exception_handler(InputError)
     async def _input_error(request: Request, exc: InputError) -> JSONResponse:
@@ -63,6 +80,7 @@ def create_app(*, designer_url: str | None = None) -> FastAPI:
     app.include_router(analyze.router)
     app.include_router(catalog.router)
     app.include_router(tune.router)
+    app.include_router(sweep_routes.router)
 
     @app.get("/api/info", tags=["catalog"], summary="Where the designer runs", response_model=Info)
     def info() -> dict:

@@ -1,4 +1,4 @@
-"""The command line: ``formation-designer simulate|analyze|serve``."""
+"""The command line: ``formation-designer simulate|analyze|tune|sweep|serve``."""
 
 from __future__ import annotations
 
@@ -8,11 +8,13 @@ import sys
 from pathlib import Path
 
 from quadcore import InputError, Model, Scenario, run
+from quadcore.sweep import SCHEDULER_ENV
 
 from . import summary
 from .analysis import analysis_dict
 from .outputs import OutputOptions, format_for_path
 from .settings import DEFAULT_API_PORT, DEFAULT_GUI_PORT, DEFAULT_HOST
+from .sweeps import MAX_JOB_SECONDS
 
 
 def _load(path: str) -> Scenario:
@@ -72,13 +74,75 @@ def cmd_tune(args: argparse.Namespace) -> int:
     return 0 if r.pole_scale is not None else 3
 
 
+def _load_sweep(path: str):  # -> quadcore.sweep.Sweep
+    """A sweep JSON file; its ``base`` may be a scenario file's path (relative to the sweep file)
+    or a shipped scenario's name instead of the scenario itself."""
+    from quadcore.sweep import Sweep
+
+    from .resources import load_example, scenario_files
+
+    p = Path(path)
+    if not p.is_file():
+        raise InputError("SWEEP", f"no such file: {path}")
+    try:
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except json.JSONDecodeError as exc:
+        raise InputError("sweep", f"malformed JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+    if isinstance(data, dict) and isinstance(data.get("base"), str):
+        ref = data["base"]
+        if (p.parent / ref).is_file():
+            data["base"] = json.loads((p.parent / ref).read_text(encoding="utf-8"))
+        elif ref.removesuffix(".json") in scenario_files():
+            data["base"] = load_example(ref.removesuffix(".json"))
+        else:
+            raise InputError("base", f"no scenario file {ref!r} beside {path}, and no shipped scenario of that name")
+    return Sweep.from_dict(data)
+
+
+class _Bar:
+    """A progress bar on stderr (one line per 10 % where stderr is not a terminal)."""
+
+    def __init__(self) -> None:
+        self.tty = sys.stderr.isatty()
+        self.shown = -1
+
+    def __call__(self, p) -> None:  # p: quadcore.sweep.Progress
+        share = p.done / max(1, p.total)
+        left = p.elapsed * (1 - share) / share if share > 0 else float("nan")
+        text = f"  sweep [{'#' * int(30 * share):<30}] {p.done}/{p.total} designs, {p.elapsed:.1f} s, ~{left:.0f} s left"
+        if self.tty:
+            print("\r" + text, end="" if p.done < p.total else "\n", file=sys.stderr, flush=True)
+        elif int(10 * share) > self.shown:
+            self.shown = int(10 * share)
+            print(text, file=sys.stderr, flush=True)
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from quadcore.sweep import Engine, run_sweep
+
+    if args.out and not args.out.lower().endswith((".parquet", ".pq", ".csv", ".json")):
+        raise InputError("--out", f"name a .parquet, .csv or .json file, got {args.out!r}")
+    sweep = _load_sweep(args.sweep)
+    engine = Engine(scheduler=args.scheduler, threads=args.threads)
+    try:
+        table = run_sweep(sweep, engine=engine, progress=None if args.quiet else _Bar(), time_limit=args.time_limit)
+    finally:
+        engine.close()
+    print(summary.plain(summary.sweep_rows(table)))
+    if args.out:
+        table.write(args.out)
+        print(f"wrote {args.out} ({len(table.rows)} rows)")
+    return 0 if table.status == "done" else 3
+
+
 def cmd_serve(args: argparse.Namespace) -> int:
     from .launcher import serve
 
     if args.scenario:
         _load(args.scenario)  # a bad initial design is refused before anything starts
 
-    serve(host=args.host, port=args.port, gui_port=args.gui_port, scenario=args.scenario, open_gui=not args.no_gui)
+    serve(host=args.host, port=args.port, gui_port=args.gui_port, scenario=args.scenario, open_gui=not args.no_gui,
+          scheduler=args.scheduler, sweep_seconds=args.sweep_seconds)  # fmt: skip
     return 0
 
 
@@ -107,12 +171,22 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--out", help="write the tuned scenario JSON here")
     t.add_argument("--json", action="store_true", help="print the result as JSON (as POST /api/tune)")
     t.set_defaults(fn=cmd_tune)
+    w = sub.add_parser("sweep", help="fly many variations of a design on Dask and write one row per design")
+    w.add_argument("sweep", help="sweep JSON: {base, vary: [{path, values | min, max, count, scale}], mode, samples, seed}")
+    w.add_argument("--out", help="write the table: .parquet, .csv or .json")
+    w.add_argument("--scheduler", help=f"run on this Dask cluster (tcp://HOST:8786; default: ${SCHEDULER_ENV}, else an embedded one)")
+    w.add_argument("--threads", type=int, help="the embedded cluster's worker threads (default: one per core)")
+    w.add_argument("--time-limit", type=float, help="s; past it the sweep stops with the rows done (exit 3)")
+    w.add_argument("--quiet", action="store_true", help="no progress bar")
+    w.set_defaults(fn=cmd_sweep)
     v = sub.add_parser("serve", help="start the REST API and the browser designer")
     v.add_argument("--host", default=DEFAULT_HOST, help=f"address to bind (default {DEFAULT_HOST})")
     v.add_argument("--port", type=int, default=DEFAULT_API_PORT, help=f"REST API and home page port (default {DEFAULT_API_PORT}; 0 = any free)")
     v.add_argument("--gui-port", type=int, default=DEFAULT_GUI_PORT, help=f"3-D designer port (default {DEFAULT_GUI_PORT}; 0 = any free)")
     v.add_argument("--scenario", help="initial design (default: scenarios/designer_default.json, the thesis's 21-drone 3-D V with normal offsets)")
     v.add_argument("--no-gui", action="store_true", help="serve the REST API only")
+    v.add_argument("--scheduler", help=f"run sweeps on this Dask cluster (tcp://HOST:8786; default: ${SCHEDULER_ENV}, else embedded)")
+    v.add_argument("--sweep-seconds", type=float, default=MAX_JOB_SECONDS, help=f"s, wall time of one sweep job (default {MAX_JOB_SECONDS:g})")
     v.set_defaults(fn=cmd_serve)
     return ap
 

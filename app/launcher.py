@@ -7,8 +7,11 @@ import socket
 
 import uvicorn
 
+from quadcore.sweep import Engine
+
 from .api import create_app
 from .settings import DEFAULT_API_PORT, DEFAULT_GUI_PORT, DEFAULT_HOST
+from .sweeps import MAX_JOB_SECONDS
 
 
 def _bound_socket(host: str, port: int) -> socket.socket:
@@ -22,8 +25,10 @@ def _bound_socket(host: str, port: int) -> socket.socket:
 
 
 def serve(*, host: str = DEFAULT_HOST, port: int = DEFAULT_API_PORT, gui_port: int = DEFAULT_GUI_PORT,
-          scenario: str | None = None, open_gui: bool = True) -> None:  # fmt: skip
+          scenario: str | None = None, open_gui: bool = True, scheduler: str | None = None,
+          sweep_seconds: float = MAX_JOB_SECONDS) -> None:  # fmt: skip
     sock = _bound_socket(host, port)
+    engine = Engine(scheduler=scheduler)  # sweeps from the API and the designer share it (made on the first sweep)
     from . import warmup
 
     warmup.start(gui=open_gui)  # compile the simulators now, while the user opens the browser (or writes a request)
@@ -34,9 +39,9 @@ def serve(*, host: str = DEFAULT_HOST, port: int = DEFAULT_API_PORT, gui_port: i
     if open_gui:
         from .gui.designer import Designer  # viser only when the GUI is wanted
 
-        designer = Designer.start(host=host, port=gui_port, scenario_path=scenario)
+        designer = Designer.start(host=host, port=gui_port, scenario_path=scenario, engine=engine)
         designer_url = f"http://{shown}:{designer.port}/"
-    app = create_app(designer_url=designer_url)
+    app = create_app(designer_url=designer_url, engine=engine, sweep_seconds=sweep_seconds)
     print(f"formation-designer home:     http://{shown}:{api_port}/", flush=True)
     if designer_url:
         print(f"formation-designer designer: {designer_url}", flush=True)

@@ -206,6 +206,7 @@ class Catalog(BaseModel):
     warning_codes: dict[str, str]
     outputs: dict[str, Any]
     budget: dict[str, int]
+    sweeps: dict[str, Any] = Field(description="what a sweep may vary (numeric fields by path), its modes, result columns and bounds")
     default_scenario: dict[str, Any] = Field(description="the designer's starting design (a thesis figure)")
     scenarios: list[str]
 
@@ -215,3 +216,20 @@ def outputs_catalog() -> dict[str, Any]:
         "formats": {f.name: {"media_type": f.media_type, "suffix": f.suffix, "description": f.description} for f in FORMATS.values()},
         "extras": EXTRAS,
     }
+
+
+class SweepJobOut(BaseModel):
+    """A sweep job: its progress and, once finished, its table (GET with format=json)."""
+
+    id: str = Field(description="the job's id: GET/DELETE /api/sweeps/{id}")
+    status: Literal["running", "done", "cancelled", "timed_out", "failed"] = Field(
+        description="done: every design flown; cancelled (DELETE) and timed_out keep the rows done")
+    done: int = Field(description="designs flown so far")
+    total: int = Field(description="designs in the sweep")
+    elapsed: float = Field(description="s since the job started (until it finished)")
+    paths: list[str] = Field(description="the varied fields, the table's first columns after design")
+    error: str | None = Field(description="why a failed job failed")
+    engine: str | None = Field(description="where it ran (embedded or the scheduler's address, workers and threads)")
+    finished: bool = Field(description="no more rows will come")
+    columns: list[str] | None = Field(None, description="the table's columns (once finished)")
+    rows: list[dict[str, Any]] | None = Field(None, description="one object per design, in design order (once finished); NaN as null")

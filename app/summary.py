@@ -111,3 +111,35 @@ def tune_rows(r: Any) -> Rows:
         rows.append(("poles at the answer", poles))
     rows.append(("search", f"{len(r.trials)} nonlinear flights in {r.elapsed:.2f} s" + ("" if r.converged else " (stopped by its time limit)")))
     return rows
+
+
+def sweep_rows(t: Any) -> Rows:
+    """What a sweep found (``quadcore.sweep.SweepTable``): how many designs are safe, the best safe
+    one (fastest settling, then widest separation), where it ran and how fast."""
+    n = len(t.rows)
+    status = "" if t.status == "done" else f" (stopped: {t.status}, {n} of {t.total})"
+    counts: dict[str, int] = {}
+    for r in t.rows:
+        counts[r["status"]] = counts.get(r["status"], 0) + 1
+    rows = [("designs", f"{n} flown{status}: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))]
+    safe = [r for r in t.rows if r["safe"]]
+    rows.append(("safe", f"{len(safe)} of {n}"))
+    if safe:
+        def rank(r: dict[str, Any]) -> tuple[float, float]:
+            st = r["settling_time"]
+            return (st if st == st else float("inf"), -(r["min_separation"] if r["min_separation"] == r["min_separation"] else 0.0))
+
+        best = min(safe, key=rank)
+        values = ", ".join(f"{p} = {best[p]:g}" for p in t.paths)
+        st = "never settles" if best["settling_time"] != best["settling_time"] else f"settles in {best['settling_time']:.2f} s"
+        rows.append(("best safe", f"design {best['design']} ({values}): {st}, closest pair {best['min_separation']:.3f} m, "
+                                  f"tilt {best['max_tilt']:.1f}°"))  # fmt: skip
+    broken: dict[str, int] = {}
+    for r in t.rows:
+        for b in filter(None, r["broken"].split(";")):
+            broken[b] = broken.get(b, 0) + 1
+    if broken:
+        rows.append(("limits broken", ", ".join(f"{k} in {v}" for k, v in sorted(broken.items(), key=lambda kv: -kv[1]))))
+    rate = n / t.elapsed if t.elapsed > 0 else float("nan")
+    rows.append(("engine", f"{t.engine}; {t.elapsed:.2f} s, {rate:.0f} designs/s"))
+    return rows

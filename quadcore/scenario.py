@@ -28,7 +28,7 @@ from .fields import CHOICE, CUSTOM, INTEGER, NESTED, TEXT, Spec, build, declare,
 from .formations import MAX_DRONES, Formation
 from .metrics import FlightMetrics, Limits, flight_metrics
 from .params import QuadParams
-from .simulate import FlightResult, Model, simulate
+from .simulate import FlightResult, Model, Workspace, simulate
 from .start import Start
 from .tracks import DEFAULT_TRACK, KIND, NO_NORMAL, TRACKS, Circle, Track, evaluate, track_from_dict, tracks_schema
 
@@ -160,8 +160,9 @@ def prepare(scenario: Scenario):
     return terms, offsets.lag, s0
 
 
-def run(scenario: Scenario, *, record_states: bool = False, record_rotors: bool = False) -> Flight:
-    """Fly a scenario: design the controller, simulate, and measure."""
+def run(scenario: Scenario, *, record_states: bool = False, record_rotors: bool = False, workspace: Workspace | None = None) -> Flight:
+    """Fly a scenario: design the controller, simulate, and measure (``workspace``: reuse its
+    memory for the outputs, see :class:`~quadcore.simulate.Workspace`)."""
     ctl = scenario.controller.designed()
     terms, lag, s0 = prepare(scenario)
     result = simulate(
@@ -177,6 +178,7 @@ def run(scenario: Scenario, *, record_states: bool = False, record_rotors: bool 
         record_rotors=record_rotors,
         design_params=scenario.controller.design_params,
         feedforward=scenario.controller.feedforward,
+        workspace=workspace,
     )
     metrics = explain(scenario, flight_metrics(result, scenario.limits))
     return Flight(scenario=scenario, design=ctl, result=result, metrics=metrics)

@@ -104,6 +104,25 @@ def integrator_step(design: ControllerDesign, terms: TrackTerms, sample_step: fl
     return sample_step / n_sub, 1, n_sub
 
 
+class Workspace:
+    """Output memory kept from one flight to the next (a sweep's worker thread flies hundreds):
+    a flight given a workspace writes into the arrays of the previous one instead of fresh
+    memory, which the kernel would otherwise fault in page by page (about a third of a 21-drone
+    flight's time). The :class:`FlightResult` of such a flight views that memory: it is valid
+    until the next flight with the same workspace. Not shared between threads."""
+
+    def __init__(self) -> None:
+        self._flat: dict[str, np.ndarray] = {}
+
+    def empty(self, name: str, shape: tuple[int, ...]) -> np.ndarray:
+        """An uninitialised C-contiguous float array of ``shape`` (the same memory each time)."""
+        size = math.prod(shape)
+        flat = self._flat.get(name)
+        if flat is None or flat.size < size:
+            flat = self._flat[name] = np.empty(size)
+        return flat[:size].reshape(shape)
+
+
 PARALLEL_MIN_WORK = 400_000  # drone-samples (× RK4 stages per sample): below this, waking threads costs more
 
 
@@ -135,6 +154,7 @@ def simulate(
     record_rotors: bool = False,
     design_params: QuadParams | None = None,
     feedforward: str = "hover",
+    workspace: Workspace | None = None,
 ) -> FlightResult:
     """Fly n drones with the same controller, each on its own reference.
 
@@ -150,6 +170,7 @@ def simulate(
         states and mixer); None: ``params``, the drone flown.
     feedforward : ``"hover"`` (the thesis's) or ``"flat"`` (exact for the nonlinear model; the
         linear model's hover feedforward is already exact for it).
+    workspace : memory to reuse for the outputs (see :class:`Workspace`); None: fresh arrays.
     """
     model = Model(model)
     n_samples = _check_run(duration, sample_rate)
@@ -170,12 +191,16 @@ def simulate(
     ns = 16 if design.integral else 12
     if design.integral:  # the error integrals start at zero
         s0 = np.concatenate([s0, np.zeros((n, 4))], axis=1)
+
+    def alloc(shape: tuple[int, ...], name: str) -> np.ndarray:
+        return np.empty(shape) if workspace is None else workspace.empty(name, shape)
+
     out = _kernels.Outputs(
-        pos=np.empty((n_samples, n, 3)),
-        ref=np.empty((n_samples, n, 3)),
-        att=np.empty((n_samples, n, 3)),
-        state=np.empty((n_samples, n, 12)) if record_states else np.empty((1, 1, 12)),
-        rotor=np.empty((n_samples, n, 4)) if record_rotors else np.empty((1, 1, 4)),
+        pos=alloc((n_samples, n, 3), "pos"),
+        ref=alloc((n_samples, n, 3), "ref"),
+        att=alloc((n_samples, n, 3), "att"),
+        state=alloc((n_samples, n, 12), "state") if record_states else np.empty((1, 1, 12)),
+        rotor=alloc((n_samples, n, 4), "rotor") if record_rotors else np.empty((1, 1, 4)),
         acc=np.zeros((n, _kernels.N_ACC)),
     )
     ref0 = evaluate(terms, np.zeros(1), lag)[0]  # (n, 4, 5) at t = 0

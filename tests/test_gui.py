@@ -9,7 +9,7 @@ import viser
 from app.gui import poles as pole_patterns
 from app.gui.session import Session
 from app.resources import default_example
-from conftest import wait_until
+from conftest import SCENARIOS, wait_until
 from quadcore import Scenario, design
 
 
@@ -272,3 +272,55 @@ def test_controller_tab_lqr_integral_flat_and_tune(session):
     assert want is not None and c.last_tune.pole_scale == pytest.approx(want, rel=1e-12)
     assert wait_until(lambda: session.flight.scenario.controller.pole_scale == pytest.approx(want, rel=1e-12), 30)
     assert "fastest safe pole_scale" in c.tune_md.content
+
+
+def test_explore_tab_sweeps_one_and_two_fields_and_loads_a_picked_design(session):
+    """The Explore tab flies a grid of the design shown on the Dask engine, plots the metric with
+    the safe designs marked (a curve for one field, a heat map for two), and loads a picked design."""
+    from app.gui.explore_tab import CELL, NONE
+    from quadcore.sweep import Sweep, run_sweep
+
+    ex = session.explore
+    fig09 = json.loads((SCENARIOS / "fig09_circle_v3.json").read_text())
+    session.set_design({**fig09, "duration": 8.0, "start": {"kind": "reference"}})  # drones start on their paths
+    assert wait_until(lambda: session.flight.scenario.duration == 8.0, 30)
+    ex.a.value = "formation.spacing"
+    ex.a_min.value, ex.a_max.value, ex.a_count.value = 0.05, 1.25, 5
+    th = ex.start()
+    assert th is not None
+    th.join(120)
+    assert ex.table is not None and ex.table.status == "done" and len(ex.table.rows) == 5
+    want = run_sweep(Sweep.from_dict(ex.spec())).rows  # the same sweep, flown apart from the tab
+    assert [r["min_separation"] for r in ex.table.rows] == [r["min_separation"] for r in want]
+    assert ex.plot.visible and not ex.image.visible
+    x, all_, safe = ex.plot.data
+    np.testing.assert_allclose(x, [0.05, 0.35, 0.65, 0.95, 1.25])
+    assert np.array_equal(all_, [r["min_separation"] for r in want])
+    flags = np.array([r["safe"] for r in want])
+    assert not flags[0] and flags.any()  # 5 cm apart is unsafe; wider is safe
+    assert np.isnan(safe[~flags]).all() and np.array_equal(safe[flags], all_[flags])
+    assert "Explored** 5 of 5" in ex.status.content
+
+    ex.b.value = "controller.pole_scale"
+    assert ex.b_min.visible and ex.b_min.value < ex.b_max.value  # a default range around the design's value
+    ex.b_min.value, ex.b_max.value, ex.b_count.value = 0.5, 2.0, 3
+    ex.a_count.value = 4
+    ex.start().join(120)
+    assert len(ex.table.rows) == 12 and ex.image.visible and not ex.plot.visible
+    assert ex.image.image.shape == (3 * CELL, 4 * CELL, 3)
+    values, flags = ex.grid("min_separation")
+    assert values.shape == (4, 3) and values[1, 2] == ex.table.rows[1 * 3 + 2]["min_separation"]
+    ex.pick_a.value, ex.pick_b.value = 3, 1
+    assert "controller.pole_scale = 1.25" in ex.picked.content and "formation.spacing = 1.25" in ex.picked.content
+    ex.load_picked()
+    assert wait_until(lambda: session.flight.scenario.controller.pole_scale == 1.25 and session.flight.scenario.formation.spacing == 1.25, 30)
+    ex.b.value = NONE
+    assert not ex.b_min.visible
+
+
+def test_explore_tab_says_why_a_bad_range_is_not_flown(session):
+    ex = session.explore
+    ex.a.value = "formation.spacing"
+    ex.a_min.value, ex.a_max.value = 1.0, 0.5
+    assert ex.start() is None
+    assert "Not explored" in ex.status.content and "vary[0].max" in ex.status.content

@@ -9,14 +9,18 @@ from typing import Any
 
 import viser
 
+from quadcore.sweep import Engine
+
 from ..resources import DEFAULT_SCENARIO, default_example
 from ..settings import DEFAULT_GUI_PORT, DEFAULT_HOST
 from .session import Session
 
 
 class Designer:
-    def __init__(self, server: viser.ViserServer, initial: dict[str, Any], preset: str | None = None) -> None:
+    def __init__(self, server: viser.ViserServer, initial: dict[str, Any], preset: str | None = None,
+                 engine: Engine | None = None) -> None:  # fmt: skip
         self.server = server
+        self.engine = engine  # the sweeps' engine (shared with the API under serve)
         self.initial = initial
         self.preset = preset  # the shipped scenario the initial design is, if it is one
         self.sessions: dict[int, Session] = {}
@@ -29,17 +33,18 @@ class Designer:
         server.on_client_disconnect(self._disconnect)
 
     @classmethod
-    def start(cls, *, host: str = DEFAULT_HOST, port: int = DEFAULT_GUI_PORT, scenario_path: str | None = None) -> Designer:
+    def start(cls, *, host: str = DEFAULT_HOST, port: int = DEFAULT_GUI_PORT, scenario_path: str | None = None,
+              engine: Engine | None = None) -> Designer:  # fmt: skip
         initial = json.loads(Path(scenario_path).read_text()) if scenario_path else default_example()
         server = viser.ViserServer(host=host, port=port, label="formation-designer", verbose=False)
-        return cls(server, initial, preset=None if scenario_path else DEFAULT_SCENARIO)
+        return cls(server, initial, preset=None if scenario_path else DEFAULT_SCENARIO, engine=engine)
 
     @property
     def port(self) -> int:
         return self.server.get_port()
 
     def _connect(self, client: viser.ClientHandle) -> None:
-        session = Session(client, self.initial, preset=self.preset)
+        session = Session(client, self.initial, preset=self.preset, engine=self.engine)
         with self._lock:
             self.sessions[client.client_id] = session
 

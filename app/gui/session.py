@@ -20,9 +20,10 @@ from quadcore import Flight, InputError, Model, Scenario
 from quadcore.controller import ControllerConfig
 from quadcore.fields import specs
 from quadcore.scenario import leaf_fields
+from quadcore.sweep import Engine
 from quadcore.tracks import TRACKS
 
-from .. import summary, warmup
+from .. import summary, sweeps, warmup
 from ..analysis import analysis_dict
 from ..outputs import OutputOptions
 from ..runs import check_budget, fly
@@ -30,6 +31,7 @@ from . import files, panels
 from . import poles as pole_patterns
 from .controller_tab import ControllerTab
 from .controls import Controls
+from .explore_tab import ExploreTab
 from .playback import Playback
 from .scene import SceneDrawer
 from .worker import LatestWins
@@ -70,8 +72,9 @@ TRACK_PARAMS = [path.split(".", 1)[1] for path, leaf in LEAVES.items() if leaf.k
 class Session:
     """The designer for one target (client tab or server)."""
 
-    def __init__(self, target: Any, initial: dict[str, Any], preset: str | None = None) -> None:
+    def __init__(self, target: Any, initial: dict[str, Any], preset: str | None = None, engine: Engine | None = None) -> None:
         self.target = target
+        self._engine = engine  # where the Explore tab's sweeps run (None: the app's shared embedded engine)
         self.gui = target.gui
         # guards the drawn flight: the worker replaces it while playback and the time slider
         # (other threads) pose its drones; reentrant because drawing also poses
@@ -147,6 +150,8 @@ class Session:
             self.analysis = g.add_markdown("")
         with tabs.add_tab("Controller"):
             self.ctl_tab = ControllerTab(g, self._add, self.pole_text, on_change=self.changed, set_pole_scale=self._set_pole_scale)
+        with tabs.add_tab("Explore"):
+            self.explore = ExploreTab(g, self._valid_design, lambda d: self.set_design(d), lambda: self._engine or sweeps.shared_engine())
         with tabs.add_tab("Model"):
             self._add("model")
             self._add("sample_rate")
@@ -276,6 +281,12 @@ class Session:
         h.max = max(h.max, value)
         h.min = min(h.min, value)
         h.value = value
+
+    def _valid_design(self) -> Scenario | None:
+        try:
+            return self.design()
+        except InputError:
+            return None
 
     def tune(self) -> threading.Thread | None:
         """Search the fastest safe pole speed of the design shown; its answer loads when found."""

@@ -16,10 +16,12 @@ from quadcore.metrics import WARNING_CODES, Limits
 from quadcore.params import QuadParams
 from quadcore.scenario import field_catalog
 from quadcore.start import Start
+from quadcore.sweep import COLUMNS as SWEEP_COLUMNS
+from quadcore.sweep import MODES, SCALES, Sweep, sweepable
 from quadcore.tracks import track_catalog
 from quadcore.tune import LIMITS as TUNE_LIMITS
 
-from .. import warmup
+from .. import sweeps, warmup
 from ..resources import default_example, load_example, scenario_files
 from ..runs import Budget
 from ..schemas import Catalog, ErrorResponse, Health, outputs_catalog, without_tuples
@@ -62,6 +64,8 @@ def catalog() -> dict[str, Any]:
         "warning_codes": WARNING_CODES,
         "outputs": outputs_catalog(),
         "budget": Budget().to_dict(),
+        "sweeps": {"paths": sweepable(), "modes": list(MODES), "scales": list(SCALES), "columns": SWEEP_COLUMNS,
+                   "limits": sweeps.limits(), "cross_rules": list(Sweep.CROSS_RULES)},  # fmt: skip
         "default_scenario": default_example(),
         "scenarios": sorted(scenario_files()),
     }

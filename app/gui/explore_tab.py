@@ -1,0 +1,286 @@
+"""The designer's Explore tab: sweep one or two fields of the design shown over a range, flown on
+the Dask engine in the background, and see a metric as a curve (one field) or a heat map (two)
+with the safe designs marked; pick a point and load that design."""
+
+from __future__ import annotations
+
+import math
+import threading
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from quadcore import InputError, Scenario
+from quadcore.sweep import Engine, Progress, Sweep, SweepTable, design_scenario, designs, grid_axes, run_sweep, sweepable
+
+NONE = "(none)"
+METRICS: dict[str, str] = {
+    "min_separation": "closest pair (m)",
+    "max_tilt": "largest tilt (deg)",
+    "steady_error": "steady error (m)",
+    "settling_time": "settling time (s)",
+    "saturated_fraction": "rotor saturation (share)",
+}
+"""The metrics the tab can show: result columns of a sweep → label."""
+FIRST_FIELDS = ("formation.spacing", "controller.pole_scale", "formation.lag", "n_drones")  # the dropdowns' first entries
+MAX_POINTS = 40  # per field: up to 40 × 40 = 1,600 designs from the designer
+SWEEP_SECONDS = 300.0
+CELL = 14  # px per heat-map cell
+# a perceptually ordered map (viridis' anchors): low → high
+_MAP = np.array([[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]], dtype=float)
+
+
+def colour(v: np.ndarray) -> np.ndarray:
+    """(..., 3) uint8 colours of values in [0, 1] (NaN: grey)."""
+    x = np.clip(np.nan_to_num(v, nan=0.0), 0.0, 1.0) * (len(_MAP) - 1)
+    i = np.minimum(x.astype(int), len(_MAP) - 2)
+    f = (x - i)[..., None]
+    out = (_MAP[i] * (1 - f) + _MAP[i + 1] * f).astype(np.uint8)
+    out[np.isnan(v)] = (128, 128, 128)
+    return out
+
+
+def heat_map(values: np.ndarray, safe: np.ndarray, pick: tuple[int, int] | None = None) -> np.ndarray:
+    """An RGB image of ``values`` (n_a, n_b): field A across, field B up; unsafe cells hatched
+    dark, safe ones framed in white; the picked cell outlined in red."""
+    n_a, n_b = values.shape
+    finite = values[np.isfinite(values)]
+    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    norm = (values - lo) / (hi - lo) if hi > lo else np.where(np.isfinite(values), 0.5, np.nan)
+    img = np.repeat(np.repeat(colour(norm.T[::-1]), CELL, axis=0), CELL, axis=1)  # rows: B from the top (high) down
+    yy, xx = np.mgrid[0:CELL, 0:CELL]
+    hatch = ((xx + yy) % 6) < 2
+    border = (xx == 0) | (yy == 0) | (xx == CELL - 1) | (yy == CELL - 1)
+    for a in range(n_a):
+        for b in range(n_b):
+            r, c = (n_b - 1 - b) * CELL, a * CELL
+            cell = img[r:r + CELL, c:c + CELL]
+            if safe[a, b]:
+                cell[border] = (255, 255, 255)
+            else:
+                cell[hatch] = (cell[hatch] * 0.35).astype(np.uint8)
+    if pick is not None:
+        a, b = pick
+        r, c = (n_b - 1 - b) * CELL, a * CELL
+        ring = (xx <= 1) | (yy <= 1) | (xx >= CELL - 2) | (yy >= CELL - 2)
+        img[r:r + CELL, c:c + CELL][ring] = (230, 30, 30)
+    return img
+
+
+class ExploreTab:
+    """Controls, the run in its own thread (progress, stop), the plot and the pick.
+    ``design`` gives the design shown (None if invalid), ``load`` loads a scenario dict."""
+
+    def __init__(self, gui: Any, design: Callable[[], Scenario | None], load: Callable[[dict[str, Any]], None],
+                 engine: Callable[[], Engine]) -> None:  # fmt: skip
+        self.gui = gui
+        self.design = design
+        self.load = load
+        self.engine = engine
+        fields = sweepable()
+        order = [*FIRST_FIELDS, *sorted(p for p in fields if p not in FIRST_FIELDS)]
+        self.fields = fields
+        gui.add_markdown("Fly the design shown over a range of one or two fields (on the Dask engine) and see where it is safe.")
+        self.a = gui.add_dropdown("Field A", options=order, initial_value=FIRST_FIELDS[0], hint="varied across")
+        self.a_min = gui.add_number("A from", initial_value=0.3)
+        self.a_max = gui.add_number("A to", initial_value=1.5)
+        self.a_count = gui.add_slider("A points", min=2, max=MAX_POINTS, step=1, initial_value=12)
+        self.b = gui.add_dropdown("Field B", options=(NONE, *order), initial_value=NONE, hint="varied up (a heat map); (none): a curve")
+        self.b_min = gui.add_number("B from", initial_value=0.5, visible=False)
+        self.b_max = gui.add_number("B to", initial_value=2.0, visible=False)
+        self.b_count = gui.add_slider("B points", min=2, max=MAX_POINTS, step=1, initial_value=8, visible=False)
+        self.metric = gui.add_dropdown("Metric", options=tuple(METRICS), initial_value="min_separation")
+        self.run_button = gui.add_button("Explore", hint="fly every combination (grid) in the background")
+        self.stop_button = gui.add_button("Stop", visible=False)
+        self.progress = gui.add_progress_bar(0.0, visible=False)
+        self.status = gui.add_markdown("")
+        self.plot = gui.add_uplot(data=(np.zeros(2), np.zeros(2), np.zeros(2)),
+                                  series=({"label": "A"}, {"label": "all", "stroke": "#4477aa", "width": 1},
+                                          {"label": "safe", "stroke": "#22aa44", "width": 3}),
+                                  scales={"x": {"time": False}}, aspect=1.4, visible=False)  # fmt: skip
+        self.image = gui.add_image(np.zeros((CELL, CELL, 3), dtype=np.uint8), label="heat map", visible=False)
+        self.legend = gui.add_markdown("")
+        self.pick_a = gui.add_slider("Pick: point along A", min=0, max=1, step=1, initial_value=0, visible=False)
+        self.pick_b = gui.add_slider("Pick: point along B", min=0, max=1, step=1, initial_value=0, visible=False)
+        self.picked = gui.add_markdown("")
+        self.load_button = gui.add_button("Load the picked design", visible=False)
+        self.sweep: Sweep | None = None
+        self.table: SweepTable | None = None
+        self.thread: threading.Thread | None = None
+        self._cancel = threading.Event()
+        self._lock = threading.Lock()
+        self.a.on_update(lambda _e: self._default_range(self.a, self.a_min, self.a_max))
+        self.b.on_update(lambda _e: self._b_changed())
+        self.metric.on_update(lambda _e: self._draw())
+        self.pick_a.on_update(lambda _e: self._draw())
+        self.pick_b.on_update(lambda _e: self._draw())
+        self.run_button.on_click(lambda _e: self.start())
+        self.stop_button.on_click(lambda _e: self._cancel.set())
+        self.load_button.on_click(lambda _e: self.load_picked())
+
+    # --- controls ------------------------------------------------------------------------------
+    def _b_changed(self) -> None:
+        on = self.b.value != NONE
+        for h in (self.b_min, self.b_max, self.b_count):
+            h.visible = on
+        if on:
+            self._default_range(self.b, self.b_min, self.b_max)
+
+    def _default_range(self, field: Any, lo: Any, hi: Any) -> None:
+        """Half to twice the design's value, inside the field's range."""
+        path = field.value
+        if path == NONE:
+            return
+        entry = self.fields[path]
+        sc = self.design()
+        v = _value(sc.to_dict() if sc else {}, path, entry.get("default"))
+        a, b = (v / 2, v * 2) if isinstance(v, (int, float)) and v > 0 else (0.0, 1.0)
+        if entry.get("min") is not None:
+            a = max(a, entry["min"])
+        if entry.get("max") is not None:
+            b = min(b, entry["max"])
+        lo.value, hi.value = float(f"{a:.4g}"), float(f"{b:.4g}")
+
+    def spec(self) -> dict[str, Any]:
+        """The sweep the controls describe (its base: the design shown)."""
+        sc = self.design()
+        if sc is None:
+            raise InputError("design", "the design shown is invalid: mend it before exploring")
+        vary = [{"path": self.a.value, "min": float(self.a_min.value), "max": float(self.a_max.value), "count": int(self.a_count.value)}]
+        if self.b.value != NONE:
+            vary.append({"path": self.b.value, "min": float(self.b_min.value), "max": float(self.b_max.value), "count": int(self.b_count.value)})
+        return {"base": sc.to_dict(), "vary": vary, "mode": "grid"}
+
+    # --- running --------------------------------------------------------------------------------
+    def start(self) -> threading.Thread | None:
+        """Fly the sweep in a thread (one at a time per tab); the plot shows it when done."""
+        if not self._lock.acquire(blocking=False):
+            return None
+        try:
+            sweep = Sweep.from_dict(self.spec())
+        except InputError as exc:
+            self.status.content = f"⚠️ **Not explored:** {exc}"
+            self._lock.release()
+            return None
+        self._cancel.clear()
+        self.sweep = sweep
+        self.progress.value, self.progress.visible, self.stop_button.visible = 0.0, True, True
+        self.status.content = f"**Exploring…** {sweep.n_designs} designs: starting the engine."
+        self.thread = threading.Thread(target=self._run, args=(sweep,), name="explore", daemon=True)
+        self.thread.start()
+        return self.thread
+
+    def _run(self, sweep: Sweep) -> None:
+        def progress(p: Progress) -> None:
+            self.progress.value = 100.0 * p.done / max(1, p.total)
+            self.status.content = f"**Exploring…** {p.done} of {p.total} designs, {p.elapsed:.1f} s"
+
+        try:
+            table = run_sweep(sweep, engine=self.engine(), progress=progress, cancel=self._cancel, time_limit=SWEEP_SECONDS)
+            self.table = table
+            stopped = "" if table.status == "done" else f" (stopped: {table.status})"
+            n_safe = sum(r["safe"] for r in table.rows)
+            self.status.content = (f"**Explored** {len(table.rows)} of {table.total} designs in {table.elapsed:.1f} s{stopped}: "
+                                   f"{n_safe} safe. {table.engine}.")  # fmt: skip
+            self._setup_pick()
+            self._draw()
+        except Exception as exc:  # noqa: BLE001 - shown, the designer goes on
+            self.status.content = f"⚠️ **Explore failed:** {type(exc).__name__}: {exc}"
+        finally:
+            self.progress.visible, self.stop_button.visible = False, False
+            self._lock.release()
+
+    # --- showing ---------------------------------------------------------------------------------
+    def _axes(self) -> list[np.ndarray]:
+        assert self.sweep is not None
+        return grid_axes(self.sweep)
+
+    def _setup_pick(self) -> None:
+        axes = self._axes()
+        self.pick_a.max, self.pick_a.value, self.pick_a.visible = max(1, len(axes[0]) - 1), 0, True
+        two = len(axes) > 1
+        self.pick_b.visible = two
+        if two:
+            self.pick_b.max, self.pick_b.value = max(1, len(axes[1]) - 1), 0
+        self.load_button.visible = True
+
+    def grid(self, metric: str) -> tuple[np.ndarray, np.ndarray]:
+        """The metric and the safe flags on the sweep's grid, (n_a,) or (n_a, n_b); NaN where a
+        design was not flown (a stopped sweep) or has no value."""
+        assert self.sweep is not None and self.table is not None
+        shape = tuple(len(x) for x in self._axes())
+        values = np.full(math.prod(shape), np.nan)
+        safe = np.zeros(math.prod(shape), dtype=bool)
+        for r in self.table.rows:
+            values[r["design"]] = r[metric]
+            safe[r["design"]] = r["safe"]
+        return values.reshape(shape), safe.reshape(shape)
+
+    def picked_index(self) -> int:
+        axes = self._axes()
+        a = min(int(self.pick_a.value), len(axes[0]) - 1)
+        return a * len(axes[1]) + min(int(self.pick_b.value), len(axes[1]) - 1) if len(axes) > 1 else a
+
+    def _draw(self) -> None:
+        if self.sweep is None or self.table is None:
+            return
+        metric = self.metric.value
+        axes = self._axes()
+        values, safe = self.grid(metric)
+        label = METRICS[metric]
+        finite = values[np.isfinite(values)]
+        rng = f"{finite.min():.3g} … {finite.max():.3g}" if finite.size else "no values"
+        if len(axes) == 1:
+            self.image.visible = False
+            self.plot.series = ({"label": self.sweep.paths[0]}, {"label": label, "stroke": "#4477aa", "width": 1},
+                                {"label": "safe", "stroke": "#22aa44", "width": 4})  # fmt: skip
+            self.plot.data = (np.ascontiguousarray(axes[0], dtype=np.float64), np.ascontiguousarray(values, dtype=np.float64),
+                              np.where(safe, values, np.nan))  # fmt: skip
+            self.plot.title = f"{label} against {self.sweep.paths[0]}"
+            self.plot.visible = True
+            self.legend.content = f"{label}: {rng}. Thick green: the safe designs."
+        else:
+            self.plot.visible = False
+            pick = (min(int(self.pick_a.value), len(axes[0]) - 1), min(int(self.pick_b.value), len(axes[1]) - 1))
+            self.image.image = heat_map(values, safe, pick)
+            self.image.visible = True
+            a, b = self.sweep.paths
+            self.legend.content = (f"Across: **{a}** {axes[0][0]:g} … {axes[0][-1]:g}; up: **{b}** {axes[1][0]:g} … {axes[1][-1]:g}. "
+                                   f"Colour: {label}, dark blue {rng.replace(' … ', ' … yellow ')}. White frame: safe; "
+                                   "hatched: unsafe; grey: no value; red ring: the picked design.")  # fmt: skip
+        self._show_picked()
+
+    def _show_picked(self) -> None:
+        assert self.table is not None and self.sweep is not None
+        i = self.picked_index()
+        row = next((r for r in self.table.rows if r["design"] == i), None)
+        values = ", ".join(f"{p} = {x:g}" for p, x in zip(self.sweep.paths, _design_values(self.sweep, i), strict=True))
+        if row is None:
+            self.picked.content = f"Picked: {values} (not flown)"
+            return
+        verdict = "safe" if row["safe"] else f"unsafe ({row['broken'].replace(';', ', ')})" if row["broken"] else row["status"]
+        sep = "—" if row["min_separation"] != row["min_separation"] else f"{row['min_separation']:.3f} m"
+        self.picked.content = (f"Picked: {values}: **{verdict}**; closest pair {sep}, tilt {row['max_tilt']:.1f}°, "
+                               f"steady error {row['steady_error']:.3f} m.")  # fmt: skip
+
+    def load_picked(self) -> None:
+        if self.sweep is None:
+            return
+        self.load(design_scenario(self.sweep, self.picked_index()).to_dict())
+
+
+def _design_values(sweep: Sweep, index: int) -> list[float]:
+    return list(designs(sweep)[index])
+
+
+def _value(d: dict[str, Any], path: str, default: Any) -> Any:
+    node: Any = d
+    for p in path.split("."):
+        if not isinstance(node, dict) or p not in node:
+            return default
+        node = node[p]
+    return node
+
+
+__all__ = ["ExploreTab", "METRICS", "heat_map"]

@@ -1,0 +1,578 @@
+"""Design sweeps: many variations of one scenario, flown on a Dask cluster, one table row each.
+
+A sweep (JSON names kept stable for scripts)::
+
+    {"base": SCENARIO,
+     "vary": [{"path": "formation.spacing", "values": [0.4, 0.6, 0.8]},
+              {"path": "controller.pole_scale", "min": 0.5, "max": 4, "count": 8, "scale": "log"}],
+     "mode": "grid" | "random", "samples": 200, "seed": 0, "max_saturation": 0.05}
+
+A path names any numeric field of a scenario (:func:`quadcore.scenario.leaf_fields`, the one
+declaration of the fields; ``controller.pole_scale`` scales every pole). ``grid`` flies every
+combination (the first path varies slowest); ``random`` draws ``samples`` designs, each field
+independently: uniform in [min, max] (``log``: uniform in its logarithm), or one of ``values``.
+
+The pieces: :class:`Sweep` (the declaration, checked like a scenario), :func:`designs` (the
+enumeration), :func:`fly_rows` (a block of designs in one worker thread, the task the cluster
+runs) and :func:`run_sweep` (the Dask driver: embedded or an existing cluster). Dask is imported
+only when a sweep runs.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import functools
+import io
+import itertools
+import math
+import os
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .errors import InputError
+from .fields import CHOICE, CUSTOM, INTEGER, NUMBER, TEXT, build, declare, dump, json_schema, validate
+from .scenario import Leaf, Scenario, leaf_fields, run
+from .simulate import Workspace
+from .tune import judge
+
+MAX_FLIGHTS = 100_000  # designs in one sweep
+MAX_DRONE_SAMPLES = 5_000_000_000  # Σ drones × samples over a sweep's designs (≈ 6 min of 21-drone flights on 2 cores)
+MAX_VARY = 8  # fields varied together
+CHUNK_DRONE_SAMPLES = 1_500_000  # per task: ≈ 0.2 s of nonlinear flight, so that scheduling stays a small share
+TASKS_PER_THREAD = 4  # at least this many tasks per worker thread, so that the load evens out
+SCHEDULER_ENV = "FORMATION_DESIGNER_SCHEDULER"  # tcp://HOST:8786: run sweeps on that cluster
+
+SCALES = ("linear", "log")
+MODES = ("grid", "random")
+
+
+@functools.cache
+def _numeric_leaves() -> dict[str, Leaf]:
+    return {path: leaf for path, leaf in leaf_fields().items() if leaf.spec.kind in (NUMBER, INTEGER)}
+
+
+def sweepable() -> dict[str, dict[str, Any]]:
+    """The fields a sweep may vary, by path: their catalog entries (unit, range, default)."""
+    return {path: {**leaf.spec.catalog_entry(leaf.default), **({"kinds": list(leaf.kinds)} if leaf.kinds else {})}
+            for path, leaf in _numeric_leaves().items()}  # fmt: skip
+
+
+def _parse_values(value: Any, where: str) -> tuple[float, ...] | None:
+    if value is None:
+        return None
+    if not isinstance(value, (list, tuple)) or not value or len(value) > MAX_FLIGHTS:
+        raise InputError(where, f"must be a list of 1 to {MAX_FLIGHTS:,} numbers")
+    out = []
+    for i, v in enumerate(value):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            raise InputError(f"{where}[{i}]", f"must be a finite number, got {v!r}")
+        out.append(v)
+    return tuple(out)
+
+
+_VALUES_SCHEMA = {"anyOf": [{"type": "array", "items": {"type": "number"}, "minItems": 1, "maxItems": MAX_FLIGHTS}, {"type": "null"}]}
+
+
+@dataclass(frozen=True)
+class Vary:
+    """One field varied: a list of values, or a range [min, max] (``count`` points on a grid)."""
+
+    path: str = declare("", kind=TEXT, max_length=200, doc="dotted path of a numeric scenario field, e.g. formation.spacing")
+    values: tuple[float, ...] | None = declare(None, kind=CUSTOM, doc="the values to fly (instead of min/max)",
+                                               custom=(_parse_values, lambda v: None if v is None else list(v), _VALUES_SCHEMA))  # fmt: skip
+    min: float | None = declare(None, doc="smallest value of the range", nullable=True)
+    max: float | None = declare(None, doc="largest value of the range", nullable=True)
+    count: int = declare(10, kind=INTEGER, doc="grid points across the range (the grid mode)", min=1, max=MAX_FLIGHTS)
+    scale: str = declare("linear", kind=CHOICE, choices=SCALES, doc="linear: evenly spaced; log: evenly spaced in the logarithm")
+
+    def __post_init__(self) -> None:
+        validate(self, "")
+
+    def to_dict(self) -> dict[str, Any]:
+        out = dump(self)
+        return {k: v for k, v in out.items() if v is not None}
+
+
+def _parse_vary(value: Any, where: str) -> tuple[Vary, ...]:
+    if not isinstance(value, (list, tuple)) or not 1 <= len(value) <= MAX_VARY:
+        raise InputError(where, f"must be a list of 1 to {MAX_VARY} fields to vary")
+    return tuple(v if isinstance(v, Vary) else build(Vary, v, f"{where}[{i}]") for i, v in enumerate(value))
+
+
+def _parse_base(value: Any, where: str) -> Scenario:
+    if isinstance(value, Scenario):
+        return value
+    try:
+        return Scenario.from_dict(value)
+    except InputError as exc:
+        raise InputError(f"{where}.{exc.field}" if exc.field else where, exc.message) from None
+
+
+def _vary_schema() -> dict[str, Any]:
+    return {"type": "array", "items": json_schema(Vary), "minItems": 1, "maxItems": MAX_VARY}
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """Many variations of one design: what is varied, how the designs are chosen."""
+
+    base: Scenario = declare(kind=CUSTOM, factory=Scenario, doc="the design every variation starts from",
+                             custom=(_parse_base, Scenario.to_dict, {"type": "object", "description": "a scenario"}))  # fmt: skip
+    vary: tuple[Vary, ...] = declare(kind=CUSTOM, factory=lambda: (Vary("controller.pole_scale", min=0.5, max=2.0),),
+                                     doc="the fields varied", custom=(_parse_vary, lambda v: [x.to_dict() for x in v], _vary_schema()))  # fmt: skip
+    mode: str = declare("grid", kind=CHOICE, choices=MODES, doc="grid: every combination; random: independent random draws")
+    samples: int = declare(100, kind=INTEGER, doc="designs drawn (the random mode)", min=1, max=MAX_FLIGHTS)
+    seed: int = declare(0, kind=INTEGER, doc="seed of the random draws", min=0, max=2**63 - 1)
+    max_saturation: float = declare(0.05, unit="1", doc="largest share of samples a rotor may saturate in a safe design", min=0.0, max=1.0)
+
+    CROSS_RULES = (
+        "vary[i].path names a numeric scenario field (for a track parameter, one the base's track has); each path once",
+        "each vary entry gives values, or min and max (min ≤ max; min > 0 on a log scale), inside the field's range",
+        f"at most {MAX_FLIGHTS:,} designs and {MAX_DRONE_SAMPLES:.0e} drone-samples (drones × samples) in all",
+    )
+
+    def __post_init__(self) -> None:
+        validate(self, "")
+        leaves = _numeric_leaves()
+        seen: set[str] = set()
+        for i, v in enumerate(self.vary):
+            where = f"vary[{i}]"
+            leaf = leaves.get(v.path)
+            if leaf is None:
+                near = [p for p in leaves if p.split(".")[-1] == v.path.split(".")[-1]]
+                hint = f" (did you mean {near[0]}?)" if near else ""
+                raise InputError(f"{where}.path", f"{v.path!r} is not a numeric scenario field{hint}; allowed: {sorted(leaves)}")
+            if leaf.kinds and self.base.track.kind not in leaf.kinds:
+                raise InputError(f"{where}.path", f"the base's {self.base.track.kind!r} track has no {v.path.split('.', 1)[1]!r}; "
+                                                  f"tracks that have it: {list(leaf.kinds)}")  # fmt: skip
+            if v.path in seen:
+                raise InputError(f"{where}.path", f"{v.path!r} is varied twice")
+            seen.add(v.path)
+            spec = leaf.spec
+            if v.values is not None:
+                if v.min is not None or v.max is not None:
+                    raise InputError(f"{where}.values", "give values or min and max, not both")
+                for k, x in enumerate(v.values):
+                    spec.check(x, f"{where}.values[{k}]")  # the field's own range, naming the entry
+                continue
+            if v.min is None or v.max is None:
+                raise InputError(f"{where}.{'min' if v.min is None else 'max'}", "give values, or both min and max")
+            for end in ("min", "max"):
+                x = getattr(v, end)
+                if not math.isfinite(x) or not spec.in_range(x):
+                    raise InputError(f"{where}.{end}", f"{v.path} must be in {spec.range_text()}, got {x:g}")
+            if v.min > v.max:
+                raise InputError(f"{where}.max", f"must be ≥ min = {v.min:g}, got {v.max:g}")
+            if v.scale == "log" and v.min <= 0:
+                raise InputError(f"{where}.min", f"must be > 0 on a log scale, got {v.min:g}")
+            if spec.kind == INTEGER and math.floor(v.max) < math.ceil(v.min):
+                raise InputError(f"{where}.max", f"{v.path} is an integer: [{v.min:g}, {v.max:g}] holds none")
+        n = self.n_designs
+        if n > MAX_FLIGHTS:
+            raise InputError("vary" if self.mode == "grid" else "samples", f"{n:,} designs; at most {MAX_FLIGHTS:,} in one sweep")
+        work = self.drone_samples()
+        if work > MAX_DRONE_SAMPLES:
+            raise InputError("vary" if self.mode == "grid" else "samples",
+                             f"{work:.3g} drone-samples (drones × samples over all designs); at most {MAX_DRONE_SAMPLES:.3g}")  # fmt: skip
+
+    # --- the designs ----------------------------------------------------------------------
+    @property
+    def paths(self) -> tuple[str, ...]:
+        return tuple(v.path for v in self.vary)
+
+    @property
+    def n_designs(self) -> int:
+        if self.mode == "random":
+            return self.samples
+        return math.prod(len(_grid_values(v)) for v in self.vary)
+
+    def drone_samples(self) -> float:
+        """Σ drones × samples over the designs (the work; ``n_drones``, ``duration`` and
+        ``sample_rate`` may be varied)."""
+        b = self.base
+        table = designs(self) if {"n_drones", "duration", "sample_rate"} & set(self.paths) else None
+        if table is None:
+            return float(self.n_designs) * b.n_drones * b.n_samples
+        col = {p: table[:, i] for i, p in enumerate(self.paths)}
+        n = col.get("n_drones", b.n_drones)
+        samples = np.round(col.get("duration", b.duration) * col.get("sample_rate", b.sample_rate)) + 1
+        return float(np.sum(n * samples))
+
+    # --- JSON -------------------------------------------------------------------------------
+    @classmethod
+    def from_dict(cls, data: Any) -> Sweep:
+        return build(cls, data, "")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dump(self)
+
+    @classmethod
+    def schema(cls) -> dict[str, Any]:
+        s = json_schema(cls)
+        s["title"] = "Sweep"
+        s["properties"]["base"] = {**Scenario.schema(), "description": "the design every variation starts from (a scenario)"}
+        s["description"] = "Many variations of one design. Rules: " + "; ".join(cls.CROSS_RULES) + "."
+        return s
+
+
+def _is_integer(path: str) -> bool:
+    return _numeric_leaves()[path].spec.kind == INTEGER
+
+
+def _grid_values(v: Vary) -> np.ndarray:
+    """The grid points of one varied field: evenly spaced (on a log scale: in the logarithm) and
+    rounded to 15 significant digits; an integer field's range: its distinct rounded points."""
+    if v.values is not None:
+        return np.asarray(v.values, dtype=float)
+    assert v.min is not None and v.max is not None
+    if v.scale == "log":
+        pts = np.geomspace(v.min, v.max, v.count)
+    else:
+        pts = np.linspace(v.min, v.max, v.count)
+    if _is_integer(v.path):
+        return np.unique(np.clip(np.round(pts), math.ceil(v.min), math.floor(v.max)))
+    # to 15 significant digits: 0.2 … 1.0 in 5 points gives 0.6, not linspace's 0.6000000000000001
+    return np.array([float(f"{x:.15g}") for x in pts])
+
+
+def grid_axes(sweep: Sweep) -> list[np.ndarray]:
+    """Each varied field's grid points, in ``sweep.paths`` order (a grid's designs are their product)."""
+    return [_grid_values(v) for v in sweep.vary]
+
+
+def designs(sweep: Sweep) -> np.ndarray:
+    """(n_designs, n_fields) values, one row per design, columns in ``sweep.paths`` order.
+
+    grid: the Cartesian product, the first field varying slowest (``itertools.product``).
+    random: ``numpy.random.default_rng(seed)`` draws each field in turn, ``samples`` values
+    each: ``uniform(min, max)``, on a log scale ``exp(uniform(ln min, ln max))``, an integer
+    field ``integers(ceil min, floor max + 1)``, a list of values ``choice(values)``.
+    """
+    if sweep.mode == "grid":
+        axes = grid_axes(sweep)
+        return np.array(list(itertools.product(*axes)), dtype=float).reshape(-1, len(axes))
+    rng = np.random.default_rng(sweep.seed)
+    cols = []
+    for v in sweep.vary:
+        n = sweep.samples
+        if v.values is not None:
+            cols.append(rng.choice(np.asarray(v.values, dtype=float), size=n))
+            continue
+        assert v.min is not None and v.max is not None
+        if _is_integer(v.path):
+            cols.append(rng.integers(math.ceil(v.min), math.floor(v.max) + 1, size=n).astype(float))
+        elif v.scale == "log":
+            cols.append(np.exp(rng.uniform(math.log(v.min), math.log(v.max), size=n)))
+        else:
+            cols.append(rng.uniform(v.min, v.max, size=n))
+    return np.stack(cols, axis=1)
+
+
+def design_dict(base: dict[str, Any], paths: Sequence[str], values: Sequence[float]) -> dict[str, Any]:
+    """The JSON of one design: ``base`` with each dotted path set (an integer field as an int)."""
+    d = copy.deepcopy(base)
+    for path, v in zip(paths, values, strict=True):
+        *parents, name = path.split(".")
+        node = d
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[name] = int(v) if _is_integer(path) else float(v)
+    return d
+
+
+def design_scenario(sweep: Sweep, index: int) -> Scenario:
+    """Design number ``index`` of a sweep as a scenario (what a row's values mean)."""
+    return Scenario.from_dict(design_dict(sweep.base.to_dict(), sweep.paths, designs(sweep)[index]))
+
+
+# --- one row per design -----------------------------------------------------------------------
+COLUMNS: dict[str, str] = {
+    "design": "the design's number in the enumeration",
+    "status": "ok | diverged | invalid (the values break a rule between fields: see message)",
+    "safe": "no divergence, tilt within limits.tilt_limit, no pair within limits.safety_distance, saturation ≤ max_saturation",
+    "broken": "the limits broken, ';'-separated (tune.LIMITS names)",
+    "settling_time": "s, when every drone's error stays below limits.settle_tolerance (NaN: never)",
+    "steady_error": "m, largest tracking error over the last 10 % of the flight",
+    "min_separation": "m, the closest any two drones came (NaN: one drone)",
+    "min_separation_i": "the closer pair's first drone (-1: none)",
+    "min_separation_j": "the closer pair's second drone (-1: none)",
+    "min_separation_time": "s, when they were closest",
+    "max_tilt": "deg, the largest tilt of any drone",
+    "saturated_fraction": "largest share of samples any drone's rotors spent saturated",
+    "diverged_at": "s, when the flight diverged (NaN: it did not)",
+    "message": "why a design is invalid, or what diverged",
+}
+"""The result columns after the varied fields (named by their paths), with their meaning."""
+
+INT_COLUMNS = ("design", "min_separation_i", "min_separation_j")
+TEXT_COLUMNS = ("status", "broken", "message")
+BOOL_COLUMNS = ("safe",)
+
+_local = threading.local()
+
+
+def _nan(v: float | None) -> float:
+    return math.nan if v is None else float(v)
+
+
+def fly_rows(base: dict[str, Any], paths: Sequence[str], values: Sequence[Sequence[float]], first: int,
+             max_saturation: float, nice: int = 0) -> list[dict[str, Any]]:  # fmt: skip
+    """Fly designs ``first``, ``first + 1``, … (``values``: one row of field values each) and
+    return their result rows: the task a cluster's worker runs. The thread keeps its output
+    memory from one flight to the next (:class:`~quadcore.simulate.Workspace`); ``nice`` > 0
+    lowers the worker thread's CPU priority (Linux), so that a server's requests come first."""
+    ws = getattr(_local, "workspace", None)
+    if ws is None:
+        ws = _local.workspace = Workspace()
+    if nice > 0 and getattr(_local, "nice", 0) < nice and hasattr(os, "setpriority"):
+        try:
+            os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), nice)  # this thread only (Linux)
+            _local.nice = nice
+        except OSError:  # pragma: no cover - not permitted
+            pass
+    rows = []
+    for k, vals in enumerate(values):
+        row: dict[str, Any] = {"design": first + k}
+        row.update({p: (int(v) if _is_integer(p) else float(v)) for p, v in zip(paths, vals, strict=True)})
+        try:
+            sc = Scenario.from_dict(design_dict(base, paths, vals))
+        except InputError as exc:
+            row.update(_empty_result("invalid", str(exc)))
+            rows.append(row)
+            continue
+        flight = run(sc, workspace=ws)
+        row.update(result_row(flight, max_saturation))
+        rows.append(row)
+    return rows
+
+
+def _empty_result(status: str, message: str) -> dict[str, Any]:
+    return {"status": status, "safe": False, "broken": "", "settling_time": math.nan, "steady_error": math.nan,
+            "min_separation": math.nan, "min_separation_i": -1, "min_separation_j": -1, "min_separation_time": math.nan,
+            "max_tilt": math.nan, "saturated_fraction": math.nan, "diverged_at": math.nan, "message": message}  # fmt: skip
+
+
+def result_row(flight: Any, max_saturation: float) -> dict[str, Any]:
+    """The result columns of one flown design (``quadcore.scenario.Flight``)."""
+    m, r = flight.metrics, flight.result
+    broken, _ = judge(flight, max_saturation)
+    i, j = m.min_separation_pair or (-1, -1)
+    return {"status": r.status, "safe": not broken, "broken": ";".join(broken), "settling_time": _nan(m.settling_time),
+            "steady_error": m.steady_error, "min_separation": _nan(m.min_separation), "min_separation_i": i,
+            "min_separation_j": j, "min_separation_time": _nan(m.min_separation_time), "max_tilt": m.max_tilt,
+            "saturated_fraction": m.saturated_fraction, "diverged_at": _nan(r.diverged_at),
+            "message": "" if r.status == "ok" else r.message}  # fmt: skip
+
+
+# --- the table ----------------------------------------------------------------------------------
+@dataclass
+class SweepTable:
+    """The rows of a sweep as columns: the varied fields (by path), then :data:`COLUMNS`."""
+
+    paths: tuple[str, ...]
+    rows: list[dict[str, Any]]
+    status: str = "done"  # done | cancelled | timed_out
+    elapsed: float = 0.0  # s
+    engine: str = ""  # where it ran, in words
+    total: int = 0  # designs the sweep has (rows may be fewer when cancelled)
+
+    @property
+    def columns(self) -> list[str]:
+        return ["design", *self.paths, *[c for c in COLUMNS if c != "design"]]
+
+    def column(self, name: str) -> np.ndarray:
+        return np.array([r[name] for r in self.rows])
+
+    def records(self) -> list[dict[str, Any]]:
+        """The rows as JSON-ready dicts (NaN as None)."""
+        return [{c: (None if isinstance(r[c], float) and math.isnan(r[c]) else r[c]) for c in self.columns} for r in self.rows]
+
+    def to_csv(self) -> str:
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(self.columns)
+        for r in self.rows:
+            w.writerow(["" if isinstance(r[c], float) and math.isnan(r[c]) else (repr(r[c]) if isinstance(r[c], float) else r[c])
+                        for c in self.columns])  # fmt: skip
+        return buf.getvalue()
+
+    def to_arrow(self) -> Any:
+        import pyarrow as pa  # noqa: PLC0415 - only when a Parquet table is asked for
+
+        data: dict[str, Any] = {}
+        for c in self.columns:
+            vals = [r[c] for r in self.rows]
+            if c in INT_COLUMNS or (c in self.paths and _is_integer(c)):
+                data[c] = pa.array(vals, type=pa.int64())
+            elif c in TEXT_COLUMNS:
+                data[c] = pa.array(vals, type=pa.string())
+            elif c in BOOL_COLUMNS:
+                data[c] = pa.array(vals, type=pa.bool_())
+            else:
+                data[c] = pa.array(vals, type=pa.float64())
+        meta = {"status": self.status, "total": str(self.total), "engine": self.engine}
+        return pa.table(data).replace_schema_metadata({f"formation_designer.{k}": v for k, v in meta.items()})
+
+    def to_parquet(self) -> bytes:
+        import pyarrow.parquet as pq  # noqa: PLC0415
+
+        buf = io.BytesIO()
+        pq.write_table(self.to_arrow(), buf)
+        return buf.getvalue()
+
+    def write(self, path: str) -> None:
+        """To ``path``: Parquet for ``.parquet``/``.pq``, JSON for ``.json``, otherwise CSV."""
+        low = path.lower()
+        if low.endswith((".parquet", ".pq")):
+            data = self.to_parquet()
+        elif low.endswith(".json"):
+            import json  # noqa: PLC0415
+
+            data = json.dumps({"columns": self.columns, "rows": self.records(), "status": self.status}, allow_nan=False).encode()
+        else:
+            data = self.to_csv().encode()
+        with open(path, "wb") as f:
+            f.write(data)
+
+
+# --- the engine ------------------------------------------------------------------------------------
+@dataclass
+class Progress:
+    done: int  # designs flown
+    total: int
+    elapsed: float  # s
+
+
+@dataclass
+class Engine:
+    """Where sweeps run: an embedded Dask cluster of threads in this process (the default, sized
+    to the machine), or an existing cluster at ``scheduler`` (``tcp://HOST:8786``; the
+    environment variable ``FORMATION_DESIGNER_SCHEDULER`` sets it too). The client is made on
+    first use and kept; :meth:`close` ends it (and the embedded cluster)."""
+
+    scheduler: str | None = None
+    threads: int | None = None  # the embedded cluster's worker threads (None: one per core)
+    connect_timeout: float = 10.0  # s, waiting for an existing cluster's scheduler to answer
+    _client: Any = field(default=None, repr=False)
+    _cluster: Any = field(default=None, repr=False)
+    _lock: threading.Lock = field(default_factory=threading.Lock, repr=False)
+
+    @property
+    def address(self) -> str | None:
+        return self.scheduler or os.environ.get(SCHEDULER_ENV) or None
+
+    def client(self) -> Any:
+        with self._lock:
+            if self._client is None:
+                from distributed import Client, LocalCluster  # noqa: PLC0415 - Dask only when a sweep runs
+
+                if self.address:
+                    try:
+                        self._client = Client(self.address, timeout=self.connect_timeout, set_as_default=False)
+                    except OSError as exc:
+                        raise InputError("scheduler", f"no Dask scheduler answers at {self.address}: {exc}") from None
+                else:
+                    # threads: the flights release the GIL, and a thread needs no second copy of the
+                    # compiled kernels (a process loads them again: see benchmarks/bench_sweep.py)
+                    # in-process (inproc:// transport); the scheduler's and the worker's HTTP servers on loopback, any free port
+                    self._cluster = LocalCluster(processes=False, n_workers=1, threads_per_worker=self.threads or os.cpu_count() or 1,
+                                                 dashboard_address="127.0.0.1:0", worker_dashboard_address="127.0.0.1:0")  # fmt: skip
+                    self._client = Client(self._cluster, set_as_default=False)
+            return self._client
+
+    def describe(self) -> str:
+        c = self.client()
+        info = c.scheduler_info()
+        threads = sum(w.get("nthreads", 0) for w in info.get("workers", {}).values())
+        where = self.address or "embedded"
+        return f"{where}: {len(info.get('workers', {}))} worker(s), {threads} thread(s)"
+
+    def threads_total(self) -> int:
+        info = self.client().scheduler_info()
+        return max(1, sum(w.get("nthreads", 0) for w in info.get("workers", {}).values()))
+
+    def close(self) -> None:
+        with self._lock:
+            if self._client is not None:
+                self._client.close()
+            if self._cluster is not None:
+                self._cluster.close()
+            self._client = self._cluster = None
+
+
+def chunks(sweep: Sweep, threads: int) -> list[tuple[int, int]]:
+    """[start, stop) blocks of designs, one task each: about CHUNK_DRONE_SAMPLES of work, and at
+    least TASKS_PER_THREAD tasks per thread where there are designs enough."""
+    n = sweep.n_designs
+    per_design = max(1.0, sweep.drone_samples() / n)
+    size = max(1, min(int(CHUNK_DRONE_SAMPLES // per_design), math.ceil(n / (TASKS_PER_THREAD * threads))))
+    return [(a, min(n, a + size)) for a in range(0, n, size)]
+
+
+def run_sweep(
+    sweep: Sweep,
+    *,
+    engine: Engine | None = None,
+    progress: Callable[[Progress], None] | None = None,
+    cancel: threading.Event | None = None,
+    time_limit: float | None = None,
+    nice: int = 0,
+) -> SweepTable:
+    """Fly every design of ``sweep`` on ``engine`` (None: an embedded cluster made for this call
+    and closed after it) and return the table, rows in design order.
+
+    Work goes out in blocks of designs (:func:`chunks`); a worker that dies loses nothing, since
+    the scheduler gives its blocks to another. ``cancel`` (set from any thread) or ``time_limit``
+    (s) stops the sweep: blocks not started are cancelled, the table holds the rows done and says
+    ``cancelled`` / ``timed_out``.
+    """
+    from distributed import as_completed  # noqa: PLC0415
+
+    t0 = time.perf_counter()
+    own = engine is None
+    eng = engine or Engine()
+    try:
+        client = eng.client()
+        table = designs(sweep)
+        blocks = chunks(sweep, eng.threads_total())
+        base = sweep.base.to_dict()
+        futures = [client.submit(fly_rows, base, sweep.paths, table[a:b].tolist(), a, sweep.max_saturation, nice, pure=False)
+                   for a, b in blocks]  # fmt: skip
+        index = {f.key: i for i, f in enumerate(futures)}
+        got: dict[int, list[dict[str, Any]]] = {}
+        done = 0
+        status = "done"
+        ac = as_completed(futures, loop=client.loop)
+        while len(got) < len(futures):
+            if cancel is not None and cancel.is_set():
+                status = "cancelled"
+            elif time_limit is not None and time.perf_counter() - t0 > time_limit:
+                status = "timed_out"
+            if status != "done":
+                client.cancel([f for f in futures if index[f.key] not in got])
+                break
+            batch = ac.next_batch(block=False)
+            if not batch:
+                time.sleep(0.01)
+                continue
+            for f in batch:
+                rows = f.result()  # a block's own error (a bug, not bad input) ends the sweep with it
+                got[index[f.key]] = rows
+                done += len(rows)
+            if progress is not None:
+                progress(Progress(done, sweep.n_designs, time.perf_counter() - t0))
+        rows = [r for i in sorted(got) for r in got[i]]
+        return SweepTable(sweep.paths, rows, status, time.perf_counter() - t0, eng.describe(), sweep.n_designs)
+    finally:
+        if own:
+            eng.close()
+
+
+__all__ = ["COLUMNS", "sweepable", "Engine", "MAX_DRONE_SAMPLES", "MAX_FLIGHTS", "Progress", "Sweep", "SweepTable", "Vary", "design_scenario",
+           "designs", "fly_rows", "grid_axes", "run_sweep"]  # fmt: skip
