@@ -100,16 +100,15 @@ class Jobs:
         return list(self._jobs.values())
 
     def cancel(self, job_id: str, *, wait: float = 5.0) -> Job:
-        """Stop a running job (its blocks not started are dropped; it keeps the rows done), or
-        forget a finished one."""
+        """Stop a running job (its blocks not started are dropped) and forget it; the job
+        returned holds the rows done."""
         job = self.get(job_id)
         if job.status == "running":
             job.cancel.set()
             if job.thread is not None:
                 job.thread.join(wait)
-        else:
-            with self._lock:
-                self._jobs.pop(job_id, None)
+        with self._lock:
+            self._jobs.pop(job_id, None)
         return job
 
     def shutdown(self) -> None:

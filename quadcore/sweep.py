@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError
-from .fields import CHOICE, CUSTOM, INTEGER, NUMBER, TEXT, build, declare, dump, json_schema, validate
+from .fields import CHOICE, CUSTOM, INTEGER, NUMBER, build, declare, dump, json_schema, validate
 from .scenario import Leaf, Scenario, leaf_fields, run
 from .simulate import Workspace
 from .tune import judge
@@ -79,11 +79,22 @@ def _parse_values(value: Any, where: str) -> tuple[float, ...] | None:
 _VALUES_SCHEMA = {"anyOf": [{"type": "array", "items": {"type": "number"}, "minItems": 1, "maxItems": MAX_FLIGHTS}, {"type": "null"}]}
 
 
+def _parse_path(value: Any, where: str) -> str:
+    leaves = _numeric_leaves()
+    if not isinstance(value, str) or value not in leaves:
+        name = value.split(".")[-1] if isinstance(value, str) else None
+        near = [p for p in leaves if p.split(".")[-1] == name]
+        hint = f" (did you mean {near[0]}?)" if near else ""
+        raise InputError(where, f"{value!r} is not a numeric scenario field{hint}; allowed: {sorted(leaves)}")
+    return value
+
+
 @dataclass(frozen=True)
 class Vary:
     """One field varied: a list of values, or a range [min, max] (``count`` points on a grid)."""
 
-    path: str = declare("", kind=TEXT, max_length=200, doc="dotted path of a numeric scenario field, e.g. formation.spacing")
+    path: str = declare("formation.spacing", kind=CUSTOM, doc="dotted path of a numeric scenario field, e.g. formation.spacing",
+                        custom=(_parse_path, str, {"type": "string", "enum": sorted(_numeric_leaves())}))  # fmt: skip
     values: tuple[float, ...] | None = declare(None, kind=CUSTOM, doc="the values to fly (instead of min/max)",
                                                custom=(_parse_values, lambda v: None if v is None else list(v), _VALUES_SCHEMA))  # fmt: skip
     min: float | None = declare(None, doc="smallest value of the range", nullable=True)
@@ -128,7 +139,7 @@ class Sweep:
                                      doc="the fields varied", custom=(_parse_vary, lambda v: [x.to_dict() for x in v], _vary_schema()))  # fmt: skip
     mode: str = declare("grid", kind=CHOICE, choices=MODES, doc="grid: every combination; random: independent random draws")
     samples: int = declare(100, kind=INTEGER, doc="designs drawn (the random mode)", min=1, max=MAX_FLIGHTS)
-    seed: int = declare(0, kind=INTEGER, doc="seed of the random draws", min=0, max=2**63 - 1)
+    seed: int = declare(0, kind=INTEGER, doc="seed of the random draws", min=0, max=2**32 - 1)
     max_saturation: float = declare(0.05, unit="1", doc="largest share of samples a rotor may saturate in a safe design", min=0.0, max=1.0)
 
     CROSS_RULES = (
@@ -143,11 +154,7 @@ class Sweep:
         seen: set[str] = set()
         for i, v in enumerate(self.vary):
             where = f"vary[{i}]"
-            leaf = leaves.get(v.path)
-            if leaf is None:
-                near = [p for p in leaves if p.split(".")[-1] == v.path.split(".")[-1]]
-                hint = f" (did you mean {near[0]}?)" if near else ""
-                raise InputError(f"{where}.path", f"{v.path!r} is not a numeric scenario field{hint}; allowed: {sorted(leaves)}")
+            leaf = leaves[_parse_path(v.path, f"{where}.path")]
             if leaf.kinds and self.base.track.kind not in leaf.kinds:
                 raise InputError(f"{where}.path", f"the base's {self.base.track.kind!r} track has no {v.path.split('.', 1)[1]!r}; "
                                                   f"tracks that have it: {list(leaf.kinds)}")  # fmt: skip

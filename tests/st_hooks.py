@@ -98,11 +98,69 @@ def _controller_rules_hold(c) -> bool:
     return True
 
 
+SWEEP_TEST_WORK = 2_000_000  # drone-samples over a sweep's designs: larger positive sweeps are skipped
+
+
+def _in_range(x, f) -> bool:
+    lo, hi = f.get("min"), f.get("max")
+    if lo is not None and (x <= lo if f.get("min_exclusive") else x < lo):
+        return False
+    return not (hi is not None and (x >= hi if f.get("max_exclusive") else x > hi))
+
+
+def sweep_rules_hold(body) -> bool:
+    """The sweep's CROSS_RULES written out here (the fields' ranges read from their declarations,
+    the catalog's source), plus the test's work bound."""
+    if not isinstance(body, dict):
+        return True
+    from quadcore.sweep import sweepable
+
+    fields = sweepable()
+    base = body.get("base") or {}
+    if not rules_between_fields_hold(base):
+        return False
+    kind = (base.get("track") or {}).get("kind", "circle")
+    seen, designs = set(), 1
+    n, dur, rate = base.get("n_drones", 3), base.get("duration", 30.0), base.get("sample_rate", 100.0)
+    for v in body.get("vary") or [{}]:
+        path = v.get("path", "formation.spacing")
+        f = fields[path]
+        if path in seen or ("kinds" in f and kind not in f["kinds"]):
+            return False
+        seen.add(path)
+        values, lo, hi = v.get("values"), v.get("min"), v.get("max")
+        if values is not None:
+            if lo is not None or hi is not None or not all(_in_range(x, f) for x in values):
+                return False
+            if f["type"] == "integer" and any(float(x) != int(x) for x in values):
+                return False
+            pts = list(values)
+        else:
+            if lo is None or hi is None or lo > hi or not _in_range(lo, f) or not _in_range(hi, f):
+                return False
+            if v.get("scale") == "log" and lo <= 0:
+                return False
+            if f["type"] == "integer" and np.floor(hi) < np.ceil(lo):
+                return False
+            pts = [lo, hi]
+        designs *= len(values) if values is not None else v.get("count", 10)  # (≥ the distinct points of an integer range)
+        big = max(abs(x) for x in pts)
+        n = big if path == "n_drones" else n
+        dur = big if path == "duration" else dur
+        rate = big if path == "sample_rate" else rate
+    if body.get("mode") == "random":
+        designs = body.get("samples", 100)
+    return designs <= 100_000 and designs * n * (dur * rate + 1) <= SWEEP_TEST_WORK
+
+
 @schemathesis.hook
 def filter_case(ctx, case):
     """Positive cases must keep the rules between fields that the schema's description states."""
     if case.meta is not None and case.meta.generation.mode.is_positive:
-        return rules_between_fields_hold(case.body if isinstance(case.body, dict) else None)
+        body = case.body if isinstance(case.body, dict) else None
+        if case.operation.path == "/api/sweeps" and case.method.upper() == "POST":
+            return sweep_rules_hold(body)
+        return rules_between_fields_hold(body)
     return True
 
 

@@ -27,7 +27,8 @@ ST = Path(sys.executable).with_name("st")
 
 @pytest.fixture(scope="module")
 def api_url():
-    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", "0", "--no-gui"], cwd=ROOT,
+    # sweep jobs the fuzzing starts stop after 5 s, so that they do not slow the requests after them
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", "0", "--no-gui", "--sweep-seconds", "5"], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)  # fmt: skip
     url = None
     deadline = time.time() + 60

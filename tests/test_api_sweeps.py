@@ -80,9 +80,11 @@ def test_delete_cancels_a_running_job_and_only_a_few_run_at_once(client):
     for j in jobs:
         state = client.delete(f"/api/sweeps/{j['id']}").json()
         assert state["status"] == "cancelled" and 0 <= state["done"] < 5000 and state["finished"]
+        assert len(state["rows"]) == state["done"]  # the last answer holds the rows done
+        designs = [r["design"] for r in state["rows"]]
+        assert designs == sorted(set(designs))  # in design order, each once
+        assert client.get(f"/api/sweeps/{j['id']}").status_code == 404  # and the job is gone
     assert time.perf_counter() - t0 < 10
-    rows = client.get(f"/api/sweeps/{jobs[0]['id']}").json()["rows"]
-    assert len(rows) == client.get(f"/api/sweeps/{jobs[0]['id']}").json()["done"]  # the rows done stay
     assert client.post("/api/sweeps", json=SMALL).status_code == 202  # room again
 
 

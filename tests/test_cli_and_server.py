@@ -116,3 +116,43 @@ def test_health_answers_while_a_large_run_is_in_progress(api_server):
     th.join(120)
     assert done["status"] == 200
     assert health_times and min(health_times) < 0.5
+
+
+def test_a_sweep_job_on_real_uvicorn_while_the_api_answers(api_server):
+    """POST /api/sweeps answers 202 at once; while the sweep flies on the embedded Dask engine the
+    rest of the API answers; DELETE stops it; a small sweep's Parquet table reads in pandas."""
+    import io
+
+    import pandas as pd
+
+    fig14 = json.loads((SCENARIOS / "fig14_viviani_v21.json").read_text())
+    long = {"base": fig14, "vary": [{"path": "controller.pole_scale", "min": 0.5, "max": 1.5, "count": 3000}]}
+    status, body = _get(api_server + "/api/sweeps", json.dumps(long).encode())
+    job = json.loads(body)
+    assert status == 202 and job["status"] == "running" and job["total"] == 3000
+    url = f"{api_server}/api/sweeps/{job['id']}"
+    deadline = time.time() + 60
+    while json.loads(_get(url)[1])["done"] == 0 and time.time() < deadline:
+        time.sleep(0.2)
+    health_times = []
+    for _ in range(10):
+        t0 = time.perf_counter()
+        assert _get(api_server + "/api/health")[0] == 200
+        health_times.append(time.perf_counter() - t0)
+    small = {**json.loads((SCENARIOS / "fig09_circle_v3.json").read_text()), "duration": 5.0}
+    assert _get(api_server + "/api/simulate?output_rate=10", json.dumps(small).encode())[0] == 200
+    state = json.loads(_get(url)[1])
+    assert state["status"] == "running" and 0 < state["done"] < 3000  # the sweep was flying throughout
+    assert min(health_times) < 0.5
+    req = urllib.request.Request(url, method="DELETE")
+    with urllib.request.urlopen(req, timeout=30) as resp:
+        assert json.loads(resp.read())["status"] == "cancelled"
+
+    sweep = {"base": small, "vary": [{"path": "formation.spacing", "values": [0.5, 1.0]}]}
+    job = json.loads(_get(api_server + "/api/sweeps", json.dumps(sweep).encode())[1])
+    url = f"{api_server}/api/sweeps/{job['id']}"
+    deadline = time.time() + 60
+    while not json.loads(_get(url)[1])["finished"] and time.time() < deadline:
+        time.sleep(0.1)
+    table = pd.read_parquet(io.BytesIO(_get(url + "?format=parquet")[1]))
+    assert table["formation.spacing"].tolist() == [0.5, 1.0] and (table["status"] == "ok").all()

@@ -85,10 +85,13 @@ def get(request: Request, job_id: str,
 
 @router.delete("/sweeps/{job_id}", summary="Cancel a sweep", response_model=SweepJobOut, responses=NOT_FOUND)
 def cancel(request: Request, job_id: str) -> Any:
-    """A running job stops (blocks not started are dropped; the rows done stay readable); a
-    finished job is forgotten."""
+    """A running job stops (blocks not started are dropped) and the job is forgotten: this answer
+    is its last state, with the rows done (``status: cancelled``; a finished job's own status)."""
     try:
         job = _jobs(request).cancel(job_id)
     except KeyError:
         return _error(404, "job_id", f"no sweep job {job_id!r}")
-    return job.state()
+    state = job.state()
+    if job.table is not None:
+        state.update(columns=job.table.columns, rows=job.table.records())
+    return state
