@@ -115,7 +115,7 @@ def tune_rows(r: Any) -> Rows:
 
 def sweep_rows(t: Any) -> Rows:
     """What a sweep found (``quadcore.sweep.SweepTable``): how many designs are safe, the best safe
-    one (fastest settling, then widest separation), where it ran and how fast."""
+    one (settled soonest, then the smallest steady error), where it ran and how fast."""
     n = len(t.rows)
     status = "" if t.status == "done" else f" (stopped: {t.status}, {n} of {t.total})"
     counts: dict[str, int] = {}
@@ -125,15 +125,15 @@ def sweep_rows(t: Any) -> Rows:
     safe = [r for r in t.rows if r["safe"]]
     rows.append(("safe", f"{len(safe)} of {n}"))
     if safe:
-        def rank(r: dict[str, Any]) -> tuple[float, float]:
+        def rank(r: dict[str, Any]) -> tuple[float, float]:  # settled soonest, then the smallest steady error
             st = r["settling_time"]
-            return (st if st == st else float("inf"), -(r["min_separation"] if r["min_separation"] == r["min_separation"] else 0.0))
+            return (st if st == st else float("inf"), r["steady_error"])
 
         best = min(safe, key=rank)
         values = ", ".join(f"{p} = {best[p]:g}" for p in t.paths)
-        st = "never settles" if best["settling_time"] != best["settling_time"] else f"settles in {best['settling_time']:.2f} s"
-        rows.append(("best safe", f"design {best['design']} ({values}): {st}, closest pair {best['min_separation']:.3f} m, "
-                                  f"tilt {best['max_tilt']:.1f}°"))  # fmt: skip
+        st = "does not settle" if best["settling_time"] != best["settling_time"] else f"settles in {best['settling_time']:.2f} s"
+        rows.append(("best safe", f"design {best['design']} ({values}): {st}, steady error {best['steady_error']:.3f} m, "
+                                  f"closest pair {best['min_separation']:.3f} m, tilt {best['max_tilt']:.1f}°"))  # fmt: skip
     broken: dict[str, int] = {}
     for r in t.rows:
         for b in filter(None, r["broken"].split(";")):

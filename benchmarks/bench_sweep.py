@@ -1,7 +1,7 @@
 """Design sweeps: 400 designs of the fig14 design (21 drones, 30 s, nonlinear) flown by a sweep
 against the same designs run one by one with ``run()`` in a loop, as a user would otherwise.
 
-    python benchmarks/bench_sweep.py [--repeats 3]
+    python benchmarks/bench_sweep.py [--repeats 5]
 
 Every method runs as a fresh Python process (interpreter, imports, engine and worker start all
 included; the numba cache warm, as after a first run), so each row is what a user waits for:
@@ -92,7 +92,7 @@ def free_port() -> int:
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--repeats", type=int, default=5)
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp())
     spec = tmp / "sweep.json"
@@ -103,6 +103,17 @@ def main() -> None:
     n = 400
     subprocess.run([PY, str(tmp / "cli.py"), str(spec)], cwd=ROOT, capture_output=True, env={**os.environ, "PYTHONPATH": str(ROOT)})  # compile
 
+    methods = {
+        "loop of run() (baseline)": [PY, str(tmp / "loop.py"), str(spec)],
+        "sweep, embedded threads (default)": [PY, str(tmp / "cli.py"), str(spec)],
+        "sweep, embedded processes": [PY, str(tmp / "procs.py"), str(spec)],
+    }
+    results: dict[str, list[tuple[float, float]]] = {k: [] for k in methods}
+    for _ in range(args.repeats):  # interleaved, so that the machine's noise hits every method alike
+        for name, cmd in methods.items():
+            results[name].append(timed(cmd))
+
+    # then a loopback cluster that is already up (its idle processes would disturb the rows above)
     port = free_port()
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     procs = [subprocess.Popen([PY, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
@@ -113,18 +124,13 @@ def main() -> None:
                                        "--no-dashboard", "--host", "127.0.0.1"], env=env, cwd=tmp,
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))  # fmt: skip
     time.sleep(4.0)
-    methods = {
-        "loop of run() (baseline)": [PY, str(tmp / "loop.py"), str(spec)],
-        "sweep, embedded threads (default)": [PY, str(tmp / "cli.py"), str(spec)],
-        "sweep, embedded processes": [PY, str(tmp / "procs.py"), str(spec)],
-        "sweep, loopback cluster (2 workers)": [PY, str(tmp / "cli.py"), str(spec), "--scheduler", f"tcp://127.0.0.1:{port}"],
-    }
-    results: dict[str, list[tuple[float, float]]] = {k: [] for k in methods}
+    cluster = "sweep, loopback cluster (2 workers, already up)"
+    cmd = [PY, str(tmp / "cli.py"), str(spec), "--scheduler", f"tcp://127.0.0.1:{port}"]
+    results[cluster] = []
     try:
-        timed(methods["sweep, loopback cluster (2 workers)"])  # the workers load the kernels once
-        for _ in range(args.repeats):  # interleaved, so that the machine's noise hits every method alike
-            for name, cmd in methods.items():
-                results[name].append(timed(cmd))
+        timed(cmd)  # the workers load the kernels once
+        for _ in range(args.repeats):
+            results[cluster].append(timed(cmd))
     finally:
         for p in procs:
             p.terminate()

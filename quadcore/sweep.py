@@ -44,7 +44,7 @@ from .tune import judge
 MAX_FLIGHTS = 100_000  # designs in one sweep
 MAX_DRONE_SAMPLES = 5_000_000_000  # Σ drones × samples over a sweep's designs (≈ 6 min of 21-drone flights on 2 cores)
 MAX_VARY = 8  # fields varied together
-CHUNK_DRONE_SAMPLES = 1_500_000  # per task: ≈ 0.2 s of nonlinear flight, so that scheduling stays a small share
+CHUNK_DRONE_SAMPLES = 750_000  # per task: ≈ 0.15 s of nonlinear flight (scheduling a task costs ~1 ms; the last ones even out)
 TASKS_PER_THREAD = 4  # at least this many tasks per worker thread, so that the load evens out
 SCHEDULER_ENV = "FORMATION_DESIGNER_SCHEDULER"  # tcp://HOST:8786: run sweeps on that cluster
 

@@ -145,7 +145,8 @@ def test_designer_in_chromium(server):
         check_line_track_stays_in_view(page)
         check_red_means_now(page, server)
         check_one_click_download(page)
-        check_choosing_a_preset_loads_it(page)
+        check_choosing_a_preset_loads_it(page)  # (on the File tab the step before opened)
+        check_explore_draws_a_curve(page)
         browser.close()
 
 
@@ -219,6 +220,19 @@ def check_red_means_now(page, server):
 def _is_red(hexstr):
     r, g, b = (int(hexstr[i : i + 2], 16) for i in (0, 2, 4))
     return r > 150 and g < 40 and b < 40
+
+
+def check_explore_draws_a_curve(page):
+    """The Explore tab sweeps the design shown on the embedded Dask engine and draws the curve."""
+    page.get_by_role("tab", name="Explore").click()
+    _row_input(page, "A points").fill("4")
+    _row_input(page, "A points").press("Enter")
+    page.get_by_role("button", name="Explore").click()
+    page.wait_for_function("() => document.body.innerText.includes('Explored 4 of 4 designs')", timeout=150000, polling=500)
+    title = page.locator(".u-title", has_text="closest pair (m) against formation.spacing")
+    title.wait_for(state="visible", timeout=30000)  # the curve, drawn by uPlot
+    page.get_by_text("Pick: point along A", exact=True).last.scroll_into_view_if_needed()
+    page.screenshot(path=str(OUT / "explore.png"))
 
 
 def check_one_click_download(page):

@@ -277,7 +277,7 @@ def test_controller_tab_lqr_integral_flat_and_tune(session):
 def test_explore_tab_sweeps_one_and_two_fields_and_loads_a_picked_design(session):
     """The Explore tab flies a grid of the design shown on the Dask engine, plots the metric with
     the safe designs marked (a curve for one field, a heat map for two), and loads a picked design."""
-    from app.gui.explore_tab import CELL, NONE
+    from app.gui.explore_tab import NONE, cell_size
     from quadcore.sweep import Sweep, run_sweep
 
     ex = session.explore
@@ -293,12 +293,15 @@ def test_explore_tab_sweeps_one_and_two_fields_and_loads_a_picked_design(session
     want = run_sweep(Sweep.from_dict(ex.spec())).rows  # the same sweep, flown apart from the tab
     assert [r["min_separation"] for r in ex.table.rows] == [r["min_separation"] for r in want]
     assert ex.plot.visible and not ex.image.visible
-    x, all_, safe = ex.plot.data
+    x, all_, safe, picked = ex.plot.data
     np.testing.assert_allclose(x, [0.05, 0.35, 0.65, 0.95, 1.25])
     assert np.array_equal(all_, [r["min_separation"] for r in want])
     flags = np.array([r["safe"] for r in want])
     assert not flags[0] and flags.any()  # 5 cm apart is unsafe; wider is safe
-    assert np.isnan(safe[~flags]).all() and np.array_equal(safe[flags], all_[flags])
+    lo, hi = ex.plot.scales["y"]["range"]
+    assert lo < all_.min() and all_.max() < hi and not np.isnan(safe).any()  # uPlot gets no NaN
+    assert (safe[~flags] < lo).all() and np.array_equal(safe[flags], all_[flags])  # the unsafe sit below the chart
+    assert picked[0] == all_[0] and (picked[1:] < lo).all()  # the picked design (the first) in red
     assert "Explored** 5 of 5" in ex.status.content
 
     ex.b.value = "controller.pole_scale"
@@ -307,7 +310,8 @@ def test_explore_tab_sweeps_one_and_two_fields_and_loads_a_picked_design(session
     ex.a_count.value = 4
     ex.start().join(120)
     assert len(ex.table.rows) == 12 and ex.image.visible and not ex.plot.visible
-    assert ex.image.image.shape == (3 * CELL, 4 * CELL, 3)
+    c = cell_size(4)
+    assert ex.image.image.shape == (3 * c, 4 * c, 3)
     values, flags = ex.grid("min_separation")
     assert values.shape == (4, 3) and values[1, 2] == ex.table.rows[1 * 3 + 2]["min_separation"]
     ex.pick_a.value, ex.pick_b.value = 3, 1
@@ -324,3 +328,24 @@ def test_explore_tab_says_why_a_bad_range_is_not_flown(session):
     ex.a_min.value, ex.a_max.value = 1.0, 0.5
     assert ex.start() is None
     assert "Not explored" in ex.status.content and "vary[0].max" in ex.status.content
+
+
+def test_heat_map_orientation_colours_safe_frames_and_pick():
+    from app.gui.explore_tab import cell_size, heat_map
+
+    values = np.array([[0.0, 1.0], [2.0, 3.0], [4.0, 5.0]])  # (n_a = 3 across, n_b = 2 up)
+    safe = np.array([[True, False], [False, False], [False, True]])
+    img = heat_map(values, safe, pick=(1, 0))
+    px = cell_size(3)
+    assert img.shape == (2 * px, 3 * px, 3)
+
+    def centre(a, b):  # cell (a, b): A across from the left, B up from the bottom
+        return img[(1 - b) * px + px // 2 + 1, a * px + px // 2 - 1]
+
+    lo, hi = centre(0, 0), centre(2, 1)
+    assert tuple(lo) == (68, 1, 84) and tuple(hi) == (253, 231, 37)  # the lowest dark violet, the highest yellow
+    assert tuple(img[(1 - 0) * px, 0 * px]) == (255, 255, 255)  # a safe cell's frame
+    assert tuple(img[0, 0]) != (255, 255, 255)  # cell (0, 1) is unsafe: no frame
+    stripes = img[0:px, 0:px].reshape(-1, 3)
+    assert len({tuple(c) for c in stripes}) == 2  # unsafe: hatched in two shades
+    assert tuple(img[(1 - 0) * px, 1 * px]) == (230, 30, 30)  # the picked cell's ring

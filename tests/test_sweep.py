@@ -323,3 +323,16 @@ def test_cli_sweep_refuses_bad_input_naming_the_field(tmp_path):
     assert p.returncode == 2 and "vary[0].max" in p.stderr and "[-50, 50] m" in p.stderr
     p = subprocess.run([*CLI, "sweep", str(tmp_path / "s.json"), "--out", "t.xlsx"], cwd=ROOT, capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and "--out" in p.stderr
+
+
+def test_the_example_sweeps_load_and_the_readme_shows_the_first():
+    from app.cli import _load_sweep
+
+    files = sorted((ROOT / "sweeps").glob("*.json"))
+    assert len(files) >= 2
+    for f in files:
+        sw = _load_sweep(str(f))  # its base by a shipped scenario's name
+        assert sw.n_designs in (200, 400)
+    readme = (ROOT / "README.md").read_text()
+    shown = readme.split("`sweeps/fig14_spacing_pole_scale.json`:")[1].split("```json")[1].split("```")[0]
+    assert json.loads(shown) == json.loads((ROOT / "sweeps" / "fig14_spacing_pole_scale.json").read_text())

@@ -26,7 +26,7 @@ METRICS: dict[str, str] = {
 FIRST_FIELDS = ("formation.spacing", "controller.pole_scale", "formation.lag", "n_drones")  # the dropdowns' first entries
 MAX_POINTS = 40  # per field: up to 40 × 40 = 1,600 designs from the designer
 SWEEP_SECONDS = 300.0
-CELL = 14  # px per heat-map cell
+HEAT_WIDTH = 320  # px: a heat map about the panel's width (cells of 8 to 32 px)
 # a perceptually ordered map (viridis' anchors): low → high
 _MAP = np.array([[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]], dtype=float)
 
@@ -41,31 +41,48 @@ def colour(v: np.ndarray) -> np.ndarray:
     return out
 
 
+def cell_size(n_a: int) -> int:
+    return max(8, min(32, HEAT_WIDTH // max(1, n_a)))
+
+
 def heat_map(values: np.ndarray, safe: np.ndarray, pick: tuple[int, int] | None = None) -> np.ndarray:
     """An RGB image of ``values`` (n_a, n_b): field A across, field B up; unsafe cells hatched
     dark, safe ones framed in white; the picked cell outlined in red."""
     n_a, n_b = values.shape
+    px = cell_size(n_a)
     finite = values[np.isfinite(values)]
     lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
     norm = (values - lo) / (hi - lo) if hi > lo else np.where(np.isfinite(values), 0.5, np.nan)
-    img = np.repeat(np.repeat(colour(norm.T[::-1]), CELL, axis=0), CELL, axis=1)  # rows: B from the top (high) down
-    yy, xx = np.mgrid[0:CELL, 0:CELL]
-    hatch = ((xx + yy) % 6) < 2
-    border = (xx == 0) | (yy == 0) | (xx == CELL - 1) | (yy == CELL - 1)
+    img = np.repeat(np.repeat(colour(norm.T[::-1]), px, axis=0), px, axis=1)  # rows: B from the top (high) down
+    yy, xx = np.mgrid[0:px, 0:px]
+    hatch = ((xx + yy) % 6) < 2  # dark stripes
+    border = (xx == 0) | (yy == 0) | (xx == px - 1) | (yy == px - 1)
     for a in range(n_a):
         for b in range(n_b):
-            r, c = (n_b - 1 - b) * CELL, a * CELL
-            cell = img[r:r + CELL, c:c + CELL]
+            r, c = (n_b - 1 - b) * px, a * px
+            cell = img[r:r + px, c:c + px]
             if safe[a, b]:
                 cell[border] = (255, 255, 255)
             else:
                 cell[hatch] = (cell[hatch] * 0.35).astype(np.uint8)
     if pick is not None:
         a, b = pick
-        r, c = (n_b - 1 - b) * CELL, a * CELL
-        ring = (xx <= 1) | (yy <= 1) | (xx >= CELL - 2) | (yy >= CELL - 2)
-        img[r:r + CELL, c:c + CELL][ring] = (230, 30, 30)
+        r, c = (n_b - 1 - b) * px, a * px
+        ring = (xx <= 1) | (yy <= 1) | (xx >= px - 2) | (yy >= px - 2)
+        img[r:r + px, c:c + px][ring] = (230, 30, 30)
     return img
+
+
+def curve(values: np.ndarray, safe: np.ndarray) -> tuple[list[float], np.ndarray, np.ndarray]:
+    """The y range of a curve and its two series (every design; the safe ones): uPlot draws no
+    NaN (one poisons its scale), so a point with no value, or not safe, sits below the range."""
+    finite = values[np.isfinite(values)]
+    lo, hi = (float(finite.min()), float(finite.max())) if finite.size else (0.0, 1.0)
+    pad = 0.05 * (hi - lo) if hi > lo else max(abs(hi), 1.0) * 0.05
+    lo, hi = lo - pad, hi + pad
+    off = lo - 1e3 * (hi - lo)
+    all_ = np.where(np.isfinite(values), values, off)
+    return [lo, hi], np.ascontiguousarray(all_, dtype=np.float64), np.ascontiguousarray(np.where(safe, all_, off), dtype=np.float64)
 
 
 class ExploreTab:
@@ -99,7 +116,7 @@ class ExploreTab:
                                   series=({"label": "A"}, {"label": "all", "stroke": "#4477aa", "width": 1},
                                           {"label": "safe", "stroke": "#22aa44", "width": 3}),
                                   scales={"x": {"time": False}}, aspect=1.4, visible=False)  # fmt: skip
-        self.image = gui.add_image(np.zeros((CELL, CELL, 3), dtype=np.uint8), label="heat map", visible=False)
+        self.image = gui.add_image(np.zeros((8, 8, 3), dtype=np.uint8), label="heat map", visible=False)
         self.legend = gui.add_markdown("")
         self.pick_a = gui.add_slider("Pick: point along A", min=0, max=1, step=1, initial_value=0, visible=False)
         self.pick_b = gui.add_slider("Pick: point along B", min=0, max=1, step=1, initial_value=0, visible=False)
@@ -233,13 +250,21 @@ class ExploreTab:
         rng = f"{finite.min():.3g} … {finite.max():.3g}" if finite.size else "no values"
         if len(axes) == 1:
             self.image.visible = False
-            self.plot.series = ({"label": self.sweep.paths[0]}, {"label": label, "stroke": "#4477aa", "width": 1},
-                                {"label": "safe", "stroke": "#22aa44", "width": 4})  # fmt: skip
-            self.plot.data = (np.ascontiguousarray(axes[0], dtype=np.float64), np.ascontiguousarray(values, dtype=np.float64),
-                              np.where(safe, values, np.nan))  # fmt: skip
+            y_range, all_, safe_only = curve(values, safe)
+            gaps = bool(np.isnan(values).any())  # points alone where some designs have no value (no line into the gap)
+            pick = min(int(self.pick_a.value), len(axes[0]) - 1)
+            picked = np.full_like(all_, safe_only.min())
+            picked[pick] = all_[pick]
+            dot = {"show": True, "size": 11, "fill": "#22aa44"}
+            self.plot.series = ({"label": self.sweep.paths[0]},
+                                {"label": label, "stroke": "#4477aa", "width": 0 if gaps else 1, "points": {"show": True, "size": 5}},
+                                {"label": "safe", "stroke": "#22aa44", "width": 0, "points": dot},
+                                {"label": "picked", "stroke": "#e61e1e", "width": 0, "points": {**dot, "size": 7, "fill": "#e61e1e"}})  # fmt: skip
+            self.plot.scales = {"x": {"time": False}, "y": {"range": y_range}}
+            self.plot.data = (np.ascontiguousarray(axes[0], dtype=np.float64), all_, safe_only, picked)
             self.plot.title = f"{label} against {self.sweep.paths[0]}"
             self.plot.visible = True
-            self.legend.content = f"{label}: {rng}. Thick green: the safe designs."
+            self.legend.content = f"{label}: {rng}. Large green dots: the safe designs; red: the picked one."
         else:
             self.plot.visible = False
             pick = (min(int(self.pick_a.value), len(axes[0]) - 1), min(int(self.pick_b.value), len(axes[1]) - 1))
@@ -283,4 +308,4 @@ def _value(d: dict[str, Any], path: str, default: Any) -> Any:
     return node
 
 
-__all__ = ["ExploreTab", "METRICS", "heat_map"]
+__all__ = ["ExploreTab", "METRICS", "cell_size", "curve", "heat_map"]
