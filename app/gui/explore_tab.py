@@ -267,8 +267,8 @@ class ExploreTab:
             self.legend.content = f"{label}: {rng}. Large green dots: the safe designs; red: the picked one."
         else:
             self.plot.visible = False
-            pick = (min(int(self.pick_a.value), len(axes[0]) - 1), min(int(self.pick_b.value), len(axes[1]) - 1))
-            self.image.image = heat_map(values, safe, pick)
+            cell = (min(int(self.pick_a.value), len(axes[0]) - 1), min(int(self.pick_b.value), len(axes[1]) - 1))
+            self.image.image = heat_map(values, safe, cell)
             self.image.visible = True
             a, b = self.sweep.paths
             self.legend.content = (f"Across: **{a}** {axes[0][0]:g} … {axes[0][-1]:g}; up: **{b}** {axes[1][0]:g} … {axes[1][-1]:g}. "
