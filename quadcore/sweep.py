@@ -193,11 +193,19 @@ class Sweep:
     def paths(self) -> tuple[str, ...]:
         return tuple(v.path for v in self.vary)
 
+    @functools.cached_property
+    def axes(self) -> tuple[np.ndarray, ...]:
+        """Each varied field's grid points (read-only; computed once)."""
+        out = tuple(_grid_values(v) for v in self.vary)
+        for a in out:
+            a.flags.writeable = False
+        return out
+
     @property
     def n_designs(self) -> int:
         if self.mode == "random":
             return self.samples
-        return math.prod(len(_grid_values(v)) for v in self.vary)
+        return math.prod(len(a) for a in self.axes)
 
     def drone_samples(self) -> float:
         """Σ drones × samples over the designs (the work; ``n_drones``, ``duration`` and
@@ -250,7 +258,7 @@ def _grid_values(v: Vary) -> np.ndarray:
 
 def grid_axes(sweep: Sweep) -> list[np.ndarray]:
     """Each varied field's grid points, in ``sweep.paths`` order (a grid's designs are their product)."""
-    return [_grid_values(v) for v in sweep.vary]
+    return list(sweep.axes)
 
 
 def designs(sweep: Sweep) -> np.ndarray:
