@@ -130,7 +130,7 @@ def sweep_rows(t: Any) -> Rows:
             return (st if st == st else float("inf"), r["steady_error"])
 
         best = min(safe, key=rank)
-        values = ", ".join(f"{p} = {best[p]:g}" for p in t.paths)
+        values = ", ".join(f"{p} = {best[p]:g}" if isinstance(best[p], float) else f"{p} = {best[p]}" for p in t.paths)
         st = "does not settle" if best["settling_time"] != best["settling_time"] else f"settles in {best['settling_time']:.2f} s"
         rows.append(("best safe", f"design {best['design']} ({values}): {st}, steady error {best['steady_error']:.3f} m, "
                                   f"closest pair {best['min_separation']:.3f} m, tilt {best['max_tilt']:.1f}°"))  # fmt: skip

@@ -7,10 +7,11 @@ A sweep (JSON names kept stable for scripts)::
               {"path": "controller.pole_scale", "min": 0.5, "max": 4, "count": 8, "scale": "log"}],
      "mode": "grid" | "random", "samples": 200, "seed": 0, "max_saturation": 0.05}
 
-A path names any numeric field of a scenario (:func:`quadcore.scenario.leaf_fields`, the one
-declaration of the fields; ``controller.pole_scale`` scales every pole). ``grid`` flies every
-combination (the first path varies slowest); ``random`` draws ``samples`` designs, each field
-independently: uniform in [min, max] (``log``: uniform in its logarithm), or one of ``values``.
+A path names a number, a choice or a switch of a scenario (:func:`quadcore.scenario.leaf_fields`,
+the one declaration of the fields; ``controller.pole_scale`` scales every pole;
+``controller.feedforward``, ``model``, ``controller.integral`` take ``values``). ``grid`` flies
+every combination (the first path varies slowest); ``random`` draws ``samples`` designs, each
+field independently: uniform in [min, max] (``log``: uniform in its logarithm), or one of ``values``.
 
 The pieces: :class:`Sweep` (the declaration, checked like a scenario), :func:`designs` (the
 enumeration), :func:`fly_rows` (a block of designs in one worker thread, the task the cluster
@@ -36,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError
-from .fields import CHOICE, CUSTOM, INTEGER, NUMBER, build, declare, dump, json_schema, validate
+from .fields import BOOLEAN, CHOICE, CUSTOM, INTEGER, NUMBER, build, declare, dump, json_schema, validate
 from .scenario import Leaf, Scenario, leaf_fields, run
 from .simulate import Workspace
 from .tune import judge
@@ -52,40 +53,60 @@ SCALES = ("linear", "log")
 MODES = ("grid", "random")
 
 
+NUMERIC = (NUMBER, INTEGER)
+NOT_SWEPT = ("track.kind",)  # a track's kind decides which parameters it has: sweep a kind's own parameters instead
+
+
 @functools.cache
-def _numeric_leaves() -> dict[str, Leaf]:
-    return {path: leaf for path, leaf in leaf_fields().items() if leaf.spec.kind in (NUMBER, INTEGER)}
+def _leaves() -> dict[str, Leaf]:
+    """The fields a sweep may vary: numbers (a range or values), choices and switches (values)."""
+    return {path: leaf for path, leaf in leaf_fields().items()
+            if leaf.spec.kind in (*NUMERIC, CHOICE, BOOLEAN) and path not in NOT_SWEPT}  # fmt: skip
 
 
 def sweepable() -> dict[str, dict[str, Any]]:
-    """The fields a sweep may vary, by path: their catalog entries (unit, range, default)."""
+    """The fields a sweep may vary, by path: their catalog entries (type, unit, range or choices, default)."""
     return {path: {**leaf.spec.catalog_entry(leaf.default), **({"kinds": list(leaf.kinds)} if leaf.kinds else {})}
-            for path, leaf in _numeric_leaves().items()}  # fmt: skip
+            for path, leaf in _leaves().items()}  # fmt: skip
 
 
-def _parse_values(value: Any, where: str) -> tuple[float, ...] | None:
+def _kind(path: str) -> str:
+    return _leaves()[path].spec.kind
+
+
+def _plain(path: str, v: Any) -> Any:
+    """A design's value in its field's JSON type (the enumeration holds floats for numbers)."""
+    kind = _kind(path)
+    if kind == INTEGER:
+        return int(v)
+    if kind == NUMBER:
+        return float(v)
+    return bool(v) if kind == BOOLEAN else str(v)
+
+
+def _parse_values(value: Any, where: str) -> tuple[Any, ...] | None:
+    """A list of values (each checked against its field's declaration by the sweep)."""
     if value is None:
         return None
     if not isinstance(value, (list, tuple)) or not value or len(value) > MAX_FLIGHTS:
-        raise InputError(where, f"must be a list of 1 to {MAX_FLIGHTS:,} numbers")
-    out = []
+        raise InputError(where, f"must be a list of 1 to {MAX_FLIGHTS:,} values")
     for i, v in enumerate(value):
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-            raise InputError(f"{where}[{i}]", f"must be a finite number, got {v!r}")
-        out.append(v)
-    return tuple(out)
+        if not isinstance(v, (int, float, str)):  # (bool is an int)
+            raise InputError(f"{where}[{i}]", f"must be a number, a string or true/false, got {v!r}")
+    return tuple(value)
 
 
-_VALUES_SCHEMA = {"anyOf": [{"type": "array", "items": {"type": "number"}, "minItems": 1, "maxItems": MAX_FLIGHTS}, {"type": "null"}]}
+_VALUES_SCHEMA = {"anyOf": [{"type": "array", "items": {"type": ["number", "string", "boolean"]}, "minItems": 1,
+                             "maxItems": MAX_FLIGHTS}, {"type": "null"}]}  # fmt: skip
 
 
 def _parse_path(value: Any, where: str) -> str:
-    leaves = _numeric_leaves()
+    leaves = _leaves()
     if not isinstance(value, str) or value not in leaves:
         name = value.split(".")[-1] if isinstance(value, str) else None
         near = [p for p in leaves if p.split(".")[-1] == name]
         hint = f" (did you mean {near[0]}?)" if near else ""
-        raise InputError(where, f"{value!r} is not a numeric scenario field{hint}; allowed: {sorted(leaves)}")
+        raise InputError(where, f"{value!r} is not a field a sweep can vary{hint}; allowed: {sorted(leaves)}")
     return value
 
 
@@ -93,8 +114,9 @@ def _parse_path(value: Any, where: str) -> str:
 class Vary:
     """One field varied: a list of values, or a range [min, max] (``count`` points on a grid)."""
 
-    path: str = declare("formation.spacing", kind=CUSTOM, doc="dotted path of a numeric scenario field, e.g. formation.spacing",
-                        custom=(_parse_path, str, {"type": "string", "enum": sorted(_numeric_leaves())}))  # fmt: skip
+    path: str = declare("formation.spacing", kind=CUSTOM, doc="dotted path of a scenario field (a number, choice or switch), "
+                                                              "e.g. formation.spacing",
+                        custom=(_parse_path, str, {"type": "string", "enum": sorted(_leaves())}))  # fmt: skip
     values: tuple[float, ...] | None = declare(None, kind=CUSTOM, doc="the values to fly (instead of min/max)",
                                                custom=(_parse_values, lambda v: None if v is None else list(v), _VALUES_SCHEMA))  # fmt: skip
     min: float | None = declare(None, doc="smallest value of the range", nullable=True)
@@ -143,14 +165,14 @@ class Sweep:
     max_saturation: float = declare(0.05, unit="1", doc="largest share of samples a rotor may saturate in a safe design", min=0.0, max=1.0)
 
     CROSS_RULES = (
-        "vary[i].path names a numeric scenario field (for a track parameter, one the base's track has); each path once",
-        "each vary entry gives values, or min and max (min ≤ max; min > 0 on a log scale), inside the field's range",
+        "vary[i].path names a number, choice or switch of a scenario (for a track parameter, one the base's track has); each once",
+        "each vary entry gives values, or for a number min and max (min ≤ max; min > 0 on a log scale), inside the field's range",
         f"at most {MAX_FLIGHTS:,} designs and {MAX_DRONE_SAMPLES:.0e} drone-samples (drones × samples) in all",
     )
 
     def __post_init__(self) -> None:
         validate(self, "")
-        leaves = _numeric_leaves()
+        leaves = _leaves()
         seen: set[str] = set()
         for i, v in enumerate(self.vary):
             where = f"vary[{i}]"
@@ -162,11 +184,14 @@ class Sweep:
                 raise InputError(f"{where}.path", f"{v.path!r} is varied twice")
             seen.add(v.path)
             spec = leaf.spec
+            if spec.kind not in NUMERIC and v.values is None:
+                raise InputError(f"{where}.values", f"{v.path} is a {spec.kind}: give its values (allowed: "
+                                                    f"{list(spec.choices) if spec.kind == CHOICE else [True, False]})")  # fmt: skip
             if v.values is not None:
                 if v.min is not None or v.max is not None:
                     raise InputError(f"{where}.values", "give values or min and max, not both")
                 for k, x in enumerate(v.values):
-                    spec.check(x, f"{where}.values[{k}]")  # the field's own range, naming the entry
+                    spec.check(x, f"{where}.values[{k}]")  # the field's own type and range or choices, naming the entry
                 continue
             if v.min is None or v.max is None:
                 raise InputError(f"{where}.{'min' if v.min is None else 'max'}", "give values, or both min and max")
@@ -214,7 +239,7 @@ class Sweep:
         table = designs(self) if {"n_drones", "duration", "sample_rate"} & set(self.paths) else None
         if table is None:
             return float(self.n_designs) * b.n_drones * b.n_samples
-        col = {p: table[:, i] for i, p in enumerate(self.paths)}
+        col = {p: table[:, i].astype(float) for i, p in enumerate(self.paths) if p in ("n_drones", "duration", "sample_rate")}
         n = col.get("n_drones", b.n_drones)
         samples = np.round(col.get("duration", b.duration) * col.get("sample_rate", b.sample_rate)) + 1
         return float(np.sum(n * samples))
@@ -237,14 +262,14 @@ class Sweep:
 
 
 def _is_integer(path: str) -> bool:
-    return _numeric_leaves()[path].spec.kind == INTEGER
+    return _kind(path) == INTEGER
 
 
 def _grid_values(v: Vary) -> np.ndarray:
     """The grid points of one varied field: evenly spaced (on a log scale: in the logarithm) and
     rounded to 15 significant digits; an integer field's range: its distinct rounded points."""
     if v.values is not None:
-        return np.asarray(v.values, dtype=float)
+        return np.asarray(v.values, dtype=float if _kind(v.path) in NUMERIC else object)
     assert v.min is not None and v.max is not None
     if v.scale == "log":
         pts = np.geomspace(v.min, v.max, v.count)
@@ -262,7 +287,8 @@ def grid_axes(sweep: Sweep) -> list[np.ndarray]:
 
 
 def designs(sweep: Sweep) -> np.ndarray:
-    """(n_designs, n_fields) values, one row per design, columns in ``sweep.paths`` order.
+    """(n_designs, n_fields) values, one row per design, columns in ``sweep.paths`` order (floats;
+    objects where a choice or switch is varied).
 
     grid: the Cartesian product, the first field varying slowest (``itertools.product``).
     random: ``numpy.random.default_rng(seed)`` draws each field in turn, ``samples`` values
@@ -271,13 +297,14 @@ def designs(sweep: Sweep) -> np.ndarray:
     """
     if sweep.mode == "grid":
         axes = grid_axes(sweep)
-        return np.array(list(itertools.product(*axes)), dtype=float).reshape(-1, len(axes))
+        numeric = all(a.dtype != object for a in axes)
+        return np.array(list(itertools.product(*axes)), dtype=float if numeric else object).reshape(-1, len(axes))
     rng = np.random.default_rng(sweep.seed)
     cols = []
     for v in sweep.vary:
         n = sweep.samples
         if v.values is not None:
-            cols.append(rng.choice(np.asarray(v.values, dtype=float), size=n))
+            cols.append(rng.choice(_grid_values(v), size=n))
             continue
         assert v.min is not None and v.max is not None
         if _is_integer(v.path):
@@ -286,7 +313,8 @@ def designs(sweep: Sweep) -> np.ndarray:
             cols.append(np.exp(rng.uniform(math.log(v.min), math.log(v.max), size=n)))
         else:
             cols.append(rng.uniform(v.min, v.max, size=n))
-    return np.stack(cols, axis=1)
+    numeric = all(c.dtype != object for c in cols)
+    return np.stack(cols, axis=1) if numeric else np.stack([c.astype(object) for c in cols], axis=1)
 
 
 def design_dict(base: dict[str, Any], paths: Sequence[str], values: Sequence[float]) -> dict[str, Any]:
@@ -297,7 +325,7 @@ def design_dict(base: dict[str, Any], paths: Sequence[str], values: Sequence[flo
         node = d
         for p in parents:
             node = node.setdefault(p, {})
-        node[name] = int(v) if _is_integer(path) else float(v)
+        node[name] = _plain(path, v)
     return d
 
 
@@ -354,7 +382,7 @@ def fly_rows(base: dict[str, Any], paths: Sequence[str], values: Sequence[Sequen
     rows = []
     for k, vals in enumerate(values):
         row: dict[str, Any] = {"design": first + k}
-        row.update({p: (int(v) if _is_integer(p) else float(v)) for p, v in zip(paths, vals, strict=True)})
+        row.update({p: _plain(p, v) for p, v in zip(paths, vals, strict=True)})
         try:
             sc = Scenario.from_dict(design_dict(base, paths, vals))
         except InputError as exc:
@@ -423,11 +451,12 @@ class SweepTable:
         data: dict[str, Any] = {}
         for c in self.columns:
             vals = [r[c] for r in self.rows]
-            if c in INT_COLUMNS or (c in self.paths and _is_integer(c)):
+            kind = _kind(c) if c in self.paths else None
+            if c in INT_COLUMNS or kind == INTEGER:
                 data[c] = pa.array(vals, type=pa.int64())
-            elif c in TEXT_COLUMNS:
+            elif c in TEXT_COLUMNS or kind == CHOICE:
                 data[c] = pa.array(vals, type=pa.string())
-            elif c in BOOL_COLUMNS:
+            elif c in BOOL_COLUMNS or kind == BOOLEAN:
                 data[c] = pa.array(vals, type=pa.bool_())
             else:
                 data[c] = pa.array(vals, type=pa.float64())

@@ -129,8 +129,17 @@ def sweep_rules_hold(body) -> bool:
             return False
         seen.add(path)
         values, lo, hi = v.get("values"), v.get("min"), v.get("max")
+        if f["type"] in ("choice", "boolean"):  # values only, each one of the field's
+            allowed = f.get("choices", [True, False])
+            if values is None or lo is not None or hi is not None:
+                return False
+            if not all(any(x == a and type(x) is type(a) for a in allowed) for x in values):
+                return False
+            designs *= len(values)
+            continue
         if values is not None:
-            if lo is not None or hi is not None or not all(_in_range(x, f) for x in values):
+            if lo is not None or hi is not None or not all(isinstance(x, (int, float)) and not isinstance(x, bool) and _in_range(x, f)
+                                                           for x in values):  # fmt: skip
                 return False
             if f["type"] == "integer" and any(float(x) != int(x) for x in values):
                 return False

@@ -84,7 +84,7 @@ def test_random_draws_are_seeded_in_range_and_uniform_on_their_scale():
 # --- validation -----------------------------------------------------------------------------------
 @pytest.mark.parametrize("vary, mode, field, words", [
     ([{"path": "formation.spcing", "min": 0, "max": 1}], "grid", "vary[0].path", "formation.spacing"),
-    ([{"path": "track.kind", "values": [1]}], "grid", "vary[0].path", "not a numeric"),
+    ([{"path": "sample_rate", "values": ["fast"]}], "grid", "vary[0].values[0]", "must be a number"),
     ([{"path": "formation.spacing", "min": 0.1, "max": 500}], "grid", "vary[0].max", "[-50, 50] m"),
     ([{"path": "formation.spacing", "values": [0.5, -100]}], "grid", "vary[0].values[1]", "must be in"),
     ([{"path": "formation.spacing", "min": 2, "max": 1}], "grid", "vary[0].max", "≥ min"),
@@ -112,10 +112,12 @@ def test_a_bad_base_names_its_field_under_base():
     assert e.value.field == "base.n_drones"
 
 
-def test_every_numeric_field_is_sweepable_with_its_range():
+def test_every_number_choice_and_switch_is_sweepable_with_its_range():
     paths = sweepable()
     assert {"formation.spacing", "controller.pole_scale", "n_drones", "params.m", "track.radius", "limits.safety_distance"} <= set(paths)
-    assert "track.kind" not in paths and "model" not in paths
+    assert {"model", "controller.feedforward", "controller.integral", "formation.shape"} <= set(paths)
+    assert "track.kind" not in paths and "description" not in paths and "formation.offsets" not in paths
+    assert paths["model"]["choices"] == ["linear", "nonlinear"] and paths["controller.integral"]["type"] == "boolean"
     assert paths["formation.spacing"]["unit"] == "m" and paths["formation.spacing"]["max"] == 50.0
 
 
@@ -336,3 +338,42 @@ def test_the_example_sweeps_load_and_the_readme_shows_the_first():
     readme = (ROOT / "README.md").read_text()
     shown = readme.split("`sweeps/fig14_spacing_pole_scale.json`:")[1].split("```json")[1].split("```")[0]
     assert json.loads(shown) == json.loads((ROOT / "sweeps" / "fig14_spacing_pole_scale.json").read_text())
+
+
+def test_choices_and_switches_are_swept_by_their_values(engine, tmp_path):
+    """feedforward × model × integral: each row is that design's single run; on the nonlinear
+    model the flat feedforward's steady error is far below the hover one's (issue 9's result)."""
+    base = {**FIG09, "duration": 30.0, "start": {"kind": "reference"}}
+    sw = Sweep.from_dict({"base": base, "vary": [{"path": "controller.feedforward", "values": ["hover", "flat"]},
+                                                 {"path": "model", "values": ["linear", "nonlinear"]},
+                                                 {"path": "controller.integral", "values": [False, True]}]})  # fmt: skip
+    table = run_sweep(sw, engine=engine)
+    assert len(table.rows) == 8
+    for row in table.rows:
+        sc = design_scenario(sw, row["design"])
+        assert (sc.controller.feedforward, sc.model.value, sc.controller.integral) == (
+            row["controller.feedforward"], row["model"], row["controller.integral"])
+        want = result_row(run(sc), sw.max_saturation)
+        assert all(same(row[c], want[c]) for c in COLUMNS if c != "design")
+    by = {(r["controller.feedforward"], r["model"], r["controller.integral"]): r for r in table.rows}
+    assert by["flat", "nonlinear", False]["steady_error"] < 1e-3 * by["hover", "nonlinear", False]["steady_error"]
+    assert by["flat", "linear", False]["steady_error"] == by["hover", "linear", False]["steady_error"]  # linear: the same law
+    table.write(str(tmp_path / "t.parquet"))
+    t = pd.read_parquet(tmp_path / "t.parquet")
+    assert t["controller.integral"].dtype == bool and t["model"].tolist()[:2] == ["linear", "linear"]
+    rnd = designs(Sweep.from_dict({"base": base, "mode": "random", "samples": 50, "seed": 3,
+                                   "vary": [{"path": "model", "values": ["linear", "nonlinear"]}]}))  # fmt: skip
+    assert set(rnd[:, 0]) == {"linear", "nonlinear"}
+
+
+@pytest.mark.parametrize("vary, field, words", [
+    ({"path": "controller.feedforward", "min": 0, "max": 1}, "vary[0].values", "give its values"),
+    ({"path": "controller.feedforward", "values": ["hover", "flt"]}, "vary[0].values[1]", "allowed"),
+    ({"path": "controller.integral", "values": [1]}, "vary[0].values[0]", "true or false"),
+    ({"path": "formation.spacing", "values": ["wide"]}, "vary[0].values[0]", "must be a number"),
+    ({"path": "track.kind", "values": ["line"]}, "vary[0].path", "not a field a sweep can vary"),
+])  # fmt: skip
+def test_choice_values_are_checked_naming_the_entry(vary, field, words):
+    with pytest.raises(InputError) as e:
+        Sweep.from_dict({"base": SHORT, "vary": [vary]})
+    assert e.value.field == field and words in e.value.message, str(e.value)

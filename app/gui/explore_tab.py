@@ -95,7 +95,7 @@ class ExploreTab:
         self.design = design
         self.load = load
         self.engine = engine
-        fields = sweepable()
+        fields = {p: f for p, f in sweepable().items() if f["type"] in ("number", "integer")}  # a curve's axis is a number
         order = [*FIRST_FIELDS, *sorted(p for p in fields if p not in FIRST_FIELDS)]
         self.fields = fields
         gui.add_markdown("Fly the design shown over a range of one or two fields (on the Dask engine) and see where it is safe.")
