@@ -14,7 +14,9 @@ included; the numba cache warm, as after a first run), so each row is what a use
                    processes on 127.0.0.1 (their start not counted: a cluster is already up)
 
 Prints medians over the repeats, designs per second, the ratio to the loop and each process's
-peak memory (ru_maxrss of the process that ran the flights; for the clusters, of the client).
+peak memory (ru_maxrss of the process that ran the flights; for the clusters, of the client);
+then the loop and the sweep inside a process that is already up (Dask's import and the engine's
+start and close counted for the sweep).
 """
 
 from __future__ import annotations
@@ -51,6 +53,37 @@ for values in designs(sw):
 print("maxrss_mb", resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
 """
 
+# the same inside a process that is already up (quadcore imported, its kernels loaded by one flight):
+# the loop alone, and the sweep with Dask's import and the engine's start and close
+INSIDE_LOOP = """
+import json, sys, time
+from quadcore import Scenario, run
+from quadcore.sweep import Sweep, design_dict, designs
+sw = Sweep.from_dict(json.load(open(sys.argv[1])))
+base = sw.base.to_dict()
+run(sw.base)
+t = time.perf_counter()
+for values in designs(sw):
+    run(Scenario.from_dict(design_dict(base, sw.paths, values)))
+print("inside_s", time.perf_counter() - t)
+print("maxrss_mb 0")
+"""
+
+INSIDE_SWEEP = """
+import json, sys, time
+from quadcore import run
+from quadcore.sweep import Sweep
+sw = Sweep.from_dict(json.load(open(sys.argv[1])))
+run(sw.base)
+t = time.perf_counter()
+from quadcore.sweep import Engine, run_sweep  # (Dask is imported when the engine starts)
+e = Engine()
+table = run_sweep(sw, engine=e)
+e.close()
+print("inside_s", time.perf_counter() - t)
+print("maxrss_mb 0")
+"""
+
 SWEEP_CLI = """
 import resource, sys
 from app.cli import main
@@ -75,13 +108,16 @@ if __name__ == "__main__":
 
 
 def timed(args: list[str]) -> tuple[float, float]:
+    """(wall time, peak memory MB) of a whole process; for the INSIDE scripts, the time they print."""
     t = time.perf_counter()
     p = subprocess.run(args, cwd=ROOT, capture_output=True, text=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
     wall = time.perf_counter() - t
     if p.returncode != 0:
         raise SystemExit(f"{args[:3]} failed:\n{p.stdout}\n{p.stderr}")
-    rss = next(float(line.split()[1]) for line in p.stdout.splitlines() if line.startswith("maxrss_mb"))
-    return wall, rss
+    lines = p.stdout.splitlines()
+    inside = [float(line.split()[1]) for line in lines if line.startswith("inside_s")]
+    rss = next(float(line.split()[1]) for line in lines if line.startswith("maxrss_mb"))
+    return (inside[0] if inside else wall), rss
 
 
 def free_port() -> int:
@@ -100,6 +136,8 @@ def main() -> None:
     (tmp / "loop.py").write_text(LOOP)
     (tmp / "cli.py").write_text(SWEEP_CLI)
     (tmp / "procs.py").write_text(SWEEP_PROCESSES)
+    (tmp / "inside_loop.py").write_text(INSIDE_LOOP)
+    (tmp / "inside_sweep.py").write_text(INSIDE_SWEEP)
     n = 400
     subprocess.run([PY, str(tmp / "cli.py"), str(spec)], cwd=ROOT, capture_output=True, env={**os.environ, "PYTHONPATH": str(ROOT)})  # compile
 
@@ -107,6 +145,8 @@ def main() -> None:
         "loop of run() (baseline)": [PY, str(tmp / "loop.py"), str(spec)],
         "sweep, embedded threads (default)": [PY, str(tmp / "cli.py"), str(spec)],
         "sweep, embedded processes": [PY, str(tmp / "procs.py"), str(spec)],
+        "inside a running process: loop of run()": [PY, str(tmp / "inside_loop.py"), str(spec)],
+        "inside a running process: sweep (Dask import, engine start and close included)": [PY, str(tmp / "inside_sweep.py"), str(spec)],
     }
     results: dict[str, list[tuple[float, float]]] = {k: [] for k in methods}
     for _ in range(args.repeats):  # interleaved, so that the machine's noise hits every method alike
@@ -135,6 +175,8 @@ def main() -> None:
         for p in procs:
             p.terminate()
     base = statistics.median(w for w, _ in results["loop of run() (baseline)"])
+    inside = statistics.median(w for w, _ in results.pop("inside a running process: loop of run()"))
+    inside_sweep = statistics.median(w for w, _ in results.pop("inside a running process: sweep (Dask import, engine start and close included)"))
     print(f"{n} designs of fig14_viviani_v21 (21 drones, 30 s at 100 Hz, nonlinear), {os.cpu_count()} cores; "
           f"medians of {args.repeats}, whole processes:\n")
     print("| method | wall time | designs/s | vs the loop | peak memory |")
@@ -143,6 +185,12 @@ def main() -> None:
         w = statistics.median(x for x, _ in rs)
         m = statistics.median(x for _, x in rs)
         print(f"| {name} | {w:.2f} s | {n / w:.0f} | {base / w:.2f}x | {m:.0f} MB |")
+    print("\nInside a process that is already up (quadcore imported, kernels loaded):\n")
+    print("| method | time | designs/s | vs the loop |")
+    print("|---|---|---|---|")
+    print(f"| loop of run() | {inside:.2f} s | {n / inside:.0f} | 1.00x |")
+    print(f"| sweep, embedded threads (Dask import, engine start and close included) | {inside_sweep:.2f} s | {n / inside_sweep:.0f} "
+          f"| {inside / inside_sweep:.2f}x |")
 
 
 if __name__ == "__main__":
