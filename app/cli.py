@@ -77,9 +77,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
 def _load_sweep(path: str):  # -> quadcore.sweep.Sweep
     """A sweep JSON file; its ``base`` may be a scenario file's path (relative to the sweep file)
     or a shipped scenario's name instead of the scenario itself."""
-    from quadcore.sweep import Sweep
-
-    from .resources import load_example, scenario_files
+    from .sweeps import parse
 
     p = Path(path)
     if not p.is_file():
@@ -88,15 +86,9 @@ def _load_sweep(path: str):  # -> quadcore.sweep.Sweep
         data = json.loads(p.read_text(encoding="utf-8"))
     except json.JSONDecodeError as exc:
         raise InputError("sweep", f"malformed JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
-    if isinstance(data, dict) and isinstance(data.get("base"), str):
-        ref = data["base"]
-        if (p.parent / ref).is_file():
-            data["base"] = json.loads((p.parent / ref).read_text(encoding="utf-8"))
-        elif ref.removesuffix(".json") in scenario_files():
-            data["base"] = load_example(ref.removesuffix(".json"))
-        else:
-            raise InputError("base", f"no scenario file {ref!r} beside {path}, and no shipped scenario of that name")
-    return Sweep.from_dict(data)
+    if isinstance(data, dict) and isinstance(data.get("base"), str) and (p.parent / data["base"]).is_file():
+        data["base"] = json.loads((p.parent / data["base"]).read_text(encoding="utf-8"))
+    return parse(data)  # (a shipped scenario's name as the base, as the API takes it)
 
 
 class _Bar:

@@ -13,6 +13,8 @@ from typing import Any
 from quadcore import InputError
 from quadcore.sweep import MAX_DRONE_SAMPLES, MAX_FLIGHTS, Engine, Progress, Sweep, SweepTable, run_sweep
 
+from .resources import load_example, scenario_files
+
 MAX_ACTIVE_JOBS = 2  # sweeps running at once; another is answered 429
 MAX_KEPT_JOBS = 32  # finished jobs kept for GET (the oldest finished is dropped first)
 MAX_JOB_SECONDS = 900.0  # s, a job's wall time; past it the job stops as "timed_out" with the rows done
@@ -142,7 +144,13 @@ def limits() -> dict[str, Any]:
 
 
 def parse(data: Any) -> Sweep:
-    """A sweep from JSON; InputError names the field."""
+    """A sweep from JSON, its ``base`` a scenario or a shipped scenario's name; InputError names the field."""
     if not isinstance(data, dict):
         raise InputError("sweep", f"must be a JSON object, got {type(data).__name__}")
+    base = data.get("base")
+    if isinstance(base, str):
+        name = base.removesuffix(".json")
+        if name not in scenario_files():
+            raise InputError("base", f"no shipped scenario {base!r}; shipped: {sorted(scenario_files())} (or give the scenario itself)")
+        data = {**data, "base": load_example(name)}
     return Sweep.from_dict(data)

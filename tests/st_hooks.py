@@ -1,6 +1,8 @@
 """schemathesis hooks for tests/test_api_schema.py (loaded through SCHEMATHESIS_HOOKS)."""
 
 import cmath
+import json
+from pathlib import Path
 
 import numpy as np
 import schemathesis
@@ -117,6 +119,8 @@ def sweep_rules_hold(body) -> bool:
 
     fields = sweepable()
     base = body.get("base") or {}
+    if isinstance(base, str):  # a shipped scenario's name
+        base = json.loads((Path(__file__).resolve().parents[1] / "scenarios" / f"{base}.json").read_text())
     if not rules_between_fields_hold(base):
         return False
     kind = (base.get("track") or {}).get("kind", "circle")

@@ -97,3 +97,15 @@ def test_the_catalog_lists_what_a_sweep_may_vary(client):
     cat = client.get("/api/catalog").json()["sweeps"]
     assert "controller.pole_scale" in cat["paths"] and cat["modes"] == ["grid", "random"]
     assert cat["limits"]["max_flights"] == 100_000 and "min_separation" in cat["columns"]
+
+
+def test_the_base_may_be_a_shipped_scenarios_name(client):
+    spec = json.loads((SCENARIOS.parent / "sweeps" / "fig14_spacing_pole_scale.json").read_text())
+    spec["vary"][0]["count"], spec["vary"][1]["count"] = 2, 1  # the example file, smaller
+    job = client.post("/api/sweeps", json=spec).json()
+    state = _wait(client, job["id"])
+    assert state["status"] == "done" and state["total"] == 2
+    fig14 = Sweep.from_dict({**spec, "base": FIG14})
+    assert state["rows"] == run_sweep(fig14).records()
+    bad = client.post("/api/sweeps", json={**spec, "base": "fig99"})
+    assert bad.status_code == 422 and bad.json()["detail"][0]["field"] == "base"

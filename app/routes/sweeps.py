@@ -10,6 +10,7 @@ from fastapi.responses import JSONResponse, Response
 from quadcore.sweep import COLUMNS, Sweep
 
 from .. import sweeps
+from ..resources import scenario_files
 from ..schemas import ERRORS, ErrorResponse, SweepJobOut
 from .body import read_json
 
@@ -33,7 +34,10 @@ def _jobs(request: Request) -> sweeps.Jobs:
 def _body() -> dict[str, Any]:
     example = {"base": {"n_drones": 3}, "vary": [{"path": "formation.spacing", "min": 0.3, "max": 1.5, "count": 5},
                                                  {"path": "controller.pole_scale", "values": [0.5, 1, 2]}]}  # fmt: skip
-    return {"required": True, "content": {"application/json": {"schema": Sweep.schema(), "example": example}}}
+    schema = Sweep.schema()
+    schema["properties"]["base"] = {"anyOf": [schema["properties"]["base"], {"type": "string", "enum": sorted(scenario_files()),
+                                    "description": "a shipped scenario's name (GET /api/scenarios)"}]}  # fmt: skip
+    return {"required": True, "content": {"application/json": {"schema": schema, "example": example}}}
 
 
 @router.post("/sweeps", status_code=202, summary="Start a design sweep", response_model=SweepJobOut,
