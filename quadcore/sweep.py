@@ -26,6 +26,7 @@ import csv
 import functools
 import io
 import itertools
+import logging
 import math
 import os
 import threading
@@ -524,6 +525,8 @@ class Engine:
                 else:
                     # threads: the flights release the GIL, and a thread needs no second copy of the
                     # compiled kernels (a process loads them again: see benchmarks/bench_sweep.py)
+                    # our own cluster's bookkeeping (a cancelled block's "ended with CancelledError") is not the user's news
+                    logging.getLogger("distributed").setLevel(logging.ERROR)
                     # in-process (inproc:// transport); the scheduler's and the worker's HTTP servers on loopback, any free port
                     self._cluster = LocalCluster(processes=False, n_workers=1, threads_per_worker=self.threads or os.cpu_count() or 1,
                                                  dashboard_address="127.0.0.1:0", worker_dashboard_address="127.0.0.1:0")  # fmt: skip

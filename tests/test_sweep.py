@@ -313,6 +313,7 @@ def test_cli_sweep_writes_parquet_with_progress(tmp_path):
     p = subprocess.run([*CLI, "sweep", str(tmp_path / "s.json"), "--out", str(out)], cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert p.returncode == 0, p.stderr
     assert "5/5 designs" in p.stderr and "safe:" in p.stdout and "designs/s" in p.stdout
+    assert "distributed" not in p.stderr  # the embedded engine's own log stays quiet
     t = pd.read_parquet(out)
     assert t["formation.spacing"].tolist() == [0.2, 0.4, 0.6, 0.8, 1.0]
     sc = Scenario.from_dict({**SHORT, "formation": {**SHORT["formation"], "spacing": 0.6}})
