@@ -14,6 +14,8 @@ import numpy as np
 from quadcore import InputError, Scenario
 from quadcore.sweep import Engine, Progress, Sweep, SweepTable, design_scenario, designs, grid_axes, run_sweep, sweepable
 
+from .controls import get_path
+
 NONE = "(none)"
 METRICS: dict[str, str] = {
     "min_separation": "closest pair (m)",
@@ -151,7 +153,8 @@ class ExploreTab:
             return
         entry = self.fields[path]
         sc = self.design()
-        v = _value(sc.to_dict() if sc else {}, path, entry.get("default"))
+        v = get_path(sc.to_dict(), path) if sc else None
+        v = entry.get("default") if v is None else v
         a, b = (v / 2, v * 2) if isinstance(v, (int, float)) and v > 0 else (0.0, 1.0)
         if entry.get("min") is not None:
             a = max(a, entry["min"])
@@ -298,14 +301,6 @@ class ExploreTab:
 def _design_values(sweep: Sweep, index: int) -> list[float]:
     return list(designs(sweep)[index])
 
-
-def _value(d: dict[str, Any], path: str, default: Any) -> Any:
-    node: Any = d
-    for p in path.split("."):
-        if not isinstance(node, dict) or p not in node:
-            return default
-        node = node[p]
-    return node
 
 
 __all__ = ["ExploreTab", "METRICS", "cell_size", "curve", "heat_map"]
