@@ -36,6 +36,7 @@ class Job:
     finished: float | None = None
     table: SweepTable | None = None
     error: str | None = None
+    engine: str | None = None  # where it runs, in words (once the engine is up)
     cancel: threading.Event = field(default_factory=threading.Event)
     thread: threading.Thread | None = None
 
@@ -48,7 +49,7 @@ class Job:
         end = self.finished or time.time()
         return {"id": self.id, "status": self.status, "done": self.done, "total": self.total,
                 "elapsed": end - self.started, "paths": list(self.sweep.paths), "error": self.error,
-                "engine": None if self.table is None else self.table.engine,
+                "engine": self.engine if self.table is None else self.table.engine,
                 "finished": self.status in FINISHED}  # fmt: skip
 
 
@@ -85,6 +86,7 @@ class Jobs:
             job.done = p.done
 
         try:
+            job.engine = self.engine.describe()  # (starts the engine on the first sweep)
             table = run_sweep(job.sweep, engine=self.engine, progress=progress, cancel=job.cancel, time_limit=self.time_limit, nice=NICE)
             job.table, job.done, job.status = table, len(table.rows), table.status
         except Exception as exc:  # noqa: BLE001 - a failed job reports why; the server goes on

@@ -76,6 +76,7 @@ def test_delete_cancels_a_running_job_and_only_a_few_run_at_once(client):
     early = client.get(f"/api/sweeps/{jobs[0]['id']}?format=csv")
     assert early.status_code == 409 and "running" in early.json()["detail"][0]["msg"]
     assert wait_until(lambda: client.get(f"/api/sweeps/{jobs[0]['id']}").json()["done"] > 0, 30)
+    assert "embedded" in client.get(f"/api/sweeps/{jobs[0]['id']}").json()["engine"]  # where it runs, while it runs
     t0 = time.perf_counter()
     for j in jobs:
         state = client.delete(f"/api/sweeps/{j['id']}").json()
