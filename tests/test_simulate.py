@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from conftest import ROOT
+from conftest import ROOT, SCENARIOS
 from quadcore import _kernels
 from quadcore.controller import ControllerConfig, Poles, design
 from quadcore.model import hover_linearization, physics_vector
@@ -253,3 +253,22 @@ def test_within_safety_is_the_brute_force_pairwise_check():
         d = np.linalg.norm(pos[:, None] - pos[None], axis=2) + np.eye(n) * 1e9
         for safety in (0.0, 0.3, 0.8):
             np.testing.assert_array_equal(within_safety(pos, safety), d.min(axis=1) < safety)
+
+
+def test_a_workspace_flight_equals_a_fresh_one_and_reuses_its_memory():
+    """simulate.Workspace: the same flight bit for bit, written into the previous flight's memory
+    (a larger flight grows it; a smaller one views the front of it)."""
+    from quadcore.simulate import Workspace
+
+    ws = Workspace()
+    big = Scenario.load(SCENARIOS / "fig14_viviani_v21.json").with_(duration=6.0)
+    small = Scenario.load(SCENARIOS / "fig09_circle_v3.json").with_(duration=4.0)
+    a = run(big, workspace=ws)
+    pos_a = a.result.positions.copy()
+    assert np.array_equal(pos_a, run(big).result.positions)
+    b = run(small, workspace=ws)
+    assert np.shares_memory(a.result.positions, b.result.positions)  # the same memory, reused
+    assert np.array_equal(b.result.positions, run(small).result.positions)
+    assert b.metrics.steady_error == run(small).metrics.steady_error
+    c = run(big, workspace=ws)
+    assert np.array_equal(c.result.positions, pos_a) and c.result.positions.flags.c_contiguous
