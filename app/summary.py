@@ -124,12 +124,8 @@ def sweep_rows(t: Any) -> Rows:
     rows = [("designs", f"{n} flown{status}: " + ", ".join(f"{v} {k}" for k, v in sorted(counts.items())))]
     safe = [r for r in t.rows if r["safe"]]
     rows.append(("safe", f"{len(safe)} of {n}"))
-    if safe:
-        def rank(r: dict[str, Any]) -> tuple[float, float]:  # settled soonest, then the smallest steady error
-            st = r["settling_time"]
-            return (st if st == st else float("inf"), r["steady_error"])
-
-        best = min(safe, key=rank)
+    best = t.best_safe()
+    if best is not None:
         values = ", ".join(f"{p} = {best[p]:g}" if isinstance(best[p], float) else f"{p} = {best[p]}" for p in t.paths)
         st = "does not settle" if best["settling_time"] != best["settling_time"] else f"settles in {best['settling_time']:.2f} s"
         rows.append(("best safe", f"design {best['design']} ({values}): {st}, steady error {best['steady_error']:.3f} m, "

@@ -433,6 +433,13 @@ class SweepTable:
     def column(self, name: str) -> np.ndarray:
         return np.array([r[name] for r in self.rows])
 
+    def best_safe(self) -> dict[str, Any] | None:
+        """The safe row that settled soonest (then: the smallest steady error); None if none is safe."""
+        safe = [r for r in self.rows if r["safe"]]
+        if not safe:
+            return None
+        return min(safe, key=lambda r: (r["settling_time"] if r["settling_time"] == r["settling_time"] else math.inf, r["steady_error"]))
+
     def records(self) -> list[dict[str, Any]]:
         """The rows as JSON-ready dicts (NaN as None)."""
         return [{c: (None if isinstance(r[c], float) and math.isnan(r[c]) else r[c]) for c in self.columns} for r in self.rows]

@@ -303,6 +303,10 @@ def test_explore_tab_sweeps_one_and_two_fields_and_loads_a_picked_design(session
     assert (safe[~flags] < lo).all() and np.array_equal(safe[flags], all_[flags])  # the unsafe sit below the chart
     assert picked[0] == all_[0] and (picked[1:] < lo).all()  # the picked design (the first) in red
     assert "Explored** 5 of 5" in ex.status.content
+    best = ex.table.best_safe()
+    assert best["safe"] and ex.best_button.visible
+    ex.load_best()
+    assert wait_until(lambda: session.flight.scenario.formation.spacing == best["formation.spacing"], 30)
 
     ex.b.value = "controller.pole_scale"
     assert ex.b_min.visible and ex.b_min.value < ex.b_max.value  # a default range around the design's value

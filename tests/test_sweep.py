@@ -19,7 +19,7 @@ from scipy import stats
 
 from conftest import ROOT, SCENARIOS, wait_until
 from quadcore import InputError, Scenario, run
-from quadcore.sweep import COLUMNS, MAX_FLIGHTS, Engine, Sweep, design_scenario, designs, result_row, run_sweep, sweepable
+from quadcore.sweep import COLUMNS, MAX_FLIGHTS, Engine, Sweep, SweepTable, design_scenario, designs, result_row, run_sweep, sweepable
 
 FIG09 = json.loads((SCENARIOS / "fig09_circle_v3.json").read_text())
 FIG14 = json.loads((SCENARIOS / "fig14_viviani_v21.json").read_text())
@@ -378,3 +378,15 @@ def test_choice_values_are_checked_naming_the_entry(vary, field, words):
     with pytest.raises(InputError) as e:
         Sweep.from_dict({"base": SHORT, "vary": [vary]})
     assert e.value.field == field and words in e.value.message, str(e.value)
+
+
+def test_the_best_safe_design_settles_soonest_then_has_the_smallest_steady_error():
+    nan = math.nan
+    rows = [{"design": 0, "safe": True, "settling_time": nan, "steady_error": 0.001},
+            {"design": 1, "safe": False, "settling_time": 1.0, "steady_error": 0.0},
+            {"design": 2, "safe": True, "settling_time": 9.0, "steady_error": 0.5},
+            {"design": 3, "safe": True, "settling_time": 9.0, "steady_error": 0.2},
+            {"design": 4, "safe": True, "settling_time": 12.0, "steady_error": 0.0}]  # fmt: skip
+    assert SweepTable(("x",), rows).best_safe()["design"] == 3
+    assert SweepTable(("x",), [rows[0], rows[1]]).best_safe()["design"] == 0  # none settles: the smallest error
+    assert SweepTable(("x",), [rows[1]]).best_safe() is None

@@ -124,6 +124,8 @@ class ExploreTab:
         self.pick_b = gui.add_slider("Pick: point along B", min=0, max=1, step=1, initial_value=0, visible=False)
         self.picked = gui.add_markdown("")
         self.load_button = gui.add_button("Load the picked design", visible=False)
+        self.best_button = gui.add_button("Load the best safe design", visible=False,
+                                          hint="of the safe designs, the one that settles soonest (then: the smallest steady error)")  # fmt: skip
         self.sweep: Sweep | None = None
         self.table: SweepTable | None = None
         self.thread: threading.Thread | None = None
@@ -137,6 +139,7 @@ class ExploreTab:
         self.run_button.on_click(lambda _e: self.start())
         self.stop_button.on_click(lambda _e: self._cancel.set())
         self.load_button.on_click(lambda _e: self.load_picked())
+        self.best_button.on_click(lambda _e: self.load_best())
 
     # --- controls ------------------------------------------------------------------------------
     def _b_changed(self) -> None:
@@ -224,6 +227,7 @@ class ExploreTab:
         if two:
             self.pick_b.max, self.pick_b.value = max(1, len(axes[1]) - 1), 0
         self.load_button.visible = True
+        self.best_button.visible = self.table is not None and self.table.best_safe() is not None
 
     def grid(self, metric: str) -> tuple[np.ndarray, np.ndarray]:
         """The metric and the safe flags on the sweep's grid, (n_a,) or (n_a, n_b); NaN where a
@@ -291,6 +295,11 @@ class ExploreTab:
         sep = "—" if row["min_separation"] != row["min_separation"] else f"{row['min_separation']:.3f} m"
         self.picked.content = (f"Picked: {values}: **{verdict}**; closest pair {sep}, tilt {row['max_tilt']:.1f}°, "
                                f"steady error {row['steady_error']:.3f} m.")  # fmt: skip
+
+    def load_best(self) -> None:
+        best = None if self.table is None or self.sweep is None else self.table.best_safe()
+        if best is not None and self.sweep is not None:
+            self.load(design_scenario(self.sweep, best["design"]).to_dict())
 
     def load_picked(self) -> None:
         if self.sweep is None:
