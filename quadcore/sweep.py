@@ -501,6 +501,11 @@ class Progress:
     elapsed: float  # s
 
 
+def _cores() -> int:
+    """The cores this process may run on (its affinity, which a container may narrow)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
 @dataclass
 class Engine:
     """Where sweeps run: an embedded Dask cluster of threads in this process (the default, sized
@@ -535,21 +540,22 @@ class Engine:
                     # our own cluster's bookkeeping (a cancelled block's "ended with CancelledError") is not the user's news
                     logging.getLogger("distributed").setLevel(logging.ERROR)
                     # in-process (inproc:// transport); the scheduler's and the worker's HTTP servers on loopback, any free port
-                    self._cluster = LocalCluster(processes=False, n_workers=1, threads_per_worker=self.threads or os.cpu_count() or 1,
+                    self._cluster = LocalCluster(processes=False, n_workers=1, threads_per_worker=self.threads or _cores(),
                                                  dashboard_address="127.0.0.1:0", worker_dashboard_address="127.0.0.1:0")  # fmt: skip
                     self._client = Client(self._cluster, set_as_default=False)
             return self._client
 
+    def _workers(self) -> tuple[int, int]:
+        """(workers, threads) the cluster has now."""
+        workers = self.client().scheduler_info().get("workers", {})
+        return len(workers), sum(w.get("nthreads", 0) for w in workers.values())
+
     def describe(self) -> str:
-        c = self.client()
-        info = c.scheduler_info()
-        threads = sum(w.get("nthreads", 0) for w in info.get("workers", {}).values())
-        where = self.address or "embedded"
-        return f"{where}: {len(info.get('workers', {}))} worker(s), {threads} thread(s)"
+        n, threads = self._workers()
+        return f"{self.address or 'embedded'}: {n} worker(s), {threads} thread(s)"
 
     def threads_total(self) -> int:
-        info = self.client().scheduler_info()
-        return max(1, sum(w.get("nthreads", 0) for w in info.get("workers", {}).values()))
+        return max(1, self._workers()[1])
 
     def close(self) -> None:
         with self._lock:
