@@ -571,7 +571,7 @@ def chunks(sweep: Sweep, threads: int) -> list[tuple[int, int]]:
     least TASKS_PER_THREAD tasks per thread where there are designs enough."""
     n = sweep.n_designs
     per_design = max(1.0, sweep.drone_samples() / n)
-    size = max(1, min(int(CHUNK_DRONE_SAMPLES // per_design), math.ceil(n / (TASKS_PER_THREAD * threads))))
+    size = max(1, min(int(CHUNK_DRONE_SAMPLES // per_design), n // (TASKS_PER_THREAD * threads)))
     return [(a, min(n, a + size)) for a in range(0, n, size)]
 
 

@@ -390,3 +390,16 @@ def test_the_best_safe_design_settles_soonest_then_has_the_smallest_steady_error
     assert SweepTable(("x",), rows).best_safe()["design"] == 3
     assert SweepTable(("x",), [rows[0], rows[1]]).best_safe()["design"] == 0  # none settles: the smallest error
     assert SweepTable(("x",), [rows[1]]).best_safe() is None
+
+
+def test_blocks_cover_every_design_once_and_keep_to_their_size():
+    from quadcore.sweep import CHUNK_DRONE_SAMPLES, TASKS_PER_THREAD, chunks
+
+    for base, count in ((FIG14, 400), (SHORT, 7), (FIG14, 1)):
+        sw = Sweep.from_dict({"base": base, "vary": [{"path": "formation.lag", "min": 0, "max": 1, "count": count}]})
+        for threads in (1, 2, 16):
+            blocks = chunks(sw, threads)
+            assert [i for a, b in blocks for i in range(a, b)] == list(range(sw.n_designs))  # each once, in order
+            per_design = sw.drone_samples() / sw.n_designs
+            assert all((b - a) * per_design <= max(CHUNK_DRONE_SAMPLES, per_design) for a, b in blocks)
+            assert len(blocks) >= min(sw.n_designs, TASKS_PER_THREAD * threads)  # the load evens out
