@@ -39,7 +39,7 @@ import numpy as np
 
 from .errors import InputError
 from .fields import BOOLEAN, CHOICE, CUSTOM, INTEGER, NUMBER, build, declare, dump, json_schema, validate
-from .scenario import Leaf, Scenario, leaf_fields, run
+from .scenario import Flight, Leaf, Scenario, leaf_fields, run
 from .simulate import Workspace
 from .tune import judge
 
@@ -177,7 +177,7 @@ class Sweep:
         seen: set[str] = set()
         for i, v in enumerate(self.vary):
             where = f"vary[{i}]"
-            leaf = leaves[_parse_path(v.path, f"{where}.path")]
+            leaf = leaves[v.path]  # (a Vary holds only paths its parse accepted)
             if leaf.kinds and self.base.track.kind not in leaf.kinds:
                 raise InputError(f"{where}.path", f"the base's {self.base.track.kind!r} track has no {v.path.split('.', 1)[1]!r}; "
                                                   f"tracks that have it: {list(leaf.kinds)}")  # fmt: skip
@@ -225,6 +225,13 @@ class Sweep:
         out = tuple(_grid_values(v) for v in self.vary)
         for a in out:
             a.flags.writeable = False
+        return out
+
+    @functools.cached_property
+    def table(self) -> np.ndarray:
+        """The designs (:func:`designs`; read-only, drawn or enumerated once)."""
+        out = _enumerate(self)
+        out.flags.writeable = False
         return out
 
     @property
@@ -282,11 +289,6 @@ def _grid_values(v: Vary) -> np.ndarray:
     return np.array([float(f"{x:.15g}") for x in pts])
 
 
-def grid_axes(sweep: Sweep) -> list[np.ndarray]:
-    """Each varied field's grid points, in ``sweep.paths`` order (a grid's designs are their product)."""
-    return list(sweep.axes)
-
-
 def designs(sweep: Sweep) -> np.ndarray:
     """(n_designs, n_fields) values, one row per design, columns in ``sweep.paths`` order (floats;
     objects where a choice or switch is varied).
@@ -296,8 +298,12 @@ def designs(sweep: Sweep) -> np.ndarray:
     each: ``uniform(min, max)``, on a log scale ``exp(uniform(ln min, ln max))``, an integer
     field ``integers(ceil min, floor max + 1)``, a list of values ``choice(values)``.
     """
+    return sweep.table
+
+
+def _enumerate(sweep: Sweep) -> np.ndarray:
     if sweep.mode == "grid":
-        axes = grid_axes(sweep)
+        axes = sweep.axes
         numeric = all(a.dtype != object for a in axes)
         return np.array(list(itertools.product(*axes)), dtype=float if numeric else object).reshape(-1, len(axes))
     rng = np.random.default_rng(sweep.seed)
@@ -402,8 +408,8 @@ def _empty_result(status: str, message: str) -> dict[str, Any]:
             "max_tilt": math.nan, "saturated_fraction": math.nan, "diverged_at": math.nan, "message": message}  # fmt: skip
 
 
-def result_row(flight: Any, max_saturation: float) -> dict[str, Any]:
-    """The result columns of one flown design (``quadcore.scenario.Flight``)."""
+def result_row(flight: Flight, max_saturation: float) -> dict[str, Any]:
+    """The result columns of one flown design."""
     m, r = flight.metrics, flight.result
     broken, _ = judge(flight, max_saturation)
     i, j = m.min_separation_pair or (-1, -1)
@@ -635,4 +641,4 @@ def run_sweep(
 
 
 __all__ = ["COLUMNS", "sweepable", "Engine", "MAX_DRONE_SAMPLES", "MAX_FLIGHTS", "Progress", "Sweep", "SweepTable", "Vary", "design_scenario",
-           "designs", "fly_rows", "grid_axes", "run_sweep"]  # fmt: skip
+           "designs", "fly_rows", "run_sweep"]  # fmt: skip

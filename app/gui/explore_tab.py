@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from quadcore import InputError, Scenario
-from quadcore.sweep import Engine, Progress, Sweep, SweepTable, design_scenario, designs, grid_axes, run_sweep, sweepable
+from quadcore.sweep import Engine, Progress, Sweep, SweepTable, design_scenario, designs, run_sweep, sweepable
 
 from .controls import get_path
 
@@ -217,7 +217,7 @@ class ExploreTab:
     # --- showing ---------------------------------------------------------------------------------
     def _axes(self) -> list[np.ndarray]:
         assert self.sweep is not None
-        return grid_axes(self.sweep)
+        return list(self.sweep.axes)
 
     def _setup_pick(self) -> None:
         axes = self._axes()
