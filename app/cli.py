@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from quadcore import InputError, Model, Scenario, run
+from quadcore.fields import loads
 from quadcore.sweep import SCHEDULER_ENV
 
 from . import summary
@@ -82,12 +83,9 @@ def _load_sweep(path: str):  # -> quadcore.sweep.Sweep
     p = Path(path)
     if not p.is_file():
         raise InputError("SWEEP", f"no such file: {path}")
-    try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as exc:
-        raise InputError("sweep", f"malformed JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+    data = loads(p.read_text(encoding="utf-8"), "sweep")
     if isinstance(data, dict) and isinstance(data.get("base"), str) and (p.parent / data["base"]).is_file():
-        data["base"] = json.loads((p.parent / data["base"]).read_text(encoding="utf-8"))
+        data["base"] = loads((p.parent / data["base"]).read_text(encoding="utf-8"), "base")
     return parse(data)  # (a shipped scenario's name as the base, as the API takes it)
 
 

@@ -312,5 +312,35 @@ def describe(cls: Any) -> dict[str, dict[str, Any]]:
     return {name: spec.catalog_entry(dflt.get(name, dataclasses.MISSING)) for name, spec in specs(cls).items()}
 
 
-__all__ = ["Spec", "declare", "specs", "defaults", "validate", "build", "dump", "plain", "json_schema", "describe",
+def get_path(data: Mapping[str, Any], path: str) -> Any:
+    """The value at a dotted path of JSON data (``"formation.spacing"``); None where it is absent."""
+    cur: Any = data
+    for key in path.split("."):
+        if not isinstance(cur, Mapping) or key not in cur:
+            return None
+        cur = cur[key]
+    return cur
+
+
+def set_path(data: dict[str, Any], path: str, value: Any) -> None:
+    """Set the value at a dotted path of JSON data, making the objects on the way."""
+    keys = path.split(".")
+    cur = data
+    for key in keys[:-1]:
+        nxt = cur.get(key)
+        if not isinstance(nxt, dict):
+            nxt = cur[key] = {}
+        cur = nxt
+    cur[keys[-1]] = value
+
+
+def loads(text: str, what: str) -> Any:
+    """JSON text; malformed text is an InputError naming ``what``, the line and the column."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(what, f"malformed JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
+
+
+__all__ = ["Spec", "declare", "get_path", "set_path", "loads", "specs", "defaults", "validate", "build", "dump", "plain", "json_schema", "describe",
            "refuse_unknown", "NUMBER", "INTEGER", "BOOLEAN", "CHOICE", "TEXT", "ROWS", "NESTED", "CUSTOM"]  # fmt: skip

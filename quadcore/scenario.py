@@ -24,7 +24,7 @@ import numpy as np
 
 from .controller import ControllerConfig, ControllerDesign, InputWeights, Poles
 from .errors import InputError
-from .fields import CHOICE, CUSTOM, INTEGER, NESTED, TEXT, Spec, build, declare, defaults, dump, json_schema, plain, specs, validate
+from .fields import CHOICE, CUSTOM, INTEGER, NESTED, TEXT, Spec, build, declare, defaults, dump, json_schema, loads, plain, specs, validate
 from .formations import MAX_DRONES, Formation
 from .metrics import FlightMetrics, Limits, flight_metrics
 from .params import QuadParams
@@ -122,11 +122,7 @@ class Scenario:
 
     @classmethod
     def from_json(cls, text: str) -> Scenario:
-        try:
-            data = json.loads(text)
-        except json.JSONDecodeError as exc:
-            raise InputError("scenario", f"malformed JSON: {exc.msg} at line {exc.lineno} column {exc.colno}") from None
-        return cls.from_dict(data)
+        return cls.from_dict(loads(text, "scenario"))
 
     def to_json(self, *, indent: int | None = 2) -> str:
         return json.dumps(self.to_dict(), indent=indent, ensure_ascii=False)

@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError
-from .fields import BOOLEAN, CHOICE, CUSTOM, INTEGER, NUMBER, build, declare, dump, json_schema, validate
+from .fields import BOOLEAN, CHOICE, CUSTOM, INTEGER, NUMBER, build, declare, dump, json_schema, set_path, validate
 from .scenario import Flight, Leaf, Scenario, leaf_fields, run
 from .simulate import Workspace
 from .tune import judge
@@ -328,11 +328,7 @@ def design_dict(base: dict[str, Any], paths: Sequence[str], values: Sequence[flo
     """The JSON of one design: ``base`` with each dotted path set (an integer field as an int)."""
     d = copy.deepcopy(base)
     for path, v in zip(paths, values, strict=True):
-        *parents, name = path.split(".")
-        node = d
-        for p in parents:
-            node = node.setdefault(p, {})
-        node[name] = _plain(path, v)
+        set_path(d, path, _plain(path, v))
     return d
 
 

@@ -15,29 +15,9 @@ from collections.abc import Callable
 from typing import Any
 
 from quadcore import InputError
-from quadcore.fields import BOOLEAN, CHOICE, INTEGER, NUMBER, ROWS, Spec
+from quadcore.fields import BOOLEAN, CHOICE, INTEGER, NUMBER, ROWS, Spec, get_path, set_path
 
 Handle = Any  # a viser GUI handle (slider, dropdown, text)
-
-
-def get_path(data: dict[str, Any], path: str) -> Any:
-    cur: Any = data
-    for key in path.split("."):
-        if not isinstance(cur, dict) or key not in cur:
-            return None
-        cur = cur[key]
-    return cur
-
-
-def set_path(data: dict[str, Any], path: str, value: Any) -> None:
-    keys = path.split(".")
-    cur = data
-    for key in keys[:-1]:
-        nxt = cur.get(key)
-        if not isinstance(nxt, dict):
-            nxt = cur[key] = {}
-        cur = nxt
-    cur[keys[-1]] = value
 
 
 def label_of(spec: Spec, name: str) -> str:

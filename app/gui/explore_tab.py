@@ -12,9 +12,8 @@ from typing import Any
 import numpy as np
 
 from quadcore import InputError, Scenario
+from quadcore.fields import get_path
 from quadcore.sweep import Engine, Progress, Sweep, SweepTable, design_scenario, designs, run_sweep, sweepable
-
-from .controls import get_path
 
 NONE = "(none)"
 METRICS: dict[str, str] = {
