@@ -214,9 +214,9 @@ class ExploreTab:
             self._lock.release()
 
     # --- showing ---------------------------------------------------------------------------------
-    def _axes(self) -> list[np.ndarray]:
+    def _axes(self) -> tuple[np.ndarray, ...]:
         assert self.sweep is not None
-        return list(self.sweep.axes)
+        return self.sweep.axes
 
     def _setup_pick(self) -> None:
         axes = self._axes()
@@ -240,10 +240,14 @@ class ExploreTab:
             safe[r["design"]] = r["safe"]
         return values.reshape(shape), safe.reshape(shape)
 
-    def picked_index(self) -> int:
+    def picked_cell(self) -> tuple[int, ...]:
+        """The picked point's index along each field (the sliders, inside the grid)."""
         axes = self._axes()
-        a = min(int(self.pick_a.value), len(axes[0]) - 1)
-        return a * len(axes[1]) + min(int(self.pick_b.value), len(axes[1]) - 1) if len(axes) > 1 else a
+        return tuple(min(int(h.value), len(x) - 1) for h, x in zip((self.pick_a, self.pick_b), axes, strict=False))
+
+    def picked_index(self) -> int:
+        """The picked design's number (the grid's designs run with the last field fastest)."""
+        return int(np.ravel_multi_index(self.picked_cell(), tuple(len(x) for x in self._axes())))
 
     def _draw(self) -> None:
         if self.sweep is None or self.table is None:
@@ -258,7 +262,7 @@ class ExploreTab:
             self.image.visible = False
             y_range, all_, safe_only = curve(values, safe)
             gaps = bool(np.isnan(values).any())  # points alone where some designs have no value (no line into the gap)
-            pick = min(int(self.pick_a.value), len(axes[0]) - 1)
+            (pick,) = self.picked_cell()
             picked = np.full_like(all_, safe_only.min())
             picked[pick] = all_[pick]
             dot = {"show": True, "size": 11, "fill": "#22aa44"}
@@ -273,8 +277,8 @@ class ExploreTab:
             self.legend.content = f"{label}: {rng}. Large green dots: the safe designs; red: the picked one."
         else:
             self.plot.visible = False
-            cell = (min(int(self.pick_a.value), len(axes[0]) - 1), min(int(self.pick_b.value), len(axes[1]) - 1))
-            self.image.image = heat_map(values, safe, cell)
+            a_cell, b_cell = self.picked_cell()
+            self.image.image = heat_map(values, safe, (a_cell, b_cell))
             self.image.visible = True
             a, b = self.sweep.paths
             self.legend.content = (f"Across: **{a}** {axes[0][0]:g} … {axes[0][-1]:g}; up: **{b}** {axes[1][0]:g} … {axes[1][-1]:g}. "
