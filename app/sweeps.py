@@ -44,13 +44,16 @@ class Job:
     def total(self) -> int:
         return self.sweep.n_designs
 
-    def state(self) -> dict[str, Any]:
-        """Progress and, once finished, where the rows are (without the rows)."""
+    def state(self, *, rows: bool = False) -> dict[str, Any]:
+        """Progress; with ``rows``, once finished, also the table's columns and rows (JSON-ready)."""
         end = self.finished or time.time()
-        return {"id": self.id, "status": self.status, "done": self.done, "total": self.total,
-                "elapsed": end - self.started, "paths": list(self.sweep.paths), "error": self.error,
-                "engine": self.engine if self.table is None else self.table.engine,
-                "finished": self.status in FINISHED}  # fmt: skip
+        out = {"id": self.id, "status": self.status, "done": self.done, "total": self.total,
+               "elapsed": end - self.started, "paths": list(self.sweep.paths), "error": self.error,
+               "engine": self.engine if self.table is None else self.table.engine,
+               "finished": self.status in FINISHED}  # fmt: skip
+        if rows and self.table is not None:
+            out.update(columns=self.table.columns, rows=self.table.records())
+        return out
 
 
 class Jobs:

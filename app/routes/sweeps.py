@@ -72,12 +72,9 @@ def get(request: Request, job_id: str,
         job = _jobs(request).get(job_id)
     except KeyError:
         return _error(404, "job_id", f"no sweep job {job_id!r}")
-    state = job.state()
     table = job.table
     if format == "json":
-        if table is not None:
-            state.update(columns=table.columns, rows=table.records())
-        return state
+        return job.state(rows=True)
     if table is None:
         return _error(409, "format", f"the job is {job.status} ({job.done} of {job.total} designs): {format} comes when it has finished")
     name = f"sweep-{job.id}"
@@ -95,7 +92,4 @@ def cancel(request: Request, job_id: str) -> Any:
         job = _jobs(request).cancel(job_id)
     except KeyError:
         return _error(404, "job_id", f"no sweep job {job_id!r}")
-    state = job.state()
-    if job.table is not None:
-        state.update(columns=job.table.columns, rows=job.table.records())
-    return state
+    return job.state(rows=True)
