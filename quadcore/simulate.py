@@ -108,8 +108,9 @@ class Workspace:
     """Output memory kept from one flight to the next (a sweep's worker thread flies hundreds):
     a flight given a workspace writes into the arrays of the previous one instead of fresh
     memory, which the kernel would otherwise fault in page by page (a fifth to a third of a
-    21-drone flight's time, measured: 1.08-1.11 s against 1.33-1.67 s for 100 fig14 flights). The :class:`FlightResult` of such a flight views that memory: it is valid
-    until the next flight with the same workspace. Not shared between threads."""
+    21-drone flight's time, measured: 1.08-1.11 s against 1.33-1.67 s for 100 fig14 flights).
+    The :class:`FlightResult` of such a flight views that memory: it is valid until the next
+    flight with the same workspace. Not shared between threads."""
 
     def __init__(self) -> None:
         self._flat: dict[str, np.ndarray] = {}
