@@ -6,7 +6,12 @@ Packed layouts shared by the kernels
 -----------------------------------
 - reference terms (see ``tracks.TrackTerms``): ``poly`` (n, 4 channels, 2 powers),
   ``cos_amp``, ``sin_amp`` (n, 4, K) and ``freqs`` (K,), evaluated at τ = t − ``lag[j]``.
-  Channels are (x, y, z, ψ); ``ref`` is (4 channels, 5 derivative orders).
+  Channels are (x, y, z, ψ); ``ref`` is (4 channels, 5 derivative orders); the loops give it
+  8 rows, the last 4 a scratch for the blends of a planned flight.
+- a planned flight (``plan.Plan``: formation changes, take-off, landing) stacks P phases of
+  terms, phase p of drone j in row p·n + j with its lag ``plag[p·n + j]``; ``sched`` (P − 1, 2)
+  holds each blend's start and duration (s, absolute time), and the loops' ``lag`` is zero. A
+  flight without a plan has ``sched`` = ``OFF`` (1-d): its loops never compile the blends.
 - ``phys``: [g, m, Ixx, Iyy, Izz, I_M, omega_max] (SI units) of the drone flown; ``cphys`` the
   same for the drone the controller was designed for (``controller.design_params``).
 - ``gains``: 16 numbers, [kx1..kx4, ky1..ky4, kz1, kz2, kψ1, kψ2] with ε = −K e (eq. 43), then
@@ -30,13 +35,16 @@ from numba.extending import overload
 
 
 class Refs(NamedTuple):
-    """The drones' references: terms (``tracks.TrackTerms``) and time lags (n,), s."""
+    """The drones' references: terms (``tracks.TrackTerms``) and time lags (n,), s; for a
+    planned flight the phases' lags ``plag`` and the blends' schedule ``sched`` (else ``OFF``)."""
 
     poly: np.ndarray
     cos_amp: np.ndarray
     sin_amp: np.ndarray
     freqs: np.ndarray
     lag: np.ndarray
+    plag: np.ndarray
+    sched: np.ndarray
 
 
 class Law(NamedTuple):
@@ -138,6 +146,93 @@ def reference_grid(poly, cos_amp, sin_amp, freqs, lag, t, out):
             for c in range(4):
                 for d in range(5):
                     out[k, j, c, d] = ref[c, d]
+
+
+# The blend of a formation change: s(u) = 126u⁵ − 420u⁶ + 540u⁷ − 315u⁸ + 70u⁹ rises from 0 to 1
+# on [0, 1] with its first four derivatives zero at both ends, so that a reference blended as
+# (1 − s) r_a + s r_b is continuous to the 4th derivative (the controller feeds forward x_r⁽⁴⁾).
+SMOOTH_STEP = (126.0, -420.0, 540.0, -315.0, 70.0)  # coefficients of u⁵ … u⁹
+
+
+@nb.njit(**INLINE)
+def smooth_step(u, T):
+    """s and its first four time derivatives at u = (t − t₀)/T ∈ [0, 1] of a blend lasting T s."""
+    d0 = d1 = d2 = d3 = d4 = 0.0
+    for i in range(5):
+        k = 5 + i
+        c = SMOOTH_STEP[i]
+        d0 += c * u**k
+        d1 += c * k * u ** (k - 1)
+        d2 += c * k * (k - 1) * u ** (k - 2)
+        d3 += c * k * (k - 1) * (k - 2) * u ** (k - 3)
+        d4 += c * k * (k - 1) * (k - 2) * (k - 3) * u ** (k - 4)
+    return d0, d1 / T, d2 / (T * T), d3 / (T * T * T), d4 / (T * T * T * T)
+
+
+@nb.njit(**JIT)
+def planned_reference(poly, cos_amp, sin_amp, freqs, plag, sched, j, t, cs, ref):
+    """Drone j's planned reference at absolute time ``t`` into ``ref`` (8, 5; rows 4-7 scratch):
+    its phase's terms, or inside a blend (1 − s) r_a + s r_b with every derivative by Leibniz's
+    rule, r⁽ᵈ⁾ = r_a⁽ᵈ⁾ + Σₖ C(d, k) s⁽ᵏ⁾ (r_b − r_a)⁽ᵈ⁻ᵏ⁾."""
+    n = plag.shape[0] // (sched.shape[0] + 1)
+    p = 0
+    while p < sched.shape[0] and t >= sched[p, 0]:
+        p += 1
+    row = p * n + j
+    if p == 0 or t >= sched[p - 1, 0] + sched[p - 1, 1]:
+        reference_at(poly, cos_amp, sin_amp, row, freqs, t - plag[row], cs, ref)
+        return
+    a = row - n
+    reference_at(poly, cos_amp, sin_amp, a, freqs, t - plag[a], cs, ref)
+    for c in range(4):
+        for d in range(5):
+            ref[4 + c, d] = ref[c, d]
+    reference_at(poly, cos_amp, sin_amp, row, freqs, t - plag[row], cs, ref)
+    w0, w1, w2, w3, w4 = smooth_step((t - sched[p - 1, 0]) / sched[p - 1, 1], sched[p - 1, 1])
+    for c in range(4):
+        q0 = ref[c, 0] - ref[4 + c, 0]
+        q1 = ref[c, 1] - ref[4 + c, 1]
+        q2 = ref[c, 2] - ref[4 + c, 2]
+        q3 = ref[c, 3] - ref[4 + c, 3]
+        q4 = ref[c, 4] - ref[4 + c, 4]
+        ref[c, 0] = ref[4 + c, 0] + w0 * q0
+        ref[c, 1] = ref[4 + c, 1] + w0 * q1 + w1 * q0
+        ref[c, 2] = ref[4 + c, 2] + w0 * q2 + 2.0 * w1 * q1 + w2 * q0
+        ref[c, 3] = ref[4 + c, 3] + w0 * q3 + 3.0 * w1 * q2 + 3.0 * w2 * q1 + w3 * q0
+        ref[c, 4] = ref[4 + c, 4] + w0 * q4 + 4.0 * w1 * q3 + 6.0 * w2 * q2 + 4.0 * w3 * q1 + w4 * q0
+
+
+@nb.njit(**JIT)
+def planned_grid(poly, cos_amp, sin_amp, freqs, plag, sched, t, out):
+    """Planned references of all drones on a time grid: ``out`` (n_t, n_drones, 4, 5)."""
+    ref = np.empty((8, 5))
+    cs = np.empty((1, freqs.shape[0], 2))
+    for j in range(out.shape[1]):
+        for k in range(t.shape[0]):
+            planned_reference(poly, cos_amp, sin_amp, freqs, plag, sched, j, t[k], cs, ref)
+            for c in range(4):
+                for d in range(5):
+                    out[k, j, c, d] = ref[c, d]
+
+
+def reference_of(refs, j, tau, cs, ref):  # pragma: no cover - compiled only through its overload below
+    """Drone j's reference at τ (the loops' time less ``refs.lag[j]``): its terms, or its plan."""
+    raise NotImplementedError
+
+
+@overload(reference_of, inline="always")
+def _reference_of(refs, j, tau, cs, ref):
+    if not _on(refs.types[refs.fields.index("sched")]):
+
+        def terms(refs, j, tau, cs, ref):
+            reference_at(refs.poly, refs.cos_amp, refs.sin_amp, j, refs.freqs, tau, cs, ref)
+
+        return terms
+
+    def planned(refs, j, tau, cs, ref):
+        planned_reference(refs.poly, refs.cos_amp, refs.sin_amp, refs.freqs, refs.plag, refs.sched, j, tau, cs, ref)
+
+    return planned
 
 
 @nb.njit(**INLINE)

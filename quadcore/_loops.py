@@ -17,6 +17,7 @@ from typing import Any
 
 import numba as nb
 import numpy as np
+from numba.extending import overload
 
 from ._kernels import (
     ACC_SATURATED,
@@ -26,11 +27,13 @@ from ._kernels import (
     ACC_TOP_W2,
     INLINE,
     JIT,
+    _on,
     closed_loop_rhs,
     control_input,
     integral_rows,
     law_inputs,
-    reference_at,
+    planned_reference,
+    reference_of,
     rotor_command,
 )
 
@@ -124,7 +127,7 @@ REFINE = 8  # RK4 pieces a step is split into when a rotor saturates inside it
 
 @nb.njit(**INLINE)
 def _ref(refs, j, tau, cs, ref):
-    reference_at(refs.poly, refs.cos_amp, refs.sin_amp, j, refs.freqs, tau, cs, ref)
+    reference_of(refs, j, tau, cs, ref)
     return ref
 
 
@@ -156,7 +159,7 @@ def _rk4(refs, j, tau, h, s, k1, law, cs, rm, r1, e, u, w2, wk, stages, tmp, out
 @nb.njit(**PAR)
 def simulate_nonlinear(refs, law, s0, dt, per_step, n_sub, n_samples, err_bound, out):
     """Fly every drone: chunks of drones run in parallel where a thread-safe layer exists."""
-    n = refs.poly.shape[0]
+    n = s0.shape[0]
     chunks = min(n, CHUNKS)
     for c in nb.prange(chunks):
         nonlinear_range(c * n // chunks, (c + 1) * n // chunks, refs, law, s0, dt, per_step, n_sub, n_samples, err_bound, out)
@@ -171,7 +174,7 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
     A drone stops at its first diverged step: non-finite state, tilt past 90°, |θ| near the
     Euler singularity (1.45 rad), or position error over ``err_bound`` m.
     """
-    n = refs.poly.shape[0]
+    n = s0.shape[0]
     K = refs.freqs.shape[0]
     lag = refs.lag
     H = dt * per_step
@@ -193,9 +196,9 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
     u = np.empty(4)
     w2 = np.empty(4)
     cs = np.empty((1, K, 2))
-    rm = np.empty((4, 5))
-    r1 = np.empty((4, 5))
-    rq = np.empty((4, 5))
+    rm = np.empty((8, 5))  # rows 4-7: a planned flight's scratch (``_kernels``)
+    r1 = np.empty((8, 5))
+    rq = np.empty((8, 5))
     alive = np.ones(n, dtype=np.bool_)
     _reset(out.acc, j0, j1)
     for j in range(j0, j1):
@@ -291,10 +294,36 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
 @nb.njit(**PAR)
 def simulate_linear(refs, law, e0, phi, blocks, dt, n_samples, out):
     """Every drone's exact linear flight; chunks of drones in parallel where possible."""
-    n = refs.poly.shape[0]
+    n = e0.shape[0]
     chunks = min(n, CHUNKS)
     for c in nb.prange(chunks):
         linear_range(c * n // chunks, (c + 1) * n // chunks, refs, law, e0, phi, blocks, dt, n_samples, out)
+
+
+def plan_sums(refs, t, j0, width, cs, ref, P1, X0, X1, X2, X3, X4):  # pragma: no cover - compiled via its overload
+    """A planned flight's reference sums at time t (``_linear_block``'s X0..X4, P1 zero) from
+    :func:`~quadcore._kernels.planned_reference`; nothing for a flight without a plan."""
+    raise NotImplementedError
+
+
+@overload(plan_sums, inline="always")
+def _plan_sums(refs, t, j0, width, cs, ref, P1, X0, X1, X2, X3, X4):
+    if not _on(refs.types[refs.fields.index("sched")]):
+        return lambda refs, t, j0, width, cs, ref, P1, X0, X1, X2, X3, X4: None
+
+    def planned(refs, t, j0, width, cs, ref, P1, X0, X1, X2, X3, X4):
+        for q in range(width):
+            planned_reference(refs.poly, refs.cos_amp, refs.sin_amp, refs.freqs, refs.plag, refs.sched, j0 + q, t, cs, ref)
+            for c in range(4):
+                P1[c, q] = 0.0
+                X0[c, q] = ref[c, 0]
+                X1[c, q] = ref[c, 1]
+                X2[c, q] = ref[c, 2]
+            for c in range(2):
+                X3[c, q] = ref[c, 3]
+                X4[c, q] = ref[c, 4]
+
+    return planned
 
 
 BLOCK = 64  # drones flown together: their working arrays stay in the L1/L2 cache
@@ -348,6 +377,8 @@ def _linear_block(j0, j1, refs, law, e0, phi, blocks, dt, n_samples, out):
     sat = np.zeros(width, dtype=np.int64)
     top = np.zeros(width)
     rot = np.empty((K, 2))
+    pcs = np.empty((1, K, 2))  # a planned flight's working arrays (plan_sums)
+    pref = np.empty((8, 5))
     for kk in range(K):
         rot[kk, 0] = math.cos(freqs[kk] * dt)
         rot[kk, 1] = math.sin(freqs[kk] * dt)
@@ -404,6 +435,7 @@ def _linear_block(j0, j1, refs, law, e0, phi, blocks, dt, n_samples, out):
                     w = freqs[kk]
                     for q in range(width):
                         X3[c, q] -= w * w * w * V1[c, kk, q]
+        plan_sums(refs, t, j0, width, pcs, pref, P1, X0, X1, X2, X3, X4)
         # outputs and the input law (eq. 36 corrected) with the rotor speeds it asks for, in
         # short loops over few arrays each (LLVM vectorises the rotor-limit loop only so, as the
         # kernel's assembly shows)

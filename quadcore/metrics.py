@@ -37,6 +37,7 @@ WARNING_CODES: dict[str, str] = {
     "saturation": "a rotor command left [0, ω_max]",
     "ground": "a drone went below the ground",
     "not_settled": "a drone still misses its reference at the end",
+    "transition": "two drones came within the safety distance during a take-off, formation change or landing",
 }
 """The registry of warning codes → meaning (the GUI and the API read it)."""
 
@@ -48,6 +49,23 @@ class FlightWarning:
     code: str  # a key of WARNING_CODES
     message: str
     drones: tuple[int, ...] = ()
+
+
+@dataclass(frozen=True)
+class TransitionCheck:
+    """The closest approach of two drones during one blend of a plan (a take-off, a formation
+    change or a landing) on the flown paths. ``pair`` and ``time`` (s) None for one drone."""
+
+    kind: str  # "takeoff" | "change" | "landing"
+    index: int
+    name: str
+    start: float
+    end: float
+    min_separation: float | None
+    pair: tuple[int, int] | None
+    time: float | None
+    safe: bool
+    flown: bool  # False where the data end (a divergence) before the blend does
 
 
 @dataclass(frozen=True)
@@ -71,6 +89,7 @@ class FlightMetrics:
     saturated_fraction: float = 0.0  # largest share of samples in saturation of any drone
     saturated_drones: tuple[int, ...] = ()
     warnings: tuple[FlightWarning, ...] = ()
+    transitions: tuple[TransitionCheck, ...] = ()
 
 
 def _count(n: int, noun: str = "drone") -> str:
@@ -96,8 +115,28 @@ def within_safety(positions: np.ndarray, safety: float) -> np.ndarray:
     return close >= 0
 
 
-def flight_metrics(result: FlightResult, limits: Limits | None = None) -> FlightMetrics:
-    """Metrics and warnings of a flight (drone 0 is the leader)."""
+def transition_checks(result: FlightResult, windows: tuple, safety: float) -> tuple[TransitionCheck, ...]:
+    """The closest approach during each blend ``windows`` (``plan.Window``) of a planned flight."""
+    out = []
+    n_t, n = result.positions.shape[:2]
+    close = np.empty(n, dtype=np.int64)
+    for w in windows:
+        k0 = min(n_t, int(np.ceil(w.start * result.sample_rate - 1e-9)))
+        k1 = min(n_t, int(np.floor(w.end * result.sample_rate + 1e-9)) + 1)
+        d, k, i, j = (math.inf, -1, -1, -1)
+        if k1 > k0 and n > 1:
+            d, k, i, j = _loops.min_separation(np.ascontiguousarray(result.positions[k0:k1]), k1 - k0, float(safety), close)
+        has = math.isfinite(d)
+        out.append(TransitionCheck(kind=w.kind, index=w.index, name=w.name, start=w.start, end=w.end,
+                                   min_separation=float(d) if has else None, pair=(int(i), int(j)) if has else None,
+                                   time=float((k0 + k) / result.sample_rate) if has else None,
+                                   safe=not (has and d < safety), flown=bool(k1 > k0 and w.end <= result.t[-1] + 1e-9)))  # fmt: skip
+    return tuple(out)
+
+
+def flight_metrics(result: FlightResult, limits: Limits | None = None, *, windows: tuple = ()) -> FlightMetrics:
+    """Metrics and warnings of a flight (drone 0 is the leader); ``windows`` the blends of a
+    planned flight (``plan.Window``), each checked for the closest approach on the flown paths."""
     limits = limits or Limits()
     t = result.t  # on the sample grid: k / sample_rate
     err = result.tracking_error()  # (n_t, n)
@@ -163,6 +202,15 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None) -> Flight
     ground = tuple(int(q) for q in np.flatnonzero(low))
     if ground:
         warnings.append(FlightWarning("ground", f"{_count(len(ground))} went below the ground (z < 0): {_names(ground)}", ground))
+    transitions = transition_checks(result, windows, limits.safety_distance)
+    for tc in transitions:
+        if not tc.safe and tc.pair is not None:
+            warnings.append(FlightWarning(
+                "transition",
+                f"during {tc.name} ({tc.start:g}-{tc.end:g} s) #{tc.pair[0]} and #{tc.pair[1]} came within "
+                f"{limits.safety_distance:g} m: {tc.min_separation:.3f} m at t = {tc.time:.2f} s",
+                tc.pair,
+            ))  # fmt: skip
     unsettled = tuple(int(q) for q in np.flatnonzero(~np.isfinite(settling)))
     if result.success and unsettled:
         warnings.append(
@@ -192,4 +240,5 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None) -> Flight
         saturated_fraction=float(result.saturated_fraction.max()),
         saturated_drones=sat_drones,
         warnings=tuple(warnings),
+        transitions=transitions,
     )

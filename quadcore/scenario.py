@@ -28,8 +28,9 @@ from .fields import CHOICE, CUSTOM, INTEGER, NESTED, TEXT, Spec, build, declare,
 from .formations import MAX_DRONES, Formation
 from .metrics import FlightMetrics, Limits, flight_metrics
 from .params import QuadParams
+from .plan import FormationChange, Landing, Plan, Takeoff, build_plan, changes_schema, optional, parse_changes
 from .simulate import FlightResult, Model, Workspace, simulate
-from .start import Start
+from .start import Start, ground_grid
 from .tracks import DEFAULT_TRACK, KIND, NO_NORMAL, TRACKS, Circle, Track, evaluate, track_from_dict, tracks_schema
 
 MAX_DURATION = 600.0  # s
@@ -66,10 +67,21 @@ class Scenario:
     params: QuadParams = declare(kind=CUSTOM, factory=QuadParams, doc="quadcopter parameters that differ from Table 1",
                                  custom=(_parse_params, QuadParams.overrides, json_schema(QuadParams)))  # fmt: skip
     limits: Limits = declare(kind=NESTED, nested=Limits, factory=Limits, doc="the safety limits a flight is judged by")
+    formation_changes: tuple[FormationChange, ...] = declare(
+        (), kind=CUSTOM, doc="changes to other formations in flight, in time order (none: one formation throughout)",
+        custom=(parse_changes, lambda v: [c.to_dict() for c in v], changes_schema()),
+    )  # fmt: skip
+    takeoff: Takeoff | None = declare(None, kind=CUSTOM, nullable=True, doc="a climb from the ground positions into the "
+                                      "first formation at the start (none: the references start in the formation)",
+                                      custom=optional(Takeoff))  # fmt: skip
+    landing: Landing | None = declare(None, kind=CUSTOM, nullable=True, doc="a descent of every drone to its ground position",
+                                      custom=optional(Landing))  # fmt: skip
 
     CROSS_RULES: ClassVar[tuple[str, ...]] = (
         "duration × sample_rate ≥ 1 (at least two samples)",
         *Formation.CROSS_RULES, *Start.CROSS_RULES, *ControllerConfig.CROSS_RULES, *QuadParams.CROSS_RULES,
+        "take-off, formation changes and landing in time order, none overlapping the one before, all ending by the flight's end",
+        "formation_changes[i].formation: the same rules as formation (custom offsets: n_drones rows)",
     )  # fmt: skip
     """Rules between fields that a JSON Schema cannot say; the schema's description lists them."""
 
@@ -87,6 +99,31 @@ class Scenario:
                 "start.positions",
                 f"needs exactly n_drones = {self.n_drones} rows, got {len(self.start.positions or ())}",
             )
+        self._check_plan()
+
+    def _check_plan(self) -> None:
+        """Take-off, changes and landing in time order, each inside the flight; each change's formation valid for N."""
+        end, what = 0.0, "the flight's start"
+        if self.takeoff is not None:
+            end, what = self.takeoff.duration, "the take-off"
+            if end > self.duration:
+                raise InputError("takeoff.duration", f"the take-off ends at {end:g} s, after the flight's end ({self.duration:g} s)")
+        for i, change in enumerate(self.formation_changes):
+            where = f"formation_changes[{i}]"
+            try:
+                change.formation.drone_offsets(self.n_drones)
+            except InputError as exc:
+                raise InputError(f"{where}.{exc.field}", exc.message) from None
+            if change.formation.offset_mode == "normal" and not self.track.normal_offsets:
+                raise InputError(f"{where}.formation.offset_mode", NO_NORMAL.format(kind=self.track.kind))
+            end, what = _after(where, change.at, change.duration, end, what, self.duration), f"change {i + 1}"
+        if self.landing is not None:
+            _after("landing", self.landing.at, self.landing.duration, end, what, self.duration)
+
+    @property
+    def planned(self) -> bool:
+        """Whether the flight has a plan: formation changes, a take-off or a landing."""
+        return bool(self.formation_changes) or self.takeoff is not None or self.landing is not None
 
     @property
     def poles(self) -> Poles:
@@ -109,6 +146,9 @@ class Scenario:
     def to_dict(self) -> dict[str, Any]:
         out = dump(self)
         out["model"] = self.model.value
+        for name in ("formation_changes", "takeoff", "landing"):  # absent: files keep their form
+            if not out[name]:
+                del out[name]
         return out
 
     @classmethod
@@ -146,21 +186,63 @@ class Flight:
     metrics: FlightMetrics
 
 
-def prepare(scenario: Scenario):
-    """The reference terms, lags and start states of a scenario's drones."""
-    offsets = scenario.formation.drone_offsets(scenario.n_drones)
-    terms = scenario.track.terms(offsets.lateral, scenario.formation.offset_mode)
+def _after(where: str, at: float, duration: float, end: float, what: str, flight: float) -> float:
+    if at < end:
+        raise InputError(f"{where}.at", f"starts at {at:g} s, before {what} ends at {end:g} s; allowed: [{end:g}, {flight:g}] s")
+    if at + duration > flight:
+        raise InputError(f"{where}.duration", f"ends at {at + duration:g} s, after the flight's end ({flight:g} s); "
+                                              f"allowed: (0, {flight - at:g}] s")  # fmt: skip
+    return at + duration
+
+
+def formation_terms(scenario: Scenario, formation: Formation):
+    """The reference terms and lags of a formation's slots on the scenario's track."""
+    offsets = formation.drone_offsets(scenario.n_drones)
+    terms = scenario.track.terms(offsets.lateral, formation.offset_mode)
     terms.poly[:, 2, 0] += offsets.height
-    ref0 = evaluate(terms, np.zeros(1), offsets.lag)[0, :, :3, 0]
+    return terms, offsets.lag
+
+
+def ground_positions(scenario: Scenario) -> np.ndarray:
+    """(n, 3) m: where each drone stands before a take-off and after a landing: its start on
+    the ground grid or at the given positions, else below its first reference at t = 0."""
+    if scenario.start.kind == "ground":
+        return ground_grid(scenario.n_drones, scenario.start.spacing)
+    if scenario.start.kind == "positions":
+        return np.array(scenario.start.positions, dtype=float).reshape(scenario.n_drones, 3)
+    terms, lag = formation_terms(scenario, scenario.formation)
+    xyz = evaluate(terms, np.zeros(1), lag)[0, :, :3, 0].copy()
+    xyz[:, 2] = 0.0
+    return xyz
+
+
+def plan(scenario: Scenario) -> Plan | None:
+    """The plan of a flight with formation changes, a take-off or a landing (None without)."""
+    if not scenario.planned:
+        return None
+    phases = [formation_terms(scenario, f) for f in (scenario.formation, *(c.formation for c in scenario.formation_changes))]
+    return build_plan(phases, scenario.formation_changes, ground_positions(scenario), scenario.takeoff, scenario.landing)
+
+
+def prepare(scenario: Scenario, pl: Plan | None = None):
+    """The reference terms, lags and start states of a scenario's drones (for a planned flight,
+    its plan ``pl`` if given, the stacked phases' terms and lags: :class:`~quadcore.plan.Plan`)."""
+    pl = pl or plan(scenario)
+    if pl is not None:
+        s0 = scenario.start.states(scenario.n_drones, pl.evaluate(np.zeros(1))[0, :, :3, 0])
+        return pl.terms, pl.lag, s0
+    terms, lag = formation_terms(scenario, scenario.formation)
+    ref0 = evaluate(terms, np.zeros(1), lag)[0, :, :3, 0]
     s0 = scenario.start.states(scenario.n_drones, ref0)
-    return terms, offsets.lag, s0
+    return terms, lag, s0
 
 
 def run(scenario: Scenario, *, record_states: bool = False, record_rotors: bool = False, workspace: Workspace | None = None) -> Flight:
     """Fly a scenario: design the controller, simulate, and measure (``workspace``: reuse its
     memory for the outputs, see :class:`~quadcore.simulate.Workspace`)."""
     ctl = scenario.controller.designed()
-    terms, lag, s0 = prepare(scenario)
+    pl = plan(scenario)
+    terms, lag, s0 = prepare(scenario, pl)
     result = simulate(
         model=scenario.model,
         params=scenario.params,
@@ -175,8 +257,9 @@ def run(scenario: Scenario, *, record_states: bool = False, record_rotors: bool 
         design_params=scenario.controller.design_params,
         feedforward=scenario.controller.feedforward,
         workspace=workspace,
+        schedule=None if pl is None else pl.schedule,
     )
-    metrics = explain(scenario, flight_metrics(result, scenario.limits))
+    metrics = explain(scenario, flight_metrics(result, scenario.limits, windows=() if pl is None else pl.windows))
     return Flight(scenario=scenario, design=ctl, result=result, metrics=metrics)
 
 

@@ -84,11 +84,12 @@ class FlightResult:
         return self._error[0]
 
 
-def integrator_step(design: ControllerDesign, terms: TrackTerms, sample_step: float) -> tuple[float, int, int]:
+def integrator_step(design: ControllerDesign, terms: TrackTerms, sample_step: float, shortest_blend: float | None = None) -> tuple[float, int, int]:
     """The nonlinear RK4 step h (s), samples per macro step, and RK4 steps per macro step.
 
     h ≤ 0.04 s and h·max(|p|, 2 max ω_k) ≤ 0.1, with p the poles and ω_k the track's
-    frequencies (twice the largest, for the harmonics the references carry). Where that allows
+    frequencies (twice the largest, for the harmonics the references carry), and for a planned
+    flight 2π over its shortest blend (s), whose smooth step varies on that scale. Where that allows
     a step longer than the sample step, h is a whole number of samples and the samples between
     are Hermite-interpolated; otherwise one sample step is split into n_sub RK4 steps. A test
     shows the result agrees with a tight-tolerance ``solve_ivp`` reference.
@@ -96,6 +97,8 @@ def integrator_step(design: ControllerDesign, terms: TrackTerms, sample_step: fl
     rates = [design.fastest_rate]
     if terms.freqs.size:
         rates.append(2.0 * float(np.max(np.abs(terms.freqs))))
+    if shortest_blend is not None:
+        rates.append(2.0 * math.pi / shortest_blend)
     h_max = min(MAX_STEP, STEP_TIMES_POLE / max(rates))
     if h_max >= sample_step:
         per_step = int(math.floor(h_max / sample_step + 1e-9))
@@ -122,6 +125,15 @@ class Workspace:
         if flat is None or flat.size < size:
             flat = self._flat[name] = np.empty(size)
         return flat[:size].reshape(shape)
+
+
+def planned(refs: _kernels.Refs, t: np.ndarray) -> np.ndarray:
+    """A planned flight's references at times ``t`` (s): (n_t, n, 4, 5), as :func:`tracks.evaluate`."""
+    t = np.ascontiguousarray(np.atleast_1d(t), dtype=float)
+    n = refs.plag.shape[0] // (refs.sched.shape[0] + 1)
+    out = np.empty((t.shape[0], n, 4, 5))
+    _kernels.planned_grid(refs.poly, refs.cos_amp, refs.sin_amp, refs.freqs, refs.plag, refs.sched, t, out)
+    return out
 
 
 PARALLEL_MIN_WORK = 400_000  # drone-samples (× RK4 stages per sample): below this, waking threads costs more
@@ -156,6 +168,7 @@ def simulate(
     design_params: QuadParams | None = None,
     feedforward: str = "hover",
     workspace: Workspace | None = None,
+    schedule: np.ndarray | None = None,
 ) -> FlightResult:
     """Fly n drones with the same controller, each on its own reference.
 
@@ -172,14 +185,22 @@ def simulate(
     feedforward : ``"hover"`` (the thesis's) or ``"flat"`` (exact for the nonlinear model; the
         linear model's hover feedforward is already exact for it).
     workspace : memory to reuse for the outputs (see :class:`Workspace`); None: fresh arrays.
+    schedule : a planned flight's blends (P − 1, 2), start and duration in s (``plan.Plan``):
+        then ``terms`` and ``lag`` hold P phases, phase p of drone j in row p·n + j.
     """
     model = Model(model)
     n_samples = _check_run(duration, sample_rate)
     dt = 1.0 / sample_rate
-    n = terms.poly.shape[0]
+    rows = terms.poly.shape[0]
+    phases = 1 if schedule is None else schedule.shape[0] + 1
+    n = rows // phases
     s0 = np.ascontiguousarray(start_states, dtype=float).reshape(n, 12)
-    lag = np.ascontiguousarray(lag, dtype=float).reshape(n)
-    refs = _kernels.Refs(terms.poly, terms.cos_amp, terms.sin_amp, terms.freqs, lag)
+    lag = np.ascontiguousarray(lag, dtype=float).reshape(rows)
+    if schedule is None:
+        refs = _kernels.Refs(terms.poly, terms.cos_amp, terms.sin_amp, terms.freqs, lag, lag, _kernels.OFF)
+    else:
+        sched = np.ascontiguousarray(schedule, dtype=float).reshape(phases - 1, 2)
+        refs = _kernels.Refs(terms.poly, terms.cos_amp, terms.sin_amp, terms.freqs, np.zeros(n), lag, sched)
     cparams = params if design_params is None else design_params
     if feedforward not in FEEDFORWARDS:
         raise InputError("controller.feedforward", f"unknown value {feedforward!r}; allowed: {list(FEEDFORWARDS)}")
@@ -204,7 +225,7 @@ def simulate(
         rotor=alloc((n_samples, n, 4), "rotor") if record_rotors else np.empty((1, 1, 4)),
         acc=np.zeros((n, _kernels.N_ACC)),
     )
-    ref0 = evaluate(terms, np.zeros(1), lag)[0]  # (n, 4, 5) at t = 0
+    ref0 = evaluate(terms, np.zeros(1), lag)[0] if schedule is None else planned(refs, np.zeros(1))[0]  # (n, 4, 5) at t = 0
 
     if model is Model.LINEAR:
         e0 = np.zeros((n, ns))
@@ -218,7 +239,8 @@ def simulate(
             _loops.linear_range(0, n, refs, law, e0, phi, blocks, dt, n_samples, out)
         step = dt
     else:
-        step, per_step, n_sub = integrator_step(design, terms, dt)
+        shortest = None if schedule is None else float(np.min(refs.sched[:, 1]))
+        step, per_step, n_sub = integrator_step(design, terms, dt, shortest)
         start_err = float(np.max(np.linalg.norm(ref0[:, :3, 0] - s0[:, [0, 2, 4]], axis=1)))
         err_bound = max(1000.0, 10.0 * start_err)
         args = (refs, law, s0, dt, per_step, n_sub, n_samples, err_bound, out)

@@ -1,0 +1,361 @@
+"""Export a design's planned paths in the files real fleets fly: Crazyflie, Skybrush.
+
+What is exported is each drone's *planned path*, the reference (with its take-off, formation
+changes and landing), not the simulated flight: the simulation is the path's safety check, and
+its warnings go into the export's summary. The planned path is exact (harmonics, blended by a
+C⁴ smooth step), so each format's curves are fitted to it and the largest distance between
+them, over a dense sampling, is reported as ``max_deviation``.
+
+- ``crazyflie``: per drone the piecewise polynomial of Crazyswarm2's ``uav_trajectory`` (CSV
+  ``Duration,x^0,…,x^7,y^0,…,yaw^7``, ascending powers, time from 0 in each piece). Each piece
+  is the degree-7 Hermite interpolant of the planned path's value and first three derivatives
+  at its two ends, so consecutive pieces agree to the 3rd derivative; at most 31 pieces (the
+  Crazyflie's 4 KB trajectory memory). The start positions in ``crazyflies.yaml`` form.
+- ``skyc``: a Skybrush show (``show.json``, ``version: 1``): per drone its home and trajectory
+  ``points`` ``[t, [x, y, z], [control points]]``, each segment the same degree-7 piece as a
+  Bézier curve (6 inner control points), and ``settings.validation`` from the limits.
+- ``skybrush-csv``: per drone ``Time_msec,x,y,z,Red,Green,Blue`` sampled at ``csv_rate``
+  (linear interpolation between rows is what the deviation measures).
+
+``room`` (``[x, y, z]`` m) fits the design into a box centred on the origin with its floor at
+z = 0: positions scale by one factor s ≤ 1 about the design's horizontal centre and the ground,
+and time stretches by τ ≥ 1 so that speeds (and accelerations) stay within ``max_speed``
+(``max_acceleration``); the d-th derivative scales by s / τᵈ.
+"""
+
+from __future__ import annotations
+
+import colorsys
+import io
+import json
+import math
+import zipfile
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .errors import InputError
+from .fields import CHOICE, CUSTOM, INTEGER, Spec, build, declare, dump, validate
+from .scenario import Flight, Scenario, ground_positions, plan, prepare, run
+from .tracks import evaluate
+
+FORMATS: dict[str, str] = {
+    "crazyflie": "Crazyswarm2: one uav_trajectory CSV of degree-7 polynomial pieces per drone, and crazyflies.yaml",
+    "skyc": "Skybrush: a show file (show.json) with each drone's Bézier trajectory and the show's validation limits",
+    "skybrush-csv": "Skybrush: one CSV per drone, Time_msec,x,y,z,Red,Green,Blue",
+}
+"""The registry of export formats → what they hold."""
+
+MAX_PIECES = 31  # what the Crazyflie's 4 KB trajectory memory holds (31 pieces of 4 × 8 floats)
+DEGREE = 7
+FIT_RATE = 200  # Hz: the path's extent and peak speed for a room fit are read at this rate (the box holds to ~0.1 mm)
+CHECK_PER_PIECE = 64  # samples per piece at which the deviation is measured
+ROOM_SIDE = Spec(kind="number", doc="room size", unit="m", min=0.1, max=10000.0)
+
+
+def _parse_room(value: Any, where: str) -> tuple[float, float, float] | None:
+    if value is None:
+        return None
+    if not isinstance(value, (list, tuple)) or len(value) != 3:
+        raise InputError(where, f"must be [x, y, z], the room's size in m, each in {ROOM_SIDE.range_text()}, got {value!r:.60}")
+    x, y, z = (ROOM_SIDE.check(v, f"{where}[{i}]") for i, v in enumerate(value))
+    return (x, y, z)
+
+
+ROOM = (_parse_room, lambda v: None if v is None else list(v),
+        {"anyOf": [{"type": "array", "items": ROOM_SIDE.schema(), "minItems": 3, "maxItems": 3}, {"type": "null"}]})  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ExportOptions:
+    """How to export: the format, the pieces, and an optional room to fit the design into."""
+
+    format: str = declare("crazyflie", kind=CHOICE, choices=tuple(FORMATS), doc="; ".join(f"{k}: {v}" for k, v in FORMATS.items()))
+    pieces: int = declare(MAX_PIECES, kind=INTEGER, doc="polynomial pieces per drone (crazyflie)", min=1, max=MAX_PIECES)
+    segment: float = declare(1.0, unit="s", doc="longest Bézier segment (skyc)", min=0.05, max=60.0)
+    csv_rate: float = declare(25.0, unit="Hz", doc="rows per second (skybrush-csv)", min=1.0, max=1000.0)
+    room: tuple[float, float, float] | None = declare(None, kind=CUSTOM, nullable=True, unit="m", custom=ROOM,
+                                                      doc="fit into a room: [x, y, z] size of a box centred on the origin, "
+                                                          "floor at z = 0 (none: the design's own size)")  # fmt: skip
+    max_speed: float | None = declare(None, unit="m/s", nullable=True, min=0.0, max=100.0, min_exclusive=True,
+                                      doc="the fitted design's largest speed (time stretches to keep it)")  # fmt: skip
+    max_acceleration: float | None = declare(None, unit="m/s²", nullable=True, min=0.0, max=100.0, min_exclusive=True,
+                                             doc="the fitted design's largest acceleration (time stretches to keep it)")  # fmt: skip
+
+    def __post_init__(self) -> None:
+        validate(self, "")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dump(self)
+
+    @classmethod
+    def from_dict(cls, data: Any) -> ExportOptions:
+        return build(cls, data, "")
+
+
+@dataclass(frozen=True)
+class Fit:
+    """The room fit: positions p' = centre + s (p − centre0) (z about the ground), time t' = τ t."""
+
+    scale: float
+    time_scale: float
+    centre: np.ndarray  # (3,) the design's centre that maps to the room's (x, y; z = 0)
+
+    def apply(self, ref: np.ndarray) -> np.ndarray:
+        """Planned references (…, n, 4, 5) at t, as the fitted path's (…, n, 3, 4) value and first 3 derivatives at τ t."""
+        out = ref[..., :3, :4] * self.scale
+        out[..., :3, 0] -= self.scale * self.centre
+        return out / self.time_scale ** np.arange(4)
+
+
+@dataclass(frozen=True)
+class Export:
+    """An export: its files (name → bytes, the zip's contents) and its summary."""
+
+    files: dict[str, bytes]
+    summary: dict[str, Any]
+
+    def zip_bytes(self) -> bytes:
+        buf = io.BytesIO()
+        with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+            for name, data in self.files.items():
+                z.writestr(name, data)
+        return buf.getvalue()
+
+
+def planned_path(scenario: Scenario, t: np.ndarray) -> np.ndarray:
+    """Every drone's planned reference at times ``t`` (s): (n_t, n, 4, 5), as ``tracks.evaluate``."""
+    pl = plan(scenario)
+    if pl is not None:
+        return pl.evaluate(t)
+    terms, lag, _ = prepare(scenario)
+    return evaluate(terms, t, lag)
+
+
+def fit_room(scenario: Scenario, options: ExportOptions) -> Fit:
+    """The scale and time stretch that fit the design into ``options.room`` within its speed limits."""
+    t = np.linspace(0.0, scenario.duration, max(2, int(scenario.duration * FIT_RATE) + 1))
+    ref = planned_path(scenario, t)
+    pos = ref[:, :, :3, 0]
+    lo, hi = pos.min(axis=(0, 1)), pos.max(axis=(0, 1))
+    centre = np.zeros(3)  # without a room the design stays where it is
+    scale = 1.0
+    if options.room is not None:
+        centre = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0])
+        room = np.array(options.room, dtype=float)
+        extent = np.array([hi[0] - lo[0], hi[1] - lo[1], max(hi[2], 0.0)])
+        limits = [room[i] / extent[i] for i in range(3) if extent[i] > 1e-12]
+        scale = min([1.0, *limits])
+        if lo[2] < -1e-9:
+            raise InputError("room", f"the design goes below the ground (z down to {lo[2]:.2f} m): it cannot stand on a room's floor")
+    tau = 1.0
+    speed = float(np.linalg.norm(ref[:, :, :3, 1], axis=2).max())
+    acc = float(np.linalg.norm(ref[:, :, :3, 2], axis=2).max())
+    if options.max_speed is not None:
+        tau = max(tau, scale * speed / options.max_speed)
+    if options.max_acceleration is not None:
+        tau = max(tau, math.sqrt(scale * acc / options.max_acceleration))
+    return Fit(float(scale), float(tau), centre)
+
+
+def hermite_pieces(knots: np.ndarray, jets: np.ndarray) -> np.ndarray:
+    """Degree-7 pieces through value and first 3 derivatives at the knots.
+
+    ``knots`` (m + 1,) s; ``jets`` (m + 1, c, 4) per knot and channel the derivatives of order
+    0..3. Returns (m, c, 8) ascending power coefficients in the local time of each piece."""
+    m = knots.shape[0] - 1
+    out = np.empty((m, jets.shape[1], 8))
+    fact = np.array([1.0, 1.0, 2.0, 6.0])
+    for p in range(m):
+        T = knots[p + 1] - knots[p]
+        # conditions p⁽ᵈ⁾(0) = a, p⁽ᵈ⁾(T) = b, d = 0..3: the first four coefficients are a_d / d!
+        A = np.zeros((4, 4))
+        for d in range(4):
+            for k in range(4, 8):
+                A[d, k - 4] = math.factorial(k) / math.factorial(k - d) * T ** (k - d)
+        low = jets[p] / fact  # (c, 4)
+        # the low part's derivatives at T
+        at_T = np.zeros((jets.shape[1], 4))
+        for d in range(4):
+            for k in range(d, 4):
+                at_T[:, d] += low[:, k] * math.factorial(k) / math.factorial(k - d) * T ** (k - d)
+        high = np.linalg.solve(A, (jets[p + 1] - at_T).T).T  # (c, 4)
+        out[p, :, :4] = low
+        out[p, :, 4:] = high
+    return out
+
+
+def eval_pieces(knots: np.ndarray, coeffs: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Values of the pieces (m, c, 8) at times ``t``: (n_t, c)."""
+    p = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, knots.shape[0] - 2)
+    u = t - knots[p]
+    powers = u[:, None] ** np.arange(8)[None, :]
+    return np.einsum("tck,tk->tc", coeffs[p], powers)
+
+
+def bezier_points(coeffs: np.ndarray, T: float) -> np.ndarray:
+    """The 8 Bézier control points of a degree-7 piece (c, 8) on [0, T]: (8, c)."""
+    b = coeffs * T ** np.arange(8)  # in u = t / T ∈ [0, 1]
+    cp = np.zeros((8, coeffs.shape[0]))
+    for i in range(8):
+        for k in range(i + 1):
+            cp[i] += math.comb(i, k) / math.comb(7, k) * b[:, k]
+    return cp
+
+
+def colours(n: int) -> np.ndarray:
+    """(n, 3) RGB 0..255: hues spread around the wheel, drone 0 red."""
+    return np.array([[round(255 * c) for c in colorsys.hsv_to_rgb(j / max(n, 1), 0.85, 1.0)] for j in range(n)], dtype=int)
+
+
+def _knots(duration: float, pieces: int) -> np.ndarray:
+    return np.linspace(0.0, duration, pieces + 1)
+
+
+def _fitted(scenario: Scenario, fit: Fit, t_out: np.ndarray) -> np.ndarray:
+    """The fitted path's (n_t, n, 3, 4) at exported times ``t_out`` (s, after the stretch)."""
+    return fit.apply(planned_path(scenario, t_out / fit.time_scale))
+
+
+def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: Flight | None = None) -> Export:
+    """Export ``scenario``'s planned paths in ``options.format`` (see the module's text), with the
+    flight's safety check (``flight``: one already flown, else the scenario is flown) in the summary."""
+    options = options or ExportOptions()
+    flight = flight or run(scenario)
+    fit = fit_room(scenario, options)
+    n = scenario.n_drones
+    duration = scenario.duration * fit.time_scale
+    files: dict[str, bytes] = {}
+    names = [f"cf{j + 1}" for j in range(n)]
+    ground = ground_positions(scenario)
+    home = (ground - fit.centre) * fit.scale
+    deviation = np.zeros(n)
+    pieces_used = 0
+    if options.format in ("crazyflie", "skyc"):
+        m = options.pieces if options.format == "crazyflie" else max(1, math.ceil(duration / options.segment - 1e-9))
+        knots = _knots(duration, m)
+        jets = _fitted(scenario, fit, knots)  # (m + 1, n, 3, 4)
+        t_check = np.linspace(0.0, duration, m * CHECK_PER_PIECE + 1)
+        want = _fitted(scenario, fit, t_check)[:, :, :, 0]
+        pieces_used = m
+        drones = []
+        for j in range(n):
+            coeffs = hermite_pieces(knots, jets[:, j])  # (m, 3, 8)
+            got = eval_pieces(knots, coeffs, t_check)
+            deviation[j] = float(np.linalg.norm(got - want[:, j], axis=1).max())
+            if options.format == "crazyflie":
+                rows = ["Duration," + ",".join(f"{c}^{k}" for c in ("x", "y", "z", "yaw") for k in range(8))]
+                for p in range(m):
+                    vals = [knots[p + 1] - knots[p], *coeffs[p].reshape(-1), *([0.0] * 8)]  # ψ_r = 0 on every track
+                    rows.append(",".join(repr(float(v)) for v in vals))
+                files[f"{names[j]}.csv"] = ("\n".join(rows) + "\n").encode()
+            else:
+                p0 = jets[0, j, :, 0]
+                points: list[list[Any]] = [[0.0, [float(v) for v in p0], []]]
+                for p in range(m):
+                    cp = bezier_points(coeffs[p], knots[p + 1] - knots[p])
+                    points.append([float(knots[p + 1]), [float(v) for v in cp[7]], [[float(v) for v in c] for c in cp[1:7]]])
+                drones.append({"type": "generic", "settings": {
+                    "name": names[j], "home": [float(v) for v in home[j]], "startYaw": 0.0,
+                    "landAt": [float(v) for v in jets[-1, j, :, 0]],
+                    "trajectory": {"version": 1, "points": points, "takeoffTime": 0.0, "landingTime": float(duration)}}})  # fmt: skip
+        if options.format == "crazyflie":
+            yaml = ["robots:"]
+            for j in range(n):
+                x, y, z = (float(v) for v in home[j])
+                yaml += [f"  {names[j]}:", "    enabled: true", f"    uri: radio://0/80/2M/E7E7E7E7{j + 1:02X}",
+                         f"    initial_position: [{x!r}, {y!r}, {z!r}]", "    type: cf21"]  # fmt: skip
+            files["crazyflies.yaml"] = ("\n".join(yaml) + "\n").encode()
+        else:
+            lim = scenario.limits
+            speed_xy, speed_z, acc = _peaks(scenario, fit)
+            show = {
+                "version": 1,
+                "settings": {"cues": {"version": 1, "items": [{"time": 0.0, "name": "start"}]},
+                             "validation": {"maxAltitude": _peak_altitude(scenario, fit), "maxVelocityXY": speed_xy,
+                                            "maxVelocityZ": speed_z, "maxAcceleration": acc,
+                                            "minDistance": lim.safety_distance * fit.scale}},  # fmt: skip
+                "swarm": {"drones": drones},
+                "environment": {"type": "indoor" if options.room is not None else "outdoor"},
+                "meta": {"title": scenario.description[:200] or "formation-designer export"},
+                "media": {},
+            }
+            files["show.json"] = json.dumps(show).encode()
+    else:
+        k = int(math.floor(duration * options.csv_rate + 1e-9))
+        t_rows = np.arange(k + 1) / options.csv_rate
+        if t_rows[-1] < duration - 1e-9:
+            t_rows = np.append(t_rows, duration)
+        rows_pos = _fitted(scenario, fit, t_rows)[:, :, :, 0]
+        t_check = np.linspace(0.0, duration, (t_rows.shape[0] - 1) * 16 + 1)
+        want = _fitted(scenario, fit, t_check)[:, :, :, 0]
+        rgb = colours(n)
+        pieces_used = t_rows.shape[0]
+        for j in range(n):
+            got = np.column_stack([np.interp(t_check, t_rows, rows_pos[:, j, c]) for c in range(3)])
+            deviation[j] = float(np.linalg.norm(got - want[:, j], axis=1).max())
+            lines = ["Time_msec,x,y,z,Red,Green,Blue"]
+            r, g, b = (int(v) for v in rgb[j])
+            for q, tq in enumerate(t_rows):
+                x, y, z = rows_pos[q, j]
+                lines.append(f"{round(tq * 1000)},{x:.4f},{y:.4f},{z:.4f},{r},{g},{b}")
+            files[f"{names[j]}.csv"] = ("\n".join(lines) + "\n").encode()
+        deviation = deviation + 0.5e-4 * math.sqrt(3)  # the rows' rounding to 0.1 mm
+    summary = _summary(scenario, options, flight, fit, duration, deviation, pieces_used, names)
+    files["summary.json"] = json.dumps(summary, indent=2).encode()
+    return Export(files=files, summary=summary)
+
+
+def _peaks(scenario: Scenario, fit: Fit) -> tuple[float, float, float]:
+    t = np.linspace(0.0, scenario.duration, max(2, int(scenario.duration * 50) + 1))
+    ref = fit.apply(planned_path(scenario, t))
+    v = ref[:, :, :, 1]
+    return (float(np.linalg.norm(v[:, :, :2], axis=2).max()), float(np.abs(v[:, :, 2]).max()),
+            float(np.linalg.norm(ref[:, :, :, 2], axis=2).max()))  # fmt: skip
+
+
+def _peak_altitude(scenario: Scenario, fit: Fit) -> float:
+    t = np.linspace(0.0, scenario.duration, max(2, int(scenario.duration * 20) + 1))
+    return float(fit.apply(planned_path(scenario, t))[:, :, 2, 0].max())
+
+
+def _summary(scenario: Scenario, options: ExportOptions, flight: Flight, fit: Fit, duration: float,
+             deviation: np.ndarray, pieces: int, names: list[str]) -> dict[str, Any]:  # fmt: skip
+    m = flight.metrics
+    t = np.linspace(0.0, duration, max(2, int(duration * 20) + 1))
+    pos = _fitted(scenario, fit, t)[:, :, :, 0]
+    d_min = math.inf
+    if scenario.n_drones > 1:
+        dist = np.linalg.norm(pos[:, :, None, :] - pos[:, None, :, :], axis=3)
+        dist[:, np.arange(scenario.n_drones), np.arange(scenario.n_drones)] = np.inf
+        d_min = float(dist.min())
+    warnings = [{"code": w.code, "message": w.message, "drones": list(w.drones)} for w in m.warnings]
+    if fit.scale < 1.0 and d_min < scenario.limits.safety_distance:
+        warnings.append({"code": "separation", "message": f"fitted into the room (scale {fit.scale:.3g}) the planned paths come within "
+                         f"{d_min:.3f} m of each other, under the safety distance {scenario.limits.safety_distance:g} m", "drones": []})  # fmt: skip
+    start_z = float(pos[0, :, 2].max())
+    if start_z > 0.05:
+        warnings.append({"code": "starts_in_the_air", "message": f"the planned paths start in the air (up to {start_z:.2f} m): "
+                         "fly a take-off to the first point first, or add a take-off to the design (takeoff)", "drones": []})  # fmt: skip
+    return {
+        "format": options.format,
+        "drones": names,
+        "n_drones": scenario.n_drones,
+        "duration": duration,
+        "pieces_per_drone": pieces,
+        "max_deviation": float(deviation.max()),
+        "deviation_per_drone": [float(d) for d in deviation],
+        "fit": {"scale": fit.scale, "time_scale": fit.time_scale, "room": None if options.room is None else list(options.room),
+                "centre": [float(c) for c in fit.centre]},  # fmt: skip
+        "planned_min_separation": None if not math.isfinite(d_min) else d_min,
+        "flight": {"model": flight.result.model.value, "status": flight.result.status, "message": flight.result.message},
+        "transitions": [{"name": tc.name, "start": tc.start, "end": tc.end, "safe": tc.safe, "min_separation": tc.min_separation,
+                         "pair": None if tc.pair is None else list(tc.pair), "time": tc.time} for tc in m.transitions],  # fmt: skip
+        "warnings": warnings,
+        "options": options.to_dict(),
+    }
+
+
+__all__ = ["FORMATS", "MAX_PIECES", "Export", "ExportOptions", "Fit", "export", "planned_path", "fit_room", "hermite_pieces",
+           "eval_pieces", "bezier_points"]  # fmt: skip

@@ -1,0 +1,234 @@
+"""The planned path of a flight: formation changes in flight, take-off and landing.
+
+A flight without them flies one formation from t = 0 (the thesis's). A *plan* is a sequence of
+phases, each a full set of reference terms (``tracks.TrackTerms``) with its lags: the first
+formation, each ``formation_changes`` entry's formation, and, around them, the drones' ground
+positions held still (before a take-off, after a landing). Between two phases the reference
+blends over the change's duration T as (1 − s) r_a + s r_b with s the C⁴ smooth step of
+``_kernels.SMOOTH_STEP``, so every derivative up to the 4th, which the controller feeds
+forward, is continuous. Drone j flies phase p from row p·n + j of the stacked terms; the
+compiled loops evaluate the blend (``_kernels.planned_reference``).
+
+Which drone takes which slot of the next formation is the change's ``assignment``: ``keep``
+(drone j takes slot j) or ``optimal`` (the assignment that minimises the sum of squared
+distances between each drone's place in the old formation and its slot in the new one, both at
+the start of the change: ``scipy.optimize.linear_sum_assignment``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from . import _kernels
+from .errors import InputError
+from .fields import CHOICE, NESTED, build, declare, dump, json_schema, validate
+from .formations import Formation
+from .simulate import planned
+from .tracks import TrackTerms, evaluate
+
+MAX_CHANGES = 32
+ASSIGNMENTS: dict[str, str] = {
+    "optimal": "the drones take the new formation's slots so that the sum of squared distances between each drone's "
+               "place in the old formation and its new slot, both at the start of the change, is smallest",
+    "keep": "drone j takes slot j of the new formation",
+}  # fmt: skip
+BLEND_DURATION: dict[str, Any] = dict(unit="s", min=0.0, max=600.0, min_exclusive=True, ui=(0.2, 20.0, 0.1))
+
+
+@dataclass(frozen=True)
+class FormationChange:
+    """A change to another formation in flight: from ``at`` for ``duration`` s."""
+
+    at: float = declare(10.0, unit="s", doc="when the change starts", min=0.0, max=600.0, label="Change at", ui=(0.0, 120.0, 0.1))
+    duration: float = declare(4.0, doc="how long the blend from the old formation to the new one lasts", label="Change duration",
+                              **BLEND_DURATION)  # fmt: skip
+    formation: Formation = declare(kind=NESTED, nested=Formation, factory=Formation, doc="the formation changed to (N stays the same)")
+    assignment: str = declare("optimal", kind=CHOICE, choices=tuple(ASSIGNMENTS), label="Assignment",
+                              doc="; ".join(f"{k}: {v}" for k, v in ASSIGNMENTS.items()))  # fmt: skip
+
+    def __post_init__(self) -> None:
+        validate(self, "formation_change.")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dump(self)
+
+
+@dataclass(frozen=True)
+class Landing:
+    """Every drone comes down to its ground position from ``at`` for ``duration`` s."""
+
+    at: float = declare(25.0, unit="s", doc="when the descent starts", min=0.0, max=600.0, label="Landing at", ui=(0.0, 120.0, 0.1))
+    duration: float = declare(4.0, doc="how long the descent lasts", label="Landing duration", **BLEND_DURATION)
+
+    def __post_init__(self) -> None:
+        validate(self, "landing.")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dump(self)
+
+
+@dataclass(frozen=True)
+class Takeoff:
+    """Every drone's reference starts at its ground position and climbs into the first formation."""
+
+    duration: float = declare(4.0, doc="how long the climb from the ground to the first formation lasts", label="Take-off duration",
+                              **BLEND_DURATION)  # fmt: skip
+
+    def __post_init__(self) -> None:
+        validate(self, "takeoff.")
+
+    def to_dict(self) -> dict[str, Any]:
+        return dump(self)
+
+
+def parse_changes(value: Any, where: str) -> tuple[FormationChange, ...]:
+    if isinstance(value, tuple) and all(isinstance(v, FormationChange) for v in value):
+        return value
+    if not isinstance(value, list):
+        raise InputError(where, "must be a list of {at, duration, formation, assignment} objects")
+    if len(value) > MAX_CHANGES:
+        raise InputError(where, f"at most {MAX_CHANGES} changes, got {len(value)}")
+    return tuple(v if isinstance(v, FormationChange) else build(FormationChange, v, f"{where}[{i}]") for i, v in enumerate(value))
+
+
+def changes_schema() -> dict[str, Any]:
+    return {"type": "array", "items": json_schema(FormationChange), "maxItems": MAX_CHANGES}
+
+
+def optional(cls: Any) -> tuple[Any, Any, dict[str, Any]]:
+    """The (parse, dump, schema) of a field that holds ``cls`` or null (``fields.Spec.custom``)."""
+
+    def parse(value: Any, where: str) -> Any:
+        if value is None or isinstance(value, cls):
+            return value
+        return build(cls, value, where)
+
+    return parse, (lambda v: None if v is None else v.to_dict()), {"anyOf": [json_schema(cls), {"type": "null"}]}
+
+
+@dataclass(frozen=True)
+class Window:
+    """One blend of a plan: what it is (``takeoff``, ``change`` with its index, ``landing``),
+    its start and end (s)."""
+
+    kind: str
+    index: int
+    start: float
+    end: float
+
+    @property
+    def name(self) -> str:
+        return f"formation change {self.index + 1}" if self.kind == "change" else self.kind.replace("takeoff", "take-off")
+
+
+@dataclass(frozen=True)
+class Plan:
+    """The stacked phases of a planned flight (see the module's text).
+
+    ``terms`` and ``lag`` hold P phases, drone j of phase p in row p·n + j; ``schedule``
+    (P − 1, 2) each blend's start and duration (s); ``windows`` say what each blend is;
+    ``slots`` (P, n) which slot of its phase's formation each drone flies; ``ground`` (n, 3) m
+    the drones' ground positions."""
+
+    n: int
+    terms: TrackTerms
+    lag: np.ndarray
+    schedule: np.ndarray
+    windows: tuple[Window, ...]
+    slots: np.ndarray
+    ground: np.ndarray
+
+    @property
+    def refs(self) -> _kernels.Refs:
+        return _kernels.Refs(self.terms.poly, self.terms.cos_amp, self.terms.sin_amp, self.terms.freqs,
+                             np.zeros(self.n), self.lag, self.schedule)  # fmt: skip
+
+    def evaluate(self, t: np.ndarray) -> np.ndarray:
+        """Every drone's planned reference at times ``t`` (s): (n_t, n, 4, 5), channels (x, y, z, ψ),
+        derivative orders 0..4."""
+        return planned(self.refs, t)
+
+
+def stack(phases: list[tuple[TrackTerms, np.ndarray]]) -> tuple[TrackTerms, np.ndarray]:
+    """One set of terms holding every phase (rows p·n + j) on the union of their frequencies."""
+    freqs: list[float] = []
+    for terms, _ in phases:
+        for w in terms.freqs.tolist():
+            if w not in freqs:
+                freqs.append(w)
+    n = phases[0][0].poly.shape[0]
+    out = TrackTerms.zeros(n * len(phases), freqs)
+    lag = np.zeros(n * len(phases))
+    for p, (terms, plag) in enumerate(phases):
+        rows = slice(p * n, (p + 1) * n)
+        out.poly[rows] = terms.poly
+        for k, w in enumerate(terms.freqs.tolist()):
+            col = freqs.index(w)
+            out.cos_amp[rows, :, col] += terms.cos_amp[:, :, k]
+            out.sin_amp[rows, :, col] += terms.sin_amp[:, :, k]
+        lag[rows] = plag
+    return out, lag
+
+
+def held(positions: np.ndarray) -> TrackTerms:
+    """Terms of references standing still at ``positions`` (n, 3), m."""
+    terms = TrackTerms.zeros(positions.shape[0], [])
+    terms.poly[:, :3, 0] = positions
+    return terms
+
+
+def take(terms: TrackTerms, lag: np.ndarray, order: np.ndarray) -> tuple[TrackTerms, np.ndarray]:
+    """The rows ``order`` of a phase: drone j flies slot order[j]."""
+    return TrackTerms(terms.poly[order], terms.cos_amp[order], terms.sin_amp[order], terms.freqs), lag[order]
+
+
+def assign(current: np.ndarray, slots: np.ndarray, how: str) -> np.ndarray:
+    """Which slot each drone takes: ``current`` (n, 3) the drones' places, ``slots`` (n, 3) the
+    new formation's, both at the start of the change."""
+    n = current.shape[0]
+    if how == "keep":
+        return np.arange(n)
+    cost = ((current[:, None, :] - slots[None, :, :]) ** 2).sum(axis=2)
+    rows, cols = linear_sum_assignment(cost)
+    order = np.empty(n, dtype=np.int64)
+    order[rows] = cols
+    return order
+
+
+def build_plan(formation_terms: list[tuple[TrackTerms, np.ndarray]], changes: tuple[FormationChange, ...],
+               ground: np.ndarray, takeoff: Takeoff | None, landing: Landing | None) -> Plan:  # fmt: skip
+    """The plan of a flight: ``formation_terms`` the first formation's and each change's
+    (terms, lag) with drone j in slot j; ``ground`` (n, 3) the ground positions."""
+    n = ground.shape[0]
+    phases: list[tuple[TrackTerms, np.ndarray]] = []
+    schedule: list[tuple[float, float]] = []
+    windows: list[Window] = []
+    slots: list[np.ndarray] = []
+    if takeoff is not None:
+        phases.append((held(ground), np.zeros(n)))
+        slots.append(np.arange(n))
+        schedule.append((0.0, takeoff.duration))
+        windows.append(Window("takeoff", 0, 0.0, takeoff.duration))
+    phases.append(formation_terms[0])
+    slots.append(np.arange(n))
+    for i, change in enumerate(changes):
+        terms, lag = formation_terms[i + 1]
+        now = evaluate(phases[-1][0], np.array([change.at]), phases[-1][1])[0, :, :3, 0]
+        new = evaluate(terms, np.array([change.at]), lag)[0, :, :3, 0]
+        order = assign(now, new, change.assignment)
+        phases.append(take(terms, lag, order))
+        slots.append(order)
+        schedule.append((change.at, change.duration))
+        windows.append(Window("change", i, change.at, change.at + change.duration))
+    if landing is not None:
+        phases.append((held(ground), np.zeros(n)))
+        slots.append(np.arange(n))
+        schedule.append((landing.at, landing.duration))
+        windows.append(Window("landing", 0, landing.at, landing.at + landing.duration))
+    terms, lag = stack(phases)
+    return Plan(n=n, terms=terms, lag=lag, schedule=np.array(schedule, dtype=float).reshape(-1, 2),
+                windows=tuple(windows), slots=np.array(slots), ground=ground)  # fmt: skip
