@@ -21,15 +21,17 @@ from quadcore.sweep import Engine
 from . import __version__, sweeps
 from .resources import static_dir
 from .routes import analyze, catalog, simulate, tune
+from .routes import export as export_routes
 from .routes import sweeps as sweep_routes
 from .routes.body import BodyTooLarge
 from .schemas import Info
 
-QUERY_FIELDS = ("include", "output_rate", "format")
+QUERY_FIELDS = ("include", "output_rate", "format", "pieces", "segment", "csv_rate", "room", "max_speed", "max_acceleration",
+                "index", "max_saturation", "time_limit")  # fmt: skip
 
 
 def input_error_response(exc: InputError) -> JSONResponse:
-    where = "query" if exc.field in QUERY_FIELDS else "body"
+    where = "query" if exc.field.split(".")[0].split("[")[0] in QUERY_FIELDS else "body"
     loc = [where, *exc.field.split(".")]
     status = 413 if isinstance(exc, BodyTooLarge) else 422
     return JSONResponse(
@@ -92,6 +94,7 @@ def create_app(*, designer_url: str | None = None, engine: Engine | None = None,
     app.include_router(catalog.router)
     app.include_router(tune.router)
     app.include_router(sweep_routes.router)
+    app.include_router(export_routes.router)
 
     @app.get("/api/info", tags=["catalog"], summary="Where the designer runs", response_model=Info)
     def info() -> dict:

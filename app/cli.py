@@ -1,4 +1,4 @@
-"""The command line: ``formation-designer simulate|analyze|tune|sweep|serve``."""
+"""The command line: ``formation-designer simulate|analyze|tune|change-search|export|sweep|serve``."""
 
 from __future__ import annotations
 
@@ -73,6 +73,53 @@ def cmd_tune(args: argparse.Namespace) -> int:
         Path(args.out).write_text(r.scenario.to_json(), encoding="utf-8")
         print(f"wrote {args.out} (the design at pole_scale {r.pole_scale:.4g})")
     return 0 if r.pole_scale is not None else 3
+
+
+def cmd_change_search(args: argparse.Namespace) -> int:
+    from quadcore.tune import shortest_safe_change
+
+    from .runs import change_dict
+
+    sc = _load(args.scenario)
+    done = [0]
+
+    def progress(trial) -> None:  # one line per flight on stderr
+        done[0] += 1
+        verdict = "safe" if trial.safe else "breaks " + ", ".join(trial.broken)
+        print(f"  flight {done[0]:2d}: duration {trial.duration:.4g} s — {verdict}", file=sys.stderr)
+
+    r = shortest_safe_change(sc, args.index, max_saturation=args.max_saturation, time_limit=args.time_limit, progress=progress)
+    if args.json:
+        print(json.dumps(change_dict(r), indent=2))
+    else:
+        print(summary.plain([("result", r.message), ("search", f"{len(r.trials)} nonlinear flights in {r.elapsed:.2f} s, judged "
+                             f"from {r.window[0]:g} to {r.window[1]:g} s" + ("" if r.converged else " (stopped by its time limit)"))]))  # fmt: skip
+    if args.out and r.scenario is not None:
+        Path(args.out).write_text(r.scenario.to_json(), encoding="utf-8")
+        print(f"wrote {args.out} (change {args.index + 1} lasting {r.duration:.4g} s)")
+    return 0 if r.duration is not None else 3
+
+
+def cmd_export(args: argparse.Namespace) -> int:
+    from quadcore.export import ExportOptions, export
+
+    options = ExportOptions.from_dict({"format": args.format, "pieces": args.pieces, "segment": args.segment, "csv_rate": args.csv_rate,
+                                       "room": args.room, "max_speed": args.max_speed, "max_acceleration": args.max_acceleration})  # fmt: skip
+    sc = _load(args.scenario)
+    exp = export(sc, options)
+    s = exp.summary
+    fit = s["fit"]
+    rows = [("export", f"{s['format']}: {s['n_drones']} drones, {s['duration']:.2f} s, {s['pieces_per_drone']} "
+                       f"{'rows' if s['format'] == 'skybrush-csv' else 'pieces'} per drone"),
+            ("largest deviation", f"{1000 * s['max_deviation']:.3f} mm from the planned paths")]  # fmt: skip
+    if fit["room"] is not None:
+        rows.append(("room fit", f"scale {fit['scale']:.4g}, time × {fit['time_scale']:.4g} into {fit['room']} m"))
+    rows.append(("flight check", f"{s['flight']['model']}: {s['flight']['message']}"))
+    rows += [("warning", w["message"]) for w in s["warnings"]]
+    print(summary.plain(rows))
+    Path(args.out).write_bytes(exp.zip_bytes())
+    print(f"wrote {args.out}")
+    return 0
 
 
 def _load_sweep(path: str):  # -> quadcore.sweep.Sweep
@@ -161,6 +208,25 @@ def parser() -> argparse.ArgumentParser:
     t.add_argument("--out", help="write the tuned scenario JSON here")
     t.add_argument("--json", action="store_true", help="print the result as JSON (as POST /api/tune)")
     t.set_defaults(fn=cmd_tune)
+    c = sub.add_parser("change-search", help="find the shortest safe duration of a formation change (nonlinear model)")
+    c.add_argument("scenario")
+    c.add_argument("--index", type=int, default=0, help="which of formation_changes, 0-based (default 0)")
+    c.add_argument("--max-saturation", type=float, default=0.05, help="largest share of the change a rotor saturates (default 0.05)")
+    c.add_argument("--time-limit", type=float, default=5.0, help="s, wall time of the search (default 5)")
+    c.add_argument("--out", help="write the scenario with the shortest safe duration here")
+    c.add_argument("--json", action="store_true", help="print the result as JSON (as POST /api/change-search)")
+    c.set_defaults(fn=cmd_change_search)
+    e = sub.add_parser("export", help="write the planned paths for a real fleet: Crazyflie, Skybrush show or CSV (a zip)")
+    e.add_argument("scenario")
+    e.add_argument("--format", required=True, help="crazyflie | skyc | skybrush-csv")
+    e.add_argument("--out", required=True, help="the zip to write (a .skyc for skyc)")
+    e.add_argument("--pieces", type=int, default=31, help="polynomial pieces per drone, crazyflie (default 31, the most)")
+    e.add_argument("--segment", type=float, default=1.0, help="s, longest Bézier segment, skyc (default 1)")
+    e.add_argument("--csv-rate", type=float, default=25.0, help="Hz, rows per second, skybrush-csv (default 25)")
+    e.add_argument("--room", type=float, nargs=3, metavar=("X", "Y", "Z"), help="fit into a room of this size, m (box centred on the origin)")
+    e.add_argument("--max-speed", type=float, help="m/s, the fitted design's largest speed (time stretches)")
+    e.add_argument("--max-acceleration", type=float, help="m/s², the fitted design's largest acceleration (time stretches)")
+    e.set_defaults(fn=cmd_export)
     w = sub.add_parser("sweep", help="fly many variations of a design on Dask and write one row per design")
     w.add_argument("sweep", help="sweep JSON: {base, vary: [{path, values | min, max, count, scale}], mode, samples, seed}")
     w.add_argument("--out", help="write the table: .parquet, .csv or .json")

@@ -7,7 +7,8 @@ from dataclasses import dataclass
 from typing import Any
 
 from quadcore import Flight, InputError, Scenario, run
-from quadcore.tune import LIMITS, TuneResult, fastest_safe
+from quadcore.export import Export, ExportOptions, export
+from quadcore.tune import LIMITS, ChangeSearch, TuneResult, fastest_safe, shortest_safe_change
 
 from .outputs import OutputOptions
 
@@ -77,3 +78,36 @@ def tune_dict(r: TuneResult) -> dict[str, Any]:
         "message": r.message,
         "limits": LIMITS,
     }
+
+
+def change_search(sc: Scenario, index: int, *, max_saturation: float, time_limit: float, progress=None) -> ChangeSearch:
+    """The shortest safe duration of a (budget-checked) scenario's formation change, holding one run slot. Blocking."""
+    check_budget(sc)
+    with _slots:
+        return shortest_safe_change(sc, index, max_saturation=max_saturation, time_limit=min(time_limit, MAX_TUNE_SECONDS),
+                                    progress=progress)  # fmt: skip
+
+
+def change_dict(r: ChangeSearch) -> dict[str, Any]:
+    """The change search's answer as JSON (the API and the CLI's --json)."""
+    return {
+        "index": r.index,
+        "duration": r.duration,
+        "scenario": None if r.scenario is None else r.scenario.to_dict(),
+        "binding": list(r.binding),
+        "shorter": None if r.shorter is None else r.shorter.to_dict(),
+        "trials": [t.to_dict() for t in r.trials],
+        "window": list(r.window),
+        "longest": r.longest,
+        "converged": r.converged,
+        "elapsed": r.elapsed,
+        "message": r.message,
+        "limits": LIMITS,
+    }
+
+
+def export_design(sc: Scenario, options: ExportOptions) -> Export:
+    """Export a (budget-checked) scenario's planned paths, flying it as its safety check. Blocking."""
+    check_budget(sc)
+    with _slots:
+        return export(sc, options)

@@ -64,6 +64,22 @@ class FlightWarningOut(BaseModel):
     drones: list[int]
 
 
+class TransitionOut(BaseModel):
+    """The closest approach of two drones during one take-off, formation change or landing."""
+
+    model_config = ConfigDict(extra="forbid")
+    kind: Literal["takeoff", "change", "landing"]
+    index: int = Field(description="which formation change (0-based); 0 for a take-off or landing")
+    name: str
+    start: float = Field(description="s")
+    end: float = Field(description="s")
+    min_separation: Num = Field(description="m, on the flown paths during the blend; null for one drone")
+    pair: list[int] | None = Field(description="the closest pair")
+    time: Num = Field(description="s, when they were closest")
+    safe: bool = Field(description="no two drones within limits.safety_distance during the blend")
+    flown: bool = Field(description="false where the data end (a divergence) before the blend does")
+
+
 class MetricsOut(BaseModel):
     model_config = ConfigDict(extra="forbid")
     status: Literal["ok", "diverged"]
@@ -82,6 +98,7 @@ class MetricsOut(BaseModel):
     rotor_limit: Num = Field(description="rad/s")
     saturated_fraction: Num
     saturated_drones: list[int]
+    transitions: list[TransitionOut] = Field(description="each take-off, formation change and landing, checked")
     limits: dict[str, float]
     units: dict[str, str]
 
@@ -165,6 +182,32 @@ class TuneOut(BaseModel):
     beyond: TrialOut | None = Field(description="the flight 5 % faster than the answer")
     trials: list[TrialOut] = Field(description="every flight of the search, in order")
     converged: bool = Field(description="false when the search ran out of time")
+    elapsed: float = Field(description="s")
+    message: str
+    limits: dict[str, str] = Field(description="limit key → meaning")
+
+
+class ChangeTrialOut(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    duration: float = Field(description="s, the change's duration flown")
+    safe: bool
+    broken: list[str] = Field(description="limits broken: keys of limits")
+    details: list[str] = Field(description="what was measured against which limit")
+
+
+class ChangeSearchOut(BaseModel):
+    """The shortest safe duration of one formation change."""
+
+    model_config = ConfigDict(extra="forbid")
+    index: int = Field(description="the change searched (0-based)")
+    duration: float | None = Field(description="s, the shortest safe duration found; null: none up to the longest")
+    scenario: dict[str, Any] | None = Field(description="the design with that duration")
+    binding: list[str] = Field(description="the limits broken 10 % shorter (keys of limits)")
+    shorter: ChangeTrialOut | None = Field(description="the flight 10 % shorter than the answer")
+    trials: list[ChangeTrialOut] = Field(description="every flight of the search, in order")
+    window: list[float] = Field(description="s, [start, end] judged: the change's start to the next event's or the flight's end")
+    longest: float = Field(description="s, the longest duration the plan leaves the change")
+    converged: bool
     elapsed: float = Field(description="s")
     message: str
     limits: dict[str, str] = Field(description="limit key → meaning")

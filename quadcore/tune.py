@@ -17,6 +17,9 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
+import numpy as np
+
+from . import _loops
 from .controller import MAX_POLE
 from .errors import InputError
 from .scenario import Flight, Scenario, run
@@ -194,4 +197,187 @@ def fastest_safe(
     return TuneResult(lo, best, binding, beyond, tuple(cache.values()), converged, elapsed, msg)
 
 
-__all__ = ["LIMITS", "Trial", "TuneResult", "fastest_safe", "judge"]
+# --- the shortest safe formation change ---------------------------------------------------------
+
+SHORTER = 0.9  # the check below the answer: what binds 10 % shorter
+MIN_CHANGE = 0.1  # s, the shortest change the scan tries
+
+
+@dataclass(frozen=True)
+class ChangeTrial:
+    """One flight of the change search: the change's duration (s) and the limits broken (empty: safe)."""
+
+    duration: float
+    broken: tuple[str, ...]
+    details: tuple[str, ...]
+
+    @property
+    def safe(self) -> bool:
+        return not self.broken
+
+    def to_dict(self) -> dict[str, object]:
+        return {"duration": self.duration, "safe": self.safe, "broken": list(self.broken), "details": list(self.details)}
+
+
+@dataclass(frozen=True)
+class ChangeSearch:
+    """The shortest safe duration of one formation change (None if none up to the longest the
+    plan allows), the scenario with it, what binds 10 % shorter (``shorter``), every trial, and
+    the window judged: from the change's start to the next event's (or the flight's end)."""
+
+    index: int
+    duration: float | None
+    scenario: Scenario | None
+    binding: tuple[str, ...]
+    shorter: ChangeTrial | None
+    trials: tuple[ChangeTrial, ...]
+    window: tuple[float, float]
+    longest: float
+    converged: bool
+    elapsed: float
+    message: str
+
+
+AFTER_CHANGE = 1.0  # s: the rotors' saturation is counted over the change and this long after it
+
+
+def judge_window(flight: Flight, start: float, end: float, max_saturation: float,
+                 saturation_end: float | None = None) -> tuple[tuple[str, ...], tuple[str, ...]]:  # fmt: skip
+    """The limits a flight breaks between ``start`` and ``end`` (s): divergence, separation, tilt,
+    and rotor saturation as a share of the samples from ``start`` to ``saturation_end`` (else
+    ``end``), in words too."""
+    r, lim = flight.result, flight.scenario.limits
+    broken, details = [], []
+    k0 = int(math.ceil(start * r.sample_rate - 1e-9))
+    k1 = int(math.floor(end * r.sample_rate + 1e-9)) + 1
+    if r.status != "ok" and r.diverged_at is not None and r.diverged_at <= end + 1e-9:
+        broken.append("diverged")
+        details.append(r.message)
+    k1 = min(k1, r.positions.shape[0])
+    if k1 <= k0:
+        return tuple(broken), tuple(details)
+    n = r.n_drones
+    if n > 1:
+        close = np.empty(n, dtype=np.int64)
+        d, k, i, j = _loops.min_separation(np.ascontiguousarray(r.positions[k0:k1]), k1 - k0, float(lim.safety_distance), close)
+        if d < lim.safety_distance:
+            broken.append("separation")
+            details.append(f"separation {d:.3f} m < {lim.safety_distance:g} m (#{i} and #{j} at t = {(k0 + k) / r.sample_rate:.2f} s)")
+    att = r.attitudes[k0:k1]
+    tilt = np.degrees(np.arccos(np.clip(np.cos(att[..., 0]) * np.cos(att[..., 1]), -1.0, 1.0)))
+    kt, jt = np.unravel_index(int(np.argmax(tilt)), tilt.shape)
+    if tilt[kt, jt] > lim.tilt_limit:
+        broken.append("tilt")
+        details.append(f"tilt {tilt[kt, jt]:.1f}° > {lim.tilt_limit:g}° (drone #{jt} at t = {(k0 + kt) / r.sample_rate:.2f} s)")
+    if r.rotor_speeds is not None:
+        ks = k1 if saturation_end is None else min(k1, max(k0 + 1, int(math.floor(saturation_end * r.sample_rate + 1e-9)) + 1))
+        w = r.rotor_speeds[k0:ks]
+        sat = ((w >= r.rotor_limit * (1 - 1e-12)) | (w <= 0.0)).any(axis=2).mean(axis=0).max()
+        if sat > max_saturation:
+            broken.append("saturation")
+            details.append(f"rotors saturated {100 * sat:.1f} % of the time from {start:g} to {ks / r.sample_rate:.3g} s "
+                           f"> {100 * max_saturation:g} %")  # fmt: skip
+    return tuple(broken), tuple(details)
+
+
+def shortest_safe_change(
+    scenario: Scenario,
+    index: int = 0,
+    *,
+    max_saturation: float = 0.05,
+    tolerance: float = 0.02,
+    time_limit: float = 10.0,
+    progress: Callable[[ChangeTrial], None] | None = None,
+) -> ChangeSearch:
+    """The shortest duration of ``formation_changes[index]`` whose flight (nonlinear model) stays
+    safe from the change's start until the next event starts (or the flight ends): no
+    divergence, no two drones within the safety distance, no tilt past the limit, and rotors
+    saturated at most ``max_saturation`` of the time during the change and the second after it.
+
+    The scan doubles the duration every two trials (steps of √2) from 0.1 s up to the longest
+    the plan leaves, then bisects the last unsafe and the first safe duration to ``tolerance``,
+    and flies 10 % shorter than the answer to report what binds there. Bounded by ``time_limit`` s.
+    """
+    changes = scenario.formation_changes
+    if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < len(changes):
+        raise InputError("index", f"must name a formation change, in [0, {len(changes) - 1}], got {index!r}" if changes
+                         else "the design has no formation_changes to search")  # fmt: skip
+    if not (isinstance(max_saturation, (int, float)) and 0.0 <= max_saturation <= 1.0):
+        raise InputError("max_saturation", f"must be a share in [0, 1], got {max_saturation!r}")
+    if not (isinstance(tolerance, (int, float)) and 1e-3 <= tolerance <= 0.05):
+        raise InputError("tolerance", f"must be in [0.001, 0.05] (finer than the 10 % check), got {tolerance!r}")
+    if not (isinstance(time_limit, (int, float)) and 0.1 <= time_limit <= 60.0):
+        raise InputError("time_limit", f"must be in [0.1, 60] s, got {time_limit!r}")
+    t0 = time.perf_counter()
+    base = scenario.with_(model=Model.NONLINEAR)
+    change = changes[index]
+    nxt = [c.at for c in changes[index + 1 :]] + ([base.landing.at] if base.landing is not None else [])
+    window_end = nxt[0] if nxt else base.duration
+    longest = window_end - change.at
+    cache: dict[float, ChangeTrial] = {}
+
+    def with_duration(d: float) -> Scenario:
+        new = tuple(replace(c, duration=d) if i == index else c for i, c in enumerate(changes))
+        return base.with_(formation_changes=new)
+
+    def fly(d: float) -> ChangeTrial:
+        d = min(d, longest)
+        if d in cache:
+            return cache[d]
+        flight = run(with_duration(d), record_rotors=True)
+        broken, details = judge_window(flight, change.at, window_end, max_saturation, change.at + d + AFTER_CHANGE)
+        trial = ChangeTrial(d, broken, details)
+        cache[d] = trial
+        if progress is not None:
+            progress(trial)
+        return trial
+
+    def out_of_time() -> bool:
+        return time.perf_counter() - t0 > time_limit
+
+    d = min(MIN_CHANGE, longest)
+    last_unsafe: float | None = None
+    first_safe: ChangeTrial | None = None
+    while not out_of_time():
+        t = fly(d)
+        if t.safe:
+            first_safe = t
+            break
+        last_unsafe = d
+        if d >= longest:
+            break
+        d = min(d * SCAN_STEP, longest)
+    window = (change.at, window_end)
+    if first_safe is None:
+        worst = cache[max(cache)] if cache else None
+        why = "; ".join(worst.details) if worst else "no trial flown"
+        return ChangeSearch(index, None, None, worst.broken if worst else (), worst, tuple(cache.values()), window, longest,
+                            not out_of_time(), time.perf_counter() - t0,
+                            f"no safe duration up to {longest:.3g} s (the longest before the next event); at the longest: {why}")  # fmt: skip
+    hi = first_safe.duration
+    lo = last_unsafe
+    while lo is not None and hi / lo > 1.0 + tolerance and not out_of_time():
+        mid = math.sqrt(hi * lo)
+        if fly(mid).safe:
+            hi = mid
+        else:
+            lo = mid
+    converged = lo is None or hi / lo <= 1.0 + tolerance
+    shorter = fly(hi * SHORTER) if hi * SHORTER >= 1e-3 else None
+    best = with_duration(hi).with_(model=scenario.model)
+    if shorter is not None and not shorter.safe:
+        binding = shorter.broken
+        msg = (f"shortest safe duration of formation change {index + 1}: {hi:.3g} s; 10 % shorter ({shorter.duration:.3g} s): "
+               + "; ".join(shorter.details))  # fmt: skip
+    else:
+        binding = ()
+        msg = f"formation change {index + 1} is safe at {hi:.3g} s" + (" (the shortest the scan tries)" if lo is None else "")
+        if shorter is not None and lo is not None:
+            msg += "; 10 % shorter is safe too: the safe durations are not one interval"
+    if not converged:
+        msg += f" (the search stopped after {time_limit:g} s, bracketed within {100 * (hi / lo - 1):.0f} %)" if lo else ""
+    return ChangeSearch(index, hi, best, binding, shorter, tuple(cache.values()), window, longest, converged,
+                        time.perf_counter() - t0, msg)  # fmt: skip
+
+
+__all__ = ["LIMITS", "Trial", "TuneResult", "fastest_safe", "judge", "ChangeTrial", "ChangeSearch", "shortest_safe_change", "judge_window"]

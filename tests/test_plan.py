@@ -10,6 +10,7 @@ from quadcore import InputError, Scenario, run
 from quadcore._kernels import smooth_step
 from quadcore.plan import FormationChange, assign
 from quadcore.scenario import plan
+from quadcore.tune import shortest_safe_change
 
 CHANGE = {"at": 10.0, "duration": 4.0, "formation": {"shape": "line", "spacing": 1.2}}
 
@@ -200,3 +201,38 @@ def test_a_plan_round_trips_through_json_and_plain_files_keep_their_form():
     assert again == sc
     plain = Scenario.load(SCENARIOS / "fig09_circle_v3.json").to_dict()
     assert "formation_changes" not in plain and "takeoff" not in plain and "landing" not in plain
+
+
+def test_the_shortest_safe_change_is_safe_and_10_percent_shorter_is_not():
+    sc = Scenario.from_dict({"n_drones": 7, "duration": 30.0, "formation": {"shape": "v", "spacing": 0.8, "lag": 0.3},
+                             "formation_changes": [{"at": 10.0, "duration": 6.0, "formation": {"shape": "line", "spacing": 1.5}}]})  # fmt: skip
+    res = shortest_safe_change(sc, 0, time_limit=30.0)
+    assert res.converged and res.duration is not None and 0.1 < res.duration < 20.0
+    assert res.window == (10.0, 30.0)
+    limit = sc.limits.tilt_limit
+
+    def window_tilt_and_gap(duration):
+        change = sc.formation_changes[0].__class__(**{**sc.formation_changes[0].__dict__, "duration": duration})
+        f = run(sc.with_(formation_changes=(change,), model="nonlinear"), record_rotors=True)
+        att = f.result.attitudes[1000:]
+        tilt = np.degrees(np.arccos(np.cos(att[..., 0]) * np.cos(att[..., 1]))).max()
+        pos = f.result.positions[1000:]
+        gap = min(np.linalg.norm(pos[:, a] - pos[:, b], axis=1).min() for a in range(7) for b in range(a))
+        return f, tilt, gap
+
+    f, tilt, gap = window_tilt_and_gap(res.duration)
+    assert f.result.status == "ok" and tilt <= limit and gap >= sc.limits.safety_distance
+    assert res.shorter is not None and not res.shorter.safe and res.shorter.duration == pytest.approx(0.9 * res.duration)
+    f, tilt, gap = window_tilt_and_gap(0.9 * res.duration)
+    assert ("tilt" in res.binding) == (tilt > limit) and ("separation" in res.binding) == (gap < sc.limits.safety_distance)
+    assert f.result.status != "ok" or tilt > limit or gap < sc.limits.safety_distance or "saturation" in res.binding
+    assert res.scenario.formation_changes[0].duration == res.duration
+
+
+def test_the_change_search_names_a_bad_index():
+    with pytest.raises(InputError) as err:
+        shortest_safe_change(planned(), 3)
+    assert err.value.field == "index"
+    with pytest.raises(InputError) as err:
+        shortest_safe_change(Scenario(), 0)
+    assert err.value.field == "index"

@@ -63,6 +63,13 @@ def number(x: Any) -> float | None:
     return x if math.isfinite(x) else None
 
 
+def transition_dict(tc: Any) -> dict[str, Any]:
+    """One blend's closest approach (``metrics.TransitionCheck``) as JSON."""
+    return {"kind": tc.kind, "index": tc.index, "name": tc.name, "start": tc.start, "end": tc.end,
+            "min_separation": number(tc.min_separation), "pair": None if tc.pair is None else list(tc.pair),
+            "time": number(tc.time), "safe": tc.safe, "flown": tc.flown}  # fmt: skip
+
+
 def metrics_dict(flight: Flight) -> dict[str, Any]:
     m = flight.metrics
     return {
@@ -82,6 +89,7 @@ def metrics_dict(flight: Flight) -> dict[str, Any]:
         "rotor_limit": number(m.rotor_limit),
         "saturated_fraction": number(m.saturated_fraction),
         "saturated_drones": list(m.saturated_drones),
+        "transitions": [transition_dict(tc) for tc in m.transitions],
         "limits": flight.scenario.limits.to_dict(),
         "units": {"time": "s", "distance": "m", "angle": "deg", "rotor_speed": "rad/s"},
     }

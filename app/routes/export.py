@@ -1,0 +1,78 @@
+"""POST /api/export: the planned paths as files a fleet flies (a zip); POST /api/change-search."""
+
+from __future__ import annotations
+
+import enum
+from typing import Any
+
+from fastapi import APIRouter, Query, Request
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import Response
+
+from quadcore import InputError
+from quadcore.export import FORMATS, MAX_PIECES, ExportOptions
+
+from .. import runs
+from ..schemas import ERRORS, ChangeSearchOut, scenario_body
+from .body import read_scenario
+
+router = APIRouter(prefix="/api", tags=["export"])
+ExportFormat = enum.Enum("ExportFormat", {name.replace("-", "_"): name for name in FORMATS}, type=str)  # type: ignore[misc]
+
+
+def _room(text: str | None) -> list[float] | None:
+    if text is None or text == "":
+        return None
+    try:
+        return [float(v) for v in text.split(",")]
+    except ValueError:
+        raise InputError("room", f"must be three sizes in m, 'x,y,z' (for example 4,4,2), got {text!r:.60}") from None
+
+
+@router.post(
+    "/export",
+    summary="Export the planned paths for a real fleet",
+    responses={200: {"description": "a zip: per drone its trajectory file, and summary.json (deviation, warnings)",
+                     "content": {"application/zip": {}}}, **ERRORS},  # fmt: skip
+    openapi_extra={"requestBody": scenario_body()},
+    response_class=Response,
+)
+async def export_route(
+    request: Request,
+    format: ExportFormat = Query(..., description="; ".join(f"{k}: {v}" for k, v in FORMATS.items())),
+    pieces: int = Query(MAX_PIECES, ge=1, le=MAX_PIECES, description="polynomial pieces per drone (crazyflie)"),
+    segment: float = Query(1.0, ge=0.05, le=60.0, description="s, longest Bézier segment (skyc)"),
+    csv_rate: float = Query(25.0, ge=1.0, le=1000.0, description="Hz, rows per second (skybrush-csv)"),
+    room: str | None = Query(None, max_length=100, description="fit into a room: 'x,y,z' m, a box centred on the origin, floor at z = 0"),
+    max_speed: float | None = Query(None, gt=0, le=100.0, description="m/s, the fitted design's largest speed (time stretches)"),
+    max_acceleration: float | None = Query(None, gt=0, le=100.0, description="m/s², the fitted design's largest acceleration"),
+) -> Response:
+    """Each drone's planned path (its reference, with take-off, formation changes and landing),
+    fitted by the format's curves; ``summary.json`` reports the largest deviation of the exported
+    curves from the planned paths and the simulated flight's warnings (the path's safety check)."""
+    sc = await read_scenario(request)
+    options = ExportOptions.from_dict({"format": format.value, "pieces": pieces, "segment": segment, "csv_rate": csv_rate,
+                                       "room": _room(room), "max_speed": max_speed, "max_acceleration": max_acceleration})  # fmt: skip
+    exp = await run_in_threadpool(runs.export_design, sc, options)
+    body = await run_in_threadpool(exp.zip_bytes)
+    name = "show.skyc" if options.format == "skyc" else f"formation-{options.format}.zip"
+    return Response(body, media_type="application/zip", headers={
+        "Content-Disposition": f"attachment; filename={name}",
+        "X-Max-Deviation": f"{exp.summary['max_deviation']:.6g}",
+    })  # fmt: skip
+
+
+@router.post("/change-search", summary="Find the shortest safe formation change", response_model=ChangeSearchOut,
+             responses=ERRORS, openapi_extra={"requestBody": scenario_body()})  # fmt: skip
+async def change_search(
+    request: Request,
+    index: int = Query(0, ge=0, le=31, description="which of formation_changes (0-based)"),
+    max_saturation: float = Query(0.05, ge=0.0, le=1.0, description="largest share of the change (and the second after) a rotor saturates"),
+    time_limit: float = Query(5.0, ge=0.1, le=runs.MAX_TUNE_SECONDS, description="s, wall time of the search"),
+) -> dict[str, Any]:
+    """The shortest duration of ``formation_changes[index]`` whose nonlinear flight, from the
+    change's start to the next event's, does not diverge, keeps the safety distance and the tilt
+    limit and saturates its rotors at most ``max_saturation``; ``binding``: what breaks 10 % shorter."""
+    sc = await read_scenario(request)
+    result = await run_in_threadpool(runs.change_search, sc, index, max_saturation=max_saturation, time_limit=time_limit)
+    return runs.change_dict(result)
