@@ -1,6 +1,8 @@
 """The designer session on a real ViserServer (port 0): controls → re-simulation → scene."""
 
+import io
 import json
+import zipfile
 
 import numpy as np
 import pytest
@@ -353,3 +355,61 @@ def test_heat_map_orientation_colours_safe_frames_and_pick():
     stripes = img[0:px, 0:px].reshape(-1, 3)
     assert len({tuple(c) for c in stripes}) == 2  # unsafe: hatched in two shades
     assert tuple(img[(1 - 0) * px, 1 * px]) == (230, 30, 30)  # the picked cell's ring
+
+
+def test_plan_tab_adds_a_change_at_the_playback_time_and_the_timeline_shows_it(session):
+    session.playing.value = False
+    session.time.value = 12.0
+    runs = session.runs
+    pt = session.plan_tab
+    pt.add_change(session.time.value)
+    assert wait_until(lambda: session.runs > runs and session.flight.scenario.formation_changes, 60), session.error
+    (change,) = session.flight.scenario.formation_changes
+    assert change.at == 12.0 and change.duration == 4.0 and change.formation.shape == "line"  # the default design is a V
+    (tc,) = session.flight.metrics.transitions
+    assert 'data-kind="change"' in session.timeline.content and f'data-safe="{str(tc.safe).lower()}"' in session.timeline.content
+    # editing the picked change re-flies it; an overlapping landing is refused with a visible warning, the flight stays
+    runs = session.runs
+    pt.duration.value = 6.0
+    assert wait_until(lambda: session.runs > runs and session.flight.scenario.formation_changes[0].duration == 6.0, 60)
+    pt.landing_at.value = 14.0
+    pt.landing.value = True
+    assert wait_until(lambda: "NOT SIMULATED" in session.status.content and "landing.at" in session.status.content, 30)
+    assert session.flight.scenario.landing is None
+    pt.landing_at.value = 25.0
+    runs = session.runs
+    pt.landing_at.value = 24.0
+    assert wait_until(lambda: session.runs > runs and session.flight.scenario.landing is not None, 60), session.error
+    assert [t.kind for t in session.flight.metrics.transitions] == ["change", "landing"]
+    assert 'data-kind="landing"' in session.timeline.content
+    # the design round-trips through the scenario file, plan included
+    data = json.loads(session._scenario_bytes())
+    assert data["formation_changes"][0]["duration"] == 6.0 and data["landing"]["at"] == 24.0
+    pt.remove_change()
+    assert wait_until(lambda: not session.flight.scenario.formation_changes, 60)
+
+
+def test_plan_tab_search_loads_the_shortest_safe_duration(session):
+    sc = Scenario.from_dict({"n_drones": 7, "duration": 30.0, "model": "nonlinear", "formation": {"shape": "v", "spacing": 0.8, "lag": 0.3},
+                             "formation_changes": [{"at": 10.0, "duration": 6.0, "formation": {"shape": "line", "spacing": 1.5}}]})  # fmt: skip
+    session.set_design(sc.to_dict())
+    assert wait_until(lambda: session.flight.scenario.n_drones == 7 and session.flight.scenario.formation_changes, 60)
+    th = session.plan_tab.start_search()
+    th.join(60)
+    assert "shortest safe duration" in session.plan_tab.search_md.content
+    assert wait_until(lambda: session.flight.scenario.formation_changes[0].duration < 6.0, 60)
+    assert session.plan_tab.duration.value == pytest.approx(session.flight.scenario.formation_changes[0].duration)
+
+
+def test_export_panel_sends_a_zip_and_reports_the_deviation(session):
+    panel = session.export_panel
+    panel.format.value = "skyc"
+    body = panel.export()  # offered to every tab of the server (none here; the browser test clicks it)
+    show = json.loads(zipfile.ZipFile(io.BytesIO(body)).read("show.json"))
+    assert len(show["swarm"]["drones"]) == session.flight.result.n_drones
+    assert "largest deviation" in panel.result.content and panel.last["max_deviation"] <= 0.02
+    panel.fit.value = True
+    panel.room.value = (4.0, 4.0, 2.0)
+    panel.format.value = "crazyflie"
+    panel.export()
+    assert panel.last["fit"]["scale"] < 1 and "Fitted" in panel.result.content

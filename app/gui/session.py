@@ -32,6 +32,7 @@ from . import poles as pole_patterns
 from .controller_tab import ControllerTab
 from .controls import Controls
 from .explore_tab import ExploreTab
+from .plan_tab import ExportPanel, PlanTab, timeline_html
 from .playback import Playback
 from .scene import SceneDrawer
 from .worker import LatestWins
@@ -91,6 +92,8 @@ class Session:
         self.controls = Controls(self.gui, sc.to_dict(), on_change=lambda _path: self.changed())
         self.drawer = SceneDrawer(target)
         self._build(sc)
+        self.plan_tab.load(sc)
+        self.plan_tab.set_duration(sc.duration)
         with self.controls.suspended():
             self.preset.value = preset if preset in files.presets() else CUSTOM
         self._show_pole_source(sc)
@@ -150,6 +153,8 @@ class Session:
             self.analysis = g.add_markdown("")
         with tabs.add_tab("Controller"):
             self.ctl_tab = ControllerTab(g, self._add, self.pole_text, on_change=self.changed, set_pole_scale=self._set_pole_scale)
+        with tabs.add_tab("Plan"):
+            self.plan_tab = PlanTab(g, self.changed, lambda: float(self.time.value), self._valid_design, lambda d: self.set_design(d))
         with tabs.add_tab("Explore"):
             self.explore = ExploreTab(g, self._valid_design, lambda d: self.set_design(d), lambda: self._engine or sweeps.shared_engine())
         with tabs.add_tab("Model"):
@@ -178,8 +183,10 @@ class Session:
             self.download = g.add_button("Download scenario JSON")
             self.download_csv = g.add_button("Download trajectories CSV")
             self.upload = g.add_upload_button("Upload scenario JSON", mime_type="application/json")
+            self.export_panel = ExportPanel(g, self.target, self._valid_design, lambda: self.flight)
         with g.add_folder("Playback"):
             self.time = g.add_slider("Time (s)", min=0.0, max=float(sc.duration), step=0.05, initial_value=0.0)
+            self.timeline = g.add_html(timeline_html(None, sc.duration))
             self.playing = g.add_checkbox("Play", initial_value=True)
             self.play_speed = g.add_slider("Speed ×", min=0.1, max=10.0, step=0.1, initial_value=1.0)
 
@@ -230,6 +237,7 @@ class Session:
         if d["formation"].get("shape") != "custom":
             d["formation"].pop("offsets", None)
         self.ctl_tab.read(d)
+        self.plan_tab.read(d)
         return d
 
     def design(self) -> Scenario:
@@ -254,6 +262,7 @@ class Session:
             self.preset.value = preset
             self._show_pole_source(sc)
             self.ctl_tab.load(sc)
+            self.plan_tab.load(sc)
         self.loaded = self._comparable(Scenario.from_dict(self.design_dict()))
         self.changed()
 
@@ -413,6 +422,8 @@ class Session:
         ]
         self.plot.series = tuple(series)
         self.plot.data = tuple(np.ascontiguousarray(x, dtype=np.float64) for x in data)
+        self.timeline.content = timeline_html(flight, flight.scenario.duration)
+        self.plan_tab.set_duration(flight.scenario.duration)
         self.time.max = float(max(r.t[-1], 0.05))
         if self.time.value > self.time.max:
             self.time.value = 0.0
