@@ -5,7 +5,7 @@ well under a second). :func:`start` flies a tiny flight per model in a backgroun
 linear model first (it compiles in about half the time, so the designer can show a first
 picture with it); :func:`describe` says, while that runs, what is being prepared and about how
 long it takes, so that no wait is silent. Then it compiles the loops of the controller options
-(integral action, flat feedforward: each its own compiled loop), so that their first request on
+(a planned flight's, integral action, flat feedforward: each its own compiled loop), so that their first request on
 a new machine does not wait 15-20 s for numba; :func:`all_ready` says when everything is.
 """
 
@@ -17,7 +17,11 @@ import time
 from quadcore import Model, Scenario, run
 from quadcore.controller import ControllerConfig
 
-VARIANTS = (  # (model, controller) of each compiled loop beyond the two defaults
+PLANNED = {"takeoff": {"duration": 0.5}}  # a planned flight (take-off, changes, landing) has its own loops
+
+VARIANTS = (  # (model, controller, plan) of each compiled loop beyond the two defaults
+    (Model.NONLINEAR, ControllerConfig(), PLANNED),
+    (Model.LINEAR, ControllerConfig(), PLANNED),
     (Model.NONLINEAR, ControllerConfig(feedforward="flat")),
     (Model.NONLINEAR, ControllerConfig(integral=True)),
     (Model.LINEAR, ControllerConfig(integral=True)),
@@ -56,8 +60,9 @@ def _prepare(order: list[Model]) -> None:
             with _lock:
                 _state[model] = "ready"
     try:
-        for model, controller in VARIANTS:
-            run(Scenario(duration=1.0, model=model, controller=controller))
+        for model, controller, *plan in VARIANTS:
+            base = Scenario.from_dict(plan[0]) if plan else Scenario()
+            run(base.with_(duration=1.0, model=model, controller=controller))
     finally:
         _all_done.set()
 

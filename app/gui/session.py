@@ -460,7 +460,8 @@ _FLOWN_VARIANTS: set[str] = set()  # the compiled loop variants flown in this pr
 def _variant(sc: Scenario) -> str:
     """The options that select their own compiled loop ('' for the default one)."""
     c = sc.controller
-    words = [w for w, on in (("integral action", c.integral), ("flat feedforward", c.feedforward == "flat" and sc.model is Model.NONLINEAR)) if on]
+    words = [w for w, on in (("take-off, formation changes or landing", sc.planned), ("integral action", c.integral),
+                             ("flat feedforward", c.feedforward == "flat" and sc.model is Model.NONLINEAR)) if on]  # fmt: skip
     return " and ".join(words) + (f" ({sc.model.value})" if words else "")
 
 
