@@ -223,7 +223,7 @@ def reference_of(refs, j, tau, cs, ref):  # pragma: no cover - compiled only thr
 # Compiled once and called, not inlined: its five inlined copies in the nonlinear loop cost a
 # first flight 2-3 s of compiling (fig09 nonlinear cold 16.4-16.9 s inlined, 11.3-11.8 s called)
 # for no measurable speed (fig14 nonlinear warm 11.8-12.3 ms either way).
-@overload(reference_of, jit_options=JIT)
+@overload(reference_of, jit_options=JIT)  # type: ignore[arg-type]  # (numba types its options as a TypedDict)
 def _reference_of(refs, j, tau, cs, ref):
     if not _on(refs.types[refs.fields.index("sched")]):
 
