@@ -76,7 +76,7 @@ class TransitionOut(BaseModel):
     min_separation: Num = Field(description="m, on the flown paths during the blend; null for one drone")
     pair: list[int] | None = Field(description="the closest pair")
     time: Num = Field(description="s, when they were closest")
-    safe: bool = Field(description="no two drones within limits.safety_distance during the blend")
+    safe: bool = Field(description="flown to its end with no two drones within limits.safety_distance")
     flown: bool = Field(description="false where the data end (a divergence) before the blend does")
 
 
@@ -250,6 +250,8 @@ class Catalog(BaseModel):
     outputs: dict[str, Any]
     budget: dict[str, int]
     sweeps: dict[str, Any] = Field(description="what a sweep may vary (numeric fields by path), its modes, result columns and bounds")
+    plan: dict[str, Any] = Field(description="formation_changes entries, takeoff and landing: their fields, the assignments")
+    export: dict[str, Any] = Field(description="POST /api/export: its formats and options")
     default_scenario: dict[str, Any] = Field(description="the designer's starting design (a thesis figure)")
     scenarios: list[str]
 

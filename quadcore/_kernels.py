@@ -154,19 +154,34 @@ def reference_grid(poly, cos_amp, sin_amp, freqs, lag, t, out):
 SMOOTH_STEP = (126.0, -420.0, 540.0, -315.0, 70.0)  # coefficients of u⁵ … u⁹
 
 
+def _step_table() -> tuple[tuple[float, ...], ...]:
+    """Coefficients of s⁽ᵈ⁾(u), d = 0..4, in powers u⁰ … u⁹ (for Horner's scheme)."""
+    rows = []
+    for d in range(5):
+        row = [0.0] * 10
+        for i, c in enumerate(SMOOTH_STEP):
+            k = 5 + i
+            row[k - d] = c * math.factorial(k) / math.factorial(k - d)
+        rows.append(tuple(row))
+    return tuple(rows)
+
+
+STEP_TABLE = _step_table()
+
+
+@nb.njit(**INLINE)
+def _horner(row, u):
+    v = 0.0
+    for k in range(9, -1, -1):
+        v = v * u + row[k]
+    return v
+
+
 @nb.njit(**INLINE)
 def smooth_step(u, T):
     """s and its first four time derivatives at u = (t − t₀)/T ∈ [0, 1] of a blend lasting T s."""
-    d0 = d1 = d2 = d3 = d4 = 0.0
-    for i in range(5):
-        k = 5 + i
-        c = SMOOTH_STEP[i]
-        d0 += c * u**k
-        d1 += c * k * u ** (k - 1)
-        d2 += c * k * (k - 1) * u ** (k - 2)
-        d3 += c * k * (k - 1) * (k - 2) * u ** (k - 3)
-        d4 += c * k * (k - 1) * (k - 2) * (k - 3) * u ** (k - 4)
-    return d0, d1 / T, d2 / (T * T), d3 / (T * T * T), d4 / (T * T * T * T)
+    return (_horner(STEP_TABLE[0], u), _horner(STEP_TABLE[1], u) / T, _horner(STEP_TABLE[2], u) / (T * T),
+            _horner(STEP_TABLE[3], u) / (T * T * T), _horner(STEP_TABLE[4], u) / (T * T * T * T))  # fmt: skip
 
 
 @nb.njit(**JIT)

@@ -135,6 +135,8 @@ def planned_path(scenario: Scenario, t: np.ndarray) -> np.ndarray:
 
 def fit_room(scenario: Scenario, options: ExportOptions) -> Fit:
     """The scale and time stretch that fit the design into ``options.room`` within its speed limits."""
+    if options.room is None and options.max_speed is None and options.max_acceleration is None:
+        return Fit(1.0, 1.0, np.zeros(3))  # the design as it is
     t = np.linspace(0.0, scenario.duration, max(2, int(scenario.duration * FIT_RATE) + 1))
     ref = planned_path(scenario, t)
     pos = ref[:, :, :3, 0]

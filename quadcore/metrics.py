@@ -64,7 +64,7 @@ class TransitionCheck:
     min_separation: float | None
     pair: tuple[int, int] | None
     time: float | None
-    safe: bool
+    safe: bool  # flown to its end with no two drones within the safety distance
     flown: bool  # False where the data end (a divergence) before the blend does
 
 
@@ -127,10 +127,11 @@ def transition_checks(result: FlightResult, windows: tuple, safety: float) -> tu
         if k1 > k0 and n > 1:
             d, k, i, j = _loops.min_separation(np.ascontiguousarray(result.positions[k0:k1]), k1 - k0, float(safety), close)
         has = math.isfinite(d)
+        flown = bool(k1 > k0 and w.end <= result.t[-1] + 1e-9)
         out.append(TransitionCheck(kind=w.kind, index=w.index, name=w.name, start=w.start, end=w.end,
                                    min_separation=float(d) if has else None, pair=(int(i), int(j)) if has else None,
                                    time=float((k0 + k) / result.sample_rate) if has else None,
-                                   safe=not (has and d < safety), flown=bool(k1 > k0 and w.end <= result.t[-1] + 1e-9)))  # fmt: skip
+                                   safe=flown and not (has and d < safety), flown=flown))  # fmt: skip
     return tuple(out)
 
 
@@ -204,7 +205,7 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None, *, window
         warnings.append(FlightWarning("ground", f"{_count(len(ground))} went below the ground (z < 0): {_names(ground)}", ground))
     transitions = transition_checks(result, windows, limits.safety_distance)
     for tc in transitions:
-        if not tc.safe and tc.pair is not None:
+        if tc.flown and not tc.safe and tc.pair is not None:
             warnings.append(FlightWarning(
                 "transition",
                 f"during {tc.name} ({tc.start:g}-{tc.end:g} s) #{tc.pair[0]} and #{tc.pair[1]} came within "

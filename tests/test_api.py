@@ -124,6 +124,11 @@ def test_analyze_matches_the_core():
         ({"duration": -1}, "duration"),
         ({"sample_rate": 0}, "sample_rate"),
         ({"n_drones": 2000, "duration": 60, "sample_rate": 100}, "n_drones"),  # over the work budget
+        ({"formation_changes": [{"at": 1.0, "duration": 2.0}, {"at": 2.0, "duration": 1.0}]}, "formation_changes[1].at"),
+        ({"formation_changes": [{"at": 1.0, "duration": -2.0}]}, "formation_changes[0].duration"),
+        ({"formation_changes": [{"at": 1.0, "formation": {"shape": "w"}}]}, "formation_changes[0].formation.shape"),
+        ({"landing": {"at": 4.0, "duration": 3.0}}, "landing.duration"),
+        ({"takeoff": {"duration": 0}}, "takeoff.duration"),
     ],
 )
 def test_422_names_the_field(patch, field):
@@ -150,7 +155,8 @@ json_values = st.recursive(
     lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner, max_size=4),
     max_leaves=12,
 )
-KEYS = ["n_drones", "formation", "track", "controller", "model", "start", "duration", "sample_rate", "params", "limits"]
+KEYS = ["n_drones", "formation", "track", "controller", "model", "start", "duration", "sample_rate", "params", "limits",
+        "formation_changes", "takeoff", "landing"]
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -161,3 +167,65 @@ def test_fuzz_never_5xx(patch, path):
     assert r.status_code in (200, 422), (r.status_code, r.text[:300])
     if r.status_code == 200:
         assert "NaN" not in r.text and "Infinity" not in r.text
+
+
+PLANNED = dict(SMALL, duration=12.0, start={"kind": "below"}, takeoff={"duration": 3.0}, landing={"at": 8.0, "duration": 4.0},
+               formation_changes=[{"at": 4.0, "duration": 3.0, "formation": {"shape": "line", "spacing": 1.0}}])  # fmt: skip
+
+
+def test_simulate_reports_each_transition_as_the_core_does():
+    r = client.post("/api/simulate", json=PLANNED)
+    assert r.status_code == 200, r.text
+    got = r.json()["metrics"]["transitions"]
+    want = run(Scenario.from_dict(PLANNED)).metrics.transitions
+    assert [t["kind"] for t in got] == ["takeoff", "change", "landing"]
+    for g, w in zip(got, want, strict=True):
+        assert g["min_separation"] == pytest.approx(w.min_separation) and g["pair"] == list(w.pair) and g["safe"] == w.safe
+
+
+@pytest.mark.parametrize("fmt, member", [("crazyflie", "crazyflies.yaml"), ("skyc", "show.json"), ("skybrush-csv", "cf1.csv")])
+def test_export_returns_a_zip_with_its_summary(fmt, member):
+    import zipfile
+
+    r = client.post(f"/api/export?format={fmt}", json=PLANNED)
+    assert r.status_code == 200, r.text
+    assert r.headers["content-type"] == "application/zip"
+    z = zipfile.ZipFile(io.BytesIO(r.content))
+    assert member in z.namelist()
+    summary = json.loads(z.read("summary.json"))
+    assert summary["format"] == fmt and summary["n_drones"] == 3 and summary["max_deviation"] <= 0.02
+    assert summary["flight"]["status"] == "ok"
+    assert float(r.headers["x-max-deviation"]) == pytest.approx(summary["max_deviation"], rel=1e-5)
+
+
+def test_export_fits_a_room_and_names_bad_options():
+    import zipfile
+
+    r = client.post("/api/export?format=crazyflie&room=4,4,2&max_speed=0.5", json=PLANNED)
+    fit = json.loads(zipfile.ZipFile(io.BytesIO(r.content)).read("summary.json"))["fit"]
+    assert fit["room"] == [4.0, 4.0, 2.0] and fit["scale"] < 1
+    bad = [("format=px4", "format"), ("", "format"), ("format=skyc&room=4,4", "room"), ("format=skyc&room=4,a,2", "room"),
+           ("format=skyc&room=4,-1,2", "room[1]"), ("format=crazyflie&pieces=32", "pieces"), ("format=skyc&max_speed=0", "max_speed")]
+    for query, field in bad:
+        r = client.post(f"/api/export?{query}", json=PLANNED)
+        assert r.status_code == 422, (query, r.text)
+        detail = r.json()["detail"][0]
+        assert detail["field"] == field and detail["loc"][0] == "query", (query, detail)
+    r = client.post("/api/export?format=skyc", json=dict(PLANNED, landing={"at": 5.0, "duration": 1.0}))
+    assert r.status_code == 422 and r.json()["detail"][0]["field"] == "landing.at"
+
+
+def test_change_search_matches_the_core_and_names_a_bad_index():
+    from quadcore.tune import shortest_safe_change
+
+    change = {"at": 2.0, "duration": 3.0, "formation": {"shape": "line", "spacing": 1.5}}
+    body = dict(SMALL, duration=8.0, start={"kind": "reference"}, formation_changes=[change])
+    r = client.post("/api/change-search?index=0&time_limit=10", json=body)
+    assert r.status_code == 200, r.text
+    got = r.json()
+    want = shortest_safe_change(Scenario.from_dict(body), 0, time_limit=10)
+    assert got["duration"] == pytest.approx(want.duration) and got["binding"] == list(want.binding)
+    assert got["scenario"]["formation_changes"][0]["duration"] == pytest.approx(want.duration)
+    assert got["window"] == [2.0, 8.0]
+    r = client.post("/api/change-search?index=1", json=body)
+    assert r.status_code == 422 and r.json()["detail"][0]["field"] == "index"

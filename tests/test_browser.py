@@ -147,6 +147,7 @@ def test_designer_in_chromium(server):
         check_one_click_download(page)
         check_choosing_a_preset_loads_it(page)  # (on the File tab the step before opened)
         check_explore_draws_a_curve(page)
+        check_plan_timeline_and_export(page)
         browser.close()
 
 
@@ -233,6 +234,33 @@ def check_explore_draws_a_curve(page):
     title.wait_for(state="visible", timeout=30000)  # the curve, drawn by uPlot
     page.get_by_text("Pick: point along A", exact=True).last.scroll_into_view_if_needed()
     page.screenshot(path=str(OUT / "explore.png"))
+
+
+def check_plan_timeline_and_export(page):
+    """A formation change added at the playback time shows on the timeline under the slider;
+    the File tab's export downloads a Skybrush show of the design (3 drones: the preset loaded)."""
+    import io
+    import json as _json
+    import zipfile
+
+    _show_time(page, 8)
+    page.get_by_role("tab", name="Plan").click()
+    page.get_by_role("button", name="Add a change at the playback time").click()
+    page.wait_for_function("() => document.querySelectorAll('.fd-timeline .fd-window[data-kind=\"change\"]').length === 1",
+                           timeout=150000, polling=500)  # fmt: skip
+    assert "formation change 1 8–12 s" in page.inner_text("body")
+    page.locator(".fd-timeline").first.scroll_into_view_if_needed()
+    page.screenshot(path=str(OUT / "plan.png"))
+    page.get_by_role("tab", name="File").click()
+    _choose(page, "Export format", "skyc")
+    with page.expect_download(timeout=60000) as dl:
+        page.get_by_role("button", name="Export", exact=True).click()
+    z = zipfile.ZipFile(io.BytesIO(open(dl.value.path(), "rb").read()))
+    show = _json.loads(z.read("show.json"))
+    summary = _json.loads(z.read("summary.json"))
+    assert len(show["swarm"]["drones"]) == 3 and summary["max_deviation"] <= 0.02
+    assert [t["name"] for t in summary["transitions"]] == ["formation change 1"]
+    page.wait_for_function("() => document.body.innerText.includes('largest deviation from the planned paths')", timeout=60000, polling=500)
 
 
 def check_one_click_download(page):

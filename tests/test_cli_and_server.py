@@ -6,6 +6,7 @@ import subprocess
 import sys
 import threading
 import time
+import urllib.error
 import urllib.request
 
 import pytest
@@ -65,6 +66,49 @@ def _get(url, data=None, timeout=30):
         return resp.status, resp.read()
 
 
+SHOW = {"n_drones": 4, "duration": 20.0, "start": {"kind": "below"}, "takeoff": {"duration": 3.0},
+        "formation_changes": [{"at": 5.0, "duration": 4.0, "formation": {"shape": "line", "spacing": 1.2}}],
+        "landing": {"at": 14.0, "duration": 5.0}}  # fmt: skip
+
+
+def test_cli_exports_each_format_and_refuses_bad_options(tmp_path):
+    import zipfile
+
+    sc = tmp_path / "show.json"
+    sc.write_text(json.dumps(SHOW))
+    for fmt, member in (("crazyflie", "cf4.csv"), ("skyc", "show.json"), ("skybrush-csv", "cf1.csv")):
+        out = tmp_path / f"{fmt}.zip"
+        r = _cli("export", str(sc), "--format", fmt, "--out", str(out), "--room", "4", "4", "2", "--max-speed", "1")
+        assert r.returncode == 0, r.stderr
+        assert "largest deviation" in r.stdout and "room fit" in r.stdout and f"wrote {out}" in r.stdout
+        z = zipfile.ZipFile(out)
+        assert member in z.namelist() and json.loads(z.read("summary.json"))["format"] == fmt
+    r = _cli("export", str(sc), "--format", "px4", "--out", str(tmp_path / "x.zip"))
+    assert r.returncode == 2 and "format" in r.stderr and "crazyflie" in r.stderr
+    r = _cli("export", str(sc), "--format", "skyc", "--out", str(tmp_path / "x.zip"), "--pieces", "40")
+    assert r.returncode == 2 and "pieces" in r.stderr and "[1, 31]" in r.stderr
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({**SHOW, "formation_changes": [{"at": 5.0, "duration": -1.0}]}))
+    r = _cli("export", str(bad), "--format", "skyc", "--out", str(tmp_path / "x.zip"))
+    assert r.returncode == 2 and "formation_changes[0].duration" in r.stderr
+
+
+def test_cli_change_search_writes_the_shortest_safe_design(tmp_path):
+    sc = tmp_path / "change.json"
+    sc.write_text(json.dumps({"n_drones": 7, "duration": 30.0, "formation": {"shape": "v", "spacing": 0.8, "lag": 0.3},
+                              "formation_changes": [{"at": 10.0, "duration": 6.0, "formation": {"shape": "line", "spacing": 1.5}}]}))  # fmt: skip
+    out = tmp_path / "shortest.json"
+    r = _cli("change-search", str(sc), "--out", str(out), "--time-limit", "20")
+    assert r.returncode == 0, r.stderr
+    assert "shortest safe duration of formation change 1" in r.stdout and "flight" in r.stderr
+    d = json.loads(out.read_text())["formation_changes"][0]["duration"]
+    assert 0.1 < d < 6.0
+    j = json.loads(_cli("change-search", str(sc), "--json", "--time-limit", "20").stdout)
+    assert j["duration"] == pytest.approx(d) and j["shorter"]["safe"] is False
+    r = _cli("change-search", str(sc), "--index", "3")
+    assert r.returncode == 2 and "index" in r.stderr
+
+
 @pytest.fixture(scope="module")
 def api_server():
     proc = subprocess.Popen([*CLI, "serve", "--port", "0", "--no-gui"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
@@ -92,6 +136,22 @@ def test_real_uvicorn_serves_thesis_scenario(api_server):
     assert result["status"] == "ok" and len(result["positions"][0]) == 21
     status, body = _get(api_server + "/api/simulate?format=csv&output_rate=10", json.dumps(scenario).encode())
     assert body.decode().count("\n") == 2 + 301 * 21
+
+
+def test_real_uvicorn_exports_a_show(api_server):
+    import io
+    import zipfile
+
+    status, body = _get(api_server + "/api/export?format=skyc", json.dumps(SHOW).encode())
+    assert status == 200
+    show = json.loads(zipfile.ZipFile(io.BytesIO(body)).read("show.json"))
+    assert show["version"] == 1 and len(show["swarm"]["drones"]) == 4
+    try:
+        _get(api_server + "/api/export?format=gcode", json.dumps(SHOW).encode())
+    except urllib.error.HTTPError as err:
+        assert err.code == 422 and json.loads(err.read())["detail"][0]["field"] == "format"
+    else:
+        raise AssertionError("an unknown format was accepted")
 
 
 def test_health_answers_while_a_large_run_is_in_progress(api_server):

@@ -49,13 +49,18 @@ def timeline_html(flight: Flight | None, duration: float) -> str:
                     f'background:{COLOURS[state]};border-radius:2px"></div>')  # fmt: skip
         mark = "✓" if tc.safe else "✗"
         notes.append(f'<span style="color:{COLOURS[state]}">{mark} {html.escape(tc.name)} {tc.start:g}–{tc.end:g} s: {html.escape(said)}</span>')
-    ticks = "".join(f'<span style="position:absolute;left:{100 * t / end:.2f}%;font-size:9px;color:#666">{t:g}</span>'
-                    for t in _ticks(end))  # fmt: skip
+    ticks = "".join(f'<span style="position:absolute;left:{100 * t / end:.2f}%;transform:translateX({_shift(t / end)}%);'
+                    f'font-size:9px;color:#666">{t:g}</span>' for t in _ticks(end))  # fmt: skip
     empty = "" if bars else '<div style="font-size:11px;color:#666">No take-off, formation change or landing: one formation throughout.</div>'
     return ('<div class="fd-timeline" style="margin:2px 0 4px 0">'
             f'<div style="position:relative;height:14px;background:#e8e8e8;border-radius:3px">{"".join(bars)}</div>'
             f'<div style="position:relative;height:11px">{ticks}</div>'
             f'<div style="font-size:11px;line-height:1.35">{"<br>".join(notes)}</div>{empty}</div>')  # fmt: skip
+
+
+def _shift(x: float) -> int:
+    """A tick label's shift (% of its width): centred on its tick, inside the bar at the ends."""
+    return 0 if x < 0.03 else (-100 if x > 0.97 else -50)
 
 
 def _ticks(end: float) -> list[float]:

@@ -10,10 +10,12 @@ from fastapi.responses import JSONResponse
 
 from quadcore import SHAPES, START_KINDS, Scenario
 from quadcore.controller import CHAINS, DEFAULT_POLES, DEFAULT_Q, DEFAULT_Q_INTEGRAL, DESIGNS, FEEDFORWARDS, INTEGRAL_POLE, MAX_POLE, ControllerConfig
+from quadcore.export import FORMATS, MAX_PIECES, ExportOptions
 from quadcore.fields import describe
 from quadcore.formations import Formation
 from quadcore.metrics import WARNING_CODES, Limits
 from quadcore.params import QuadParams
+from quadcore.plan import ASSIGNMENTS, MAX_CHANGES, FormationChange, Landing, Takeoff
 from quadcore.scenario import field_catalog
 from quadcore.start import Start
 from quadcore.sweep import COLUMNS as SWEEP_COLUMNS
@@ -66,6 +68,9 @@ def catalog() -> dict[str, Any]:
         "budget": Budget().to_dict(),
         "sweeps": {"paths": sweepable(), "modes": list(MODES), "scales": list(SCALES), "columns": SWEEP_COLUMNS,
                    "limits": sweeps.limits(), "cross_rules": list(Sweep.CROSS_RULES)},  # fmt: skip
+        "plan": {"formation_change": describe(FormationChange), "takeoff": describe(Takeoff), "landing": describe(Landing),
+                 "assignments": ASSIGNMENTS, "max_changes": MAX_CHANGES},
+        "export": {"formats": FORMATS, "options": describe(ExportOptions), "max_pieces": MAX_PIECES},
         "default_scenario": default_example(),
         "scenarios": sorted(scenario_files()),
     }
