@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from . import _loops
 from .errors import InputError
 from .fields import CHOICE, CUSTOM, INTEGER, Spec, build, declare, dump, validate
 from .scenario import Flight, Scenario, ground_positions, plan, prepare, run
@@ -51,6 +52,14 @@ MAX_PIECES = 31  # what the Crazyflie's 4 KB trajectory memory holds (31 pieces 
 DEGREE = 7
 FIT_RATE = 200  # Hz: the path's extent and peak speed for a room fit are read at this rate (the box holds to ~0.1 mm)
 CHECK_PER_PIECE = 64  # samples per piece at which the deviation is measured
+MAX_POINTS = 1_000_000  # drone-samples of the planned path one check evaluates (160 MB at most; fewer samples for big fleets)
+MAX_ROWS = 5_000_000  # rows (drones × rows) of a skybrush-csv export, segments of a skyc one
+
+
+def _grid(duration: float, rate: float, n: int) -> np.ndarray:
+    """Times on [0, duration] at ``rate`` Hz, or fewer so that n drones × samples ≤ MAX_POINTS."""
+    k = int(min(duration * rate, MAX_POINTS / max(n, 1)))
+    return np.linspace(0.0, duration, max(2, k + 1))
 ROOM_SIDE = Spec(kind="number", doc="room size", unit="m", min=0.1, max=10000.0)
 
 
@@ -137,7 +146,7 @@ def fit_room(scenario: Scenario, options: ExportOptions) -> Fit:
     """The scale and time stretch that fit the design into ``options.room`` within its speed limits."""
     if options.room is None and options.max_speed is None and options.max_acceleration is None:
         return Fit(1.0, 1.0, np.zeros(3))  # the design as it is
-    t = np.linspace(0.0, scenario.duration, max(2, int(scenario.duration * FIT_RATE) + 1))
+    t = _grid(scenario.duration, FIT_RATE, scenario.n_drones)
     ref = planned_path(scenario, t)
     pos = ref[:, :, :3, 0]
     lo, hi = pos.min(axis=(0, 1)), pos.max(axis=(0, 1))
@@ -161,31 +170,33 @@ def fit_room(scenario: Scenario, options: ExportOptions) -> Fit:
     return Fit(float(scale), float(tau), centre)
 
 
+def _hermite_matrix() -> np.ndarray:
+    """The inverse of the conditions on u⁴ … u⁷ at u = 1: p⁽ᵈ⁾(1), d = 0..3."""
+    M = np.array([[math.factorial(k) / math.factorial(k - d) for k in range(4, 8)] for d in range(4)])
+    return np.linalg.inv(M)
+
+
+HERMITE_INV = _hermite_matrix()
+FACT = np.array([1.0, 1.0, 2.0, 6.0])
+
+
 def hermite_pieces(knots: np.ndarray, jets: np.ndarray) -> np.ndarray:
     """Degree-7 pieces through value and first 3 derivatives at the knots.
 
-    ``knots`` (m + 1,) s; ``jets`` (m + 1, c, 4) per knot and channel the derivatives of order
-    0..3. Returns (m, c, 8) ascending power coefficients in the local time of each piece."""
-    m = knots.shape[0] - 1
-    out = np.empty((m, jets.shape[1], 8))
-    fact = np.array([1.0, 1.0, 2.0, 6.0])
-    for p in range(m):
-        T = knots[p + 1] - knots[p]
-        # conditions p⁽ᵈ⁾(0) = a, p⁽ᵈ⁾(T) = b, d = 0..3: the first four coefficients are a_d / d!
-        A = np.zeros((4, 4))
-        for d in range(4):
-            for k in range(4, 8):
-                A[d, k - 4] = math.factorial(k) / math.factorial(k - d) * T ** (k - d)
-        low = jets[p] / fact  # (c, 4)
-        # the low part's derivatives at T
-        at_T = np.zeros((jets.shape[1], 4))
-        for d in range(4):
-            for k in range(d, 4):
-                at_T[:, d] += low[:, k] * math.factorial(k) / math.factorial(k - d) * T ** (k - d)
-        high = np.linalg.solve(A, (jets[p + 1] - at_T).T).T  # (c, 4)
-        out[p, :, :4] = low
-        out[p, :, 4:] = high
-    return out
+    ``knots`` (m + 1,) s; ``jets`` (m + 1, …, 4) per knot the derivatives of order 0..3 (any
+    channels between). Returns (m, …, 8) ascending power coefficients in each piece's local time.
+    Solved in u = τ/T ∈ [0, 1] (one matrix for every piece: well conditioned at any T)."""
+    T = np.diff(knots).reshape((-1,) + (1,) * (jets.ndim - 1))
+    scale = T ** np.arange(4)
+    a = jets[:-1] * scale / FACT  # the low coefficients in u: p⁽ᵈ⁾(0) / d!
+    b = jets[1:] * scale
+    at1 = np.zeros_like(b)  # the low part's derivatives at u = 1
+    for d in range(4):
+        for k in range(d, 4):
+            at1[..., d] += a[..., k] * math.factorial(k) / math.factorial(k - d)
+    high = (b - at1) @ HERMITE_INV.T
+    coeffs_u = np.concatenate([a, high], axis=-1)
+    return coeffs_u / T ** np.arange(8)
 
 
 def eval_pieces(knots: np.ndarray, coeffs: np.ndarray, t: np.ndarray) -> np.ndarray:
@@ -234,16 +245,24 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
     home = (ground - fit.centre) * fit.scale
     deviation = np.zeros(n)
     pieces_used = 0
+    if options.format == "skyc" and n * duration / options.segment > MAX_ROWS:
+        raise InputError("segment", f"{n} drones × {duration:g} s / {options.segment:g} s would be over {MAX_ROWS:,} segments; "
+                                    f"allowed: segment ≥ {n * duration / MAX_ROWS:.3g} s")  # fmt: skip
+    if options.format == "skybrush-csv" and n * duration * options.csv_rate > MAX_ROWS:
+        raise InputError("csv_rate", f"{n} drones × {duration:g} s × {options.csv_rate:g} Hz would be over {MAX_ROWS:,} rows; "
+                                     f"allowed: csv_rate ≤ {MAX_ROWS / (n * duration):.3g} Hz")  # fmt: skip
     if options.format in ("crazyflie", "skyc"):
         m = options.pieces if options.format == "crazyflie" else max(1, math.ceil(duration / options.segment - 1e-9))
         knots = _knots(duration, m)
         jets = _fitted(scenario, fit, knots)  # (m + 1, n, 3, 4)
-        t_check = np.linspace(0.0, duration, m * CHECK_PER_PIECE + 1)
+        per_piece = max(8, min(CHECK_PER_PIECE, MAX_POINTS // (m * n)))
+        t_check = np.linspace(0.0, duration, m * per_piece + 1)
         want = _fitted(scenario, fit, t_check)[:, :, :, 0]
         pieces_used = m
         drones = []
+        every = hermite_pieces(knots, jets)  # (m, n, 3, 8)
         for j in range(n):
-            coeffs = hermite_pieces(knots, jets[:, j])  # (m, 3, 8)
+            coeffs = every[:, j]
             got = eval_pieces(knots, coeffs, t_check)
             deviation[j] = float(np.linalg.norm(got - want[:, j], axis=1).max())
             if options.format == "crazyflie":
@@ -290,7 +309,7 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
         if t_rows[-1] < duration - 1e-9:
             t_rows = np.append(t_rows, duration)
         rows_pos = _fitted(scenario, fit, t_rows)[:, :, :, 0]
-        t_check = np.linspace(0.0, duration, (t_rows.shape[0] - 1) * 16 + 1)
+        t_check = np.linspace(0.0, duration, (t_rows.shape[0] - 1) * max(2, min(16, MAX_POINTS // (t_rows.shape[0] * n))) + 1)
         want = _fitted(scenario, fit, t_check)[:, :, :, 0]
         rgb = colours(n)
         pieces_used = t_rows.shape[0]
@@ -310,7 +329,7 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
 
 
 def _peaks(scenario: Scenario, fit: Fit) -> tuple[float, float, float]:
-    t = np.linspace(0.0, scenario.duration, max(2, int(scenario.duration * 50) + 1))
+    t = _grid(scenario.duration, 50, scenario.n_drones)
     ref = fit.apply(planned_path(scenario, t))
     v = ref[:, :, :, 1]
     return (float(np.linalg.norm(v[:, :, :2], axis=2).max()), float(np.abs(v[:, :, 2]).max()),
@@ -318,20 +337,17 @@ def _peaks(scenario: Scenario, fit: Fit) -> tuple[float, float, float]:
 
 
 def _peak_altitude(scenario: Scenario, fit: Fit) -> float:
-    t = np.linspace(0.0, scenario.duration, max(2, int(scenario.duration * 20) + 1))
+    t = _grid(scenario.duration, 20, scenario.n_drones)
     return float(fit.apply(planned_path(scenario, t))[:, :, 2, 0].max())
 
 
 def _summary(scenario: Scenario, options: ExportOptions, flight: Flight, fit: Fit, duration: float,
              deviation: np.ndarray, pieces: int, names: list[str]) -> dict[str, Any]:  # fmt: skip
     m = flight.metrics
-    t = np.linspace(0.0, duration, max(2, int(duration * 20) + 1))
+    t = _grid(duration, 20, scenario.n_drones)
     pos = _fitted(scenario, fit, t)[:, :, :, 0]
-    d_min = math.inf
-    if scenario.n_drones > 1:
-        dist = np.linalg.norm(pos[:, :, None, :] - pos[:, None, :, :], axis=3)
-        dist[:, np.arange(scenario.n_drones), np.arange(scenario.n_drones)] = np.inf
-        d_min = float(dist.min())
+    close = np.empty(scenario.n_drones, dtype=np.int64)
+    d_min = float(_loops.min_separation(np.ascontiguousarray(pos), pos.shape[0], scenario.limits.safety_distance, close)[0])
     warnings = [{"code": w.code, "message": w.message, "drones": list(w.drones)} for w in m.warnings]
     if fit.scale < 1.0 and d_min < scenario.limits.safety_distance:
         warnings.append({"code": "separation", "message": f"fitted into the room (scale {fit.scale:.3g}) the planned paths come within "
