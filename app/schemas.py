@@ -16,13 +16,19 @@ from .resources import default_example
 Num = float | None  # a number, or null where it is not finite
 
 
-def scenario_body() -> dict[str, Any]:
-    """OpenAPI ``requestBody`` for a scenario: the JSON Schema read from the declarations."""
+def scenario_body(example: dict[str, Any] | None = None) -> dict[str, Any]:
+    """OpenAPI ``requestBody`` for a scenario: the JSON Schema read from the declarations, and
+    an example (default: the designer's first design)."""
     schema = Scenario.schema()
     return {
         "required": True,
-        "content": {"application/json": {"schema": schema, "example": default_example()}},
+        "content": {"application/json": {"schema": schema, "example": example or default_example()}},
     }
+
+
+def planned_example() -> dict[str, Any]:
+    """The designer's first design with a formation change (the change search's example)."""
+    return {**default_example(), "formation_changes": [{"at": 10.0, "duration": 4.0, "formation": {"shape": "line", "spacing": 0.8}}]}
 
 
 def without_tuples(schema: Any) -> Any:

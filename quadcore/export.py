@@ -18,7 +18,8 @@ them, over a dense sampling, is reported as ``max_deviation``.
   (linear interpolation between rows is what the deviation measures).
 
 ``room`` (``[x, y, z]`` m) fits the design into a box centred on the origin with its floor at
-z = 0: positions scale by one factor s ≤ 1 about the design's horizontal centre and the ground,
+z = 0: positions scale by one factor s ≤ 1 about the design's horizontal centre and the ground
+(or its lowest point, if it goes below the ground),
 and time stretches by τ ≥ 1 so that speeds (and accelerations) stay within ``max_speed``
 (``max_acceleration``); the d-th derivative scales by s / τᵈ.
 """
@@ -87,9 +88,9 @@ class ExportOptions:
     room: tuple[float, float, float] | None = declare(None, kind=CUSTOM, nullable=True, unit="m", custom=ROOM,
                                                       doc="fit into a room: [x, y, z] size of a box centred on the origin, "
                                                           "floor at z = 0 (none: the design's own size)")  # fmt: skip
-    max_speed: float | None = declare(None, unit="m/s", nullable=True, min=0.0, max=100.0, min_exclusive=True,
+    max_speed: float | None = declare(None, unit="m/s", nullable=True, min=0.01, max=100.0,
                                       doc="the fitted design's largest speed (time stretches to keep it)")  # fmt: skip
-    max_acceleration: float | None = declare(None, unit="m/s²", nullable=True, min=0.0, max=100.0, min_exclusive=True,
+    max_acceleration: float | None = declare(None, unit="m/s²", nullable=True, min=0.01, max=100.0,
                                              doc="the fitted design's largest acceleration (time stretches to keep it)")  # fmt: skip
 
     def __post_init__(self) -> None:
@@ -153,13 +154,11 @@ def fit_room(scenario: Scenario, options: ExportOptions) -> Fit:
     centre = np.zeros(3)  # without a room the design stays where it is
     scale = 1.0
     if options.room is not None:
-        centre = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, 0.0])
+        centre = np.array([(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, min(lo[2], 0.0)])  # (a design below ground is lifted)
         room = np.array(options.room, dtype=float)
-        extent = np.array([hi[0] - lo[0], hi[1] - lo[1], max(hi[2], 0.0)])
+        extent = np.array([hi[0] - lo[0], hi[1] - lo[1], max(hi[2], 0.0) - centre[2]])
         limits = [room[i] / extent[i] for i in range(3) if extent[i] > 1e-12]
         scale = min([1.0, *limits])
-        if lo[2] < -1e-9:
-            raise InputError("room", f"the design goes below the ground (z down to {lo[2]:.2f} m): it cannot stand on a room's floor")
     tau = 1.0
     speed = float(np.linalg.norm(ref[:, :, :3, 1], axis=2).max())
     acc = float(np.linalg.norm(ref[:, :, :3, 2], axis=2).max())
@@ -245,14 +244,18 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
     home = (ground - fit.centre) * fit.scale
     deviation = np.zeros(n)
     pieces_used = 0
-    if options.format == "skyc" and n * duration / options.segment > MAX_ROWS:
-        raise InputError("segment", f"{n} drones × {duration:g} s / {options.segment:g} s would be over {MAX_ROWS:,} segments; "
-                                    f"allowed: segment ≥ {n * duration / MAX_ROWS:.3g} s")  # fmt: skip
-    if options.format == "skybrush-csv" and n * duration * options.csv_rate > MAX_ROWS:
-        raise InputError("csv_rate", f"{n} drones × {duration:g} s × {options.csv_rate:g} Hz would be over {MAX_ROWS:,} rows; "
-                                     f"allowed: csv_rate ≤ {MAX_ROWS / (n * duration):.3g} Hz")  # fmt: skip
+    notes: list[str] = []  # what the export's bounds changed
+    segment, csv_rate = options.segment, options.csv_rate
+    if options.format == "skyc" and n * duration / segment > MAX_ROWS:
+        segment = n * duration / MAX_ROWS
+        notes.append(f"segments of {segment:.3g} s instead of {options.segment:g} s: {n} drones × {duration:g} s stay within "
+                     f"{MAX_ROWS:,} segments")  # fmt: skip
+    if options.format == "skybrush-csv" and n * duration * csv_rate > MAX_ROWS:
+        csv_rate = MAX_ROWS / (n * duration)
+        notes.append(f"rows at {csv_rate:.3g} Hz instead of {options.csv_rate:g} Hz: {n} drones × {duration:g} s stay within "
+                     f"{MAX_ROWS:,} rows")  # fmt: skip
     if options.format in ("crazyflie", "skyc"):
-        m = options.pieces if options.format == "crazyflie" else max(1, math.ceil(duration / options.segment - 1e-9))
+        m = options.pieces if options.format == "crazyflie" else max(1, math.ceil(duration / segment - 1e-9))
         knots = _knots(duration, m)
         jets = _fitted(scenario, fit, knots)  # (m + 1, n, 3, 4)
         per_piece = max(8, min(CHECK_PER_PIECE, MAX_POINTS // (m * n)))
@@ -304,8 +307,8 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
             }
             files["show.json"] = json.dumps(show).encode()
     else:
-        k = int(math.floor(duration * options.csv_rate + 1e-9))
-        t_rows = np.arange(k + 1) / options.csv_rate
+        k = int(math.floor(duration * csv_rate + 1e-9))
+        t_rows = np.arange(k + 1) / csv_rate
         if t_rows[-1] < duration - 1e-9:
             t_rows = np.append(t_rows, duration)
         rows_pos = _fitted(scenario, fit, t_rows)[:, :, :, 0]
@@ -324,6 +327,7 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
             files[f"{names[j]}.csv"] = ("\n".join(lines) + "\n").encode()
         deviation = deviation + 0.5e-4 * math.sqrt(3)  # the rows' rounding to 0.1 mm
     summary = _summary(scenario, options, flight, fit, duration, deviation, pieces_used, names)
+    summary["warnings"] += [{"code": "bounded", "message": note, "drones": []} for note in notes]
     files["summary.json"] = json.dumps(summary, indent=2).encode()
     return Export(files=files, summary=summary)
 

@@ -36,7 +36,8 @@ ASSIGNMENTS: dict[str, str] = {
                "place in the old formation and its new slot, both at the start of the change, is smallest",
     "keep": "drone j takes slot j of the new formation",
 }  # fmt: skip
-BLEND_DURATION: dict[str, Any] = dict(unit="s", min=0.0, max=600.0, min_exclusive=True, ui=(0.2, 20.0, 0.1))
+MIN_BLEND = 0.1  # s: a shorter blend would ask the fixed-step integrator for steps under 1.6 ms (simulate.integrator_step)
+BLEND_DURATION: dict[str, Any] = dict(unit="s", min=MIN_BLEND, max=600.0, ui=(0.2, 20.0, 0.1))
 
 
 @dataclass(frozen=True)

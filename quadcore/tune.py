@@ -22,6 +22,7 @@ import numpy as np
 from . import _loops
 from .controller import MAX_POLE
 from .errors import InputError
+from .plan import MIN_BLEND
 from .scenario import Flight, Scenario, run
 from .simulate import Model
 
@@ -200,7 +201,7 @@ def fastest_safe(
 # --- the shortest safe formation change ---------------------------------------------------------
 
 SHORTER = 0.9  # the check below the answer: what binds 10 % shorter
-MIN_CHANGE = 0.1  # s, the shortest change the scan tries
+MIN_CHANGE = MIN_BLEND  # s, the shortest change the scan tries (the shortest a blend may be)
 
 
 @dataclass(frozen=True)
@@ -363,7 +364,7 @@ def shortest_safe_change(
         else:
             lo = mid
     converged = lo is None or hi / lo <= 1.0 + tolerance
-    shorter = fly(hi * SHORTER) if hi * SHORTER >= 1e-3 else None
+    shorter = fly(hi * SHORTER) if hi * SHORTER >= MIN_CHANGE else None
     best = with_duration(hi).with_(model=scenario.model)
     if shorter is not None and not shorter.safe:
         binding = shorter.broken
@@ -371,7 +372,7 @@ def shortest_safe_change(
                + "; ".join(shorter.details))  # fmt: skip
     else:
         binding = ()
-        msg = f"formation change {index + 1} is safe at {hi:.3g} s" + (" (the shortest the scan tries)" if lo is None else "")
+        msg = f"formation change {index + 1} is safe at {hi:.3g} s" + (" (the shortest a change may be)" if lo is None else "")
         if shorter is not None and lo is not None:
             msg += "; 10 % shorter is safe too: the safe durations are not one interval"
     if not converged:

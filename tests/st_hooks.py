@@ -59,7 +59,46 @@ def rules_between_fields_hold(body) -> bool:
                 return False
     if c.get("design_params") is not None and body.get("model") == "linear":
         return False  # the linear model flies only the drone the controller was designed for
+    return _plan_rules_hold(body, n, dur)
+
+
+def _plan_rules_hold(body, n, dur) -> bool:
+    """Take-off, changes and landing in time order, none before the one before ends, all ending by
+    the flight's end; each change's formation follows the formation's rules for N drones."""
+    end = 0.0
+    takeoff, landing = body.get("takeoff"), body.get("landing")
+    if takeoff is not None:
+        end = takeoff.get("duration", 4.0)
+        if end > dur:
+            return False
+    kind = (body.get("track") or {}).get("kind")
+    for ch in body.get("formation_changes") or []:
+        at, d = ch.get("at", 10.0), ch.get("duration", 4.0)
+        if at < end or at + d > dur:
+            return False
+        f = ch.get("formation") or {}
+        if f.get("shape") == "custom" and len(f.get("offsets") or ()) != n:
+            return False
+        if f.get("offset_mode") == "normal" and kind == "lemniscate":
+            return False
+        end = at + d
+    if landing is not None:
+        at, d = landing.get("at", 25.0), landing.get("duration", 4.0)
+        if at < end or at + d > dur:
+            return False
     return True
+
+
+def export_rules_hold(query) -> bool:
+    """The export's rule: a room is three sizes, each in [0.1, 10000] m."""
+    room = (query or {}).get("room")
+    if room in (None, ""):
+        return True
+    try:
+        sizes = [float(x) for x in str(room).split(",")]
+    except ValueError:
+        return False
+    return len(sizes) == 3 and all(0.1 <= x <= 10000.0 for x in sizes)
 
 
 def _controller_rules_hold(c) -> bool:
@@ -173,7 +212,13 @@ def filter_case(ctx, case):
         body = case.body if isinstance(case.body, dict) else None
         if case.operation.path == "/api/sweeps" and case.method.upper() == "POST":
             return sweep_rules_hold(body)
-        return rules_between_fields_hold(body)
+        if not rules_between_fields_hold(body):
+            return False
+        if case.operation.path == "/api/export":
+            return export_rules_hold(case.query)
+        if case.operation.path == "/api/change-search" and isinstance(body, dict):  # the index names one of the changes
+            return int((case.query or {}).get("index", 0)) < len(body.get("formation_changes") or [])
+        return True
     return True
 
 

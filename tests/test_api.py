@@ -205,7 +205,8 @@ def test_export_fits_a_room_and_names_bad_options():
     fit = json.loads(zipfile.ZipFile(io.BytesIO(r.content)).read("summary.json"))["fit"]
     assert fit["room"] == [4.0, 4.0, 2.0] and fit["scale"] < 1
     bad = [("format=px4", "format"), ("", "format"), ("format=skyc&room=4,4", "room"), ("format=skyc&room=4,a,2", "room"),
-           ("format=skyc&room=4,-1,2", "room[1]"), ("format=crazyflie&pieces=32", "pieces"), ("format=skyc&max_speed=0", "max_speed")]
+           ("format=skyc&room=4,-1,2", "room"), ("format=skyc&room=4,0,2", "room[1]"), ("format=crazyflie&pieces=32", "pieces"),
+           ("format=skyc&max_speed=0", "max_speed")]
     for query, field in bad:
         r = client.post(f"/api/export?{query}", json=PLANNED)
         assert r.status_code == 422, (query, r.text)

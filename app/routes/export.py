@@ -13,11 +13,14 @@ from quadcore import InputError
 from quadcore.export import FORMATS, MAX_PIECES, ExportOptions
 
 from .. import runs
-from ..schemas import ERRORS, ChangeSearchOut, scenario_body
+from ..schemas import ERRORS, ChangeSearchOut, planned_example, scenario_body
 from .body import read_scenario
 
 router = APIRouter(prefix="/api", tags=["export"])
 ExportFormat = enum.Enum("ExportFormat", {name.replace("-", "_"): name for name in FORMATS}, type=str)  # type: ignore[misc]
+
+
+ROOM_PATTERN = r"^\d+(\.\d+)?,\d+(\.\d+)?,\d+(\.\d+)?$"
 
 
 def _room(text: str | None) -> list[float] | None:
@@ -43,9 +46,10 @@ async def export_route(
     pieces: int = Query(MAX_PIECES, ge=1, le=MAX_PIECES, description="polynomial pieces per drone (crazyflie)"),
     segment: float = Query(1.0, ge=0.05, le=60.0, description="s, longest Bézier segment (skyc)"),
     csv_rate: float = Query(25.0, ge=1.0, le=1000.0, description="Hz, rows per second (skybrush-csv)"),
-    room: str | None = Query(None, max_length=100, description="fit into a room: 'x,y,z' m, a box centred on the origin, floor at z = 0"),
-    max_speed: float | None = Query(None, gt=0, le=100.0, description="m/s, the fitted design's largest speed (time stretches)"),
-    max_acceleration: float | None = Query(None, gt=0, le=100.0, description="m/s², the fitted design's largest acceleration"),
+    room: str | None = Query(None, max_length=100, pattern=ROOM_PATTERN,
+                             description="fit into a room: 'x,y,z' m, each in [0.1, 10000], a box centred on the origin, floor at z = 0"),
+    max_speed: float | None = Query(None, ge=0.01, le=100.0, description="m/s, the fitted design's largest speed (time stretches)"),
+    max_acceleration: float | None = Query(None, ge=0.01, le=100.0, description="m/s², the fitted design's largest acceleration"),
 ) -> Response:
     """Each drone's planned path (its reference, with take-off, formation changes and landing),
     fitted by the format's curves; ``summary.json`` reports the largest deviation of the exported
@@ -63,10 +67,10 @@ async def export_route(
 
 
 @router.post("/change-search", summary="Find the shortest safe formation change", response_model=ChangeSearchOut,
-             responses=ERRORS, openapi_extra={"requestBody": scenario_body()})  # fmt: skip
+             responses=ERRORS, openapi_extra={"requestBody": scenario_body(planned_example())})  # fmt: skip
 async def change_search(
     request: Request,
-    index: int = Query(0, ge=0, le=31, description="which of formation_changes (0-based)"),
+    index: int = Query(0, ge=0, le=31, description="which of formation_changes (0-based): one the design has"),
     max_saturation: float = Query(0.05, ge=0.0, le=1.0, description="largest share of the change (and the second after) a rotor saturates"),
     time_limit: float = Query(5.0, ge=0.1, le=runs.MAX_TUNE_SECONDS, description="s, wall time of the search"),
 ) -> dict[str, Any]:
