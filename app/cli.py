@@ -183,6 +183,16 @@ def cmd_serve(args: argparse.Namespace) -> int:
     return 0
 
 
+def _search_args(p: argparse.ArgumentParser, share: str, out: str, route: str, fn) -> None:
+    """The arguments a search command shares (tune, change-search)."""
+    p.add_argument("scenario")
+    p.add_argument("--max-saturation", type=float, default=0.05, help=f"largest share of {share} a rotor may saturate (default 0.05)")
+    p.add_argument("--time-limit", type=float, default=5.0, help="s, wall time of the search (default 5)")
+    p.add_argument("--out", help=f"write {out} JSON here")
+    p.add_argument("--json", action="store_true", help=f"print the result as JSON (as POST {route})")
+    p.set_defaults(fn=fn)
+
+
 def parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="formation-designer",
@@ -202,20 +212,10 @@ def parser() -> argparse.ArgumentParser:
     a.add_argument("--json", action="store_true", help="print JSON instead of a summary")
     a.set_defaults(fn=cmd_analyze)
     t = sub.add_parser("tune", help="find the fastest safe speed of the design's poles (nonlinear model)")
-    t.add_argument("scenario")
-    t.add_argument("--max-saturation", type=float, default=0.05, help="largest allowed share of the time a rotor saturates (default 0.05)")
-    t.add_argument("--time-limit", type=float, default=5.0, help="s, wall time of the search (default 5)")
-    t.add_argument("--out", help="write the tuned scenario JSON here")
-    t.add_argument("--json", action="store_true", help="print the result as JSON (as POST /api/tune)")
-    t.set_defaults(fn=cmd_tune)
+    _search_args(t, "the time", "the tuned scenario", "/api/tune", cmd_tune)
     c = sub.add_parser("change-search", help="find the shortest safe duration of a formation change (nonlinear model)")
-    c.add_argument("scenario")
     c.add_argument("--index", type=int, default=0, help="which of formation_changes, 0-based (default 0)")
-    c.add_argument("--max-saturation", type=float, default=0.05, help="largest share of the change a rotor saturates (default 0.05)")
-    c.add_argument("--time-limit", type=float, default=5.0, help="s, wall time of the search (default 5)")
-    c.add_argument("--out", help="write the scenario with the shortest safe duration here")
-    c.add_argument("--json", action="store_true", help="print the result as JSON (as POST /api/change-search)")
-    c.set_defaults(fn=cmd_change_search)
+    _search_args(c, "the change", "the scenario with the shortest safe duration", "/api/change-search", cmd_change_search)
     e = sub.add_parser("export", help="write the planned paths for a real fleet: Crazyflie, Skybrush show or CSV (a zip)")
     e.add_argument("scenario")
     e.add_argument("--format", required=True, help="crazyflie | skyc | skybrush-csv")

@@ -11,9 +11,7 @@ one (so it is as fine as the search only where its spacing is, ~10 %).
 
 from __future__ import annotations
 
-import statistics
 import sys
-import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -22,21 +20,14 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from _timing import median_time  # noqa: E402
+
 from quadcore import Scenario, run  # noqa: E402
 from quadcore.start import Start  # noqa: E402
 from quadcore.tune import fastest_safe, judge  # noqa: E402
 
 THESIS = ["fig09_circle_v3", "fig12_viviani_v3", "fig14_viviani_v21", "fig16_viviani_line21", "fig17_viviani_heights21"]
 
-
-def _median_time(fn, repeats: int = 5) -> tuple[float, object]:
-    out = fn()
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        out = fn()
-        ts.append(time.perf_counter() - t)
-    return statistics.median(ts), out
 
 
 def feedforward_table() -> None:
@@ -45,8 +36,8 @@ def feedforward_table() -> None:
     for name in THESIS:
         sc = Scenario.load(ROOT / "scenarios" / f"{name}.json").with_(model="nonlinear", start=Start(kind="reference"))
         flat = sc.with_(controller=replace(sc.controller, feedforward="flat"))
-        th, fh = _median_time(lambda s=sc: run(s))
-        tf, ff = _median_time(lambda s=flat: run(s))
+        th, fh = median_time(lambda s=sc: run(s))
+        tf, ff = median_time(lambda s=flat: run(s))
         print(f"| {name} | {sc.n_drones} | {1e3 * fh.metrics.steady_error:.1f} mm | {1e6 * ff.metrics.steady_error:.2f} µm "
               f"| {1e3 * th:.0f} ms | {1e3 * tf:.0f} ms |")
 
@@ -66,8 +57,8 @@ def tune_table() -> None:
     base = Scenario.load(ROOT / "scenarios" / "designer_default.json")
     for label, ctl in (("designer default, poles", base.controller), ("designer default, LQR", replace(base.controller, design="lqr"))):
         sc = base.with_(controller=ctl)
-        ts, r = _median_time(lambda s=sc: fastest_safe(s), repeats=3)
-        tg, (g, ng) = _median_time(lambda s=sc: grid_search(s), repeats=1)
+        ts, r = median_time(lambda s=sc: fastest_safe(s), repeats=3)
+        tg, (g, ng) = median_time(lambda s=sc: grid_search(s), repeats=1)
         scale = "none" if r.pole_scale is None else f"{r.pole_scale:.4g} ({', '.join(r.binding)} binds)"
         print(f"| {label} | {scale} | {len(r.trials)} | {ts:.2f} s | {g if g is None else f'{g:.4g}'} | {ng} | {tg:.2f} s "
               f"| {tg / ts:.1f}x |")

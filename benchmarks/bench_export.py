@@ -18,9 +18,7 @@ from __future__ import annotations
 
 import csv
 import io
-import statistics
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +26,8 @@ from scipy.interpolate import PPoly, make_lsq_spline
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from _timing import median_time  # noqa: E402
 
 from quadcore import Scenario, run  # noqa: E402
 from quadcore.export import ExportOptions, export, planned_path  # noqa: E402
@@ -37,15 +37,6 @@ PLANNED = Scenario.from_dict({**BASE.to_dict(), "start": {"kind": "below"}, "tak
                               "formation_changes": [{"at": 10.0, "duration": 5.0, "formation": {"shape": "line", "spacing": 0.6}}],
                               "landing": {"at": 24.0, "duration": 6.0}})  # fmt: skip
 
-
-def median(fn, repeats: int = 5) -> tuple[float, object]:
-    out = fn()
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        out = fn()
-        ts.append(time.perf_counter() - t)
-    return statistics.median(ts), out
 
 
 def by_hand(sc: Scenario) -> tuple[dict[str, str], float]:
@@ -84,16 +75,16 @@ def export_table() -> None:
     print(f"fig14 with take-off, a formation change and landing: {PLANNED.n_drones} drones, {PLANNED.duration:g} s")
     print("| export | time | largest deviation | pieces / rows per drone |")
     print("|---|---|---|---|")
-    th, (files, dev) = median(lambda: by_hand(PLANNED))
+    th, (files, dev) = median_time(lambda: by_hand(PLANNED))
     print(f"| by hand: scipy make_lsq_spline(k=7, 30 knots) on 100 Hz references + csv | {1e3 * th:.0f} ms | {1e3 * dev:.3f} mm | "
           f"{len(next(iter(files.values())).splitlines()) - 1} |")
     for fmt in ("crazyflie", "skyc", "skybrush-csv"):
-        te, exp = median(lambda f=fmt: export(PLANNED, ExportOptions(format=f)))
+        te, exp = median_time(lambda f=fmt: export(PLANNED, ExportOptions(format=f)))
         s = exp.summary
         print(f"| quadcore export {fmt} (flight included) | {1e3 * te:.0f} ms | {1e3 * s['max_deviation']:.4f} mm | {s['pieces_per_drone']} |")
-    te, exp = median(lambda: export(PLANNED, ExportOptions(format="crazyflie", room=(4, 4, 2), max_speed=1.0)))
+    te, exp = median_time(lambda: export(PLANNED, ExportOptions(format="crazyflie", room=(4, 4, 2), max_speed=1.0)))
     print(f"| quadcore export crazyflie into a 4 x 4 x 2 m room, 1 m/s | {1e3 * te:.0f} ms | {1e3 * exp.summary['max_deviation']:.4f} mm | 31 |")
-    print(f"(ratio by hand / quadcore crazyflie: {th / median(lambda: export(PLANNED, ExportOptions()))[0]:.1f}x)")
+    print(f"(ratio by hand / quadcore crazyflie: {th / median_time(lambda: export(PLANNED, ExportOptions()))[0]:.1f}x)")
 
 
 def flight_table() -> None:
@@ -101,8 +92,8 @@ def flight_table() -> None:
     print("| flight (fig14, 21 drones, 30 s) | nonlinear | linear |")
     print("|---|---|---|")
     for name, sc in (("one formation (the thesis's)", BASE), ("take-off, change, landing", PLANNED)):
-        tn, _ = median(lambda s=sc: run(s.with_(model="nonlinear")))
-        tl, _ = median(lambda s=sc: run(s.with_(model="linear")))
+        tn, _ = median_time(lambda s=sc: run(s.with_(model="nonlinear")))
+        tl, _ = median_time(lambda s=sc: run(s.with_(model="linear")))
         print(f"| {name} | {1e3 * tn:.1f} ms | {1e3 * tl:.1f} ms |")
 
 

@@ -16,6 +16,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
+from typing import ClassVar
 
 import numpy as np
 
@@ -40,20 +41,30 @@ MIN_SCAN = 1.0 / 8.0  # the scan starts at this share of the design's own speed
 SCAN_STEP = math.sqrt(2.0)
 
 
-@dataclass(frozen=True)
-class Trial:
-    """One flight of the search: the pole scale flown and the limits it broke (empty: safe)."""
+class _Judged:
+    """A flight of a search: the value flown (the field named ``VALUE``), the limits it broke
+    (``broken``, empty: safe) and what was measured against which limit (``details``)."""
 
-    pole_scale: float
+    VALUE: ClassVar[str]
     broken: tuple[str, ...]
-    details: tuple[str, ...]  # what was measured against which limit, in words
+    details: tuple[str, ...]
 
     @property
     def safe(self) -> bool:
         return not self.broken
 
     def to_dict(self) -> dict[str, object]:
-        return {"pole_scale": self.pole_scale, "safe": self.safe, "broken": list(self.broken), "details": list(self.details)}
+        return {self.VALUE: getattr(self, self.VALUE), "safe": self.safe, "broken": list(self.broken), "details": list(self.details)}
+
+
+@dataclass(frozen=True)
+class Trial(_Judged):
+    """One flight of the search: the pole scale flown and the limits it broke (empty: safe)."""
+
+    VALUE: ClassVar[str] = "pole_scale"
+    pole_scale: float
+    broken: tuple[str, ...]
+    details: tuple[str, ...]  # what was measured against which limit, in words
 
 
 @dataclass(frozen=True)
@@ -205,19 +216,13 @@ MIN_CHANGE = MIN_BLEND  # s, the shortest change the scan tries (the shortest a 
 
 
 @dataclass(frozen=True)
-class ChangeTrial:
+class ChangeTrial(_Judged):
     """One flight of the change search: the change's duration (s) and the limits broken (empty: safe)."""
 
+    VALUE: ClassVar[str] = "duration"
     duration: float
     broken: tuple[str, ...]
     details: tuple[str, ...]
-
-    @property
-    def safe(self) -> bool:
-        return not self.broken
-
-    def to_dict(self) -> dict[str, object]:
-        return {"duration": self.duration, "safe": self.safe, "broken": list(self.broken), "details": list(self.details)}
 
 
 @dataclass(frozen=True)

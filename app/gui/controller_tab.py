@@ -15,6 +15,7 @@ from quadcore.tune import Trial, TuneResult, fastest_safe
 
 from .. import summary
 from . import poles as pole_patterns
+from .worker import one_at_a_time
 
 STATE_WORDS = {"x": ("position", "velocity", "acceleration", "jerk", "integral"),
                "y": ("position", "velocity", "acceleration", "jerk", "integral"),
@@ -136,9 +137,6 @@ class ControllerTab:
         if sc is None:
             self.tune_md.content = "The design is not valid: mend it first."
             return None
-        if not self._busy.acquire(blocking=False):
-            return None
-        self.tune.disabled = True
         self.tune_md.content = "**Searching…** flying the design at faster and slower pole speeds."
 
         def progress(t: Trial) -> None:
@@ -146,18 +144,10 @@ class ControllerTab:
             self.tune_md.content = f"**Searching…** pole scale {t.pole_scale:.3g}: {verdict}."
 
         def work() -> None:
-            try:
-                r = fastest_safe(sc, max_saturation=self.max_saturation.value / 100.0, time_limit=TUNE_SECONDS, progress=progress)
-                self.last_tune = r
-                self.tune_md.content = "\n\n".join(f"**{k[0].upper() + k[1:]}**: {v}" for k, v in summary.tune_rows(r))
-                if r.pole_scale is not None:
-                    self.set_pole_scale(r.pole_scale)
-            except Exception as exc:  # noqa: BLE001 - the panel says what went wrong; the design stays
-                self.tune_md.content = f"**The search failed**: {type(exc).__name__}: {exc}"
-            finally:
-                self.tune.disabled = False
-                self._busy.release()
+            r = fastest_safe(sc, max_saturation=self.max_saturation.value / 100.0, time_limit=TUNE_SECONDS, progress=progress)
+            self.last_tune = r
+            self.tune_md.content = "\n\n".join(f"**{k[0].upper() + k[1:]}**: {v}" for k, v in summary.tune_rows(r))
+            if r.pole_scale is not None:
+                self.set_pole_scale(r.pole_scale)
 
-        th = threading.Thread(target=work, daemon=True, name="tune")
-        th.start()
-        return th
+        return one_at_a_time(self._busy, self.tune, self.tune_md, work, name="tune")

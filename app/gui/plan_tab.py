@@ -22,6 +22,7 @@ from quadcore.plan import ASSIGNMENTS
 from quadcore.tune import ChangeTrial, shortest_safe_change
 
 from . import files
+from .worker import one_at_a_time
 
 SEARCH_SECONDS = 5.0
 SHAPE_CHOICES = tuple(s for s in SHAPES if s != "custom")  # (a custom formation needs its rows: load a file)
@@ -235,9 +236,6 @@ class PlanTab:
         if sc is None or i is None:
             self.search_md.content = "Pick a change of a valid design first."
             return None
-        if not self._busy.acquire(blocking=False):
-            return None
-        self.search.disabled = True
         self.search_md.content = "**Searching…** flying the change shorter and longer."
 
         def progress(t: ChangeTrial) -> None:
@@ -245,20 +243,13 @@ class PlanTab:
             self.search_md.content = f"**Searching…** {t.duration:.3g} s: {verdict}."
 
         def work() -> None:
-            try:
-                r = shortest_safe_change(sc, i, time_limit=SEARCH_SECONDS, progress=progress)
-                self.search_md.content = f"**Result**: {r.message}.\n\n**Search**: {len(r.trials)} nonlinear flights in {r.elapsed:.2f} s."
-                if r.scenario is not None:
-                    self.set_design(r.scenario.to_dict())
-            except Exception as exc:  # noqa: BLE001 - the panel says what went wrong; the design stays
-                self.search_md.content = f"**The search failed**: {type(exc).__name__}: {exc}"
-            finally:
-                self.search.disabled = self._index() is None
-                self._busy.release()
+            r = shortest_safe_change(sc, i, time_limit=SEARCH_SECONDS, progress=progress)
+            self.search_md.content = f"**Result**: {r.message}.\n\n**Search**: {len(r.trials)} nonlinear flights in {r.elapsed:.2f} s."
+            if r.scenario is not None:
+                self.set_design(r.scenario.to_dict())
 
-        th = threading.Thread(target=work, daemon=True, name="change-search")
-        th.start()
-        return th
+        return one_at_a_time(self._busy, self.search, self.search_md, work, name="change-search",
+                             enabled_after=lambda: self._index() is not None)  # fmt: skip
 
 
 class ExportPanel:

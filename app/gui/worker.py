@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import threading
 from collections.abc import Callable
-from typing import Generic, TypeVar
+from typing import Any, Generic, TypeVar
 
 Job = TypeVar("Job")
 Result = TypeVar("Result")
@@ -78,3 +78,25 @@ class LatestWins(Generic[Job, Result]):
             finally:
                 with self._cv:
                     self._busy = False
+
+
+def one_at_a_time(busy: threading.Lock, button: Any, panel: Any, work: Callable[[], None], *, name: str,
+                  enabled_after: Callable[[], bool] = lambda: True) -> threading.Thread | None:  # fmt: skip
+    """Run a search's ``work`` on its own thread, one at a time (``busy``), its ``button``
+    disabled meanwhile; an exception is said in ``panel`` (the design stays). None while one runs."""
+    if not busy.acquire(blocking=False):
+        return None
+    button.disabled = True
+
+    def body() -> None:
+        try:
+            work()
+        except Exception as exc:  # noqa: BLE001 - the panel says what went wrong
+            panel.content = f"**The search failed**: {type(exc).__name__}: {exc}"
+        finally:
+            button.disabled = not enabled_after()
+            busy.release()
+
+    th = threading.Thread(target=body, daemon=True, name=name)
+    th.start()
+    return th
