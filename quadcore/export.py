@@ -54,7 +54,8 @@ DEGREE = 7
 FIT_RATE = 200  # Hz: the path's extent and peak speed for a room fit are read at this rate (the box holds to ~0.1 mm)
 CHECK_PER_PIECE = 64  # samples per piece at which the deviation is measured
 MAX_POINTS = 1_000_000  # drone-samples of the planned path one check evaluates (160 MB at most; fewer samples for big fleets)
-MAX_ROWS = 5_000_000  # rows (drones × rows) of a skybrush-csv export, segments of a skyc one
+MAX_ROWS = 500_000  # rows of a skybrush-csv export, all drones together (≈ 20 MB of text, a few seconds)
+MAX_SEGMENTS = 50_000  # Bézier segments of a skyc export, all drones together (≈ 25 MB of JSON, a few seconds)
 
 
 def _grid(duration: float, rate: float, n: int) -> np.ndarray:
@@ -128,7 +129,7 @@ class Export:
 
     def zip_bytes(self) -> bytes:
         buf = io.BytesIO()
-        with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED) as z:
+        with zipfile.ZipFile(buf, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as z:  # (level 6: 1.3 s of a 3.4 s export, for 5 % less)
             for name, data in self.files.items():
                 z.writestr(name, data)
         return buf.getvalue()
@@ -206,14 +207,14 @@ def eval_pieces(knots: np.ndarray, coeffs: np.ndarray, t: np.ndarray) -> np.ndar
     return np.einsum("tck,tk->tc", coeffs[p], powers)
 
 
-def bezier_points(coeffs: np.ndarray, T: float) -> np.ndarray:
-    """The 8 Bézier control points of a degree-7 piece (c, 8) on [0, T]: (8, c)."""
-    b = coeffs * T ** np.arange(8)  # in u = t / T ∈ [0, 1]
-    cp = np.zeros((8, coeffs.shape[0]))
-    for i in range(8):
-        for k in range(i + 1):
-            cp[i] += math.comb(i, k) / math.comb(7, k) * b[:, k]
-    return cp
+# Bernstein from power coefficients in u ∈ [0, 1]: control point i = Σ_{k ≤ i} C(i, k) / C(7, k) b_k
+TO_BEZIER = np.array([[math.comb(i, k) / math.comb(7, k) if k <= i else 0.0 for k in range(8)] for i in range(8)])
+
+
+def bezier_points(coeffs: np.ndarray, T: np.ndarray | float) -> np.ndarray:
+    """The 8 Bézier control points of degree-7 pieces (…, c, 8) on [0, T] (T broadcast over …): (…, 8, c)."""
+    b = coeffs * np.asarray(T)[..., None, None] ** np.arange(8)  # in u = t / T ∈ [0, 1]
+    return np.swapaxes(b @ TO_BEZIER.T, -1, -2)
 
 
 def colours(n: int) -> np.ndarray:
@@ -225,9 +226,19 @@ def _knots(duration: float, pieces: int) -> np.ndarray:
     return np.linspace(0.0, duration, pieces + 1)
 
 
-def _fitted(scenario: Scenario, fit: Fit, t_out: np.ndarray) -> np.ndarray:
-    """The fitted path's (n_t, n, 3, 4) at exported times ``t_out`` (s, after the stretch)."""
-    return fit.apply(planned_path(scenario, t_out / fit.time_scale))
+CHUNK = 50_000  # drone-samples of the planned path evaluated at once (its (…, 4, 5) temporaries stay small)
+
+
+def _fitted(scenario: Scenario, fit: Fit, t_out: np.ndarray, orders: int = 4) -> np.ndarray:
+    """The fitted path's (n_t, n, 3, orders) value and derivatives at exported times ``t_out``
+    (s, after the stretch), evaluated a chunk of times at a time."""
+    n = scenario.n_drones
+    out = np.empty((t_out.shape[0], n, 3, orders))
+    step = max(1, CHUNK // n)
+    for k in range(0, t_out.shape[0], step):
+        part = t_out[k : k + step]
+        out[k : k + step] = fit.apply(planned_path(scenario, part / fit.time_scale))[..., :orders]
+    return out
 
 
 def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: Flight | None = None) -> Export:
@@ -246,10 +257,10 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
     pieces_used = 0
     notes: list[str] = []  # what the export's bounds changed
     segment, csv_rate = options.segment, options.csv_rate
-    if options.format == "skyc" and n * duration / segment > MAX_ROWS:
-        segment = n * duration / MAX_ROWS
+    if options.format == "skyc" and n * duration / segment > MAX_SEGMENTS:
+        segment = n * duration / MAX_SEGMENTS
         notes.append(f"segments of {segment:.3g} s instead of {options.segment:g} s: {n} drones × {duration:g} s stay within "
-                     f"{MAX_ROWS:,} segments")  # fmt: skip
+                     f"{MAX_SEGMENTS:,} segments")  # fmt: skip
     if options.format == "skybrush-csv" and n * duration * csv_rate > MAX_ROWS:
         csv_rate = MAX_ROWS / (n * duration)
         notes.append(f"rows at {csv_rate:.3g} Hz instead of {options.csv_rate:g} Hz: {n} drones × {duration:g} s stay within "
@@ -260,7 +271,7 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
         jets = _fitted(scenario, fit, knots)  # (m + 1, n, 3, 4)
         per_piece = max(8, min(CHECK_PER_PIECE, MAX_POINTS // (m * n)))
         t_check = np.linspace(0.0, duration, m * per_piece + 1)
-        want = _fitted(scenario, fit, t_check)[:, :, :, 0]
+        want = _fitted(scenario, fit, t_check, 1)[..., 0]
         pieces_used = m
         drones = []
         every = hermite_pieces(knots, jets)  # (m, n, 3, 8)
@@ -275,11 +286,10 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
                     rows.append(",".join(repr(float(v)) for v in vals))
                 files[f"{names[j]}.csv"] = ("\n".join(rows) + "\n").encode()
             else:
-                p0 = jets[0, j, :, 0]
-                points: list[list[Any]] = [[0.0, [float(v) for v in p0], []]]
-                for p in range(m):
-                    cp = bezier_points(coeffs[p], knots[p + 1] - knots[p])
-                    points.append([float(knots[p + 1]), [float(v) for v in cp[7]], [[float(v) for v in c] for c in cp[1:7]]])
+                cp = bezier_points(coeffs, np.diff(knots)).tolist()  # (m, 8, 3)
+                ends = knots[1:].tolist()
+                points: list[list[Any]] = [[0.0, jets[0, j, :, 0].tolist(), []]]
+                points += [[ends[p], cp[p][7], cp[p][1:7]] for p in range(m)]
                 drones.append({"type": "generic", "settings": {
                     "name": names[j], "home": [float(v) for v in home[j]], "startYaw": 0.0,
                     "landAt": [float(v) for v in jets[-1, j, :, 0]],
@@ -311,9 +321,9 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
         t_rows = np.arange(k + 1) / csv_rate
         if t_rows[-1] < duration - 1e-9:
             t_rows = np.append(t_rows, duration)
-        rows_pos = _fitted(scenario, fit, t_rows)[:, :, :, 0]
+        rows_pos = _fitted(scenario, fit, t_rows, 1)[..., 0]
         t_check = np.linspace(0.0, duration, (t_rows.shape[0] - 1) * max(2, min(16, MAX_POINTS // (t_rows.shape[0] * n))) + 1)
-        want = _fitted(scenario, fit, t_check)[:, :, :, 0]
+        want = _fitted(scenario, fit, t_check, 1)[..., 0]
         rgb = colours(n)
         pieces_used = t_rows.shape[0]
         for j in range(n):
@@ -349,7 +359,7 @@ def _summary(scenario: Scenario, options: ExportOptions, flight: Flight, fit: Fi
              deviation: np.ndarray, pieces: int, names: list[str]) -> dict[str, Any]:  # fmt: skip
     m = flight.metrics
     t = _grid(duration, 20, scenario.n_drones)
-    pos = _fitted(scenario, fit, t)[:, :, :, 0]
+    pos = _fitted(scenario, fit, t, 1)[..., 0]
     close = np.empty(scenario.n_drones, dtype=np.int64)
     d_min = float(_loops.min_separation(np.ascontiguousarray(pos), pos.shape[0], scenario.limits.safety_distance, close)[0])
     warnings = [{"code": w.code, "message": w.message, "drones": list(w.drones)} for w in m.warnings]

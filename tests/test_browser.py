@@ -148,6 +148,7 @@ def test_designer_in_chromium(server):
         check_choosing_a_preset_loads_it(page)  # (on the File tab the step before opened)
         check_explore_draws_a_curve(page)
         check_plan_timeline_and_export(page)
+        check_playback_follows_the_tab(page)
         browser.close()
 
 
@@ -261,6 +262,18 @@ def check_plan_timeline_and_export(page):
     assert len(show["swarm"]["drones"]) == 3 and summary["max_deviation"] <= 0.02
     assert [t["name"] for t in summary["transitions"]] == ["formation change 1"]
     page.wait_for_function("() => document.body.innerText.includes('largest deviation from the planned paths')", timeout=60000, polling=500)
+
+
+def check_playback_follows_the_tab(page):
+    """The tab reports the frames it draws (playback paces itself by them) and when it is hidden
+    (playback pauses), through viser's websocket; the panel says which."""
+    page.wait_for_function("() => document.body.innerText.includes(\"Playback at the display's pace\")", timeout=60000, polling=500)
+    hide = ("h => { Object.defineProperty(document, 'hidden', {configurable: true, get: () => h}); "
+            "document.dispatchEvent(new Event('visibilitychange')); }")
+    page.evaluate(f"({hide})(true)")
+    page.wait_for_function("() => document.body.innerText.includes('Playback paused while this tab is hidden')", timeout=60000, polling=500)
+    page.evaluate(f"({hide})(false)")
+    page.wait_for_function("() => document.body.innerText.includes(\"Playback at the display's pace\")", timeout=60000, polling=500)
 
 
 def check_one_click_download(page):

@@ -3,7 +3,7 @@
 import threading
 import time
 
-from app.gui.playback import Playback
+from app.gui.playback import HIDDEN, Playback, ViewReport
 from app.gui.worker import LatestWins
 from conftest import wait_until
 
@@ -63,3 +63,31 @@ def test_playback_advances_loops_and_stops_when_the_view_is_gone():
     time.sleep(0.05)
     q.stop()
     assert wait_until(lambda: not q.running, 2)
+
+
+def test_playback_keeps_the_pace_the_tab_reports_and_pauses_while_it_is_hidden():
+    view = ViewReport()
+    state = {"t": 0.0}
+
+    def set_time(t):
+        state["t"] = t
+
+    p = Playback(playing=lambda: True, speed=lambda: 1.0, end=lambda: 100.0, get_time=lambda: state["t"], set_time=set_time,
+                 period=0.01, view=view)  # fmt: skip
+    time.sleep(0.5)
+    unreported = p.sent
+    assert unreported >= 20  # its own pace (10 ms) before the tab says anything
+    view.report(4.0)  # the tab draws 4 frames a second: a pose every 0.25 s
+    time.sleep(0.3)
+    before = p.sent
+    time.sleep(1.0)
+    assert 2 <= p.sent - before <= 5
+    view.report(HIDDEN)
+    time.sleep(0.3)
+    paused_at, t_paused = p.sent, state["t"]
+    time.sleep(0.6)
+    assert p.sent == paused_at and state["t"] == t_paused  # nothing sent, time stands still
+    view.report(50.0)
+    assert wait_until(lambda: p.sent > paused_at, 2)
+    assert state["t"] - t_paused < 0.2  # resumes where it stood, without a jump for the hidden time
+    p.stop(timeout=2)

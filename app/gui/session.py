@@ -33,7 +33,7 @@ from .controller_tab import ControllerTab
 from .controls import Controls
 from .explore_tab import ExploreTab
 from .plan_tab import ExportPanel, PlanTab, timeline_html
-from .playback import Playback
+from .playback import HIDDEN, Playback, ViewReport
 from .scene import SceneDrawer
 from .worker import LatestWins
 
@@ -106,6 +106,7 @@ class Session:
             end=lambda: None if self.flight is None else float(self.flight.result.t[-1]),
             get_time=lambda: float(self.time.value),
             set_time=self._set_time,
+            view=self.view,
         )
         self.changed()
 
@@ -189,6 +190,11 @@ class Session:
             self.timeline = g.add_html(timeline_html(None, sc.duration))
             self.playing = g.add_checkbox("Play", initial_value=True)
             self.play_speed = g.add_slider("Speed ×", min=0.1, max=10.0, step=0.1, initial_value=1.0)
+            # the tab reports the frames it draws (and when it is hidden) through a hidden control
+            self.view = ViewReport()
+            self.view_rate = g.add_number("Frames drawn per second", initial_value=0.0, visible=False)
+            g.add_html(view_script(self.view_rate._impl.uuid))  # (viser 1.1 keeps a control's id in _impl.uuid)
+            self.view_md = g.add_markdown("")
 
         for h in (self.both, *self.pole_text.values()):
             h.on_update(lambda _e: self.changed())
@@ -198,6 +204,7 @@ class Session:
         self.pole_angle.on_update(lambda _e: self.apply_pattern())
         self.use_pattern.on_click(lambda _e: self.apply_pattern())
         self.time.on_update(lambda _e: self._show_time())
+        self.view_rate.on_update(lambda _e: self._viewed(float(self.view_rate.value)))
         self.drone_size.on_update(lambda _e: self.drawer.set_size(self.drone_size.value))
         self.follow.on_update(lambda _e: setattr(self.drawer, "follow", bool(self.follow.value)))
         self.reset.on_click(lambda _e: self.load_preset(self.preset.value))
@@ -433,6 +440,14 @@ class Session:
         self.status.content = panels.error_text(text)
 
     # --- playback ------------------------------------------------------------------
+    def _viewed(self, fps: float) -> None:
+        """The tab's report: playback paces itself by it (nothing while the tab is hidden)."""
+        self.view.report(fps)
+        text = ("Playback paused while this tab is hidden." if fps == HIDDEN else
+                f"<small>Playback at the display's pace: {fps:.1f} frames/s drawn, a pose each at most.</small>")  # fmt: skip
+        if self.view_md.content != text:
+            self.view_md.content = text
+
     def _set_time(self, t: float) -> None:
         self.time.value = t
 
@@ -452,6 +467,19 @@ class Session:
         self._closed = True
         self.worker.close(timeout=5.0)
         self.playback.stop(timeout=1.0)
+
+
+def view_script(uuid: str) -> str:
+    """HTML whose image runs a script in the tab (viser draws the HTML as it is): every 2 s, and
+    when the tab is hidden or shown, it sends the frames the page drew per second (−1 while
+    hidden) as the value of the hidden control ``uuid``, through viser's own websocket."""
+    js = ("(function(){var U='" + uuid + "';if(window.__fdView===U)return;window.__fdView=U;"
+          "var n=0,last=performance.now();function tick(){n++;requestAnimationFrame(tick);}requestAnimationFrame(tick);"
+          "function report(){var m=window.__viserMutable,now=performance.now();"
+          "var v=document.hidden?-1:Math.round(10000*n/Math.max(1,now-last))/10;n=0;last=now;"
+          "if(m&&m.sendMessage)m.sendMessage({type:'GuiUpdateMessage',uuid:U,updates:{value:v}});}"
+          "setInterval(report,2000);document.addEventListener('visibilitychange',report);})();")  # fmt: skip
+    return f'<img alt="" src="data:image/gif;base64,R0lGODlhAQABAAAAACw=" style="display:none" onload="{js}">'
 
 
 _FLOWN_VARIANTS: set[str] = set()  # the compiled loop variants flown in this process
