@@ -470,7 +470,8 @@ class Session:
 
 
 def view_script(uuid: str) -> str:
-    """HTML whose image runs a script in the tab (viser draws the HTML as it is): every 2 s, and
+    """HTML whose image runs a script in the tab (viser draws the HTML as it is; the empty image
+    fails to load, and its error handler is the script): every 2 s, and
     when the tab is hidden or shown, it sends the frames the page drew per second (−1 while
     hidden) as the value of the hidden control ``uuid``, through viser's own websocket."""
     js = ("(function(){var U='" + uuid + "';if(window.__fdView===U)return;window.__fdView=U;"
@@ -479,7 +480,7 @@ def view_script(uuid: str) -> str:
           "var v=document.hidden?-1:Math.round(10000*n/Math.max(1,now-last))/10;n=0;last=now;"
           "if(m&&m.sendMessage)m.sendMessage({type:'GuiUpdateMessage',uuid:U,updates:{value:v}});}"
           "setInterval(report,2000);document.addEventListener('visibilitychange',report);})();")  # fmt: skip
-    return f'<img alt="" src="data:image/gif;base64,R0lGODlhAQABAAAAACw=" style="display:none" onload="{js}">'
+    return f'<img alt="" src="data:," style="display:none" onerror="{js}">'
 
 
 _FLOWN_VARIANTS: set[str] = set()  # the compiled loop variants flown in this process
