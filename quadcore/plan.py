@@ -21,7 +21,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from scipy.optimize import linear_sum_assignment
 
 from . import _kernels
 from .errors import InputError
@@ -193,6 +192,8 @@ def assign(current: np.ndarray, slots: np.ndarray, how: str) -> np.ndarray:
     n = current.shape[0]
     if how == "keep":
         return np.arange(n)
+    from scipy.optimize import linear_sum_assignment  # (here: importing scipy.optimize costs every start 0.1 s)
+
     cost = ((current[:, None, :] - slots[None, :, :]) ** 2).sum(axis=2)
     rows, cols = linear_sum_assignment(cost)
     order = np.empty(n, dtype=np.int64)
