@@ -19,14 +19,16 @@ from quadcore.controller import ControllerConfig
 
 PLANNED = {"takeoff": {"duration": 0.5}}  # a planned flight (take-off, changes, landing) has its own loops
 
-VARIANTS = (  # (model, controller, plan) of each compiled loop beyond the two defaults
-    (Model.NONLINEAR, ControllerConfig(), PLANNED),
-    (Model.LINEAR, ControllerConfig(), PLANNED),
+_OPTIONS = (  # (model, controller) of each compiled loop: the defaults, then the controller options'
+    (Model.LINEAR, ControllerConfig()),
+    (Model.NONLINEAR, ControllerConfig()),
     (Model.NONLINEAR, ControllerConfig(feedforward="flat")),
     (Model.NONLINEAR, ControllerConfig(integral=True)),
     (Model.LINEAR, ControllerConfig(integral=True)),
     (Model.NONLINEAR, ControllerConfig(integral=True, feedforward="flat")),
 )
+# every combination beyond the two defaults, each with and without a plan: each is a loop of its own
+VARIANTS = tuple((m, c) for m, c in _OPTIONS[2:]) + tuple((m, c, PLANNED) for m, c in _OPTIONS)
 
 # seconds to compile on the 2-core development machine, empty cache (benchmarks/bench_first_start.py)
 EXPECTED_S = {Model.NONLINEAR: 12.0, Model.LINEAR: 5.0}
