@@ -17,8 +17,9 @@ from typing import Any
 
 from quadcore import Flight, InputError, Scenario
 from quadcore.export import FORMATS, ExportOptions, export
-from quadcore.formations import SHAPES
-from quadcore.plan import ASSIGNMENTS
+from quadcore.fields import CHOICE, Spec, defaults, specs
+from quadcore.formations import SHAPES, Formation
+from quadcore.plan import FormationChange, Landing, Takeoff
 from quadcore.tune import ChangeTrial, shortest_safe_change
 
 from . import files
@@ -28,6 +29,22 @@ SEARCH_SECONDS = 5.0
 SHAPE_CHOICES = tuple(s for s in SHAPES if s != "custom")  # (a custom formation needs its rows: load a file)
 NONE = "(no changes)"
 COLOURS = {"safe": "#2e7d32", "unsafe": "#c62828", "unflown": "#9e9e9e"}
+
+
+TAKEOFF_HINT = specs(Scenario)["takeoff"].doc + "."
+LANDING_HINT = specs(Scenario)["landing"].doc + "."
+
+
+def _control(gui: Any, cls: Any, name: str, label: str) -> Any:
+    """A control for field ``name`` of ``cls`` read from its declaration (designer range, default
+    and hint), under the tab's own label."""
+    spec: Spec = specs(cls)[name]
+    default = defaults(cls)[name]
+    if spec.kind == CHOICE:
+        return gui.add_dropdown(label, options=spec.choices, initial_value=default, hint=spec.describe_text())
+    assert spec.ui is not None
+    lo, hi, step = spec.ui
+    return gui.add_slider(label, min=lo, max=hi, step=step, initial_value=default, hint=spec.describe_text())
 
 
 def timeline_html(flight: Flight | None, duration: float) -> str:
@@ -81,24 +98,22 @@ class PlanTab:
         self.set_design = set_design
         self.changes: list[dict[str, Any]] = []
         self.suspended = False
-        self.takeoff = gui.add_checkbox("Take off from the ground", initial_value=False,
-                                        hint="the references start at each drone's ground position and climb into the formation")  # fmt: skip
-        self.takeoff_duration = gui.add_slider("Take-off duration (s)", min=0.2, max=20.0, step=0.1, initial_value=4.0)
-        self.landing = gui.add_checkbox("Land at the end", initial_value=False, hint="every drone comes down to its ground position")
-        self.landing_at = gui.add_slider("Landing at (s)", min=0.0, max=120.0, step=0.1, initial_value=25.0)
-        self.landing_duration = gui.add_slider("Landing duration (s)", min=0.2, max=20.0, step=0.1, initial_value=4.0)
+        self.takeoff = gui.add_checkbox("Take off from the ground", initial_value=False, hint=TAKEOFF_HINT)
+        self.takeoff_duration = _control(gui, Takeoff, "duration", "Take-off duration (s)")
+        self.landing = gui.add_checkbox("Land at the end", initial_value=False, hint=LANDING_HINT)
+        self.landing_at = _control(gui, Landing, "at", "Landing at (s)")
+        self.landing_duration = _control(gui, Landing, "duration", "Landing duration (s)")
         gui.add_markdown("**Formation changes** (each blends the references into the next formation)")
         self.add = gui.add_button("Add a change at the playback time")
         self.pick = gui.add_dropdown("Change", options=(NONE,), initial_value=NONE)
-        self.at = gui.add_slider("Starts at (s)", min=0.0, max=120.0, step=0.1, initial_value=10.0)
-        self.duration = gui.add_slider("Lasts (s)", min=0.2, max=30.0, step=0.1, initial_value=4.0)
-        self.shape = gui.add_dropdown("To formation", options=SHAPE_CHOICES, initial_value="line")
-        self.spacing = gui.add_slider("Its Δχ spacing (m)", min=-3.0, max=3.0, step=0.05, initial_value=0.6)
-        self.lag = gui.add_slider("Its Δt lag (s)", min=0.0, max=5.0, step=0.05, initial_value=0.5)
-        self.height_step = gui.add_slider("Its Δh step (m)", min=-2.0, max=2.0, step=0.05, initial_value=0.3)
-        self.offset_mode = gui.add_dropdown("Its offset mode", options=("radius", "normal"), initial_value="radius")
-        self.assignment = gui.add_dropdown("Assignment", options=tuple(ASSIGNMENTS), initial_value="optimal",
-                                           hint="; ".join(f"{k}: {v}" for k, v in ASSIGNMENTS.items()))  # fmt: skip
+        self.at = _control(gui, FormationChange, "at", "Starts at (s)")
+        self.duration = _control(gui, FormationChange, "duration", "Lasts (s)")
+        self.shape = gui.add_dropdown("To formation", options=SHAPE_CHOICES, initial_value="line", hint=specs(Formation)["shape"].describe_text())
+        self.spacing = _control(gui, Formation, "spacing", "Its Δχ spacing (m)")
+        self.lag = _control(gui, Formation, "lag", "Its Δt lag (s)")
+        self.height_step = _control(gui, Formation, "height_step", "Its Δh step (m)")
+        self.offset_mode = _control(gui, Formation, "offset_mode", "Its offset mode")
+        self.assignment = _control(gui, FormationChange, "assignment", "Assignment")
         self.remove = gui.add_button("Remove this change")
         self.search = gui.add_button("Find the shortest safe duration", hint="the shortest blend whose nonlinear flight keeps "
                                      "the safety distance and tilt limit, with the rotors saturated at most 5 %")  # fmt: skip
