@@ -236,3 +236,17 @@ def test_the_change_search_names_a_bad_index():
     with pytest.raises(InputError) as err:
         shortest_safe_change(Scenario(), 0)
     assert err.value.field == "index"
+
+
+def test_the_readmes_show_flies_without_a_warning():
+    """Take-off straight up, a V-to-line change, and a landing after one lap (near the start):
+    every limit kept on the nonlinear model with flat feedforward (the README's example)."""
+    show = Scenario.from_dict({"n_drones": 5, "duration": 30, "start": {"kind": "below"}, "controller": {"feedforward": "flat"},
+                               "takeoff": {"duration": 4},
+                               "formation_changes": [{"at": 8, "duration": 4, "formation": {"shape": "line", "spacing": 1.2},
+                                                      "assignment": "optimal"}],
+                               "landing": {"at": 21, "duration": 6}})  # fmt: skip
+    f = run(show)
+    assert f.result.status == "ok" and not f.metrics.warnings, [w.message for w in f.metrics.warnings]
+    assert all(tc.safe for tc in f.metrics.transitions) and len(f.metrics.transitions) == 3
+    np.testing.assert_allclose(f.result.positions[-1], plan(show).ground, atol=0.02)  # landed where it started
