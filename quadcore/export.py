@@ -31,6 +31,7 @@ import io
 import json
 import math
 import zipfile
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -39,7 +40,7 @@ import numpy as np
 from . import _loops
 from .errors import InputError
 from .fields import CHOICE, CUSTOM, INTEGER, Spec, build, declare, dump, validate
-from .scenario import Flight, Scenario, ground_positions, plan, prepare, run
+from .scenario import Flight, Scenario, formation_terms, ground_positions, plan, run
 from .tracks import evaluate
 
 FORMATS: dict[str, str] = {
@@ -135,21 +136,30 @@ class Export:
         return buf.getvalue()
 
 
-def planned_path(scenario: Scenario, t: np.ndarray) -> np.ndarray:
-    """Every drone's planned reference at times ``t`` (s): (n_t, n, 4, 5), as ``tracks.evaluate``."""
+Path = Callable[[np.ndarray], np.ndarray]
+"""Every drone's planned reference at times t (s): (n_t, n, 4, 5), as ``tracks.evaluate``."""
+
+
+def path_of(scenario: Scenario) -> Path:
+    """The planned path of a scenario, its terms (and plan) built once."""
     pl = plan(scenario)
     if pl is not None:
-        return pl.evaluate(t)
-    terms, lag, _ = prepare(scenario)
-    return evaluate(terms, t, lag)
+        return pl.evaluate
+    terms, lag = formation_terms(scenario, scenario.formation)
+    return lambda t: evaluate(terms, t, lag)
 
 
-def fit_room(scenario: Scenario, options: ExportOptions) -> Fit:
+def planned_path(scenario: Scenario, t: np.ndarray) -> np.ndarray:
+    """Every drone's planned reference at times ``t`` (s): (n_t, n, 4, 5), as ``tracks.evaluate``."""
+    return path_of(scenario)(t)
+
+
+def fit_room(scenario: Scenario, options: ExportOptions, path: Path | None = None) -> Fit:
     """The scale and time stretch that fit the design into ``options.room`` within its speed limits."""
     if options.room is None and options.max_speed is None and options.max_acceleration is None:
         return Fit(1.0, 1.0, np.zeros(3))  # the design as it is
     t = _grid(scenario.duration, FIT_RATE, scenario.n_drones)
-    ref = planned_path(scenario, t)
+    ref = (path or path_of(scenario))(t)
     pos = ref[:, :, :3, 0]
     lo, hi = pos.min(axis=(0, 1)), pos.max(axis=(0, 1))
     centre = np.zeros(3)  # without a room the design stays where it is
@@ -229,15 +239,14 @@ def _knots(duration: float, pieces: int) -> np.ndarray:
 CHUNK = 50_000  # drone-samples of the planned path evaluated at once (its (…, 4, 5) temporaries stay small)
 
 
-def _fitted(scenario: Scenario, fit: Fit, t_out: np.ndarray, orders: int = 4) -> np.ndarray:
+def _fitted(path: Path, n: int, fit: Fit, t_out: np.ndarray, orders: int = 4) -> np.ndarray:
     """The fitted path's (n_t, n, 3, orders) value and derivatives at exported times ``t_out``
     (s, after the stretch), evaluated a chunk of times at a time."""
-    n = scenario.n_drones
     out = np.empty((t_out.shape[0], n, 3, orders))
     step = max(1, CHUNK // n)
     for k in range(0, t_out.shape[0], step):
         part = t_out[k : k + step]
-        out[k : k + step] = fit.apply(planned_path(scenario, part / fit.time_scale))[..., :orders]
+        out[k : k + step] = fit.apply(path(part / fit.time_scale))[..., :orders]
     return out
 
 
@@ -246,7 +255,8 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
     flight's safety check (``flight``: one already flown, else the scenario is flown) in the summary."""
     options = options or ExportOptions()
     flight = flight or run(scenario)
-    fit = fit_room(scenario, options)
+    path = path_of(scenario)
+    fit = fit_room(scenario, options, path)
     n = scenario.n_drones
     duration = scenario.duration * fit.time_scale
     files: dict[str, bytes] = {}
@@ -268,10 +278,10 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
     if options.format in ("crazyflie", "skyc"):
         m = options.pieces if options.format == "crazyflie" else max(1, math.ceil(duration / segment - 1e-9))
         knots = _knots(duration, m)
-        jets = _fitted(scenario, fit, knots)  # (m + 1, n, 3, 4)
+        jets = _fitted(path, n, fit, knots)  # (m + 1, n, 3, 4)
         per_piece = max(8, min(CHECK_PER_PIECE, MAX_POINTS // (m * n)))
         t_check = np.linspace(0.0, duration, m * per_piece + 1)
-        want = _fitted(scenario, fit, t_check, 1)[..., 0]
+        want = _fitted(path, n, fit, t_check, 1)[..., 0]
         pieces_used = m
         drones = []
         every = hermite_pieces(knots, jets)  # (m, n, 3, 8)
@@ -303,11 +313,11 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
             files["crazyflies.yaml"] = ("\n".join(yaml) + "\n").encode()
         else:
             lim = scenario.limits
-            speed_xy, speed_z, acc = _peaks(scenario, fit)
+            altitude, speed_xy, speed_z, acc = _peaks(path, scenario, fit)
             show = {
                 "version": 1,
                 "settings": {"cues": {"version": 1, "items": [{"time": 0.0, "name": "start"}]},
-                             "validation": {"maxAltitude": _peak_altitude(scenario, fit), "maxVelocityXY": speed_xy,
+                             "validation": {"maxAltitude": altitude, "maxVelocityXY": speed_xy,
                                             "maxVelocityZ": speed_z, "maxAcceleration": acc,
                                             "minDistance": lim.safety_distance * fit.scale}},  # fmt: skip
                 "swarm": {"drones": drones},
@@ -321,9 +331,9 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
         t_rows = np.arange(k + 1) / csv_rate
         if t_rows[-1] < duration - 1e-9:
             t_rows = np.append(t_rows, duration)
-        rows_pos = _fitted(scenario, fit, t_rows, 1)[..., 0]
+        rows_pos = _fitted(path, n, fit, t_rows, 1)[..., 0]
         t_check = np.linspace(0.0, duration, (t_rows.shape[0] - 1) * max(2, min(16, MAX_POINTS // (t_rows.shape[0] * n))) + 1)
-        want = _fitted(scenario, fit, t_check, 1)[..., 0]
+        want = _fitted(path, n, fit, t_check, 1)[..., 0]
         rgb = colours(n)
         pieces_used = t_rows.shape[0]
         for j in range(n):
@@ -336,30 +346,26 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
                 lines.append(f"{round(tq * 1000)},{x:.4f},{y:.4f},{z:.4f},{r},{g},{b}")
             files[f"{names[j]}.csv"] = ("\n".join(lines) + "\n").encode()
         deviation = deviation + 0.5e-4 * math.sqrt(3)  # the rows' rounding to 0.1 mm
-    summary = _summary(scenario, options, flight, fit, duration, deviation, pieces_used, names)
+    summary = _summary(path, scenario, options, flight, fit, duration, deviation, pieces_used, names)
     summary["warnings"] += [{"code": "bounded", "message": note, "drones": []} for note in notes]
     files["summary.json"] = json.dumps(summary, indent=2).encode()
     return Export(files=files, summary=summary)
 
 
-def _peaks(scenario: Scenario, fit: Fit) -> tuple[float, float, float]:
+def _peaks(path: Path, scenario: Scenario, fit: Fit) -> tuple[float, float, float, float]:
+    """The fitted path's highest altitude (m), horizontal and vertical speed (m/s) and acceleration (m/s²), at 50 Hz."""
     t = _grid(scenario.duration, 50, scenario.n_drones)
-    ref = fit.apply(planned_path(scenario, t))
+    ref = fit.apply(path(t))
     v = ref[:, :, :, 1]
-    return (float(np.linalg.norm(v[:, :, :2], axis=2).max()), float(np.abs(v[:, :, 2]).max()),
+    return (float(ref[:, :, 2, 0].max()), float(np.linalg.norm(v[:, :, :2], axis=2).max()), float(np.abs(v[:, :, 2]).max()),
             float(np.linalg.norm(ref[:, :, :, 2], axis=2).max()))  # fmt: skip
 
 
-def _peak_altitude(scenario: Scenario, fit: Fit) -> float:
-    t = _grid(scenario.duration, 20, scenario.n_drones)
-    return float(fit.apply(planned_path(scenario, t))[:, :, 2, 0].max())
-
-
-def _summary(scenario: Scenario, options: ExportOptions, flight: Flight, fit: Fit, duration: float,
+def _summary(path: Path, scenario: Scenario, options: ExportOptions, flight: Flight, fit: Fit, duration: float,
              deviation: np.ndarray, pieces: int, names: list[str]) -> dict[str, Any]:  # fmt: skip
     m = flight.metrics
     t = _grid(duration, 20, scenario.n_drones)
-    pos = _fitted(scenario, fit, t, 1)[..., 0]
+    pos = _fitted(path, scenario.n_drones, fit, t, 1)[..., 0]
     close = np.empty(scenario.n_drones, dtype=np.int64)
     d_min = float(_loops.min_separation(np.ascontiguousarray(pos), pos.shape[0], scenario.limits.safety_distance, close)[0])
     warnings = [{"code": w.code, "message": w.message, "drones": list(w.drones)} for w in m.warnings]
