@@ -83,6 +83,18 @@ class TuneResult:
     message: str
 
 
+def _check_search(max_saturation: float, tolerance: float, tolerances: tuple[float, float, str], time_limit: float) -> None:
+    """A search's options: the saturation share, the bracket's ``tolerance`` in ``tolerances``
+    (low, high, the check it must be finer than) and the time limit, s."""
+    if not (isinstance(max_saturation, (int, float)) and 0.0 <= max_saturation <= 1.0):
+        raise InputError("max_saturation", f"must be a share in [0, 1], got {max_saturation!r}")
+    lo, hi, finer = tolerances
+    if not (isinstance(tolerance, (int, float)) and lo <= tolerance <= hi):
+        raise InputError("tolerance", f"must be in [{lo:g}, {hi:g}] (finer than the {finer}), got {tolerance!r}")
+    if not (isinstance(time_limit, (int, float)) and 0.1 <= time_limit <= 60.0):
+        raise InputError("time_limit", f"must be in [0.1, 60] s, got {time_limit!r}")
+
+
 def judge(flight: Flight, max_saturation: float) -> tuple[tuple[str, ...], tuple[str, ...]]:
     """The limits a flight breaks, and what was measured, in words."""
     m, lim = flight.metrics, flight.scenario.limits
@@ -120,12 +132,7 @@ def fastest_safe(
     time_limit : s, wall time of the whole search; past it the best safe speed found is returned.
     progress : called with every trial as it is flown.
     """
-    if not (isinstance(max_saturation, (int, float)) and 0.0 <= max_saturation <= 1.0):
-        raise InputError("max_saturation", f"must be a share in [0, 1], got {max_saturation!r}")
-    if not (isinstance(tolerance, (int, float)) and 1e-4 <= tolerance <= 0.04):
-        raise InputError("tolerance", f"must be in [0.0001, 0.04] (finer than the 5 % check beyond), got {tolerance!r}")
-    if not (isinstance(time_limit, (int, float)) and 0.1 <= time_limit <= 60.0):
-        raise InputError("time_limit", f"must be in [0.1, 60] s, got {time_limit!r}")
+    _check_search(max_saturation, tolerance, (1e-4, 0.04, "5 % check beyond"), time_limit)
     t0 = time.perf_counter()
     base = scenario.with_(model=Model.NONLINEAR)
     own = base.controller.pole_scale
@@ -308,12 +315,7 @@ def shortest_safe_change(
     if isinstance(index, bool) or not isinstance(index, int) or not 0 <= index < len(changes):
         raise InputError("index", f"must name a formation change, in [0, {len(changes) - 1}], got {index!r}" if changes
                          else "the design has no formation_changes to search")  # fmt: skip
-    if not (isinstance(max_saturation, (int, float)) and 0.0 <= max_saturation <= 1.0):
-        raise InputError("max_saturation", f"must be a share in [0, 1], got {max_saturation!r}")
-    if not (isinstance(tolerance, (int, float)) and 1e-3 <= tolerance <= 0.05):
-        raise InputError("tolerance", f"must be in [0.001, 0.05] (finer than the 10 % check), got {tolerance!r}")
-    if not (isinstance(time_limit, (int, float)) and 0.1 <= time_limit <= 60.0):
-        raise InputError("time_limit", f"must be in [0.1, 60] s, got {time_limit!r}")
+    _check_search(max_saturation, tolerance, (1e-3, 0.05, "10 % check"), time_limit)
     t0 = time.perf_counter()
     base = scenario.with_(model=Model.NONLINEAR)
     change = changes[index]
