@@ -121,8 +121,7 @@ def transition_checks(result: FlightResult, windows: tuple, safety: float) -> tu
     n_t, n = result.positions.shape[:2]
     close = np.empty(n, dtype=np.int64)
     for w in windows:
-        k0 = min(n_t, int(np.ceil(w.start * result.sample_rate - 1e-9)))
-        k1 = min(n_t, int(np.floor(w.end * result.sample_rate + 1e-9)) + 1)
+        k0, k1 = result.window(w.start, w.end)
         d, k, i, j = (math.inf, -1, -1, -1)
         if k1 > k0 and n > 1:
             d, k, i, j = _loops.min_separation(np.ascontiguousarray(result.positions[k0:k1]), k1 - k0, float(safety), close)

@@ -73,6 +73,20 @@ class FlightResult:
     def success(self) -> bool:
         return self.status == "ok"
 
+    def window(self, start: float, end: float) -> tuple[int, int]:
+        """The samples k0 … k1 − 1 at times in [start, end] s, within the data kept."""
+        n_t = self.positions.shape[0]
+        k0 = min(n_t, int(math.ceil(start * self.sample_rate - 1e-9)))
+        return k0, min(n_t, int(math.floor(end * self.sample_rate + 1e-9)) + 1)
+
+    def saturated(self) -> np.ndarray | None:
+        """(n_t, n): a rotor at 0 or ω_max (the speeds are recorded clipped, so a command outside
+        [0, ω_max] shows so); None without recorded rotor speeds."""
+        if self.rotor_speeds is None:
+            return None
+        top = np.sqrt(self.rotor_limit * self.rotor_limit)  # as the loops clip: sqrt(min(ω², ω_max²))
+        return ((self.rotor_speeds >= top) | (self.rotor_speeds <= 0.0)).any(axis=2)
+
     def tracking_error(self) -> np.ndarray:
         """Per-drone position error norm ‖r − p‖ over time, (n_t, n), m (computed once:
         metrics, the API payload and the GUI plot all read it)."""
@@ -82,6 +96,11 @@ class FlightResult:
             err.flags.writeable = False
             self._error.append(err)
         return self._error[0]
+
+
+def tilt_angles(attitudes: np.ndarray) -> np.ndarray:
+    """Tilt from level (rad) of attitudes (…, 3) as (φ, θ, ψ): acos(cos φ cos θ)."""
+    return np.arccos(np.clip(np.cos(attitudes[..., 0]) * np.cos(attitudes[..., 1]), -1.0, 1.0))
 
 
 def integrator_step(design: ControllerDesign, terms: TrackTerms, sample_step: float, shortest_blend: float | None = None) -> tuple[float, int, int]:
@@ -272,7 +291,7 @@ def simulate(
     tilt, tilt_sample = acc[:, _kernels.ACC_TILT].copy(), acc[:, _kernels.ACC_TILT_SAMPLE].copy()
     if n_valid < n_samples:  # after a divergence the data end: no time past their end is reported
         att = out.att[:n_valid]
-        tilts = np.arccos(np.clip(np.cos(att[..., 0]) * np.cos(att[..., 1]), -1.0, 1.0))
+        tilts = tilt_angles(att)
         tilt_sample = np.argmax(tilts, axis=0).astype(float)
         tilt = tilts.max(axis=0)
     return FlightResult(

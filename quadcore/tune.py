@@ -25,7 +25,7 @@ from .controller import MAX_POLE
 from .errors import InputError
 from .plan import MIN_BLEND
 from .scenario import Flight, Scenario, run
-from .simulate import Model
+from .simulate import Model, tilt_angles
 
 LIMITS: dict[str, str] = {
     "diverged": "the flight diverged",
@@ -261,12 +261,10 @@ def judge_window(flight: Flight, start: float, end: float, max_saturation: float
     ``end``), in words too."""
     r, lim = flight.result, flight.scenario.limits
     broken, details = [], []
-    k0 = int(math.ceil(start * r.sample_rate - 1e-9))
-    k1 = int(math.floor(end * r.sample_rate + 1e-9)) + 1
+    k0, k1 = r.window(start, end)
     if r.status != "ok" and r.diverged_at is not None and r.diverged_at <= end + 1e-9:
         broken.append("diverged")
         details.append(r.message)
-    k1 = min(k1, r.positions.shape[0])
     if k1 <= k0:
         return tuple(broken), tuple(details)
     n = r.n_drones
@@ -276,16 +274,15 @@ def judge_window(flight: Flight, start: float, end: float, max_saturation: float
         if d < lim.safety_distance:
             broken.append("separation")
             details.append(f"separation {d:.3f} m < {lim.safety_distance:g} m (#{i} and #{j} at t = {(k0 + k) / r.sample_rate:.2f} s)")
-    att = r.attitudes[k0:k1]
-    tilt = np.degrees(np.arccos(np.clip(np.cos(att[..., 0]) * np.cos(att[..., 1]), -1.0, 1.0)))
+    tilt = np.degrees(tilt_angles(r.attitudes[k0:k1]))
     kt, jt = np.unravel_index(int(np.argmax(tilt)), tilt.shape)
     if tilt[kt, jt] > lim.tilt_limit:
         broken.append("tilt")
         details.append(f"tilt {tilt[kt, jt]:.1f}° > {lim.tilt_limit:g}° (drone #{jt} at t = {(k0 + kt) / r.sample_rate:.2f} s)")
-    if r.rotor_speeds is not None:
-        ks = k1 if saturation_end is None else min(k1, max(k0 + 1, int(math.floor(saturation_end * r.sample_rate + 1e-9)) + 1))
-        w = r.rotor_speeds[k0:ks]
-        sat = ((w >= r.rotor_limit * (1 - 1e-12)) | (w <= 0.0)).any(axis=2).mean(axis=0).max()
+    saturated = r.saturated()
+    if saturated is not None:
+        ks = k1 if saturation_end is None else min(k1, max(k0 + 1, r.window(start, saturation_end)[1]))
+        sat = saturated[k0:ks].mean(axis=0).max()
         if sat > max_saturation:
             broken.append("saturation")
             details.append(f"rotors saturated {100 * sat:.1f} % of the time from {start:g} to {ks / r.sample_rate:.3g} s "

@@ -16,6 +16,7 @@ import numpy as np
 from quadcore import Flight
 from quadcore.frames import euler_to_wxyz
 from quadcore.metrics import within_safety
+from quadcore.simulate import tilt_angles
 
 from .geometry import quad_mesh
 
@@ -52,12 +53,9 @@ class Violations:
     @classmethod
     def of(cls, flight: Flight) -> Violations:
         r, lim = flight.result, flight.scenario.limits
-        att = r.attitudes
-        tilt = np.degrees(np.arccos(np.clip(np.cos(att[..., 0]) * np.cos(att[..., 1]), -1.0, 1.0))) > lim.tilt_limit
-        if r.rotor_speeds is not None:  # recorded clipped: a command outside [0, ω_max] shows as 0 or ω_max
-            top = np.sqrt(r.rotor_limit * r.rotor_limit)
-            saturated = ((r.rotor_speeds >= top) | (r.rotor_speeds <= 0.0)).any(axis=2)
-        else:
+        tilt = np.degrees(tilt_angles(r.attitudes)) > lim.tilt_limit
+        saturated = r.saturated()
+        if saturated is None:
             saturated = np.zeros(tilt.shape, dtype=bool)
         ever = tilt.any(axis=0) | saturated.any(axis=0)
         ever[list(flight.metrics.too_close)] = True
