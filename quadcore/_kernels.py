@@ -31,7 +31,8 @@ from typing import Any, NamedTuple
 
 import numba as nb
 import numpy as np
-from numba.extending import overload
+from numba.core import cgutils, types
+from numba.extending import intrinsic, overload
 
 CALM = np.zeros((1, 1, 3))  # no wind samples: still air
 
@@ -115,6 +116,49 @@ JIT: dict[str, Any] = dict(cache=True, nogil=True, fastmath=False, error_model="
 # runs 4x slower (21 drones 39 ms instead of 9.4). Each inlined copy costs compile time on a
 # user's first flight, so the loops keep few call sites (_loops: one RK4 stage call, one recorder).
 INLINE: dict[str, Any] = dict(JIT, inline="always")
+
+
+@intrinsic
+def _uncounted(typingctx, arr):
+    """A view of array ``arr`` with no reference count (a NULL meminfo), valid while ``arr`` lives."""
+    if not isinstance(arr, types.Array):
+        return None
+
+    def codegen(context, builder, sig, args):
+        src = context.make_array(arr)(context, builder, value=args[0])
+        view = context.make_array(arr)(context, builder)
+        view.meminfo = cgutils.get_null_value(src.meminfo.type)
+        view.parent = cgutils.get_null_value(src.parent.type)
+        for name in ("nitems", "itemsize", "data", "shape", "strides"):
+            setattr(view, name, getattr(src, name))
+        return view._getvalue()
+
+    return arr(arr), codegen
+
+
+def uncounted(group):  # pragma: no cover - compiled only through its overload below
+    """``group`` (a Refs or Law: what the loops only read) with every array an :func:`_uncounted` view."""
+    raise NotImplementedError
+
+
+# numba counts references to every array a function gets or an inlined helper's parameter
+# copies, with an atomic add and subtract each: passing ``refs`` and ``law`` (23 arrays) down the
+# loops' helpers spent 20 % (still air) to 38 % (an estimator's flight) of the nonlinear loop in
+# NRT_incref/NRT_decref (perf). The loops' argument groups live for the whole call (the caller
+# holds them), so the loops read uncounted views of them: the counts become no-ops. Only for what
+# the loops read: stores through such views of the outputs were lost (seen, not understood), and
+# inlined (inline="always") the views lost their stores too, so this is a call.
+@overload(uncounted, jit_options=JIT)  # type: ignore[arg-type]  # (numba types its options as a TypedDict)
+def _uncounted_group(group):
+    u: Any = _uncounted  # called from compiled code (numba supplies the typing context)
+    if group.instance_class is Refs:
+        return lambda group: Refs(u(group.poly), u(group.cos_amp), u(group.sin_amp), u(group.freqs), u(group.lag), u(group.plag),
+                                  u(group.sched), u(group.wind), group.wrate, u(group.noise))  # fmt: skip
+    if group.instance_class is Law:
+        return lambda group: Law(u(group.gains), u(group.phys), u(group.mix), u(group.mix_inv), u(group.cphys), u(group.integral),
+                                 u(group.flat), u(group.drag), u(group.est), u(group.est_gain), u(group.est_idx), group.est_every,
+                                 u(group.est_jump), u(group.est_mgain), u(group.cdrag))  # fmt: skip
+    return None
 
 
 @nb.njit(**INLINE)

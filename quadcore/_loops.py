@@ -36,6 +36,7 @@ from ._kernels import (
     planned_reference,
     reference_of,
     rotor_command,
+    uncounted,
     wind_into,
 )
 
@@ -129,14 +130,49 @@ def _rhs_call(s, ref, law, e, u, w2, wk, ds):
 
 
 @nb.njit(**JIT)
-def _measured(s, refs, law, m, j, tau, cs, ref, e, u, w2, wk, res, k2, F):
-    """Measurement m of drone j at its reference time ``tau``: correct its estimate in ``s``
-    (``measure``) and its stored first stage F[j] (``ref`` scratch). A plain call: an estimator's
-    flights only."""
+def _measured(m, s, refs, law, j, ref, e, u, w2, wk, res, k2, F):
+    """Measurement m of drone j at the end of a step (state ``s``, reference ``ref`` there):
+    correct its estimate in ``s`` (``measure``) and set F[j], the next step's first stage, from
+    the corrected state. A plain call: an estimator's flights only."""
     measure(s, refs.noise, m, j, law, res)
-    _rhs_call(s, _ref(refs, j, tau, cs, ref), law, e, u, w2, wk, k2)
+    _rhs_call(s, ref, law, e, u, w2, wk, k2)
     for i in range(s.shape[0]):
         F[j, i] = k2[i]
+
+
+def measurement_due(law, step, per_step, n_macro):  # pragma: no cover - compiled via its overload
+    """The index of the measurement at the end of macro step ``step`` (−1: none; always −1 without an estimator)."""
+    raise NotImplementedError
+
+
+@overload(measurement_due, inline="always")
+def _measurement_due(law, step, per_step, n_macro):
+    if not _on(law.types[law.fields.index("est")]):
+        return lambda law, step, per_step, n_macro: -1
+
+    def due(law, step, per_step, n_macro):
+        k = (step + 1) * per_step  # the sample at the step's end (none after the last step: nothing flies on)
+        return k // law.est_every - 1 if step + 1 < n_macro and k % law.est_every == 0 else -1
+
+    return due
+
+
+def measured_if_on(m, s, refs, law, j, ref, e, u, w2, wk, res, k2, F):  # pragma: no cover - compiled via its overload
+    """:func:`_measured` when ``m`` ≥ 0 with an estimator; no code without one (the default loop
+    does not even compile the call)."""
+    raise NotImplementedError
+
+
+@overload(measured_if_on, inline="always")
+def _measured_if_on(m, s, refs, law, j, ref, e, u, w2, wk, res, k2, F):
+    if not _on(law.types[law.fields.index("est")]):
+        return lambda m, s, refs, law, j, ref, e, u, w2, wk, res, k2, F: None
+
+    def on(m, s, refs, law, j, ref, e, u, w2, wk, res, k2, F):
+        if m >= 0:
+            _measured(m, s, refs, law, j, ref, e, u, w2, wk, res, k2, F)
+
+    return on
 
 
 REFINE = 8  # RK4 pieces a step is split into when a rotor saturates inside it
@@ -193,6 +229,7 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
     A drone stops at its first diverged step: non-finite state, tilt past 90°, |θ| near the
     Euler singularity (1.45 rad), or position error over ``err_bound`` m.
     """
+    refs, law = uncounted(refs), uncounted(law)
     n = s0.shape[0]
     K = refs.freqs.shape[0]
     lag = refs.lag
@@ -215,8 +252,6 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
     u = np.empty(4)
     w2 = np.empty(4)
     res = np.empty(12)
-    estimating = ns >= 24
-    every = law.est_every
     cs = np.empty((1, K, 2))
     rm = np.empty((9, 5))  # rows 4-7: a planned flight's scratch, row 8: the wind (``_kernels``)
     r1 = np.empty((9, 5))
@@ -240,12 +275,12 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
             lj = lag[j]
             for i in range(ns):
                 s[i] = S[j, i]
-            if estimating and step > 0 and (step * per_step) % every == 0:
-                # a measurement at the step's start (a sample, recorded with the estimate before it): correct x̂
-                _measured(s, refs, law, step * per_step // every - 1, j, t0 - lj, cs, rq, e, u, w2, wk, res, k2, F)
-            for i in range(ns):
-                sa[i] = s[i]
-                fa[i] = F[j, i]
+            # a measurement at the step's end (an estimator's): recorded with the estimate before it, then x̂ corrected
+            m = measurement_due(law, step, per_step, n_macro)
+            if per_step > 1:  # the Hermite interpolation's start
+                for i in range(ns):
+                    sa[i] = s[i]
+                    fa[i] = F[j, i]
             diverged = False
             for q in range(n_sub):
                 ts = t0 + q * h - lj
@@ -285,16 +320,16 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
                 ):
                     diverged = True
                     break
-                # f at the new state is the next step's first stage (and the Hermite slope)
-                _rhs_call(s, r1, law, e, u, w2, wk, k2)
-                for i in range(ns):
-                    F[j, i] = k2[i]
+                # f at the new state is the next step's first stage (and the Hermite slope); a single-sample
+                # step that ends on a measurement gets it from the corrected state below instead
+                if q < n_sub - 1 or per_step > 1 or m < 0:
+                    _rhs_call(s, r1, law, e, u, w2, wk, k2)
+                    for i in range(ns):
+                        F[j, i] = k2[i]
             if diverged:
                 alive[j] = False
                 out.acc[j, ACC_STOPPED] = step * per_step + 1
                 continue
-            for i in range(ns):
-                S[j, i] = s[i]
             for qq in range(1, per_step + 1):
                 k = step * per_step + qq
                 if k >= n_samples:
@@ -315,6 +350,9 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
                         si[i] = h00 * sa[i] + H * h10 * fa[i] + h01 * s[i] + H * h11 * F[j, i]
                     _ref(refs, j, k * dt - lj, cs, rq)
                 _record(k, j, si, rq, law, e, u, w2, wk, out)  # one call site for both kinds of sample
+            measured_if_on(m, s, refs, law, j, r1, e, u, w2, wk, res, k2, F)
+            for i in range(ns):
+                S[j, i] = s[i]
 
 
 @nb.njit(**PAR)

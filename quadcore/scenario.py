@@ -305,7 +305,11 @@ def _fly(scenario: Scenario, ctl: ControllerDesign, pl: Plan | None, runs: int, 
         m = min(per, runs - r0)
         t_m, l_m = _stacked(terms, lag, n, phases, m) if m > 1 else (terms, lag)
         chunk = range(r0, r0 + m)  # these runs' wind and noise, made for them (memory: one chunk's)
-        wind = None if air is None else np.concatenate([air.sample(r) for r in chunk], axis=1)
+        wind = None
+        if air is not None:
+            wind = np.empty((scenario.n_samples, m * n, 3))
+            for i, seed_offset in enumerate(chunk):
+                air.sample(seed_offset, out=wind[:, i * n : (i + 1) * n])
         noise = None if est is None else np.concatenate([measurement_noise(est, n_meas, n, scenario.sensing.seed + r) for r in chunk], axis=1)
         flown = simulate_runs(
             model=scenario.model, params=scenario.params, design=ctl, terms=t_m, lag=l_m,

@@ -256,8 +256,9 @@ class EstimatorDesign:
         η⁺ = J η⁻ + (M K) v with J = M (I − K C) M⁻¹. Returns (J (12, 12), M K (12, ny))."""
         M = error_map(self.g)
         K = self.gain
-        J = M @ (np.eye(12) - K @ self.C) @ np.linalg.inv(M)
-        return np.ascontiguousarray(J), np.ascontiguousarray(M @ K)
+        with single_threaded_blas():
+            J = M @ (np.eye(12) - K @ self.C) @ np.linalg.inv(M)
+            return np.ascontiguousarray(J), np.ascontiguousarray(M @ K)
 
 
 def _van_loan(A: np.ndarray, GW: np.ndarray, T: float) -> np.ndarray:
@@ -412,8 +413,9 @@ def augmented_step(design: Any, estimator: EstimatorDesign, params: QuadParams, 
 
 def measurement_noise(design: EstimatorDesign, n_measurements: int, n: int, seed: int) -> np.ndarray:
     """(n_measurements, n, ny): each measurement's noise per drone and output (seeded)."""
-    rng = np.random.default_rng(seed)
-    return rng.standard_normal((n_measurements, n, len(design.outputs))) * design.sigmas
+    v = np.random.default_rng(seed).standard_normal((n_measurements, n, len(design.outputs)))
+    v *= design.sigmas
+    return v
 
 
 __all__ = ["Noise", "Estimator", "Sensing", "EstimatorDesign", "ChainEstimator", "design_estimator", "measurement_noise",

@@ -67,11 +67,18 @@ def evaluate(terms: TrackTerms, t: np.ndarray, lag: np.ndarray | None = None) ->
 
 def positions(terms: TrackTerms, t: np.ndarray, lag: np.ndarray) -> np.ndarray:
     """The reference positions only, (n_t, n, 3) m (what :func:`evaluate` gives in ``[..., :3, 0]``,
-    without the derivatives and yaw)."""
-    tau = np.asarray(t, dtype=float)[:, None] - np.asarray(lag, dtype=float)[None, :]  # (n_t, n)
+    without the derivatives and yaw, to rounding). Each harmonic's cos ω(t − lag) and sin ω(t − lag)
+    come from the angle-difference identities, so the sines and cosines are taken of the n_t times
+    and the n lags, not of every pair."""
+    t = np.asarray(t, dtype=float)
+    lag = np.asarray(lag, dtype=float)
+    tau = t[:, None] - lag[None, :]  # (n_t, n)
     out = terms.poly[None, :, :3, 0] + terms.poly[None, :, :3, 1] * tau[..., None]
     for k, w in enumerate(terms.freqs):
-        c, s = np.cos(w * tau)[..., None], np.sin(w * tau)[..., None]
+        ct, st = np.cos(w * t)[:, None], np.sin(w * t)[:, None]
+        cl, sl = np.cos(w * lag)[None, :], np.sin(w * lag)[None, :]
+        c = (ct * cl + st * sl)[..., None]  # cos ω(t − lag)
+        s = (st * cl - ct * sl)[..., None]  # sin ω(t − lag)
         out += terms.cos_amp[None, :, :3, k] * c + terms.sin_amp[None, :, :3, k] * s
     return out
 

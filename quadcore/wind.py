@@ -41,6 +41,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from ._blas import single_threaded_blas
 from .errors import InputError
 from .fields import CUSTOM, INTEGER, Spec, declare, dump, optional, validate, vector
 
@@ -202,7 +203,8 @@ class Airflow:
         self.axes = env.axes()
         n_t = positions.shape[0]
         t = np.arange(n_t) / sample_rate
-        xi = positions @ self.axes[0] - env.speed * t[:, None]  # (n_t, n)
+        with single_threaded_blas():
+            xi = positions @ self.axes[0] - env.speed * t[:, None]  # (n_t, n)
         lo, hi = float(xi.min()), float(xi.max())
         step = env.speed / sample_rate
         if (hi - lo) / step + 2 > MAX_GRID:
@@ -214,13 +216,20 @@ class Airflow:
         self.lo, self.step = lo, step
         self.height = float(np.mean(positions[..., 2]))
 
-    def sample(self, seed_offset: int = 0) -> np.ndarray:
-        """(n_t, n, 3) m/s: the mean wind plus the gusts of the field with seed + ``seed_offset``."""
+    def sample(self, seed_offset: int = 0, out: np.ndarray | None = None) -> np.ndarray:
+        """(n_t, n, 3) m/s: the mean wind plus the gusts of the field with seed + ``seed_offset``
+        (written into ``out``, e.g. a run's slice of a chunk's array, when given)."""
+        out = np.empty(self.shape) if out is None else out
         if self.env.turbulence is None:
-            return np.broadcast_to(self.mean, self.shape).copy()
-        g = field(self.env, self.height, self.lo, self.m, self.step, self.env.turbulence.seed + seed_offset) @ self.axes  # (m, 3) world frame
-        a, b = g[self.index], g[self.index + 1]
-        return self.mean + a + (b - a) * self.frac
+            out[...] = self.mean
+            return out
+        with single_threaded_blas():
+            g = field(self.env, self.height, self.lo, self.m, self.step, self.env.turbulence.seed + seed_offset) @ self.axes  # (m, 3) world frame
+        slope = np.diff(g, axis=0)  # linear between the grid's points
+        g += self.mean
+        np.multiply(np.take(slope, self.index, axis=0), self.frac, out=out)
+        out += np.take(g, self.index, axis=0)
+        return out
 
 
 def wind_at(env: Environment, positions: np.ndarray, sample_rate: float, seed_offset: int = 0) -> np.ndarray:
