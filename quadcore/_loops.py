@@ -187,13 +187,12 @@ def _ref(refs, j, tau, cs, ref):
 
 
 @nb.njit(**INLINE)
-def _rk4(refs, j, tau, h, s, k1, law, cs, rm, r1, e, u, w2, wk, stages, tmp, out):
-    """One RK4 step of the closed loop from (τ, s) with first stage k1 = f(τ, s) into ``out``;
-    stages 2-4 go to ``stages`` (3, n_state) from one call site of the right-hand side. ``r1`` is
-    left holding the reference at τ + h. Returns True if any stage saturated."""
+def _rk4(h, s, k1, law, rm, r1, e, u, w2, wk, stages, tmp, out):
+    """One RK4 step of the closed loop from (τ, s) with first stage k1 = f(τ, s) into ``out``, the
+    references at τ + h/2 and τ + h in ``rm`` and ``r1``; stages 2-4 go to ``stages`` (3, n_state)
+    from one call site of the right-hand side. Returns True if any stage saturated. (No calls
+    inside: numba's reference counts of the arrays it is given then cancel.)"""
     ns = s.shape[0]
-    _ref(refs, j, tau + 0.5 * h, cs, rm)
-    _ref(refs, j, tau + h, cs, r1)
     sat = False
     for st in range(3):
         if st == 0:
@@ -298,7 +297,9 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
                         hr = h / REFINE
                         tr = ts + r * hr
                         _rhs_call(s, _ref(refs, j, tr, cs, rq), law, e, u, w2, wk, k1)
-                    sat = _rk4(refs, j, tr, hr, s, k1, law, cs, rm, r1, e, u, w2, wk, stages, tmp, snew)
+                    _ref(refs, j, tr + 0.5 * hr, cs, rm)
+                    _ref(refs, j, tr + hr, cs, r1)
+                    sat = _rk4(hr, s, k1, law, rm, r1, e, u, w2, wk, stages, tmp, snew)
                     if pieces == 1 and sat:
                         pieces = REFINE  # s is untouched: start again from it
                         continue
