@@ -255,7 +255,9 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
     rm = np.empty((9, 5))  # rows 4-7: a planned flight's scratch, row 8: the wind (``_kernels``)
     r1 = np.empty((9, 5))
     rq = np.empty((9, 5))
-    alive = np.ones(n, dtype=np.bool_)
+    alive = np.empty(n, dtype=np.bool_)  # (np.ones costs a first flight 0.2 s of compiling)
+    for j in range(n):
+        alive[j] = True
     _reset(out.acc, j0, j1)
     for j in range(j0, j1):
         _ref(refs, j, -lag[j], cs, r1)
@@ -676,7 +678,9 @@ def min_separation(pos, n_valid, safety, close):
     if n < 2 or n_valid < 1:
         return best, bk, bi, bj
     s2 = safety * safety
-    order = np.arange(n)  # sorted by x at sample 0 by the insertion sort below (np.argsort costs 1.5 s to compile)
+    order = np.empty(n, dtype=np.int64)  # sorted by x at sample 0 by the insertion sort below (np.argsort costs 1.5 s
+    for i in range(n):  # to compile, np.arange 0.2 s)
+        order[i] = i
     for k in range(n_valid):
         for a in range(1, n):  # insertion sort by x at sample k
             v = order[a]

@@ -16,6 +16,7 @@ scale with χ + δ in ``radius`` mode, so that every lateral offset meets where 
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -61,8 +62,39 @@ def evaluate(terms: TrackTerms, t: np.ndarray, lag: np.ndarray | None = None) ->
     n = terms.poly.shape[0]
     lag = np.zeros(n) if lag is None else np.ascontiguousarray(lag, dtype=float)
     out = np.empty((t.shape[0], n, 4, 5))
-    _kernels.reference_grid(terms.poly, terms.cos_amp, terms.sin_amp, terms.freqs, lag, t, out)
+    if t.shape[0] <= FEW_TIMES:
+        for k in range(t.shape[0]):
+            for j in range(n):
+                _reference_at(terms, j, float(t[k] - lag[j]), out[k, j])
+    else:
+        _kernels.reference_grid(terms.poly, terms.cos_amp, terms.sin_amp, terms.freqs, lag, t, out)
     return out
+
+
+FEW_TIMES = 2  # up to this many times (a flight's start, a formation change) in Python: the kernel costs a first start 0.5-0.8 s of compiling
+
+
+def _reference_at(terms: TrackTerms, j: int, tau: float, ref: np.ndarray) -> None:
+    """``_kernels.reference_at`` in Python, operation for operation (the same libm sines and
+    cosines, the same order of rounding): bit for bit the kernel's numbers."""
+    poly, ca, sa = terms.poly[j].tolist(), terms.cos_amp[j].tolist(), terms.sin_amp[j].tolist()
+    rows = [[poly[c][0] + poly[c][1] * tau, poly[c][1], 0.0, 0.0, 0.0] for c in range(4)]
+    for kk, w in enumerate(terms.freqs.tolist()):
+        cw, sw = math.cos(w * tau), math.sin(w * tau)
+        w2 = w * w
+        for c in range(4):
+            a, b = ca[c][kk], sa[c][kk]
+            if a == 0.0 and b == 0.0:
+                continue
+            v0 = a * cw + b * sw
+            v1 = b * cw - a * sw
+            r = rows[c]
+            r[0] += v0
+            r[1] += w * v1
+            r[2] -= w2 * v0
+            r[3] -= w2 * w * v1
+            r[4] += w2 * w2 * v0
+    ref[...] = rows
 
 
 def positions(terms: TrackTerms, t: np.ndarray, lag: np.ndarray) -> np.ndarray:
