@@ -175,10 +175,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 
 def cmd_serve(args: argparse.Namespace) -> int:
-    from .launcher import serve
-
     if args.scenario:
         _load(args.scenario)  # a bad initial design is refused before anything starts
+    from . import warmup
+
+    warmup.start(gui=not args.no_gui)  # compiling starts before the servers' imports (serve's own call is then a no-op)
+    from .launcher import serve
 
     serve(host=args.host, port=args.port, gui_port=args.gui_port, scenario=args.scenario, open_gui=not args.no_gui,
           scheduler=args.scheduler, sweep_seconds=args.sweep_seconds)  # fmt: skip

@@ -17,6 +17,7 @@ from .outputs import OutputOptions
 MAX_DRONE_SAMPLES = 3_200_000  # n_drones × n_samples simulated (1,000 drones × 30 s × 100 Hz fits)
 MAX_OUTPUT_NUMBERS = 40_000_000  # numbers in one response after thinning
 MAX_CONCURRENT_RUNS = 2  # simulations at once (the machine's cores); more requests wait
+WARMUP_WAIT_S = 120.0  # a first start's flight waits at most this long for the warm-up's loop, then compiles its own
 
 
 @dataclass(frozen=True)
@@ -52,7 +53,9 @@ def check_budget(sc: Scenario, opts: OutputOptions = OutputOptions(), budget: Bu
 
 
 def fly(sc: Scenario, opts: OutputOptions = OutputOptions()) -> Flight:
-    """Run a (budget-checked) scenario, at most MAX_CONCURRENT_RUNS at once. Blocking."""
+    """Run a (budget-checked) scenario, at most MAX_CONCURRENT_RUNS at once. Blocking. On a first
+    start it waits for the warm-up's compiled loop of its model rather than compiling it a second time."""
+    warmup.wait(sc.model, timeout=WARMUP_WAIT_S)
     with _slots, warmup.busy():
         return run(sc, record_states=opts.needs_states, record_rotors=opts.needs_rotors)
 

@@ -290,8 +290,9 @@ def simulate_runs(
 
     if model is Model.LINEAR:
         e0 = np.zeros((n, ns))
-        for j in range(n):  # start errors only: O(n), not in the time loop
-            _kernels.errors_from_state(s0[j], ref0[j], params.g, e0[j])
+        # the start errors by the kernel's own Python, over all drones at once (rows are drones'
+        # columns; the same IEEE operations, bit for bit, and nothing to compile on a first start)
+        _kernels.errors_from_state.py_func(s0[:, :12].T, ref0.transpose(1, 2, 0), params.g, e0.T)
         if estimator is not None:  # the estimation errors η = e − ê join the errors (zero at the start)
             phi, gam, blocks = augmented_step(design, estimator, params, dt)
             e0 = np.concatenate([e0, np.zeros((n, 12))], axis=1)
@@ -304,7 +305,8 @@ def simulate_runs(
         if _parallel_pays(n * n_samples) or runs > 1:  # runs: many drones (a chunk of runs at most)
             _loops.simulate_linear(refs, law, e0, phi, gam, blocks, dt, n_samples, out)
         else:
-            _loops.linear_range(0, n, refs, law, e0, phi, gam, blocks, dt, n_samples, out)
+            for b0 in range(0, n, _loops.BLOCK):  # the blocks from here: a compiled loop over them cost a first flight 1.5 s of compiling
+                _loops._linear_block(b0, min(b0 + _loops.BLOCK, n), refs, law, e0, phi, gam, blocks, dt, n_samples, out)
         step = dt
     else:
         shortest = None if schedule is None else float(np.min(refs.sched[:, 1]))
