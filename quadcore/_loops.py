@@ -4,16 +4,16 @@ Time runs in the outer loop and drones in the inner one, so each sample's output
 contiguously; drones are independent (each flies its own reference with the same controller),
 so no Python runs per drone or per step. Layouts as in ``_kernels``.
 
+``simulate`` hands chunks of drones to a pool of Python threads (the loops release Python's
+lock): numba's own parallel loops over them compiled for 5-12 s on a first large flight.
+
 The loops take their arrays grouped (``_kernels.Refs``, ``Law``, ``Outputs``); ``out.acc``
 (n_drones, N_ACC) collects per drone the columns ``ACC_*`` named in ``_kernels``.
 """
 
 from __future__ import annotations
 
-import importlib
 import math
-import os
-from typing import Any
 
 import numba as nb
 import numpy as np
@@ -39,26 +39,6 @@ from ._kernels import (
     uncounted,
     wind_into,
 )
-
-
-def _threadsafe_layer_available() -> bool:
-    """numba's default 'workqueue' layer aborts when two threads run parallel code at once
-    (the API and the GUI simulate from several threads), so run in parallel only on a
-    thread-safe layer (TBB or OpenMP)."""
-    for module in ("tbbpool", "omppool"):
-        try:
-            importlib.import_module(f"numba.np.ufunc.{module}")
-            return True
-        except Exception:  # noqa: BLE001 - a missing shared library raises OSError or ImportError
-            continue
-    return False
-
-
-PARALLEL = os.environ.get("QUADCORE_PARALLEL", "1") != "0" and _threadsafe_layer_available()
-if PARALLEL and "NUMBA_THREADING_LAYER" not in os.environ:
-    nb.config.THREADING_LAYER = "threadsafe"  # type: ignore[attr-defined]
-PAR: dict[str, Any] = dict(JIT, parallel=PARALLEL)
-CHUNKS = 16  # drone chunks handed to the threads
 
 
 @nb.njit(**INLINE)
@@ -210,15 +190,6 @@ def _rk4(h, s, k1, law, rm, r1, e, u, w2, wk, stages, tmp, out):
     return sat
 
 
-@nb.njit(**PAR)
-def simulate_nonlinear(refs, law, s0, dt, per_step, n_sub, n_samples, err_bound, out):
-    """Fly every drone: chunks of drones run in parallel where a thread-safe layer exists."""
-    n = s0.shape[0]
-    chunks = min(n, CHUNKS)
-    for c in nb.prange(chunks):
-        nonlinear_range(c * n // chunks, (c + 1) * n // chunks, refs, law, s0, dt, per_step, n_sub, n_samples, err_bound, out)
-
-
 @nb.njit(**JIT)
 def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_bound, out):
     """Fixed-step RK4 of the closed loop (controller, rotor clipping, Newton–Euler), drones j0..j1.
@@ -358,17 +329,8 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
                 S[j, i] = s[i]
 
 
-@nb.njit(**PAR)
-def simulate_linear(refs, law, e0, phi, gam, blocks, dt, n_samples, out):
-    """Every drone's exact linear flight; chunks of drones in parallel where possible."""
-    n = e0.shape[0]
-    chunks = min(n, CHUNKS)
-    for c in nb.prange(chunks):
-        linear_range(c * n // chunks, (c + 1) * n // chunks, refs, law, e0, phi, gam, blocks, dt, n_samples, out)
-
-
 def plan_sums(refs, t, j0, width, cs, ref, P1, X0, X1, X2, X3, X4):  # pragma: no cover - compiled via its overload
-    """A planned flight's reference sums at time t (``_linear_block``'s X0..X4, P1 zero) from
+    """A planned flight's reference sums at time t (``linear_block``'s X0..X4, P1 zero) from
     :func:`~quadcore._kernels.planned_reference`; nothing for a flight without a plan."""
     raise NotImplementedError
 
@@ -398,14 +360,7 @@ BLOCK = 64  # drones flown together: their working arrays stay in the L1/L2 cach
 
 
 @nb.njit(**JIT)
-def linear_range(j0, j1, refs, law, e0, phi, gam, blocks, dt, n_samples, out):
-    """Drones j0..j1, a block of at most BLOCK drones at a time."""
-    for b0 in range(j0, j1, BLOCK):
-        _linear_block(b0, min(b0 + BLOCK, j1), refs, law, e0, phi, gam, blocks, dt, n_samples, out)
-
-
-@nb.njit(**JIT)
-def _linear_block(j0, j1, refs, law, e0, phi, gam, blocks, dt, n_samples, out):
+def linear_block(j0, j1, refs, law, e0, phi, gam, blocks, dt, n_samples, out):
     """Exact sampled solution of the linear closed loop: e_{k+1} = Φ e_k, Φ = exp(A_cl dt).
 
     With perfect feedforward the thesis's linear model has error dynamics ė = A_cl e exactly, so

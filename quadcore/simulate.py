@@ -10,6 +10,10 @@ from __future__ import annotations
 
 import enum
 import math
+import os
+import threading
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -159,10 +163,29 @@ def planned(refs: _kernels.Refs, t: np.ndarray) -> np.ndarray:
 
 
 PARALLEL_MIN_WORK = 400_000  # drone-samples (× RK4 stages per sample): below this, waking threads costs more
+THREADS = os.cpu_count() or 1
+PARALLEL = os.environ.get("QUADCORE_PARALLEL", "1") != "0" and THREADS > 1
+CHUNKS = 16  # drone chunks handed to the threads (balanced when some drones stop early)
+_pool: ThreadPoolExecutor | None = None
+_pool_lock = threading.Lock()
 
 
 def _parallel_pays(work: int) -> bool:
-    return _loops.PARALLEL and work >= PARALLEL_MIN_WORK
+    return PARALLEL and work >= PARALLEL_MIN_WORK
+
+
+def _in_chunks(fly: Callable[[int, int], None], n: int) -> None:
+    """``fly(j0, j1)`` over chunks of the n drones on a pool of threads, one per core: the compiled
+    loops release Python's lock, so the chunks run in parallel (nothing to compile, unlike numba's
+    parallel loops; their threading layer also had to be thread-safe, as the API and the designer
+    fly from several threads)."""
+    global _pool
+    with _pool_lock:
+        if _pool is None:
+            _pool = ThreadPoolExecutor(max_workers=THREADS, thread_name_prefix="quadcore-flight")
+    chunks = min(n, CHUNKS)
+    for job in [_pool.submit(fly, c * n // chunks, (c + 1) * n // chunks) for c in range(chunks)]:
+        job.result()
 
 
 def _check_run(duration: float, sample_rate: float) -> int:
@@ -302,11 +325,14 @@ def simulate_runs(
         else:
             phi, gam = design.transition_matrix(dt), np.zeros((1, 3))
             blocks = design.chain_blocks()
+        def fly_linear(j0: int, j1: int) -> None:
+            for b0 in range(j0, j1, _loops.BLOCK):  # blocks looped here: a compiled loop over them re-optimised the block (1.5 s)
+                _loops.linear_block(b0, min(b0 + _loops.BLOCK, j1), refs, law, e0, phi, gam, blocks, dt, n_samples, out)
+
         if _parallel_pays(n * n_samples) or runs > 1:  # runs: many drones (a chunk of runs at most)
-            _loops.simulate_linear(refs, law, e0, phi, gam, blocks, dt, n_samples, out)
+            _in_chunks(fly_linear, n)
         else:
-            for b0 in range(0, n, _loops.BLOCK):  # the blocks from here: a compiled loop over them cost a first flight 1.5 s of compiling
-                _loops._linear_block(b0, min(b0 + _loops.BLOCK, n), refs, law, e0, phi, gam, blocks, dt, n_samples, out)
+            fly_linear(0, n)
         step = dt
     else:
         shortest = None if schedule is None else float(np.min(refs.sched[:, 1]))
@@ -320,7 +346,7 @@ def simulate_runs(
         err_bound = max(1000.0, 10.0 * start_err)
         args = (refs, law, s0, dt, per_step, n_sub, n_samples, err_bound, out)
         if _parallel_pays(n * n_samples * 4 // per_step) or runs > 1:
-            _loops.simulate_nonlinear(*args)
+            _in_chunks(lambda j0, j1: _loops.nonlinear_range(j0, j1, *args), n)
         else:
             _loops.nonlinear_range(0, n, *args)
 
