@@ -112,9 +112,10 @@ ACC_STOPPED = 4  # first sample not reached (−1: flew to the end)
 N_ACC = 5
 
 JIT: dict[str, Any] = dict(cache=True, nogil=True, fastmath=False, error_model="numpy")
-# The small helpers are inlined into the loops at numba's IR level: without it the nonlinear loop
-# runs 4x slower (21 drones 39 ms instead of 9.4). Each inlined copy costs compile time on a
-# user's first flight, so the loops keep few call sites (_loops: one RK4 stage call, one recorder).
+# The small helpers are inlined into their callers at numba's IR level: without it the nonlinear
+# loop ran 4x slower (21 drones 39 ms instead of 9.4). Each inlined copy costs compile time on a
+# user's first flight, so the loops keep few: the whole right-hand side is one compiled function
+# (``_loops._rhs_call``) with its helpers inlined, called from every site.
 INLINE: dict[str, Any] = dict(JIT, inline="always")
 
 

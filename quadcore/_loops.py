@@ -96,17 +96,13 @@ def _reset(acc, j0, j1):
         acc[j, ACC_STOPPED] = -1.0
 
 
-@nb.njit(**INLINE)
-def _rhs(s, ref, law, e, u, w2, wk, ds):
-    """The closed loop's right-hand side, inlined: for the hot calls (the RK4 stages, the next step's first stage)."""
-    return closed_loop_rhs(s, ref, law, e, u, w2, wk, ds)
-
-
 @nb.njit(**JIT)
 def _rhs_call(s, ref, law, e, u, w2, wk, ds):
-    """The same as a plain call, for the rare ones (a drone's start, a refined step, a measurement):
-    each inlined copy of the right-hand side costs seconds of compile time on a user's first flight."""
-    return _rhs(s, ref, law, e, u, w2, wk, ds)
+    """The closed loop's right-hand side, one compiled copy called from every site (the RK4 stages,
+    a drone's start, a refined step, the next step's first stage, a measurement): inlined into the
+    RK4 stage as well it cost a first flight 5 s of compiling (fig09 12.2-12.5 s against 17.2-17.3 s)
+    for no measurable speed (fig14 21.9-22.7 ms of CPU against 21.9-23.8 ms)."""
+    return closed_loop_rhs(s, ref, law, e, u, w2, wk, ds)
 
 
 @nb.njit(**JIT)
@@ -170,8 +166,7 @@ def _ref(refs, j, tau, cs, ref):
 def _rk4(h, s, k1, law, rm, r1, e, u, w2, wk, stages, tmp, out):
     """One RK4 step of the closed loop from (τ, s) with first stage k1 = f(τ, s) into ``out``, the
     references at τ + h/2 and τ + h in ``rm`` and ``r1``; stages 2-4 go to ``stages`` (3, n_state)
-    from one call site of the right-hand side. Returns True if any stage saturated. (No calls
-    inside: numba's reference counts of the arrays it is given then cancel.)"""
+    from one call site of the right-hand side. Returns True if any stage saturated."""
     ns = s.shape[0]
     sat = False
     for st in range(3):
@@ -184,7 +179,7 @@ def _rk4(h, s, k1, law, rm, r1, e, u, w2, wk, stages, tmp, out):
         else:
             for i in range(ns):
                 tmp[i] = s[i] + h * stages[1, i]
-        sat |= _rhs(tmp, rm if st < 2 else r1, law, e, u, w2, wk, stages[st])
+        sat |= _rhs_call(tmp, rm if st < 2 else r1, law, e, u, w2, wk, stages[st])
     for i in range(ns):
         out[i] = s[i] + h / 6.0 * (k1[i] + 2.0 * stages[0, i] + 2.0 * stages[1, i] + stages[2, i])
     return sat
