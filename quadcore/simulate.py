@@ -165,7 +165,7 @@ def planned(refs: _kernels.Refs, t: np.ndarray) -> np.ndarray:
 PARALLEL_MIN_WORK = 400_000  # drone-samples (× RK4 stages per sample): below this, waking threads costs more
 THREADS = os.cpu_count() or 1
 PARALLEL = os.environ.get("QUADCORE_PARALLEL", "1") != "0" and THREADS > 1
-CHUNKS = 16  # drone chunks handed to the threads (balanced when some drones stop early)
+CHUNKS = 2 * THREADS  # drone chunks handed to the threads (20 runs x 21 drones: 4 chunks 400-420 ms, 16 chunks 450-530 ms)
 _pool: ThreadPoolExecutor | None = None
 _pool_lock = threading.Lock()
 
