@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
@@ -52,11 +54,18 @@ def check_budget(sc: Scenario, opts: OutputOptions = OutputOptions(), budget: Bu
         )
 
 
-def fly(sc: Scenario, opts: OutputOptions = OutputOptions()) -> Flight:
-    """Run a (budget-checked) scenario, at most MAX_CONCURRENT_RUNS at once. Blocking. On a first
-    start it waits for the warm-up's compiled loop of its model rather than compiling it a second time."""
+@contextmanager
+def _run_slot(sc: Scenario) -> Iterator[None]:
+    """One of the MAX_CONCURRENT_RUNS slots, the warm-up told a flight is in progress. On a first
+    start the work waits for the warm-up's compiled loop of its model rather than compiling it a second time."""
     warmup.wait(sc.model, timeout=WARMUP_WAIT_S)
     with _slots, warmup.busy():
+        yield
+
+
+def fly(sc: Scenario, opts: OutputOptions = OutputOptions()) -> Flight:
+    """Run a (budget-checked) scenario, at most MAX_CONCURRENT_RUNS at once. Blocking."""
+    with _run_slot(sc):
         return run(sc, record_states=opts.needs_states, record_rotors=opts.needs_rotors)
 
 
@@ -66,7 +75,7 @@ MAX_TUNE_SECONDS = 10.0  # a tune request's search time (the search returns its 
 def tune(sc: Scenario, *, max_saturation: float, time_limit: float, progress=None) -> TuneResult:
     """The fastest safe design of a (budget-checked) scenario, holding one run slot throughout. Blocking."""
     check_budget(sc)
-    with _slots, warmup.busy():
+    with _run_slot(sc):
         return fastest_safe(sc, max_saturation=max_saturation, time_limit=min(time_limit, MAX_TUNE_SECONDS), progress=progress)
 
 
@@ -88,7 +97,7 @@ def tune_dict(r: TuneResult) -> dict[str, Any]:
 def change_search(sc: Scenario, index: int, *, max_saturation: float, time_limit: float, progress=None) -> ChangeSearch:
     """The shortest safe duration of a (budget-checked) scenario's formation change, holding one run slot. Blocking."""
     check_budget(sc)
-    with _slots, warmup.busy():
+    with _run_slot(sc):
         return shortest_safe_change(sc, index, max_saturation=max_saturation, time_limit=min(time_limit, MAX_TUNE_SECONDS),
                                     progress=progress)  # fmt: skip
 
@@ -114,5 +123,5 @@ def change_dict(r: ChangeSearch) -> dict[str, Any]:
 def export_design(sc: Scenario, options: ExportOptions) -> Export:
     """Export a (budget-checked) scenario's planned paths, flying it as its safety check. Blocking."""
     check_budget(sc)
-    with _slots, warmup.busy():
+    with _run_slot(sc):
         return export(sc, options)

@@ -43,8 +43,9 @@ ESTIMATING = {"sensing": {"estimator": {"kind": "observer"}}}  # a nonlinear fli
 VARIANTS = (tuple((m, c) for m, c in _OPTIONS[2:]) + tuple((m, c, PLANNED) for m, c in _OPTIONS)
             + tuple((m, c, extra) for m, c in _OPTIONS if m is Model.NONLINEAR for extra in (ESTIMATING, {**PLANNED, **ESTIMATING})))  # fmt: skip
 
-# seconds to compile on the 2-core development machine, empty cache (benchmarks/bench_first_start.py)
-EXPECTED_S = {Model.NONLINEAR: 12.0, Model.LINEAR: 5.0}
+# seconds to compile on the 2-core development machine, empty cache (the child's linear compile while
+# Chromium opens the tab: 6.7-7.8 s; a first nonlinear flight: 12.2-12.5 s)
+EXPECTED_S = {Model.NONLINEAR: 12.0, Model.LINEAR: 7.0}
 
 _lock = threading.Lock()
 _active = 0  # flights of requests and designer tabs in progress (the options' warm-up waits for none)

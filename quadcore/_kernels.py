@@ -55,8 +55,6 @@ class Refs(NamedTuple):
     noise: np.ndarray = np.zeros((1, 1, 1))  # (n_measurements, n, ny): each measurement's noise (an estimator's)
 
 
-
-
 class Law(NamedTuple):
     """What the control law and the model need: gains (16,), phys and cphys (7,), mix and
     mix_inv (4, 4), and the law's options, integral action and flat (exact) feedforward, each

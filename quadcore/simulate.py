@@ -325,6 +325,7 @@ def simulate_runs(
         else:
             phi, gam = design.transition_matrix(dt), np.zeros((1, 3))
             blocks = design.chain_blocks()
+
         def fly_linear(j0: int, j1: int) -> None:
             for b0 in range(j0, j1, _loops.BLOCK):  # blocks looped here: a compiled loop over them re-optimised the block (1.5 s)
                 _loops.linear_block(b0, min(b0 + _loops.BLOCK, j1), refs, law, e0, phi, gam, blocks, dt, n_samples, out)

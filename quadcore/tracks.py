@@ -75,26 +75,13 @@ FEW_TIMES = 2  # up to this many times (a flight's start, a formation change) in
 
 
 def _reference_at(terms: TrackTerms, j: int, tau: float, ref: np.ndarray) -> None:
-    """``_kernels.reference_at`` in Python, operation for operation (the same libm sines and
-    cosines, the same order of rounding): bit for bit the kernel's numbers."""
-    poly, ca, sa = terms.poly[j].tolist(), terms.cos_amp[j].tolist(), terms.sin_amp[j].tolist()
-    rows = [[poly[c][0] + poly[c][1] * tau, poly[c][1], 0.0, 0.0, 0.0] for c in range(4)]
-    for kk, w in enumerate(terms.freqs.tolist()):
-        cw, sw = math.cos(w * tau), math.sin(w * tau)
-        w2 = w * w
-        for c in range(4):
-            a, b = ca[c][kk], sa[c][kk]
-            if a == 0.0 and b == 0.0:
-                continue
-            v0 = a * cw + b * sw
-            v1 = b * cw - a * sw
-            r = rows[c]
-            r[0] += v0
-            r[1] += w * v1
-            r[2] -= w2 * v0
-            r[3] -= w2 * w * v1
-            r[4] += w2 * w2 * v0
-    ref[...] = rows
+    """``_kernels.reference_at`` run as Python: its sines and cosines (libm's, as the kernel's), then
+    the kernel's own sums (``reference_from_cs.py_func``), so bit for bit the kernel's numbers."""
+    cs = np.empty((1, terms.freqs.shape[0], 2))
+    for kk in range(terms.freqs.shape[0]):
+        cs[0, kk, 0] = math.cos(terms.freqs[kk] * tau)
+        cs[0, kk, 1] = math.sin(terms.freqs[kk] * tau)
+    _kernels.reference_from_cs.py_func(terms.poly, terms.cos_amp, terms.sin_amp, j, terms.freqs, tau, cs, 0, ref)
 
 
 def positions(terms: TrackTerms, t: np.ndarray, lag: np.ndarray) -> np.ndarray:
