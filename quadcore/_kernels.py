@@ -117,6 +117,16 @@ JIT: dict[str, Any] = dict(cache=True, nogil=True, fastmath=False, error_model="
 INLINE: dict[str, Any] = dict(JIT, inline="always")
 
 
+def _view(context, builder, arr, value):
+    src = context.make_array(arr)(context, builder, value=value)
+    view = context.make_array(arr)(context, builder)
+    view.meminfo = cgutils.get_null_value(src.meminfo.type)
+    view.parent = cgutils.get_null_value(src.parent.type)
+    for name in ("nitems", "itemsize", "data", "shape", "strides"):
+        setattr(view, name, getattr(src, name))
+    return view._getvalue()
+
+
 @intrinsic
 def _uncounted(typingctx, arr):
     """A view of array ``arr`` with no reference count (a NULL meminfo), valid while ``arr`` lives."""
@@ -124,15 +134,36 @@ def _uncounted(typingctx, arr):
         return None
 
     def codegen(context, builder, sig, args):
-        src = context.make_array(arr)(context, builder, value=args[0])
-        view = context.make_array(arr)(context, builder)
-        view.meminfo = cgutils.get_null_value(src.meminfo.type)
-        view.parent = cgutils.get_null_value(src.parent.type)
-        for name in ("nitems", "itemsize", "data", "shape", "strides"):
-            setattr(view, name, getattr(src, name))
-        return view._getvalue()
+        return _view(context, builder, arr, args[0])
 
     return arr(arr), codegen
+
+
+@intrinsic
+def uncounted_each(typingctx, arrs):
+    """The tuple of :func:`_uncounted` views of the arrays in tuple ``arrs``: a function's working
+    arrays, each held by ``arrs`` until its :func:`keep_alive` (a view of an array whose last use
+    this was would point to freed memory: numba frees an array after its last use)."""
+    if not isinstance(arrs, types.BaseTuple) or not all(isinstance(a, types.Array) for a in arrs):
+        return None
+
+    def codegen(context, builder, sig, args):
+        out = cgutils.get_null_value(context.get_value_type(sig.return_type))
+        for i, a in enumerate(arrs):
+            out = builder.insert_value(out, _view(context, builder, a, builder.extract_value(args[0], i)), i)
+        return out
+
+    return arrs(arrs), codegen
+
+
+@intrinsic
+def keep_alive(typingctx, held):
+    """A use of ``held`` that generates no code: numba keeps it (and the arrays it holds) alive up to here."""
+
+    def codegen(context, builder, sig, args):
+        return context.get_dummy_value()
+
+    return types.none(held), codegen
 
 
 def uncounted(group):  # pragma: no cover - compiled only through its overload below
@@ -144,9 +175,11 @@ def uncounted(group):  # pragma: no cover - compiled only through its overload b
 # copies, with an atomic add and subtract each: passing ``refs`` and ``law`` (23 arrays) down the
 # loops' helpers spent 20 % (still air) to 38 % (an estimator's flight) of the nonlinear loop in
 # NRT_incref/NRT_decref (perf). The loops' argument groups live for the whole call (the caller
-# holds them), so the loops read uncounted views of them: the counts become no-ops. Only for what
-# the loops read: stores through such views of the outputs were lost (seen, not understood), and
-# inlined (inline="always") the views lost their stores too, so this is a call.
+# holds them), so the loops read uncounted views of them: the counts become no-ops. The loops'
+# own working arrays are used through such views too (``uncounted_each``, held to the end by
+# ``keep_alive``: bit for bit the same flights). Not the caller's outputs: stores through views of
+# them were lost (seen, not understood; again with the arrays held by ``keep_alive``), and inlined
+# (inline="always") the group's views lost their stores too, so this is a call.
 @overload(uncounted, jit_options=JIT)  # type: ignore[arg-type]  # (numba types its options as a TypedDict)
 def _uncounted_group(group):
     u: Any = _uncounted  # called from compiled code (numba supplies the typing context)
@@ -167,8 +200,10 @@ def reference_at(poly, cos_amp, sin_amp, j, freqs, tau, ref_cs, ref):
     Terms: a₀ + a₁τ + Σ_k (α_k cos ω_kτ + β_k sin ω_kτ) (``tracks.TrackTerms``, 2 powers).
     """
     for kk in range(freqs.shape[0]):
-        ref_cs[0, kk, 0] = math.cos(freqs[kk] * tau)
-        ref_cs[0, kk, 1] = math.sin(freqs[kk] * tau)
+        x = freqs[kk] * tau  # one argument for both (LLVM then makes them one sincos call)
+        c, s = math.cos(x), math.sin(x)
+        ref_cs[0, kk, 0] = c
+        ref_cs[0, kk, 1] = s
     reference_from_cs(poly, cos_amp, sin_amp, j, freqs, tau, ref_cs, 0, ref)
 
 
@@ -659,7 +694,7 @@ def estimator_rates(s, u, law, ds):
     ds[o + 11] = u[3] / cp[4]
 
 
-@nb.njit(**JIT)
+@nb.njit(**INLINE)
 def measure(s, noise, m, j, law, res):
     """The estimator's correction at measurement m of drone j: x̂ += K (C s + v − C x̂), with the
     state ``s`` (24 or 28 numbers, the estimate last), the noise ``noise[m, j]``; ``res`` (≥ ny,) scratch."""

@@ -31,12 +31,14 @@ from ._kernels import (
     closed_loop_rhs,
     control_input,
     integral_rows,
+    keep_alive,
     law_inputs,
     measure,
     planned_reference,
     reference_of,
     rotor_command,
     uncounted,
+    uncounted_each,
     wind_into,
 )
 
@@ -105,11 +107,12 @@ def _rhs_call(s, ref, law, e, u, w2, wk, ds):
     return closed_loop_rhs(s, ref, law, e, u, w2, wk, ds)
 
 
-@nb.njit(**JIT)
+@nb.njit(**INLINE)
 def _measured(m, s, refs, law, j, ref, e, u, w2, wk, res, k2, F):
     """Measurement m of drone j at the end of a step (state ``s``, reference ``ref`` there):
     correct its estimate in ``s`` (``measure``) and set F[j], the next step's first stage, from
-    the corrected state. A plain call: an estimator's flights only."""
+    the corrected state. Inlined (an estimator's loops only): as a call it passed its 32 arrays
+    and numba counted each of them on every measurement (11 % of a 100 Hz Kalman flight, perf)."""
     measure(s, refs.noise, m, j, law, res)
     _rhs_call(s, ref, law, e, u, w2, wk, k2)
     for i in range(s.shape[0]):
@@ -224,6 +227,11 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
     alive = np.empty(n, dtype=np.bool_)  # (np.ones costs a first flight 0.2 s of compiling)
     for j in range(n):
         alive[j] = True
+    # the working arrays are read and written through uncounted views (``_kernels.uncounted``):
+    # passed to the calls below, each was counted on every call (a third of an estimator's
+    # flight, perf); ``held`` keeps the arrays themselves alive to the end
+    held = (F, s, sa, fa, k1, snew, k2, stages, tmp, si, wk, e, u, w2, res, cs, rm, r1, rq)
+    F, s, sa, fa, k1, snew, k2, stages, tmp, si, wk, e, u, w2, res, cs, rm, r1, rq = uncounted_each(held)
     _reset(out.acc, j0, j1)
     for j in range(j0, j1):
         _ref(refs, j, -lag[j], cs, r1)
@@ -281,10 +289,12 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
                 dx = r1[0, 0] - s[0]
                 dy = r1[1, 0] - s[2]
                 dz = r1[2, 0] - s[4]
+                # tilt past 90° (cos φ cos θ ≤ 0) needs |φ| > 1.5 once |θ| ≤ 1.45 (both cosines are then
+                # above 0.07): the two cosines only then, the same test (they were 6 % of an estimator's flight)
                 if (
                     not finite
-                    or math.cos(s[6]) * math.cos(s[8]) <= 0.0
                     or abs(s[8]) > 1.45
+                    or (abs(s[6]) > 1.5 and math.cos(s[6]) * math.cos(s[8]) <= 0.0)
                     or dx * dx + dy * dy + dz * dz > err_bound * err_bound
                 ):
                     diverged = True
@@ -322,6 +332,7 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
             measured_if_on(m, s, refs, law, j, r1, e, u, w2, wk, res, k2, F)
             for i in range(ns):
                 S[j, i] = s[i]
+    keep_alive(held)
 
 
 def plan_sums(refs, t, j0, width, cs, ref, P1, X0, X1, X2, X3, X4):  # pragma: no cover - compiled via its overload
