@@ -88,18 +88,26 @@ def positions(terms: TrackTerms, t: np.ndarray, lag: np.ndarray) -> np.ndarray:
     """The reference positions only, (n_t, n, 3) m (what :func:`evaluate` gives in ``[..., :3, 0]``,
     without the derivatives and yaw, to rounding). Each harmonic's cos ω(t − lag) and sin ω(t − lag)
     come from the angle-difference identities, so the sines and cosines are taken of the n_t times
-    and the n lags, not of every pair."""
+    and the n lags, not of every pair. Computed channel by channel with time innermost (numpy's
+    loops over a last axis of 3 cost 4x the arithmetic) and returned as a view (n_t, n, 3) of that."""
     t = np.asarray(t, dtype=float)
     lag = np.asarray(lag, dtype=float)
-    tau = t[:, None] - lag[None, :]  # (n_t, n)
-    out = terms.poly[None, :, :3, 0] + terms.poly[None, :, :3, 1] * tau[..., None]
+    tau = t[None, :] - lag[:, None]  # (n, n_t)
+    out = np.empty((3, lag.shape[0], t.shape[0]))
+    tmp = np.empty_like(out[0])
+    for c in range(3):
+        np.multiply(terms.poly[:, c, 1, None], tau, out=out[c])
+        out[c] += terms.poly[:, c, 0, None]
     for k, w in enumerate(terms.freqs):
-        ct, st = np.cos(w * t)[:, None], np.sin(w * t)[:, None]
-        cl, sl = np.cos(w * lag)[None, :], np.sin(w * lag)[None, :]
-        c = (ct * cl + st * sl)[..., None]  # cos ω(t − lag)
-        s = (st * cl - ct * sl)[..., None]  # sin ω(t − lag)
-        out += terms.cos_amp[None, :, :3, k] * c + terms.sin_amp[None, :, :3, k] * s
-    return out
+        ct, st = np.cos(w * t)[None, :], np.sin(w * t)[None, :]
+        cl, sl = np.cos(w * lag)[:, None], np.sin(w * lag)[:, None]
+        cw = ct * cl + st * sl  # cos ω(t − lag), (n, n_t)
+        sw = st * cl - ct * sl  # sin ω(t − lag)
+        for c in range(3):
+            np.multiply(terms.cos_amp[:, c, k, None], cw, out=tmp)
+            tmp += terms.sin_amp[:, c, k, None] * sw
+            out[c] += tmp
+    return out.transpose(2, 1, 0)
 
 
 OFFSET_MODES: dict[str, str] = {
