@@ -140,16 +140,17 @@ def _uncounted(typingctx, arr):
 
 
 @intrinsic
-def uncounted_each(typingctx, arrs):
+def _uncounted_each(typingctx, arrs):
     """The tuple of :func:`_uncounted` views of the arrays in tuple ``arrs``: a function's working
-    arrays, each held by ``arrs`` until its :func:`keep_alive` (a view of an array whose last use
+    arrays, each held by ``arrs`` until its ``keep_alive`` (a view of an array whose last use
     this was would point to freed memory: numba frees an array after its last use)."""
-    if not isinstance(arrs, types.BaseTuple) or not all(isinstance(a, types.Array) for a in arrs):
+    items: Any = getattr(arrs, "types", ()) if isinstance(arrs, types.BaseTuple) else ()
+    if not items or not all(isinstance(a, types.Array) for a in items):
         return None
 
     def codegen(context, builder, sig, args):
         out = cgutils.get_null_value(context.get_value_type(sig.return_type))
-        for i, a in enumerate(arrs):
+        for i, a in enumerate(items):
             out = builder.insert_value(out, _view(context, builder, a, builder.extract_value(args[0], i)), i)
         return out
 
@@ -157,13 +158,17 @@ def uncounted_each(typingctx, arrs):
 
 
 @intrinsic
-def keep_alive(typingctx, held):
+def _keep_alive(typingctx, held):
     """A use of ``held`` that generates no code: numba keeps it (and the arrays it holds) alive up to here."""
 
     def codegen(context, builder, sig, args):
         return context.get_dummy_value()
 
     return types.none(held), codegen
+
+
+uncounted_each: Any = _uncounted_each  # called from compiled code (numba supplies the typing context)
+keep_alive: Any = _keep_alive
 
 
 def uncounted(group):  # pragma: no cover - compiled only through its overload below

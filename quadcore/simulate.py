@@ -12,8 +12,9 @@ import enum
 import math
 import os
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -162,7 +163,11 @@ def planned(refs: _kernels.Refs, t: np.ndarray) -> np.ndarray:
     return out
 
 
-PARALLEL_MIN_WORK = 400_000  # drone-samples (× RK4 stages per sample): below this, waking threads costs more
+# below these, waking threads costs more than it saves: the linear loop's drone-samples (its blocks
+# vectorise over drones: 21 drones x 3,001 samples took 8.5 ms in 4 chunks against 6.1 ms in one),
+# the nonlinear loop's RK4 stages x drone-samples (21 x 3,001 at 4 samples a step: 15.0 ms against 20.7;
+# 11 drones 10.0 against 11.3; with a Kalman filter at every sample 42.7 against 63.0; same minutes)
+PARALLEL_MIN_WORK = {"linear": 400_000, "nonlinear": 30_000}
 THREADS = os.cpu_count() or 1
 PARALLEL = os.environ.get("QUADCORE_PARALLEL", "1") != "0" and THREADS > 1
 CHUNKS = 2 * THREADS  # drone chunks handed to the threads (20 runs x 21 drones: 4 chunks 400-420 ms, 16 chunks 450-530 ms)
@@ -170,8 +175,26 @@ _pool: ThreadPoolExecutor | None = None
 _pool_lock = threading.Lock()
 
 
-def _parallel_pays(work: int) -> bool:
-    return PARALLEL and work >= PARALLEL_MIN_WORK
+_here = threading.local()  # .alone: this thread's flights stay in it (``flights_in_this_thread``)
+
+
+@contextmanager
+def flights_in_this_thread() -> Iterator[None]:
+    """The flights inside fly in the calling thread alone, not on the pool: a sweep's worker (the
+    sweep spreads its flights over the cores already, and its threads may run at a lower priority)."""
+    before = getattr(_here, "alone", False)
+    _here.alone = True
+    try:
+        yield
+    finally:
+        _here.alone = before
+
+
+def _parallel_pays(work: int, model: Model, runs: int) -> bool:
+    """Fly in chunks on the pool: runs (many drones, a chunk of runs at most), or enough work."""
+    if getattr(_here, "alone", False):
+        return False
+    return runs > 1 or (PARALLEL and work >= PARALLEL_MIN_WORK[model.value])
 
 
 def _in_chunks(fly: Callable[[int, int], None], n: int) -> None:
@@ -330,7 +353,7 @@ def simulate_runs(
             for b0 in range(j0, j1, _loops.BLOCK):  # blocks looped here: a compiled loop over them re-optimised the block (1.5 s)
                 _loops.linear_block(b0, min(b0 + _loops.BLOCK, j1), refs, law, e0, phi, gam, blocks, dt, n_samples, out)
 
-        if _parallel_pays(n * n_samples) or runs > 1:  # runs: many drones (a chunk of runs at most)
+        if _parallel_pays(n * n_samples, model, runs):
             _in_chunks(fly_linear, n)
         else:
             fly_linear(0, n)
@@ -346,7 +369,7 @@ def simulate_runs(
         start_err = float(np.max(np.linalg.norm(ref0[:, :3, 0] - s0[:, [0, 2, 4]], axis=1)))
         err_bound = max(1000.0, 10.0 * start_err)
         args = (refs, law, s0, dt, per_step, n_sub, n_samples, err_bound, out)
-        if _parallel_pays(n * n_samples * 4 // per_step) or runs > 1:
+        if _parallel_pays(n * n_samples * 4 // per_step, model, runs):
             _in_chunks(lambda j0, j1: _loops.nonlinear_range(j0, j1, *args), n)
         else:
             _loops.nonlinear_range(0, n, *args)

@@ -40,7 +40,7 @@ import numpy as np
 from .errors import InputError
 from .fields import BOOLEAN, CHOICE, CUSTOM, INTEGER, NUMBER, build, declare, dump, json_schema, set_path, validate
 from .scenario import Flight, Leaf, Scenario, leaf_fields, run
-from .simulate import Workspace
+from .simulate import Workspace, flights_in_this_thread
 from .tune import judge
 
 MAX_FLIGHTS = 100_000  # designs in one sweep
@@ -383,19 +383,24 @@ def fly_rows(base: dict[str, Any], paths: Sequence[str], values: Sequence[Sequen
         except OSError:  # pragma: no cover - not permitted
             pass
     rows = []
-    for k, vals in enumerate(values):
-        row: dict[str, Any] = {"design": first + k}
-        row.update({p: _plain(p, v) for p, v in zip(paths, vals, strict=True)})
-        try:
-            sc = Scenario.from_dict(design_dict(base, paths, vals))
-        except InputError as exc:
-            row.update(_empty_result("invalid", str(exc)))
-            rows.append(row)
-            continue
-        flight = run(sc, workspace=ws)
-        row.update(result_row(flight, max_saturation))
-        rows.append(row)
+    with flights_in_this_thread():  # the cluster's threads fly the designs side by side already
+        for k, vals in enumerate(values):
+            rows.append(_fly_row(base, paths, vals, first + k, max_saturation, ws))
     return rows
+
+
+def _fly_row(base: dict[str, Any], paths: Sequence[str], vals: Sequence[float], design: int, max_saturation: float,
+             ws: Workspace) -> dict[str, Any]:  # fmt: skip
+    """The result row of one design."""
+    row: dict[str, Any] = {"design": design}
+    row.update({p: _plain(p, v) for p, v in zip(paths, vals, strict=True)})
+    try:
+        sc = Scenario.from_dict(design_dict(base, paths, vals))
+    except InputError as exc:
+        row.update(_empty_result("invalid", str(exc)))
+        return row
+    row.update(result_row(run(sc, workspace=ws), max_saturation))
+    return row
 
 
 def _empty_result(status: str, message: str) -> dict[str, Any]:

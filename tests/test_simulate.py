@@ -191,6 +191,33 @@ def test_concurrent_simulations_from_threads_agree():
             np.testing.assert_array_equal(f.result().positions, want[m])
 
 
+def test_a_flight_in_chunks_on_the_pool_equals_it_in_one_thread_and_a_sweep_keeps_it_in_its_own(monkeypatch):
+    """21 drones x 30 s nonlinear fly in chunks on the pool (enough work); inside
+    ``flights_in_this_thread`` (a sweep's worker) the same flight stays in the calling thread."""
+    import importlib
+    import threading
+
+    sim = importlib.import_module("quadcore.simulate")  # (the package's name ``simulate`` is the function)
+    sc = _scenario(n_drones=21, duration=30.0, sample_rate=100.0)
+    threads: list[str] = []
+    loop = sim._loops.nonlinear_range
+
+    def spy(*args):
+        threads.append(threading.current_thread().name)
+        return loop(*args)
+
+    monkeypatch.setattr(sim._loops, "nonlinear_range", spy)
+    monkeypatch.setattr(sim, "PARALLEL", True)
+    pooled = _fly(sc, "nonlinear")
+    assert len(threads) == sim.CHUNKS and all(t.startswith("quadcore-flight") for t in threads)
+    threads.clear()
+    with sim.flights_in_this_thread():
+        alone = _fly(sc, "nonlinear")
+    assert threads == [threading.current_thread().name]
+    np.testing.assert_array_equal(pooled.positions, alone.positions)
+    np.testing.assert_array_equal(pooled.attitudes, alone.attitudes)
+
+
 def test_linear_rotor_speeds_follow_the_shared_input_law():
     """The linear loop reconstructs the state from errors and references held as structure of
     arrays: its rotor speeds must be what the one control law and the mixer give at every
