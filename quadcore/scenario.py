@@ -30,7 +30,7 @@ from .metrics import FlightMetrics, FlightWarning, Limits, RunSpread, SpreadBuil
 from .params import QuadParams
 from .plan import FormationChange, Landing, Plan, Takeoff, build_plan, changes_schema, parse_changes
 from .sensing import Estimator, EstimatorDesign, Noise, Sensing, design_estimator, measurement_noise
-from .simulate import FlightResult, Model, Workspace, simulate_runs
+from .simulate import FlightResult, Model, Workspace, beside, simulate_runs
 from .start import Start, ground_grid
 from .tracks import DEFAULT_TRACK, KIND, NO_NORMAL, TRACKS, Circle, Track, evaluate, positions, track_from_dict, tracks_schema
 from .wind import Airflow, Environment, Turbulence
@@ -297,20 +297,29 @@ def _fly(scenario: Scenario, ctl: ControllerDesign, pl: Plan | None, runs: int, 
     phases = 1 if pl is None else pl.schedule.shape[0] + 1
     per = max(1, MAX_STACK // (n * scenario.n_samples))
     per = -(-runs // -(-runs // per))  # as many in each chunk as the chunks allow (20 runs in 7s: 7, 7, 6)
-    air = airflow(scenario, terms, lag, pl)
     est = scenario.estimator()
     n_meas = 0 if est is None else max(1, (scenario.n_samples - 1) // est.every)
+
+    def noise_of(chunk: range) -> np.ndarray | None:
+        return None if est is None else np.concatenate([measurement_noise(est, n_meas, n, scenario.sensing.seed + r) for r in chunk], axis=1)
+
+    # each chunk's noise is drawn on the flights' pool while its wind is made here (both release
+    # Python's lock: a 100 Hz Kalman flight's 252,000 normal draws took 3.6 ms of its 48)
+    noise_made = beside(noise_of, range(0, min(per, runs)))
+    air = airflow(scenario, terms, lag, pl)
     first: FlightResult | None = None
     for r0 in range(0, runs, per):
         m = min(per, runs - r0)
         t_m, l_m = _stacked(terms, lag, n, phases, m) if m > 1 else (terms, lag)
-        chunk = range(r0, r0 + m)  # these runs' wind and noise, made for them (memory: one chunk's)
+        chunk = range(r0, r0 + m)  # these runs' wind and noise, made for them (memory: one chunk's wind, two chunks' noise)
         wind = None
         if air is not None:
             wind = np.empty((scenario.n_samples, m * n, 3))
             for i, seed_offset in enumerate(chunk):
                 air.sample(seed_offset, out=wind[:, i * n : (i + 1) * n])
-        noise = None if est is None else np.concatenate([measurement_noise(est, n_meas, n, scenario.sensing.seed + r) for r in chunk], axis=1)
+        noise = noise_made.result()
+        if r0 + m < runs:
+            noise_made = beside(noise_of, range(r0 + m, min(r0 + m + per, runs)))
         flown = simulate_runs(
             model=scenario.model, params=scenario.params, design=ctl, terms=t_m, lag=l_m,
             start_states=np.concatenate([s0] * m) if m > 1 else s0, duration=scenario.duration, sample_rate=scenario.sample_rate,

@@ -13,7 +13,7 @@ import math
 import os
 import threading
 from collections.abc import Callable, Iterator
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
@@ -197,17 +197,33 @@ def _parallel_pays(work: int, model: Model, runs: int) -> bool:
     return runs > 1 or (PARALLEL and work >= PARALLEL_MIN_WORK[model.value])
 
 
+def _the_pool() -> ThreadPoolExecutor:
+    global _pool
+    with _pool_lock:
+        if _pool is None:
+            _pool = ThreadPoolExecutor(max_workers=THREADS, thread_name_prefix="quadcore-flight")
+    return _pool
+
+
+def beside(fn: Callable[..., Any], *args: Any) -> Future:
+    """``fn(*args)`` on the flights' pool while the caller goes on (work that releases Python's lock,
+    such as a flight's measurement noise while its wind is made); in the calling thread, done,
+    inside :func:`flights_in_this_thread`."""
+    if getattr(_here, "alone", False) or not PARALLEL:
+        done: Future = Future()
+        done.set_result(fn(*args))
+        return done
+    return _the_pool().submit(fn, *args)
+
+
 def _in_chunks(fly: Callable[[int, int], None], n: int) -> None:
     """``fly(j0, j1)`` over chunks of the n drones on a pool of threads, one per core: the compiled
     loops release Python's lock, so the chunks run in parallel (nothing to compile, unlike numba's
     parallel loops; their threading layer also had to be thread-safe, as the API and the designer
     fly from several threads)."""
-    global _pool
-    with _pool_lock:
-        if _pool is None:
-            _pool = ThreadPoolExecutor(max_workers=THREADS, thread_name_prefix="quadcore-flight")
+    pool = _the_pool()
     chunks = min(n, CHUNKS)
-    for job in [_pool.submit(fly, c * n // chunks, (c + 1) * n // chunks) for c in range(chunks)]:
+    for job in [pool.submit(fly, c * n // chunks, (c + 1) * n // chunks) for c in range(chunks)]:
         job.result()
 
 
