@@ -290,7 +290,7 @@ def nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_b
                 dy = r1[1, 0] - s[2]
                 dz = r1[2, 0] - s[4]
                 # tilt past 90° (cos φ cos θ ≤ 0) needs |φ| > 1.5 once |θ| ≤ 1.45 (both cosines are then
-                # above 0.07): the two cosines only then, the same test (they were 6 % of an estimator's flight)
+                # above 0.07): the two cosines only then, the same test without two libm calls a step
                 if (
                     not finite
                     or abs(s[8]) > 1.45
