@@ -21,7 +21,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from benchmarks._timing import median_time  # noqa: E402
+from benchmarks._timing import median_time, median_times  # noqa: E402
 from quadcore.scenario import Scenario, run  # noqa: E402
 
 BASE = {"n_drones": 21, "formation": {"shape": "v", "spacing": 0.3, "lag": 0.5},
@@ -54,14 +54,14 @@ def main() -> None:
     args = ap.parse_args()
     print(f"{'flight':58s} {'ms':>9s} {'ratio':>8s}")
     for model in ("nonlinear", "linear"):
-        still, _ = median_time(lambda m=model: run(scenario(m, False)), args.repeats)
-        windy, _ = median_time(lambda m=model: run(scenario(m, True)), args.repeats)
+        flights = [scenario(model, False), scenario(model, True), scenario(model, True, rate=50.0), scenario(model, True, rate=25.0),
+                   scenario(model, True, kalman=False)]  # fmt: skip
+        # flown in turn, so that each ratio compares the same minutes
+        still, windy, at50, at25, gusts = median_times([lambda s=s: run(s) for s in flights], args.repeats)
         print(f"{'21 drones x 30 s ' + model + ', still air, perfect sensing':58s} {1e3 * still:9.1f} {'1.00':>8s}")
         print(f"{'  + drag, wind, Dryden turbulence, Kalman filter (100 Hz)':58s} {1e3 * windy:9.1f} {windy / still:8.2f}")
-        for rate in (50.0, 25.0):
-            slow, _ = median_time(lambda m=model, r=rate: run(scenario(m, True, rate=r)), args.repeats)
+        for rate, slow in ((50.0, at50), (25.0, at25)):
             print(f"{f'  the same, measured at {rate:g} Hz':58s} {1e3 * slow:9.1f} {slow / still:8.2f}")
-        gusts, _ = median_time(lambda m=model: run(scenario(m, True, kalman=False)), args.repeats)
         print(f"{'  drag, wind and turbulence only (perfect sensing)':58s} {1e3 * gusts:9.1f} {gusts / still:8.2f}")
     for model in ("nonlinear", "linear"):
         gusts, _ = median_time(lambda m=model: run(scenario(m, True, kalman=False, runs=20)), args.repeats)
