@@ -74,7 +74,9 @@ class Law(NamedTuple):
     # x̂⁺ = x̂⁻ + K (y − C x̂⁻), the measured states (ny,), samples per measurement, the linear loop's
     # jump of the estimation error in error coordinates (12, 12) and noise gain (12, ny), and the
     # drag rates of the drone the controller was designed for (its estimator's model)
-    est: np.ndarray = np.zeros(1)  # ON: the nonlinear loop compiles the estimator's prediction (see ``estimator_if_on``)
+    # ON: the nonlinear loop compiles the estimator's prediction (see ``estimator_if_on``); ON holding 3
+    # asks it for third-order steps (``simulate.RK3_STEP_TIMES_POLE``)
+    est: np.ndarray = np.zeros(1)
     est_gain: np.ndarray = np.zeros((1, 1))
     est_idx: np.ndarray = np.zeros(1, dtype=np.int64)
     est_every: int = 1

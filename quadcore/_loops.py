@@ -165,13 +165,40 @@ def _ref(refs, j, tau, cs, ref):
     return ref
 
 
+def rk3_on(law):  # pragma: no cover - compiled via its overload
+    """True where an estimator's loop takes third-order steps (``law.est`` holds 3); always False
+    without an estimator (the default loop compiles no test)."""
+    raise NotImplementedError
+
+
+@overload(rk3_on, inline="always")
+def _rk3_on(law):
+    if not _on(law.types[law.fields.index("est")]):
+        return lambda law: False
+    return lambda law: law.est[0, 0] == 3.0
+
+
 @nb.njit(**INLINE)
 def _rk4(h, s, k1, law, rm, r1, e, u, w2, wk, stages, tmp, out):
     """One RK4 step of the closed loop from (τ, s) with first stage k1 = f(τ, s) into ``out``, the
     references at τ + h/2 and τ + h in ``rm`` and ``r1``; stages 2-4 go to ``stages`` (3, n_state)
-    from one call site of the right-hand side. Returns True if any stage saturated."""
+    from one call site of the right-hand side. Returns True if any stage saturated. Where
+    ``rk3_on``, Kutta's third-order step instead: k2 at τ + h/2 from s + h/2 k1, k3 at τ + h from
+    s + h (2 k2 − k1), s + h/6 (k1 + 4 k2 + k3)."""
     ns = s.shape[0]
     sat = False
+    if rk3_on(law):
+        for st in range(2):
+            if st == 0:
+                for i in range(ns):
+                    tmp[i] = s[i] + 0.5 * h * k1[i]
+            else:
+                for i in range(ns):
+                    tmp[i] = s[i] + h * (2.0 * stages[0, i] - k1[i])
+            sat |= _rhs_call(tmp, rm if st == 0 else r1, law, e, u, w2, wk, stages[st])
+        for i in range(ns):
+            out[i] = s[i] + h / 6.0 * (k1[i] + 4.0 * stages[0, i] + stages[1, i])
+        return sat
     for st in range(3):
         if st == 0:
             for i in range(ns):

@@ -30,6 +30,11 @@ from .tracks import TrackTerms, evaluate
 
 MAX_STEP = 0.04  # s, largest fixed RK4 step of the nonlinear simulator
 STEP_TIMES_POLE = 0.1  # h · max|p| ≤ this keeps RK4 far inside its accuracy region
+# h · max|p| ≤ this: a 3-stage third-order step (Kutta's) errs per second no more than RK4 at the bound,
+# (h p)³/24 · p ≤ (0.1)⁴/120 · p (the methods' leading error terms on ẏ = p y); taken where an
+# estimator's measurements force steps that much shorter than accuracy asks (a measurement each
+# 10 ms against the 40 ms step: 3 right-hand sides a sample instead of 4)
+RK3_STEP_TIMES_POLE = (24.0 * STEP_TIMES_POLE**4 / 120.0) ** (1.0 / 3.0)  # 0.0271
 
 
 class Model(str, enum.Enum):
@@ -71,6 +76,8 @@ class FlightResult:
     diverged_at: float | None = None  # s, first divergence
     diverged_drones: tuple[int, ...] = ()
     estimates: np.ndarray | None = None  # (n_t, n, 12): the estimator's x̂, recorded with the states
+    order: int = 4  # of the nonlinear integrator: 4 (RK4), 3 where an estimator's measurements force short steps
+    # (``RK3_STEP_TIMES_POLE``); 0: the linear model's exact solution
     _error: list = field(default_factory=list, init=False, repr=False, compare=False)  # memo
 
     @property
@@ -111,6 +118,16 @@ def tilt_angles(attitudes: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip(np.cos(attitudes[..., 0]) * np.cos(attitudes[..., 1]), -1.0, 1.0))
 
 
+def fastest_rate(design: ControllerDesign, terms: TrackTerms, shortest_blend: float | None = None) -> float:
+    """The fastest rate (1/s) the nonlinear integrator must follow: max(|p|, 2 max ω_k, 2π / shortest blend)."""
+    rates = [design.fastest_rate]
+    if terms.freqs.size:
+        rates.append(2.0 * float(np.max(np.abs(terms.freqs))))
+    if shortest_blend is not None:
+        rates.append(2.0 * math.pi / shortest_blend)
+    return max(rates)
+
+
 def integrator_step(design: ControllerDesign, terms: TrackTerms, sample_step: float, shortest_blend: float | None = None) -> tuple[float, int, int]:
     """The nonlinear RK4 step h (s), samples per macro step, and RK4 steps per macro step.
 
@@ -121,12 +138,7 @@ def integrator_step(design: ControllerDesign, terms: TrackTerms, sample_step: fl
     are Hermite-interpolated; otherwise one sample step is split into n_sub RK4 steps. A test
     shows the result agrees with a tight-tolerance ``solve_ivp`` reference.
     """
-    rates = [design.fastest_rate]
-    if terms.freqs.size:
-        rates.append(2.0 * float(np.max(np.abs(terms.freqs))))
-    if shortest_blend is not None:
-        rates.append(2.0 * math.pi / shortest_blend)
-    h_max = min(MAX_STEP, STEP_TIMES_POLE / max(rates))
+    h_max = min(MAX_STEP, STEP_TIMES_POLE / fastest_rate(design, terms, shortest_blend))
     if h_max >= sample_step:
         per_step = int(math.floor(h_max / sample_step + 1e-9))
         return per_step * sample_step, per_step, 1
@@ -373,15 +385,19 @@ def simulate_runs(
             _in_chunks(fly_linear, n)
         else:
             fly_linear(0, n)
-        step = dt
+        step, order = dt, 0
     else:
         shortest = None if schedule is None else float(np.min(refs.sched[:, 1]))
         step, per_step, n_sub = integrator_step(design, terms, dt, shortest)
+        order = 4
         if estimator is not None:  # the estimate jumps at measurements: macro steps end on them
             s0 = np.concatenate([s0, s0[:, :12]], axis=1)  # x̂(0): the true start
             if per_step > 1:
                 per_step = max(d for d in range(1, per_step + 1) if estimator.every % d == 0)
                 step = per_step * dt
+            if per_step == 1 and step * fastest_rate(design, terms, shortest) <= RK3_STEP_TIMES_POLE:
+                order = 3
+                law = law._replace(est=np.full((1, 1), 3.0))
         start_err = float(np.max(np.linalg.norm(ref0[:, :3, 0] - s0[:, [0, 2, 4]], axis=1)))
         err_bound = max(1000.0, 10.0 * start_err)
         args = (refs, law, s0, dt, per_step, n_sub, n_samples, err_bound, out)
@@ -391,12 +407,12 @@ def simulate_runs(
             _loops.nonlinear_range(0, n, *args)
 
     each = n // runs
-    return [_result(model, out, slice(r * each, (r + 1) * each), n_samples, sample_rate, step, params, record_states, record_rotors)
-            for r in range(runs)]  # fmt: skip
+    return [_result(model, out, slice(r * each, (r + 1) * each), n_samples, sample_rate, step, order, params, record_states,
+                    record_rotors) for r in range(runs)]  # fmt: skip
 
 
-def _result(model: Model, out: _kernels.Outputs, drones: slice, n_samples: int, sample_rate: float, step: float, params: QuadParams,
-            record_states: bool, record_rotors: bool) -> FlightResult:  # fmt: skip
+def _result(model: Model, out: _kernels.Outputs, drones: slice, n_samples: int, sample_rate: float, step: float, order: int,
+            params: QuadParams, record_states: bool, record_rotors: bool) -> FlightResult:  # fmt: skip
     """The flight of the drones ``drones`` of a loop's outputs (all of them: views of its arrays;
     a run of several: copies), its data ending at its own first divergence."""
     whole = drones.start == 0 and drones.stop == out.acc.shape[0]
@@ -447,6 +463,7 @@ def _result(model: Model, out: _kernels.Outputs, drones: slice, n_samples: int, 
         saturated_fraction=acc[:, _kernels.ACC_SATURATED] / np.maximum(flown, 1),
         rotor_limit=params.omega_limit,
         step=step,
+        order=order,
         sample_rate=float(sample_rate),
         diverged_at=diverged_at,
         diverged_drones=bad,

@@ -100,6 +100,53 @@ def test_nonlinear_fixed_step_agrees_with_tight_solve_ivp(poles, start, tol):
         assert att_err < tol, att_err  # rad
 
 
+def test_an_estimators_third_order_steps_agree_with_a_tight_solve_ivp_of_the_hybrid_system():
+    """A Kalman filter measuring at every 10 ms sample forces 10 ms steps, 4x shorter than accuracy
+    asks (h·max|p| = 0.025 ≤ RK3_STEP_TIMES_POLE): the loop takes Kutta's third-order steps there.
+    Reference: solve_ivp (DOP853, tolerance 1e-11) of plant and estimate between measurements (the
+    estimate predicted by the hover model, eq. 27, driven by the commanded input), the jump
+    x̂ += K (x[outputs] + v − x̂[outputs]) at each; they agree to the RK4 test's 1e-5 m (measured
+    0.9e-6 and 1.2e-6 m)."""
+    from quadcore.sensing import design_estimator, measurement_noise, parse_sensing
+    from quadcore.simulate import RK3_STEP_TIMES_POLE
+
+    sc = _scenario(n_drones=2, start=Start(kind="reference"), duration=5.0, sample_rate=100.0)
+    est = design_estimator(parse_sensing({"estimator": {"kind": "kalman"}, "noise": {"position": 0.02, "angles": 0.01}}, "sensing"),
+                           sc.params, sc.sample_rate)  # fmt: skip
+    assert est is not None and est.every == 1
+    n_meas = int(round(sc.duration * sc.sample_rate))
+    v = measurement_noise(est, n_meas, sc.n_drones, seed=3)
+    res = _fly(sc, "nonlinear", record_states=True, estimator=est, noise=v)
+    assert res.status == "ok" and res.order == 3 and 0.01 * design(sc.poles).fastest_rate <= RK3_STEP_TIMES_POLE
+    terms, lag, s0 = prepare(sc)
+    gains, phys = design(sc.poles).gain_vector, physics_vector(sc.params)
+    mix, mix_inv = sc.params.mixer(), sc.params.mixer_inverse()
+    lin = hover_linearization(sc.params)
+    K, outputs = est.gain, list(est.outputs)
+    for j in range(sc.n_drones):
+
+        def f(t, y, j=j):
+            x, xh = y[:12], y[12:]
+            ref = evaluate(terms, np.array([t]), lag)[0, j]
+            e, u, w2, ds = np.empty(12), np.empty(4), np.empty(4), np.empty(12)
+            _kernels.errors_from_state(xh, ref, sc.params.g, e)  # the controller sees the estimate
+            _kernels.input_law(e, ref, gains, phys, u)
+            _kernels.rotor_command(u, phys, mix_inv, w2)
+            _kernels.nonlinear_rhs(x, np.clip(w2, 0.0, sc.params.omega_limit**2), phys, mix, ds)
+            return np.concatenate([ds, lin.A @ xh + lin.B @ u])
+
+        y = np.concatenate([s0[j], s0[j]])
+        worst = 0.0
+        for k in range(len(res.t) - 1):
+            sol = solve_ivp(f, (res.t[k], res.t[k + 1]), y, rtol=1e-11, atol=1e-11, method="DOP853")
+            assert sol.success
+            y = sol.y[:, -1]
+            worst = max(worst, float(np.abs(res.states[k + 1, j] - y[:12])[[0, 2, 4]].max()))
+            if k + 1 < len(res.t) - 1:  # the measurement at sample k + 1 (recorded before it)
+                y[12:] += K @ (y[outputs] + v[k, j] - y[12 + np.array(outputs)])
+        assert worst < 1e-5, worst  # m
+
+
 @pytest.mark.parametrize("model", ["linear", "nonlinear"])
 def test_vectorised_equals_one_drone_at_a_time(model):
     sc = _scenario(n_drones=5)
