@@ -303,23 +303,24 @@ def _fly(scenario: Scenario, ctl: ControllerDesign, pl: Plan | None, runs: int, 
     def noise_of(chunk: range) -> np.ndarray | None:
         return None if est is None else np.concatenate([measurement_noise(est, n_meas, n, scenario.sensing.seed + r) for r in chunk], axis=1)
 
-    # each chunk's noise is drawn on the flights' pool while its wind is made here (both release
-    # Python's lock: a 100 Hz Kalman flight's 252,000 normal draws took 3.6 ms of its 48)
-    noise_made = beside(noise_of, range(0, min(per, runs)))
+    # the chunks of runs, each with its runs' wind and noise made for it (memory: one chunk's wind,
+    # two chunks' noise); a chunk's noise is drawn on the flights' pool while its wind is made here (both
+    # release Python's lock: a 100 Hz Kalman flight's 252,000 normal draws took 3.6 ms of its 48)
+    chunks = [range(r0, min(r0 + per, runs)) for r0 in range(0, runs, per)]
+    noise_made = beside(noise_of, chunks[0])
     air = airflow(scenario, terms, lag, pl)
     first: FlightResult | None = None
-    for r0 in range(0, runs, per):
-        m = min(per, runs - r0)
+    for i_chunk, chunk in enumerate(chunks):
+        m = len(chunk)
         t_m, l_m = _stacked(terms, lag, n, phases, m) if m > 1 else (terms, lag)
-        chunk = range(r0, r0 + m)  # these runs' wind and noise, made for them (memory: one chunk's wind, two chunks' noise)
         wind = None
         if air is not None:
             wind = np.empty((scenario.n_samples, m * n, 3))
             for i, seed_offset in enumerate(chunk):
                 air.sample(seed_offset, out=wind[:, i * n : (i + 1) * n])
         noise = noise_made.result()
-        if r0 + m < runs:
-            noise_made = beside(noise_of, range(r0 + m, min(r0 + m + per, runs)))
+        if i_chunk + 1 < len(chunks):
+            noise_made = beside(noise_of, chunks[i_chunk + 1])
         flown = simulate_runs(
             model=scenario.model, params=scenario.params, design=ctl, terms=t_m, lag=l_m,
             start_states=np.concatenate([s0] * m) if m > 1 else s0, duration=scenario.duration, sample_rate=scenario.sample_rate,

@@ -194,7 +194,7 @@ _here = threading.local()  # .alone: this thread's flights stay in it (``flights
 def flights_in_this_thread() -> Iterator[None]:
     """The flights inside fly in the calling thread alone, not on the pool: a sweep's worker (the
     sweep spreads its flights over the cores already, and its threads may run at a lower priority)."""
-    before = getattr(_here, "alone", False)
+    before = _alone()
     _here.alone = True
     try:
         yield
@@ -202,9 +202,14 @@ def flights_in_this_thread() -> Iterator[None]:
         _here.alone = before
 
 
+def _alone() -> bool:
+    """Inside :func:`flights_in_this_thread`."""
+    return getattr(_here, "alone", False)
+
+
 def _parallel_pays(work: int, model: Model, runs: int) -> bool:
     """Fly in chunks on the pool: runs (many drones, a chunk of runs at most), or enough work."""
-    if getattr(_here, "alone", False):
+    if _alone():
         return False
     return runs > 1 or (PARALLEL and work >= PARALLEL_MIN_WORK[model.value])
 
@@ -221,7 +226,7 @@ def beside(fn: Callable[..., Any], *args: Any) -> Future:
     """``fn(*args)`` on the flights' pool while the caller goes on (work that releases Python's lock,
     such as a flight's measurement noise while its wind is made); in the calling thread, done,
     inside :func:`flights_in_this_thread`."""
-    if getattr(_here, "alone", False) or not PARALLEL:
+    if _alone() or not PARALLEL:
         done: Future = Future()
         done.set_result(fn(*args))
         return done
