@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from . import _kernels, _loops
+from . import _kernels, _lanes, _loops
 from .controller import FEEDFORWARDS, ControllerDesign
 from .errors import InputError
 from .model import physics_vector
@@ -182,6 +182,9 @@ def planned(refs: _kernels.Refs, t: np.ndarray) -> np.ndarray:
 PARALLEL_MIN_WORK = {"linear": 400_000, "nonlinear": 30_000}
 THREADS = os.cpu_count() or 1
 PARALLEL = os.environ.get("QUADCORE_PARALLEL", "1") != "0" and THREADS > 1
+# an estimator's flight with a step a sample flies in blocks of drones vectorised over them
+# (``_lanes``: the same flights bit for bit); False: the scalar loop (the tests compare the two)
+LANES = True
 CHUNKS = 2 * THREADS  # drone chunks handed to the threads (20 runs x 21 drones: 4 chunks 400-420 ms, 16 chunks 450-530 ms)
 _pool: ThreadPoolExecutor | None = None
 _pool_lock = threading.Lock()
@@ -405,11 +408,22 @@ def simulate_runs(
                 law = law._replace(est=np.full((1, 1), 3.0))
         start_err = float(np.max(np.linalg.norm(ref0[:, :3, 0] - s0[:, [0, 2, 4]], axis=1)))
         err_bound = max(1000.0, 10.0 * start_err)
-        args = (refs, law, s0, dt, per_step, n_sub, n_samples, err_bound, out)
-        if _parallel_pays(n * n_samples * 4 // per_step, model, runs):
-            _in_chunks(lambda j0, j1: _loops.nonlinear_range(j0, j1, *args), n)
+        if estimator is not None and per_step == 1 and n_sub == 1 and feedforward != "flat" and LANES:
+
+            def fly(j0: int, j1: int) -> None:  # in blocks of at most LANES drones, as even as may be
+                blocks = -(-(j1 - j0) // _lanes.LANES)
+                for b in range(blocks):
+                    b0, b1 = j0 + b * (j1 - j0) // blocks, j0 + (b + 1) * (j1 - j0) // blocks
+                    _lanes.estimator_block(b0, b1, refs, law, s0, dt, n_samples, err_bound, out)
         else:
-            _loops.nonlinear_range(0, n, *args)
+
+            def fly(j0: int, j1: int) -> None:
+                _loops.nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_bound, out)
+
+        if _parallel_pays(n * n_samples * 4 // per_step, model, runs):
+            _in_chunks(fly, n)
+        else:
+            fly(0, n)
 
     each = n // runs
     return [_result(model, out, slice(r * each, (r + 1) * each), n_samples, sample_rate, step, order, params, record_states,

@@ -1,0 +1,538 @@
+"""The nonlinear loop of an estimator's flight, vectorised over drones (numba).
+
+An estimator that measures at every sample forces one integrator step a sample (its estimate
+jumps there), three or four right-hand sides of 24 or 28 numbers each: the flights the scalar
+loop (``_loops.nonlinear_range``) is slowest at. Here a block of drones is held as structure of
+arrays, (quantity, drone), as in ``_loops.linear_block``, so that the arithmetic of the
+controller, the rotors, the Newton–Euler model and the estimate runs over drones in SIMD lanes;
+only the libm calls (the attitude's sines and cosines, the references) stay one drone at a time,
+in loops of their own. Every operation is the scalar loop's, in its order, on the same libm: the
+flights are the scalar loop's bit for bit (tested), and so are its rare paths, taken one drone at
+a time by the scalar code itself: a step in which a rotor saturates is redone in ``REFINE``
+pieces, and a drone that diverges stops there.
+
+Taken where the scalar loop would take one step a sample (``per_step`` = ``n_sub`` = 1) with hover
+feedforward; flat feedforward's per-drone inversion, and flights with coarser steps, keep the
+scalar loop.
+
+A block's arrays are flat, ``A[row * LANES + q]`` for lane q, so that every row sits at a distance
+from the others known when compiling: LLVM then proves the rows of different arrays apart with
+one runtime check per pair of arrays (with rows a runtime shape apart it needed one per pair of
+rows, gave up, and left the loops scalar: 36 against 14 ns a drone for the controller, in one
+process). State rows: the estimate x̂ (``EST``), the state x (``STATE``), the error integrals
+(``INTEGRALS``, with integral action): not the scalar state's order (x, ∫e, x̂), which puts x̂ at
+a row that depends on the option. Reference rows: ``5 c + d`` for channel c's derivative d,
+then the wind (``WIND``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+from numba.extending import overload
+
+from ._kernels import (
+    ACC_SATURATED,
+    ACC_STOPPED,
+    ACC_TILT,
+    ACC_TILT_SAMPLE,
+    ACC_TOP_W2,
+    INLINE,
+    JIT,
+    _on,
+    keep_alive,
+    law_inputs,
+    uncounted,
+    uncounted_each,
+)
+from ._loops import REFINE, _ref, _reset, _rhs_call, _rk4, measurement_due, rk3_on
+
+LANES = 64  # drones flown together (per-call costs are shared by them; a block's arrays ~0.1 MB stay in L2)
+L = LANES
+EST, STATE, INTEGRALS = 0, 12, 24  # the state rows (see above)
+WIND = 20  # the reference rows 20-22: the wind at that time
+
+
+def integrals_of(S, q, integral):  # pragma: no cover - compiled via its overload
+    """Lane q's error integrals (zeros without integral action)."""
+    raise NotImplementedError
+
+
+@overload(integrals_of, inline="always")
+def _integrals_of(S, q, integral):
+    if not _on(integral):
+        return lambda S, q, integral: (0.0, 0.0, 0.0, 0.0)
+    return lambda S, q, integral: (S[(INTEGRALS + 0) * L + q], S[(INTEGRALS + 1) * L + q], S[(INTEGRALS + 2) * L + q],
+                                   S[(INTEGRALS + 3) * L + q])  # fmt: skip
+
+
+@nb.njit(**INLINE)
+def _numbers(a):
+    """The 16 entries of a (4, 4) array, row by row, as numbers (not reads of an array that a
+    loop's stores might alias, which would keep the loop scalar)."""
+    return (a[0, 0], a[0, 1], a[0, 2], a[0, 3], a[1, 0], a[1, 1], a[1, 2], a[1, 3],
+            a[2, 0], a[2, 1], a[2, 2], a[2, 3], a[3, 0], a[3, 1], a[3, 2], a[3, 3])  # fmt: skip
+
+
+@nb.njit(**INLINE)
+def _row_of(i, ns):
+    """The block row of scalar state index i (state of ``ns`` numbers: x, [∫e,] x̂)."""
+    if i < 12:
+        return STATE + i
+    if i < ns - 12:
+        return INTEGRALS + i - 12
+    return EST + i - (ns - 12)
+
+
+@nb.njit(**INLINE)
+def _command(w, S, R, law, U, W2):
+    """The controller (``_kernels.control_input`` on the estimate, hover feedforward) and the
+    squared rotor speeds it asks for (unclipped), lanes 0..w−1."""
+    g0, g1, g2, g3, g4, g5, g6 = law.cphys[0], law.cphys[1], law.cphys[2], law.cphys[3], law.cphys[4], law.cphys[5], law.cphys[6]
+    cp = (g0, g1, g2, g3, g4, g5, g6)
+    gn = law.gains
+    gains = (gn[0], gn[1], gn[2], gn[3], gn[4], gn[5], gn[6], gn[7], gn[8], gn[9], gn[10], gn[11], gn[12], gn[13], gn[14], gn[15])
+    mi = _numbers(law.mix_inv)
+    g = cp[0]
+    X = EST
+    for q in range(w):
+        zi = integrals_of(S, q, law.integral)
+        u0, u1, u2, u3 = law_inputs(
+            (R[0 * L + q] - S[(X + 0) * L + q], R[1 * L + q] - S[(X + 1) * L + q],
+             R[2 * L + q] - g * S[(X + 8) * L + q], R[3 * L + q] - g * S[(X + 9) * L + q]),
+            (R[5 * L + q] - S[(X + 2) * L + q], R[6 * L + q] - S[(X + 3) * L + q],
+             R[7 * L + q] + g * S[(X + 6) * L + q], R[8 * L + q] + g * S[(X + 7) * L + q]),
+            (R[10 * L + q] - S[(X + 4) * L + q], R[11 * L + q] - S[(X + 5) * L + q]),
+            (R[15 * L + q] - S[(X + 10) * L + q], R[16 * L + q] - S[(X + 11) * L + q]),
+            zi, law.integral, R[4 * L + q], R[9 * L + q], R[12 * L + q], R[17 * L + q], gains, cp,
+        )  # fmt: skip
+        U[0 * L + q] = u0
+        U[1 * L + q] = u1
+        U[2 * L + q] = u2
+        U[3 * L + q] = u3
+        thrust = cp[1] * cp[0] + u0
+        W2[0 * L + q] = mi[0] * thrust + mi[1] * u1 + mi[2] * u2 + mi[3] * u3
+        W2[1 * L + q] = mi[4] * thrust + mi[5] * u1 + mi[6] * u2 + mi[7] * u3
+        W2[2 * L + q] = mi[8] * thrust + mi[9] * u1 + mi[10] * u2 + mi[11] * u3
+        W2[3 * L + q] = mi[12] * thrust + mi[13] * u1 + mi[14] * u2 + mi[15] * u3
+
+
+@nb.njit(**INLINE)
+def _rhs(w, ns, S, R, law, CS, U, W2, SAT, D):
+    """``_kernels.closed_loop_rhs`` of lanes 0..w−1: D = dS/dt; SAT[q] set to 1 where a rotor of
+    lane q saturated (left as it was elsewhere)."""
+    _command(w, S, R, law, U, W2)
+    X = STATE
+    for q in range(w):  # libm, one drone at a time (no vector sin and cos here)
+        a = S[(X + 6) * L + q]
+        CS[0 * L + q] = math.cos(a)
+        CS[1 * L + q] = math.sin(a)
+        a = S[(X + 8) * L + q]
+        CS[2 * L + q] = math.cos(a)
+        CS[3 * L + q] = math.sin(a)
+        a = S[(X + 10) * L + q]
+        CS[4 * L + q] = math.cos(a)
+        CS[5 * L + q] = math.sin(a)
+    ph = law.phys
+    g, m, Ixx, Iyy, Izz, IM = ph[0], ph[1], ph[2], ph[3], ph[4], ph[5]
+    wmax2 = ph[6] * ph[6]
+    mix = _numbers(law.mix)
+    for q in range(w):
+        sat = False
+        w0, w1, w2, w3 = W2[0 * L + q], W2[1 * L + q], W2[2 * L + q], W2[3 * L + q]
+        if w0 < 0.0:
+            w0, sat = 0.0, True
+        elif w0 > wmax2:
+            w0, sat = wmax2, True
+        if w1 < 0.0:
+            w1, sat = 0.0, True
+        elif w1 > wmax2:
+            w1, sat = wmax2, True
+        if w2 < 0.0:
+            w2, sat = 0.0, True
+        elif w2 > wmax2:
+            w2, sat = wmax2, True
+        if w3 < 0.0:
+            w3, sat = 0.0, True
+        elif w3 > wmax2:
+            w3, sat = wmax2, True
+        SAT[q] = 1.0 if sat else SAT[q]  # (a store each lane: a conditional one is not vectorised)
+        # _kernels.nonlinear_rhs, operation for operation
+        T = mix[0] * w0 + mix[1] * w1 + mix[2] * w2 + mix[3] * w3
+        tphi = mix[4] * w0 + mix[5] * w1 + mix[6] * w2 + mix[7] * w3
+        tth = mix[8] * w0 + mix[9] * w1 + mix[10] * w2 + mix[11] * w3
+        tpsi = mix[12] * w0 + mix[13] * w1 + mix[14] * w2 + mix[15] * w3
+        om_gamma = math.sqrt(w0) - math.sqrt(w1) + math.sqrt(w2) - math.sqrt(w3)
+        dphi, dth, dpsi = S[(X + 7) * L + q], S[(X + 9) * L + q], S[(X + 11) * L + q]
+        cf, sf, ct, st = CS[0 * L + q], CS[1 * L + q], CS[2 * L + q], CS[3 * L + q]
+        cp, sp = CS[4 * L + q], CS[5 * L + q]
+        a = T / m
+        D[(X + 0) * L + q] = S[(X + 1) * L + q]
+        D[(X + 1) * L + q] = a * (cp * st * cf + sp * sf)
+        D[(X + 2) * L + q] = S[(X + 3) * L + q]
+        D[(X + 3) * L + q] = a * (sp * st * cf - cp * sf)
+        D[(X + 4) * L + q] = S[(X + 5) * L + q]
+        D[(X + 5) * L + q] = a * ct * cf - g
+        p = dphi - st * dpsi
+        qq = cf * dth + ct * sf * dpsi
+        r = -sf * dth + cf * ct * dpsi
+        dp = ((Iyy - Izz) * qq * r - IM * om_gamma * qq + tphi) / Ixx
+        dq = ((Izz - Ixx) * p * r + IM * om_gamma * p + tth) / Iyy
+        dr = ((Ixx - Iyy) * p * qq + tpsi) / Izz
+        v1 = dp + ct * dth * dpsi
+        v2 = dq + sf * dphi * dth - (ct * cf * dphi - st * sf * dth) * dpsi
+        v3 = dr + cf * dphi * dth + (sf * ct * dphi + cf * st * dth) * dpsi
+        tt = st / ct
+        D[(X + 6) * L + q] = dphi
+        D[(X + 7) * L + q] = v1 + sf * tt * v2 + cf * tt * v3
+        D[(X + 8) * L + q] = dth
+        D[(X + 9) * L + q] = cf * v2 - sf * v3
+        D[(X + 10) * L + q] = dpsi
+        D[(X + 11) * L + q] = (sf * v2 + cf * v3) / ct
+    drag = law.drag
+    for c in range(3):  # translational drag −(D/m)(v − w), skipped without drag as in the scalar loop
+        dc = drag[c]
+        if dc != 0.0:
+            v = (X + 2 * c + 1) * L
+            for q in range(w):
+                D[v + q] -= dc * (S[v + q] - R[(WIND + c) * L + q])
+    E = EST
+    if ns == 28:  # the error integrals' rates: the estimate's errors e₁, e₅, e₉, e₁₁
+        for q in range(w):
+            D[(INTEGRALS + 0) * L + q] = R[0 * L + q] - S[(E + 0) * L + q]
+            D[(INTEGRALS + 1) * L + q] = R[5 * L + q] - S[(E + 2) * L + q]
+            D[(INTEGRALS + 2) * L + q] = R[10 * L + q] - S[(E + 4) * L + q]
+            D[(INTEGRALS + 3) * L + q] = R[15 * L + q] - S[(E + 10) * L + q]
+    c0, c1, c2, c3, c4 = law.cphys[0], law.cphys[1], law.cphys[2], law.cphys[3], law.cphys[4]
+    d0, d1, d2 = law.cdrag[0], law.cdrag[1], law.cdrag[2]
+    for q in range(w):  # _kernels.estimator_rates
+        D[(E + 0) * L + q] = S[(E + 1) * L + q]
+        D[(E + 1) * L + q] = c0 * S[(E + 8) * L + q] - d0 * S[(E + 1) * L + q]
+        D[(E + 2) * L + q] = S[(E + 3) * L + q]
+        D[(E + 3) * L + q] = -c0 * S[(E + 6) * L + q] - d1 * S[(E + 3) * L + q]
+        D[(E + 4) * L + q] = S[(E + 5) * L + q]
+        D[(E + 5) * L + q] = U[0 * L + q] / c1 - d2 * S[(E + 5) * L + q]
+        D[(E + 6) * L + q] = S[(E + 7) * L + q]
+        D[(E + 7) * L + q] = U[1 * L + q] / c2
+        D[(E + 8) * L + q] = S[(E + 9) * L + q]
+        D[(E + 9) * L + q] = U[2 * L + q] / c3
+        D[(E + 10) * L + q] = S[(E + 11) * L + q]
+        D[(E + 11) * L + q] = U[3 * L + q] / c4
+
+
+@nb.njit(**INLINE)
+def _to_lane(ref, R, q):
+    """A scalar loop's ``ref`` (9, 5; the wind in row 8) into lane q of a reference block."""
+    for c in range(4):
+        for d in range(5):
+            R[(5 * c + d) * L + q] = ref[c, d]
+    for c in range(3):
+        R[(WIND + c) * L + q] = ref[8, c]
+
+
+def references(w, j0, refs, alive, t0, h, cs, ref, TAU, CSK, RM, R1):  # pragma: no cover - compiled via its overload
+    """The references of the live lanes at their τ + h/2 and τ + h, τ = t₀ − lag (the scalar loop's
+    t₀ + q·h − lag of its only sub-step, q = 0), into RM and R1 with the wind then."""
+    raise NotImplementedError
+
+
+@overload(references, inline="always")
+def _references(w, j0, refs, alive, t0, h, cs, ref, TAU, CSK, RM, R1):
+    if _on(refs.types[refs.fields.index("sched")]):  # a plan's blends: the scalar loop's own, drone by drone
+
+        def planned(w, j0, refs, alive, t0, h, cs, ref, TAU, CSK, RM, R1):
+            for q in range(w):
+                if alive[q]:
+                    ts = t0 - refs.lag[j0 + q]
+                    _to_lane(_ref(refs, j0 + q, ts + 0.5 * h, cs, ref), RM, q)
+                    _to_lane(_ref(refs, j0 + q, ts + h, cs, ref), R1, q)
+
+        return planned
+
+    def terms(w, j0, refs, alive, t0, h, cs, ref, TAU, CSK, RM, R1):
+        lag = refs.lag
+        for q in range(w):
+            TAU[q] = (t0 - lag[j0 + q]) + 0.5 * h
+        _terms_at(w, j0, refs, TAU, CSK, RM)
+        for q in range(w):
+            TAU[q] = (t0 - lag[j0 + q]) + h
+        _terms_at(w, j0, refs, TAU, CSK, R1)
+
+    return terms
+
+
+@nb.njit(**INLINE)
+def _terms_at(w, j0, refs, TAU, CSK, R):
+    """``_kernels.reference_at`` and ``wind_into`` of each lane q at TAU[q], over lanes: the same sums
+    in the same order (a term whose amplitudes are both zero is skipped, as there)."""
+    poly, ca, sa, freqs = refs.poly, refs.cos_amp, refs.sin_amp, refs.freqs
+    K = freqs.shape[0]
+    for kk in range(K):  # libm, lane by lane
+        f = freqs[kk]
+        for q in range(w):
+            x = f * TAU[q]
+            CSK[2 * kk * L + q] = math.cos(x)
+            CSK[(2 * kk + 1) * L + q] = math.sin(x)
+    for c in range(4):
+        r0, r1, r2, r3, r4 = (5 * c) * L, (5 * c + 1) * L, (5 * c + 2) * L, (5 * c + 3) * L, (5 * c + 4) * L
+        for q in range(w):
+            j = j0 + q
+            R[r0 + q] = poly[j, c, 0] + poly[j, c, 1] * TAU[q]
+            R[r1 + q] = poly[j, c, 1]
+            R[r2 + q] = 0.0
+            R[r3 + q] = 0.0
+            R[r4 + q] = 0.0
+        for kk in range(K):
+            wk = freqs[kk]
+            w2 = wk * wk
+            for q in range(w):
+                j = j0 + q
+                a = ca[j, c, kk]
+                b = sa[j, c, kk]
+                cw = CSK[2 * kk * L + q]
+                sw = CSK[(2 * kk + 1) * L + q]
+                v0 = a * cw + b * sw
+                v1 = b * cw - a * sw
+                on = not (a == 0.0 and b == 0.0)
+                R[r0 + q] = R[r0 + q] + v0 if on else R[r0 + q]
+                R[r1 + q] = R[r1 + q] + wk * v1 if on else R[r1 + q]
+                R[r2 + q] = R[r2 + q] - w2 * v0 if on else R[r2 + q]
+                R[r3 + q] = R[r3 + q] - w2 * wk * v1 if on else R[r3 + q]
+                R[r4 + q] = R[r4 + q] + w2 * w2 * v0 if on else R[r4 + q]
+    wind, lag = refs.wind, refs.lag
+    if wind.shape[0] < 2:
+        for c in range(3):
+            for q in range(w):
+                R[(WIND + c) * L + q] = 0.0
+        return
+    last = wind.shape[0] - 1
+    for q in range(w):  # _kernels.wind_sample at t = τ + lag
+        j = j0 + q
+        x = (TAU[q] + lag[j]) * refs.wrate
+        if x <= 0.0:
+            k, f = 0, 0.0
+        elif x >= last:
+            k, f = last - 1, 1.0
+        else:
+            k = int(x)
+            f = x - k
+        for c in range(3):
+            R[(WIND + c) * L + q] = wind[k, j, c] + f * (wind[k + 1, j, c] - wind[k, j, c])
+
+
+@nb.njit(**INLINE)
+def _record(k, j0, w, S, R, law, alive, U, W2, out):
+    """Sample k of the live lanes (``_loops._record`` for each): outputs and accumulators."""
+    _command(w, S, R, law, U, W2)
+    acc = out.acc
+    wmax2 = law.phys[6] * law.phys[6]
+    X = STATE
+    for q in range(w):
+        if not alive[q]:
+            continue
+        j = j0 + q
+        sat = False
+        top = 0.0
+        for i in range(4):
+            v = W2[i * L + q]
+            if v < 0.0 or v > wmax2:
+                sat = True
+            if v > top:
+                top = v
+        if sat:
+            acc[j, ACC_SATURATED] += 1.0
+        if top > acc[j, ACC_TOP_W2]:
+            acc[j, ACC_TOP_W2] = top
+        for c in range(3):
+            out.ref[k, j, c] = R[5 * c * L + q]
+        phi, th = S[(X + 6) * L + q], S[(X + 8) * L + q]
+        out.pos[k, j, 0] = S[(X + 0) * L + q]
+        out.pos[k, j, 1] = S[(X + 2) * L + q]
+        out.pos[k, j, 2] = S[(X + 4) * L + q]
+        out.att[k, j, 0] = phi
+        out.att[k, j, 1] = th
+        out.att[k, j, 2] = S[(X + 10) * L + q]
+        if out.state.shape[0] > 1:
+            for i in range(12):
+                out.state[k, j, i] = S[(X + i) * L + q]
+        if out.rotor.shape[0] > 1:
+            for i in range(4):
+                out.rotor[k, j, i] = math.sqrt(min(max(W2[i * L + q], 0.0), wmax2))
+        if out.est.shape[0] > 1:
+            for i in range(12):
+                out.est[k, j, i] = S[(EST + i) * L + q]
+        r2 = phi * phi + th * th
+        if r2 > acc[j, ACC_TILT] * acc[j, ACC_TILT]:
+            tilt = math.acos(min(1.0, max(-1.0, math.cos(phi) * math.cos(th))))
+            if tilt > acc[j, ACC_TILT]:
+                acc[j, ACC_TILT] = tilt
+                acc[j, ACC_TILT_SAMPLE] = k
+
+
+@nb.njit(**INLINE)
+def _measure(w, S, noise, m, j0, law, RES, ACC):
+    """``_kernels.measure`` of lanes 0..w−1 at measurement m: x̂ += K (C x + v − C x̂), each lane's
+    sums in the scalar loop's order (``ACC`` a row of scratch)."""
+    idx, K = law.est_idx, law.est_gain
+    ny = idx.shape[0]
+    for r in range(ny):
+        i = max(idx[r], 0)  # (never negative, but LLVM does not know it: it would wrap each lane's index)
+        a, b = (STATE + i) * L, (EST + i) * L
+        for q in range(w):
+            RES[r * L + q] = S[a + q] + noise[m, j0 + q, r] - S[b + q]
+    for i in range(12):
+        for q in range(w):
+            ACC[q] = 0.0
+        for r in range(ny):
+            k = K[i, r]
+            for q in range(w):
+                ACC[q] += k * RES[r * L + q]
+        for q in range(w):
+            S[(EST + i) * L + q] += ACC[q]
+
+
+@nb.njit(**JIT)
+def _refined(j, q, ns, S, SN, R1, refs, law, ts, h, cs, s, k1, snew, stages, tmp, e, u, w2, wk, rm, r1, rq):
+    """Lane q's step redone as the scalar loop does where a rotor saturated inside it: ``REFINE``
+    RK pieces of drone j by the scalar code, into SN; R1 gets the reference the scalar loop ends on."""
+    for i in range(ns):
+        s[i] = S[_row_of(i, ns) * L + q]
+    hr = h / REFINE
+    for r in range(REFINE):
+        tr = ts + r * hr
+        _rhs_call(s, _ref(refs, j, tr, cs, rq), law, e, u, w2, wk, k1)
+        _ref(refs, j, tr + 0.5 * hr, cs, rm)
+        _ref(refs, j, tr + hr, cs, r1)
+        _rk4(hr, s, k1, law, rm, r1, e, u, w2, wk, stages, tmp, snew)
+        for i in range(ns):
+            s[i] = snew[i]
+    for i in range(ns):
+        SN[_row_of(i, ns) * L + q] = s[i]
+    _to_lane(r1, R1, q)
+
+
+@nb.njit(**JIT)
+def estimator_block(j0, j1, refs, law, s0, dt, n_samples, err_bound, out):
+    """``_loops.nonlinear_range`` with ``per_step`` = ``n_sub`` = 1 (one RK4 or, where ``rk3_on``,
+    Kutta third-order step a sample) for an estimator's flight with hover feedforward, drones
+    j0..j1 (at most ``LANES``) as one block: the same flights, bit for bit."""
+    refs, law = uncounted(refs), uncounted(law)
+    w = j1 - j0
+    ns = s0.shape[1]
+    K = refs.freqs.shape[0]
+    h = dt
+    n = ns * L
+    S = np.zeros(n)
+    SN = np.zeros(n)
+    F = np.zeros(n)
+    TMP = np.zeros(n)
+    K2 = np.zeros(n)
+    K3 = np.zeros(n)
+    K4 = np.zeros(n)
+    RM = np.zeros(23 * L)
+    R1 = np.zeros(23 * L)
+    CS = np.empty(6 * L)
+    U = np.empty(4 * L)
+    W2 = np.empty(4 * L)
+    SAT = np.empty(L)
+    FIN = np.empty(L)
+    TAU = np.empty(L)
+    CSK = np.empty(2 * K * L)
+    RES = np.empty(max(law.est_idx.shape[0], 1) * L)
+    alive = np.empty(L, dtype=np.bool_)
+    # one drone's working arrays, for the references and the scalar loop's rare paths
+    s = np.empty(ns)
+    k1 = np.empty(ns)
+    snew = np.empty(ns)
+    stages = np.empty((3, ns))
+    tmp = np.empty(ns)
+    wk = np.empty(16)
+    e = np.empty(12)
+    u = np.empty(4)
+    w2 = np.empty(4)
+    cs = np.empty((1, K, 2))
+    ref = np.empty((9, 5))
+    rm = np.empty((9, 5))
+    r1 = np.empty((9, 5))
+    rq = np.empty((9, 5))
+    held = (S, SN, F, TMP, K2, K3, K4, RM, R1, CS, U, W2, SAT, FIN, TAU, CSK, RES, s, k1, snew, stages, tmp, wk, e, u, w2, cs, ref, rm, r1, rq)
+    S, SN, F, TMP, K2, K3, K4, RM, R1, CS, U, W2, SAT, FIN, TAU, CSK, RES, s, k1, snew, stages, tmp, wk, e, u, w2, cs, ref, rm, r1, rq = uncounted_each(held)
+    _reset(out.acc, j0, j1)
+    for q in range(w):
+        j = j0 + q
+        alive[q] = True
+        _to_lane(_ref(refs, j, -refs.lag[j], cs, ref), R1, q)
+        for i in range(ns):
+            S[_row_of(i, ns) * L + q] = s0[j, i]
+    rk3 = rk3_on(law)
+    n_stages = 2 if rk3 else 3
+    n_macro = n_samples - 1
+    X = STATE
+    for step in range(-1, n_macro):  # step −1: the start's sample and first stage
+        if step >= 0:
+            t0 = step * h
+            references(w, j0, refs, alive, t0, h, cs, ref, TAU, CSK, RM, R1)
+            for q in range(w):
+                SAT[q] = 0.0
+            # _loops._rk4's stages (k1 = F) over the whole arrays, from one call site of the right-hand
+            # side (inlined: its calls cost a quarter of the loop in passing ``law``'s 15 arrays);
+            # the loops run from index 0 (LLVM then knows the indices are never negative: from i·L it
+            # wrapped them lane by lane in gathers and scatters, a third of the loop)
+            for st in range(n_stages):
+                if st == 0:
+                    for q in range(n):  # (the lanes past w hold zeros)
+                        TMP[q] = S[q] + 0.5 * h * F[q]
+                elif rk3:
+                    for q in range(n):
+                        TMP[q] = S[q] + h * (2.0 * K2[q] - F[q])
+                elif st == 1:
+                    for q in range(n):
+                        TMP[q] = S[q] + 0.5 * h * K2[q]
+                else:
+                    for q in range(n):
+                        TMP[q] = S[q] + h * K3[q]
+                _rhs(w, ns, TMP, R1 if st == n_stages - 1 else RM, law, CS, U, W2, SAT, K2 if st == 0 else K3 if st == 1 else K4)
+            if rk3:
+                for q in range(n):
+                    SN[q] = S[q] + h / 6.0 * (F[q] + 4.0 * K2[q] + K3[q])
+            else:
+                for q in range(n):
+                    SN[q] = S[q] + h / 6.0 * (F[q] + 2.0 * K2[q] + 2.0 * K3[q] + K4[q])
+            # x·0 is 0 for finite x and NaN otherwise: a lane's sum of them is 0 where its state is finite
+            for q in range(w):
+                FIN[q] = 0.0
+            for i in range(ns):
+                for q in range(w):
+                    FIN[q] += SN[i * L + q] * 0.0
+            for q in range(w):
+                if not alive[q]:
+                    continue
+                j = j0 + q
+                if SAT[q] != 0.0:  # a rotor hit its limit inside the step
+                    _refined(j, q, ns, S, SN, R1, refs, law, t0 - refs.lag[j], h, cs, s, k1, snew, stages, tmp, e, u, w2, wk, rm, r1, rq)
+                    FIN[q] = 0.0
+                    for i in range(ns):
+                        FIN[q] += SN[i * L + q] * 0.0
+                dx = R1[0 * L + q] - SN[(X + 0) * L + q]
+                dy = R1[5 * L + q] - SN[(X + 2) * L + q]
+                dz = R1[10 * L + q] - SN[(X + 4) * L + q]
+                phi, th = SN[(X + 6) * L + q], SN[(X + 8) * L + q]
+                if (
+                    FIN[q] != 0.0
+                    or abs(th) > 1.45
+                    or (abs(phi) > 1.5 and math.cos(phi) * math.cos(th) <= 0.0)
+                    or dx * dx + dy * dy + dz * dz > err_bound * err_bound
+                ):
+                    alive[q] = False
+                    out.acc[j, ACC_STOPPED] = step + 1
+                    for i in range(ns):  # it flies on harmlessly in its lane, from its start, unrecorded
+                        SN[_row_of(i, ns) * L + q] = s0[j, i]
+            S, SN = SN, S
+        m = measurement_due(law, step, 1, n_macro) if step >= 0 else -1
+        _record(step + 1, j0, w, S, R1, law, alive, U, W2, out)
+        if m >= 0:  # recorded with the estimate before it, then x̂ corrected
+            _measure(w, S, refs.noise, m, j0, law, RES, FIN)
+        _rhs(w, ns, S, R1, law, CS, U, W2, SAT, F)  # the next step's first stage
+    keep_alive(held)
