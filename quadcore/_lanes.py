@@ -263,7 +263,7 @@ def _references(w, j0, refs, alive, t0, h, cs, ref, TAU, CSK, RM, R1):
     return terms
 
 
-@nb.njit(**INLINE)
+@nb.njit(**JIT)
 def _terms_at(w, j0, refs, TAU, CSK, R):
     """``_kernels.reference_at`` and ``wind_into`` of each lane q at TAU[q], over lanes: the same sums
     in the same order (a term whose amplitudes are both zero is skipped, as there)."""
@@ -322,7 +322,7 @@ def _terms_at(w, j0, refs, TAU, CSK, R):
             R[(WIND + c) * L + q] = wind[k, j, c] + f * (wind[k + 1, j, c] - wind[k, j, c])
 
 
-@nb.njit(**INLINE)
+@nb.njit(**JIT)
 def _record(k, j0, w, S, R, law, alive, U, W2, out):
     """Sample k of the live lanes (``_loops._record`` for each): outputs and accumulators."""
     _command(w, S, R, law, U, W2)
@@ -371,7 +371,7 @@ def _record(k, j0, w, S, R, law, alive, U, W2, out):
                 acc[j, ACC_TILT_SAMPLE] = k
 
 
-@nb.njit(**INLINE)
+@nb.njit(**JIT)
 def _measure(w, S, noise, m, j0, law, RES, ACC):
     """``_kernels.measure`` of lanes 0..w−1 at measurement m: x̂ += K (C x + v − C x̂), each lane's
     sums in the scalar loop's order (``ACC`` a row of scratch)."""
@@ -458,7 +458,8 @@ def estimator_block(j0, j1, refs, law, s0, dt, n_samples, err_bound, out):
     r1 = np.empty((9, 5))
     rq = np.empty((9, 5))
     held = (S, SN, F, TMP, K2, K3, K4, RM, R1, CS, U, W2, SAT, FIN, TAU, CSK, RES, s, k1, snew, stages, tmp, wk, e, u, w2, cs, ref, rm, r1, rq)
-    S, SN, F, TMP, K2, K3, K4, RM, R1, CS, U, W2, SAT, FIN, TAU, CSK, RES, s, k1, snew, stages, tmp, wk, e, u, w2, cs, ref, rm, r1, rq = uncounted_each(held)
+    S, SN, F, TMP, K2, K3, K4, RM, R1, CS, U, W2, SAT, FIN, TAU, CSK, RES = uncounted_each(held[:17])
+    s, k1, snew, stages, tmp, wk, e, u, w2, cs, ref, rm, r1, rq = uncounted_each(held[17:])
     _reset(out.acc, j0, j1)
     for q in range(w):
         j = j0 + q
@@ -470,69 +471,75 @@ def estimator_block(j0, j1, refs, law, s0, dt, n_samples, err_bound, out):
     n_stages = 2 if rk3 else 3
     n_macro = n_samples - 1
     X = STATE
-    for step in range(-1, n_macro):  # step −1: the start's sample and first stage
-        if step >= 0:
-            t0 = step * h
-            references(w, j0, refs, alive, t0, h, cs, ref, TAU, CSK, RM, R1)
-            for q in range(w):
-                SAT[q] = 0.0
-            # _loops._rk4's stages (k1 = F) over the whole arrays, from one call site of the right-hand
-            # side (inlined: its calls cost a quarter of the loop in passing ``law``'s 15 arrays);
-            # the loops run from index 0 (LLVM then knows the indices are never negative: from i·L it
-            # wrapped them lane by lane in gathers and scatters, a third of the loop)
-            for st in range(n_stages):
-                if st == 0:
-                    for q in range(n):  # (the lanes past w hold zeros)
-                        TMP[q] = S[q] + 0.5 * h * F[q]
-                elif rk3:
-                    for q in range(n):
-                        TMP[q] = S[q] + h * (2.0 * K2[q] - F[q])
-                elif st == 1:
-                    for q in range(n):
-                        TMP[q] = S[q] + 0.5 * h * K2[q]
-                else:
-                    for q in range(n):
-                        TMP[q] = S[q] + h * K3[q]
-                _rhs(w, ns, TMP, R1 if st == n_stages - 1 else RM, law, CS, U, W2, SAT, K2 if st == 0 else K3 if st == 1 else K4)
-            if rk3:
-                for q in range(n):
-                    SN[q] = S[q] + h / 6.0 * (F[q] + 4.0 * K2[q] + K3[q])
-            else:
-                for q in range(n):
-                    SN[q] = S[q] + h / 6.0 * (F[q] + 2.0 * K2[q] + 2.0 * K3[q] + K4[q])
-            # x·0 is 0 for finite x and NaN otherwise: a lane's sum of them is 0 where its state is finite
-            for q in range(w):
-                FIN[q] = 0.0
-            for i in range(ns):
+    _record(0, j0, w, S, R1, law, alive, U, W2, out)
+    for step in range(n_macro):
+        t0 = step * h
+        # the right-hand sides of a step from one site (inlined: called, each passed ``law``'s 15
+        # arrays; one site: each inlined copy costs an estimator's first flight seconds of compiling):
+        # stage 0 is f at the state the step starts from (the last step's end, after its measurement,
+        # with the reference there: RM and R1 are then made for this step), then _loops._rk4's stages
+        # over the whole arrays, from index 0 (from i·L LLVM did not see the indices were never negative
+        # and wrapped them lane by lane in gathers and scatters, a third of the loop)
+        for st in range(n_stages + 1):
+            src, rs, dst = S, R1, F
+            if st == 1:
+                references(w, j0, refs, alive, t0, h, cs, ref, TAU, CSK, RM, R1)
                 for q in range(w):
-                    FIN[q] += SN[i * L + q] * 0.0
+                    SAT[q] = 0.0  # (stage 0's saturation is the scalar loop's F's: not counted)
+                for q in range(n):  # (the lanes past w hold zeros)
+                    TMP[q] = S[q] + 0.5 * h * F[q]
+                src, rs, dst = TMP, RM, K2
+            elif st == 2 and rk3:
+                for q in range(n):
+                    TMP[q] = S[q] + h * (2.0 * K2[q] - F[q])
+                src, rs, dst = TMP, R1, K3
+            elif st == 2:
+                for q in range(n):
+                    TMP[q] = S[q] + 0.5 * h * K2[q]
+                src, rs, dst = TMP, RM, K3
+            elif st == 3:
+                for q in range(n):
+                    TMP[q] = S[q] + h * K3[q]
+                src, rs, dst = TMP, R1, K4
+            _rhs(w, ns, src, rs, law, CS, U, W2, SAT, dst)
+        if rk3:
+            for q in range(n):
+                SN[q] = S[q] + h / 6.0 * (F[q] + 4.0 * K2[q] + K3[q])
+        else:
+            for q in range(n):
+                SN[q] = S[q] + h / 6.0 * (F[q] + 2.0 * K2[q] + 2.0 * K3[q] + K4[q])
+        # x·0 is 0 for finite x and NaN otherwise: a lane's sum of them is 0 where its state is finite
+        for q in range(w):
+            FIN[q] = 0.0
+        for i in range(ns):
             for q in range(w):
-                if not alive[q]:
-                    continue
-                j = j0 + q
-                if SAT[q] != 0.0:  # a rotor hit its limit inside the step
-                    _refined(j, q, ns, S, SN, R1, refs, law, t0 - refs.lag[j], h, cs, s, k1, snew, stages, tmp, e, u, w2, wk, rm, r1, rq)
-                    FIN[q] = 0.0
-                    for i in range(ns):
-                        FIN[q] += SN[i * L + q] * 0.0
-                dx = R1[0 * L + q] - SN[(X + 0) * L + q]
-                dy = R1[5 * L + q] - SN[(X + 2) * L + q]
-                dz = R1[10 * L + q] - SN[(X + 4) * L + q]
-                phi, th = SN[(X + 6) * L + q], SN[(X + 8) * L + q]
-                if (
-                    FIN[q] != 0.0
-                    or abs(th) > 1.45
-                    or (abs(phi) > 1.5 and math.cos(phi) * math.cos(th) <= 0.0)
-                    or dx * dx + dy * dy + dz * dz > err_bound * err_bound
-                ):
-                    alive[q] = False
-                    out.acc[j, ACC_STOPPED] = step + 1
-                    for i in range(ns):  # it flies on harmlessly in its lane, from its start, unrecorded
-                        SN[_row_of(i, ns) * L + q] = s0[j, i]
-            S, SN = SN, S
-        m = measurement_due(law, step, 1, n_macro) if step >= 0 else -1
+                FIN[q] += SN[i * L + q] * 0.0
+        for q in range(w):
+            if not alive[q]:
+                continue
+            j = j0 + q
+            if SAT[q] != 0.0:  # a rotor hit its limit inside the step
+                _refined(j, q, ns, S, SN, R1, refs, law, t0 - refs.lag[j], h, cs, s, k1, snew, stages, tmp, e, u, w2, wk, rm, r1, rq)
+                FIN[q] = 0.0
+                for i in range(ns):
+                    FIN[q] += SN[i * L + q] * 0.0
+            dx = R1[0 * L + q] - SN[(X + 0) * L + q]
+            dy = R1[5 * L + q] - SN[(X + 2) * L + q]
+            dz = R1[10 * L + q] - SN[(X + 4) * L + q]
+            phi, th = SN[(X + 6) * L + q], SN[(X + 8) * L + q]
+            if (
+                FIN[q] != 0.0
+                or abs(th) > 1.45
+                or (abs(phi) > 1.5 and math.cos(phi) * math.cos(th) <= 0.0)
+                or dx * dx + dy * dy + dz * dz > err_bound * err_bound
+            ):
+                alive[q] = False
+                out.acc[j, ACC_STOPPED] = step + 1
+                for i in range(ns):  # it flies on harmlessly in its lane, from its start, unrecorded
+                    SN[_row_of(i, ns) * L + q] = s0[j, i]
+        S, SN = SN, S
         _record(step + 1, j0, w, S, R1, law, alive, U, W2, out)
+        m = measurement_due(law, step, 1, n_macro)
         if m >= 0:  # recorded with the estimate before it, then x̂ corrected
             _measure(w, S, refs.noise, m, j0, law, RES, FIN)
-        _rhs(w, ns, S, R1, law, CS, U, W2, SAT, F)  # the next step's first stage
     keep_alive(held)
