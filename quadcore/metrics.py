@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -296,8 +297,21 @@ class RunSpread:
         return tuple(out)
 
 
+class RunMeasures(NamedTuple):
+    """One run's part of the spread: its tracking errors (n_t, n) m, closest approach (m) and pair,
+    whether two drones came within the safety distance, its largest tilt (°), saturated share, divergence."""
+
+    error: np.ndarray
+    separation: float
+    pair: tuple[int, int] | None
+    close: bool
+    tilt: float
+    saturated: float
+    diverged: bool
+
+
 class SpreadBuilder:
-    """:class:`RunSpread` gathered run by run (``add``), so that a run's arrays can go once it is
+    """:class:`RunSpread` gathered run by run (``add`` of each run's ``measure``), so that a run's arrays can go once it is
     counted: memory holds one tracking error per drone and sample of every run, not every run's flight."""
 
     def __init__(self, n_samples: int, n: int, runs: int, seeds: tuple[int, ...], limits: Limits, sample_rate: float) -> None:
@@ -310,20 +324,25 @@ class SpreadBuilder:
         self.tilt: list[float] = []
         self.sat: list[float] = []
         self.diverged: list[bool] = []
-        self._flags = np.empty(n, dtype=np.int64)
 
-    def add(self, r: FlightResult) -> None:
+    def measure(self, r: FlightResult) -> RunMeasures:
+        """What the spread needs of run ``r`` (any thread: it changes nothing here)."""
+        flags = np.empty(self.n, dtype=np.int64)
+        d, _k, a, b = _loops.min_separation(r.positions, r.positions.shape[0], float(self.limits.safety_distance), flags)
+        return RunMeasures(r.tracking_error(), float(d), (int(a), int(b)) if a >= 0 else None, bool(np.any(flags >= 0)),
+                           math.degrees(float(np.max(r.max_tilt))), float(np.max(r.saturated_fraction)), not r.success)  # fmt: skip
+
+    def add(self, m: RunMeasures) -> None:
+        """The next run's :meth:`measure`."""
         i = len(self.seps)
-        e = r.tracking_error()
-        self.errs[: e.shape[0], i * self.n : (i + 1) * self.n] = e
-        self.longest = max(self.longest, e.shape[0])
-        d, _k, a, b = _loops.min_separation(r.positions, r.positions.shape[0], float(self.limits.safety_distance), self._flags)
-        self.seps.append(d)
-        self.pairs.append((int(a), int(b)) if a >= 0 else None)
-        self.close.append(bool(np.any(self._flags >= 0)))
-        self.tilt.append(math.degrees(float(np.max(r.max_tilt))))
-        self.sat.append(float(np.max(r.saturated_fraction)))
-        self.diverged.append(not r.success)
+        self.errs[: m.error.shape[0], i * self.n : (i + 1) * self.n] = m.error
+        self.longest = max(self.longest, m.error.shape[0])
+        self.seps.append(m.separation)
+        self.pairs.append(m.pair)
+        self.close.append(m.close)
+        self.tilt.append(m.tilt)
+        self.sat.append(m.saturated)
+        self.diverged.append(m.diverged)
 
     def finish(self) -> RunSpread:
         errs = self.errs[: self.longest]  # every row has a drone still flying (the longest run's)

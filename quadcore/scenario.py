@@ -30,7 +30,7 @@ from .metrics import FlightMetrics, FlightWarning, Limits, RunSpread, SpreadBuil
 from .params import QuadParams
 from .plan import FormationChange, Landing, Plan, Takeoff, build_plan, changes_schema, parse_changes
 from .sensing import Estimator, EstimatorDesign, Noise, Sensing, design_estimator, measurement_noise
-from .simulate import FlightResult, Model, Workspace, beside, simulate_runs
+from .simulate import FlightResult, Model, Workspace, beside, each_beside, simulate_runs
 from .start import Start, ground_grid
 from .tracks import DEFAULT_TRACK, KIND, NO_NORMAL, TRACKS, Circle, Track, evaluate, positions, track_from_dict, tracks_schema
 from .wind import Airflow, Environment, Turbulence
@@ -314,10 +314,9 @@ def _fly(scenario: Scenario, ctl: ControllerDesign, pl: Plan | None, runs: int, 
         m = len(chunk)
         t_m, l_m = _stacked(terms, lag, n, phases, m) if m > 1 else (terms, lag)
         wind = None
-        if air is not None:
+        if air is not None:  # each run's field on the pool (numpy's work in it releases Python's lock)
             wind = np.empty((scenario.n_samples, m * n, 3))
-            for i, seed_offset in enumerate(chunk):
-                air.sample(seed_offset, out=wind[:, i * n : (i + 1) * n])
+            each_beside([(air.sample, seed_offset, wind[:, i * n : (i + 1) * n]) for i, seed_offset in enumerate(chunk)])
         noise = noise_made.result()
         if i_chunk + 1 < len(chunks):
             noise_made = beside(noise_of, chunks[i_chunk + 1])
@@ -330,9 +329,9 @@ def _fly(scenario: Scenario, ctl: ControllerDesign, pl: Plan | None, runs: int, 
             noise=noise,
         )  # fmt: skip
         first = first or flown[0]
-        if spread is not None:
-            for r in flown:
-                spread.add(r)
+        if spread is not None:  # each run's measures on the pool, gathered in order
+            for measured in each_beside([(SpreadBuilder.measure, spread, r) for r in flown]):
+                spread.add(measured)
         del flown
     assert first is not None
     return first

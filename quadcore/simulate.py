@@ -236,6 +236,14 @@ def beside(fn: Callable[..., Any], *args: Any) -> Future:
     return _the_pool().submit(fn, *args)
 
 
+def each_beside(calls: list[tuple[Any, ...]]) -> list[Any]:
+    """``[fn(*args) for fn, *args in calls]``, the calls spread over the flights' pool when there are
+    several (in order; in the calling thread inside :func:`flights_in_this_thread`)."""
+    if len(calls) < 2:
+        return [fn(*args) for fn, *args in calls]
+    return [f.result() for f in [beside(fn, *args) for fn, *args in calls]]
+
+
 def _in_chunks(fly: Callable[[int, int], None], n: int) -> None:
     """``fly(j0, j1)`` over chunks of the n drones on a pool of threads, one per core: the compiled
     loops release Python's lock, so the chunks run in parallel (nothing to compile, unlike numba's
@@ -426,8 +434,9 @@ def simulate_runs(
             fly(0, n)
 
     each = n // runs
-    return [_result(model, out, slice(r * each, (r + 1) * each), n_samples, sample_rate, step, order, params, record_states,
-                    record_rotors) for r in range(runs)]  # fmt: skip
+    # each run's copies of its drones' columns, on the pool (copying releases Python's lock)
+    return each_beside([(_result, model, out, slice(r * each, (r + 1) * each), n_samples, sample_rate, step, order, params,
+                         record_states, record_rotors) for r in range(runs)])  # fmt: skip
 
 
 def _result(model: Model, out: _kernels.Outputs, drones: slice, n_samples: int, sample_rate: float, step: float, order: int,

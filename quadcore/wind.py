@@ -35,9 +35,10 @@ same gusts; run r of ``runs`` uses seed + r.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
@@ -145,21 +146,43 @@ def _shaping(component: str, length: float) -> tuple[np.ndarray, np.ndarray, np.
     return A, B, C
 
 
-def component_series(component: str, sigma: float, length: float, step: float, n: int, rng: np.random.Generator) -> np.ndarray:
-    """n samples, ``step`` m apart along the wind, of one Dryden component with rms ``sigma``:
-    the shaping filter's exact discretisation, started in its stationary distribution."""
+class _Filter(NamedTuple):
+    """A Dryden component's shaping filter discretised on a grid: what its series of any seed needs."""
+
+    A: np.ndarray
+    C: np.ndarray
+    Ad: np.ndarray
+    Qh: np.ndarray  # Q = Qh Qhᵀ, the covariance of the discrete noise
+    P0: np.ndarray  # P = P0 P0ᵀ, the stationary covariance the filter starts in
+
+
+@functools.lru_cache(maxsize=64)
+def _discretised(component: str, length: float, step: float) -> _Filter:
+    """The shaping filter's exact discretisation with ``step`` (the same for every seed: a scenario's
+    runs compute it once; its Lyapunov, exponential and eigen solves were half of making a field)."""
     import scipy.linalg
-    import scipy.signal
 
     A, B, C = _shaping(component, length)
     P = scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)  # the stationary state covariance
     Ad = scipy.linalg.expm(A * step)
     Q = P - Ad @ P @ Ad.T  # exact: x_{k+1} = Ad x_k + w_k keeps the covariance P
-    m = A.shape[0]
     vals, vecs = np.linalg.eigh(0.5 * (Q + Q.T))
-    Qh = vecs * np.sqrt(np.clip(vals, 0.0, None))  # Q = Qh Qhᵀ (Q may be numerically singular)
+    Qh = vecs * np.sqrt(np.clip(vals, 0.0, None))  # (Q may be numerically singular)
     vals0, vecs0 = np.linalg.eigh(P)
-    x0 = (vecs0 * np.sqrt(np.clip(vals0, 0.0, None))) @ rng.standard_normal(m)
+    arrays = (A, C, Ad, Qh, vecs0 * np.sqrt(np.clip(vals0, 0.0, None)))
+    for a in arrays:
+        a.setflags(write=False)  # shared by every call
+    return _Filter(*arrays)
+
+
+def component_series(component: str, sigma: float, length: float, step: float, n: int, rng: np.random.Generator) -> np.ndarray:
+    """n samples, ``step`` m apart along the wind, of one Dryden component with rms ``sigma``:
+    the shaping filter's exact discretisation, started in its stationary distribution."""
+    import scipy.signal
+
+    A, C, Ad, Qh, P0 = _discretised(component, length, step)
+    m = A.shape[0]
+    x0 = P0 @ rng.standard_normal(m)
     noise = Qh @ rng.standard_normal((m, n))  # w_0 … w_{n−1} (the last one is not needed)
     # y_k = C Ad^k x0 + Σ_{i<k} C Ad^{k−1−i} w_i: the sum is C adj(zI − Ad) w / det(zI − Ad),
     # rational filters with one sample of delay (scipy's lfilter, at C speed)
