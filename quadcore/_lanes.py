@@ -69,6 +69,14 @@ def _integrals_of(S, q, integral):
 
 
 @nb.njit(**INLINE)
+def _row(i):
+    """Row i's offset i·L in a block's array. ``max`` tells LLVM what it cannot see of a row computed
+    at run time, that it is never negative: else it wraps each lane's index (numba's negative
+    indexing) and the lanes' loop reads and writes them one by one in gathers and scatters."""
+    return max(i, 0) * L
+
+
+@nb.njit(**INLINE)
 def _numbers(a):
     """The 16 entries of a (4, 4) array, row by row, as numbers (not reads of an array that a
     loop's stores might alias, which would keep the loop scalar)."""
@@ -195,7 +203,7 @@ def _rhs(w, ns, S, R, law, CS, U, W2, SAT, D):
     for c in range(3):  # translational drag −(D/m)(v − w), skipped without drag as in the scalar loop
         dc = drag[c]
         if dc != 0.0:
-            v = (X + 2 * c + 1) * L
+            v = _row(X + 2 * c + 1)
             for q in range(w):
                 D[v + q] -= dc * (S[v + q] - R[(WIND + c) * L + q])
     E = EST
@@ -232,17 +240,17 @@ def _to_lane(ref, R, q):
         R[(WIND + c) * L + q] = ref[8, c]
 
 
-def references(w, j0, refs, alive, t0, h, cs, ref, TAU, CSK, RM, R1):  # pragma: no cover - compiled via its overload
+def references(w, j0, refs, alive, t0, h, cs, ref, TB, TAU, CSK, RM, R1):  # pragma: no cover - compiled via its overload
     """The references of the live lanes at their τ + h/2 and τ + h, τ = t₀ − lag (the scalar loop's
     t₀ + q·h − lag of its only sub-step, q = 0), into RM and R1 with the wind then."""
     raise NotImplementedError
 
 
 @overload(references, inline="always")
-def _references(w, j0, refs, alive, t0, h, cs, ref, TAU, CSK, RM, R1):
+def _references(w, j0, refs, alive, t0, h, cs, ref, TB, TAU, CSK, RM, R1):
     if _on(refs.types[refs.fields.index("sched")]):  # a plan's blends: the scalar loop's own, drone by drone
 
-        def planned(w, j0, refs, alive, t0, h, cs, ref, TAU, CSK, RM, R1):
+        def planned(w, j0, refs, alive, t0, h, cs, ref, TB, TAU, CSK, RM, R1):
             for q in range(w):
                 if alive[q]:
                     ts = t0 - refs.lag[j0 + q]
@@ -251,24 +259,42 @@ def _references(w, j0, refs, alive, t0, h, cs, ref, TAU, CSK, RM, R1):
 
         return planned
 
-    def terms(w, j0, refs, alive, t0, h, cs, ref, TAU, CSK, RM, R1):
-        lag = refs.lag
+    def terms(w, j0, refs, alive, t0, h, cs, ref, TB, TAU, CSK, RM, R1):
+        K = refs.freqs.shape[0]
+        wind = refs.wind[:, j0:]  # (a view from the block's first drone: its lanes' indices are never negative)
         for q in range(w):
-            TAU[q] = (t0 - lag[j0 + q]) + 0.5 * h
-        _terms_at(w, j0, refs, TAU, CSK, RM)
+            TAU[q] = (t0 - TB[q]) + 0.5 * h
+        _terms_at(w, K, TB, refs.freqs, TAU, CSK, RM)
+        _wind_at(w, wind, refs.wrate, TB, TAU, RM)
         for q in range(w):
-            TAU[q] = (t0 - lag[j0 + q]) + h
-        _terms_at(w, j0, refs, TAU, CSK, R1)
+            TAU[q] = (t0 - TB[q]) + h
+        _terms_at(w, K, TB, refs.freqs, TAU, CSK, R1)
+        _wind_at(w, wind, refs.wrate, TB, TAU, R1)
 
     return terms
 
 
 @nb.njit(**JIT)
-def _terms_at(w, j0, refs, TAU, CSK, R):
-    """``_kernels.reference_at`` and ``wind_into`` of each lane q at TAU[q], over lanes: the same sums
-    in the same order (a term whose amplitudes are both zero is skipped, as there)."""
-    poly, ca, sa, freqs = refs.poly, refs.cos_amp, refs.sin_amp, refs.freqs
-    K = freqs.shape[0]
+def terms_block(w, j0, refs, TB):
+    """The block's reference terms lane by lane, ``TB`` (9 + 8 K rows): the lags, poly[:, c, 0] and
+    poly[:, c, 1] (rows 1-4, 5-8), then the cosine and the sine amplitudes of channel c's harmonic k
+    (rows 9 + c K + k, 9 + (4 + c) K + k): the references' sums then read rows, not drones' strides."""
+    K = refs.freqs.shape[0]
+    for q in range(w):
+        j = j0 + q
+        TB[q] = refs.lag[j]
+        for c in range(4):
+            TB[(1 + c) * L + q] = refs.poly[j, c, 0]
+            TB[(5 + c) * L + q] = refs.poly[j, c, 1]
+            for kk in range(K):
+                TB[(9 + c * K + kk) * L + q] = refs.cos_amp[j, c, kk]
+                TB[(9 + (4 + c) * K + kk) * L + q] = refs.sin_amp[j, c, kk]
+
+
+@nb.njit(**JIT)
+def _terms_at(w, K, TB, freqs, TAU, CSK, R):
+    """``_kernels.reference_at`` of each lane q at TAU[q] (terms ``TB``, see :func:`terms_block`), over
+    lanes: the same sums in the same order (a term whose amplitudes are both zero is skipped, as there)."""
     for kk in range(K):  # libm, lane by lane
         f = freqs[kk]
         for q in range(w):
@@ -276,41 +302,44 @@ def _terms_at(w, j0, refs, TAU, CSK, R):
             CSK[2 * kk * L + q] = math.cos(x)
             CSK[(2 * kk + 1) * L + q] = math.sin(x)
     for c in range(4):
-        r0, r1, r2, r3, r4 = (5 * c) * L, (5 * c + 1) * L, (5 * c + 2) * L, (5 * c + 3) * L, (5 * c + 4) * L
+        r0, r1, r2, r3, r4 = _row(5 * c), _row(5 * c + 1), _row(5 * c + 2), _row(5 * c + 3), _row(5 * c + 4)
+        p0, p1 = _row(1 + c), _row(5 + c)
         for q in range(w):
-            j = j0 + q
-            R[r0 + q] = poly[j, c, 0] + poly[j, c, 1] * TAU[q]
-            R[r1 + q] = poly[j, c, 1]
+            R[r0 + q] = TB[p0 + q] + TB[p1 + q] * TAU[q]
+            R[r1 + q] = TB[p1 + q]
             R[r2 + q] = 0.0
             R[r3 + q] = 0.0
             R[r4 + q] = 0.0
         for kk in range(K):
             wk = freqs[kk]
             w2 = wk * wk
+            ia, ib, ic, js = _row(9 + c * K + kk), _row(9 + (4 + c) * K + kk), _row(2 * kk), _row(2 * kk + 1)
             for q in range(w):
-                j = j0 + q
-                a = ca[j, c, kk]
-                b = sa[j, c, kk]
-                cw = CSK[2 * kk * L + q]
-                sw = CSK[(2 * kk + 1) * L + q]
+                a = TB[ia + q]
+                b = TB[ib + q]
+                cw = CSK[ic + q]
+                sw = CSK[js + q]
                 v0 = a * cw + b * sw
                 v1 = b * cw - a * sw
-                on = not (a == 0.0 and b == 0.0)
+                on = (a != 0.0) | (b != 0.0)  # (no branch: the lanes' loop stays vectorised)
                 R[r0 + q] = R[r0 + q] + v0 if on else R[r0 + q]
                 R[r1 + q] = R[r1 + q] + wk * v1 if on else R[r1 + q]
                 R[r2 + q] = R[r2 + q] - w2 * v0 if on else R[r2 + q]
                 R[r3 + q] = R[r3 + q] - w2 * wk * v1 if on else R[r3 + q]
                 R[r4 + q] = R[r4 + q] + w2 * w2 * v0 if on else R[r4 + q]
-    wind, lag = refs.wind, refs.lag
+
+
+@nb.njit(**JIT)
+def _wind_at(w, wind, wrate, TB, TAU, R):
+    """``_kernels.wind_into`` of each lane q at t = TAU[q] + lag (``wind`` from the block's first drone on)."""
     if wind.shape[0] < 2:
         for c in range(3):
             for q in range(w):
                 R[(WIND + c) * L + q] = 0.0
         return
     last = wind.shape[0] - 1
-    for q in range(w):  # _kernels.wind_sample at t = τ + lag
-        j = j0 + q
-        x = (TAU[q] + lag[j]) * refs.wrate
+    for q in range(w):  # _kernels.wind_sample
+        x = (TAU[q] + TB[q]) * wrate
         if x <= 0.0:
             k, f = 0, 0.0
         elif x >= last:
@@ -319,7 +348,7 @@ def _terms_at(w, j0, refs, TAU, CSK, R):
             k = int(x)
             f = x - k
         for c in range(3):
-            R[(WIND + c) * L + q] = wind[k, j, c] + f * (wind[k + 1, j, c] - wind[k, j, c])
+            R[(WIND + c) * L + q] = wind[k, q, c] + f * (wind[k + 1, q, c] - wind[k, q, c])
 
 
 @nb.njit(**JIT)
@@ -377,20 +406,21 @@ def _measure(w, S, noise, m, j0, law, RES, ACC):
     sums in the scalar loop's order (``ACC`` a row of scratch)."""
     idx, K = law.est_idx, law.est_gain
     ny = idx.shape[0]
+    v = noise[m, j0:]  # (a view from the block's first drone: its lanes' indices are never negative)
     for r in range(ny):
-        i = max(idx[r], 0)  # (never negative, but LLVM does not know it: it would wrap each lane's index)
-        a, b = (STATE + i) * L, (EST + i) * L
+        a, b, o = _row(STATE + idx[r]), _row(EST + idx[r]), _row(r)
         for q in range(w):
-            RES[r * L + q] = S[a + q] + noise[m, j0 + q, r] - S[b + q]
+            RES[o + q] = S[a + q] + v[q, r] - S[b + q]
     for i in range(12):
         for q in range(w):
             ACC[q] = 0.0
         for r in range(ny):
-            k = K[i, r]
+            k, o = K[i, r], _row(r)
             for q in range(w):
-                ACC[q] += k * RES[r * L + q]
+                ACC[q] += k * RES[o + q]
+        o = _row(EST + i)
         for q in range(w):
-            S[(EST + i) * L + q] += ACC[q]
+            S[o + q] += ACC[q]
 
 
 @nb.njit(**JIT)
@@ -440,6 +470,7 @@ def estimator_block(j0, j1, refs, law, s0, dt, n_samples, err_bound, out):
     FIN = np.empty(L)
     TAU = np.empty(L)
     CSK = np.empty(2 * K * L)
+    TB = np.zeros((9 + 8 * K) * L)
     RES = np.empty(max(law.est_idx.shape[0], 1) * L)
     alive = np.empty(L, dtype=np.bool_)
     # one drone's working arrays, for the references and the scalar loop's rare paths
@@ -457,10 +488,11 @@ def estimator_block(j0, j1, refs, law, s0, dt, n_samples, err_bound, out):
     rm = np.empty((9, 5))
     r1 = np.empty((9, 5))
     rq = np.empty((9, 5))
-    held = (S, SN, F, TMP, K2, K3, K4, RM, R1, CS, U, W2, SAT, FIN, TAU, CSK, RES, s, k1, snew, stages, tmp, wk, e, u, w2, cs, ref, rm, r1, rq)
-    S, SN, F, TMP, K2, K3, K4, RM, R1, CS, U, W2, SAT, FIN, TAU, CSK, RES = uncounted_each(held[:17])
-    s, k1, snew, stages, tmp, wk, e, u, w2, cs, ref, rm, r1, rq = uncounted_each(held[17:])
+    held = (S, SN, F, TMP, K2, K3, K4, RM, R1, CS, U, W2, SAT, FIN, TAU, CSK, TB, RES, s, k1, snew, stages, tmp, wk, e, u, w2, cs, ref, rm, r1, rq)
+    S, SN, F, TMP, K2, K3, K4, RM, R1, CS, U, W2, SAT, FIN, TAU, CSK, TB, RES = uncounted_each(held[:18])
+    s, k1, snew, stages, tmp, wk, e, u, w2, cs, ref, rm, r1, rq = uncounted_each(held[18:])
     _reset(out.acc, j0, j1)
+    terms_block(w, j0, refs, TB)
     for q in range(w):
         j = j0 + q
         alive[q] = True
@@ -483,7 +515,7 @@ def estimator_block(j0, j1, refs, law, s0, dt, n_samples, err_bound, out):
         for st in range(n_stages + 1):
             src, rs, dst = S, R1, F
             if st == 1:
-                references(w, j0, refs, alive, t0, h, cs, ref, TAU, CSK, RM, R1)
+                references(w, j0, refs, alive, t0, h, cs, ref, TB, TAU, CSK, RM, R1)
                 for q in range(w):
                     SAT[q] = 0.0  # (stage 0's saturation is the scalar loop's F's: not counted)
                 for q in range(n):  # (the lanes past w hold zeros)
@@ -512,8 +544,9 @@ def estimator_block(j0, j1, refs, law, s0, dt, n_samples, err_bound, out):
         for q in range(w):
             FIN[q] = 0.0
         for i in range(ns):
+            o = _row(i)
             for q in range(w):
-                FIN[q] += SN[i * L + q] * 0.0
+                FIN[q] += SN[o + q] * 0.0
         for q in range(w):
             if not alive[q]:
                 continue
