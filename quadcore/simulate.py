@@ -244,13 +244,13 @@ def each_beside(calls: list[tuple[Any, ...]]) -> list[Any]:
     return [f.result() for f in [beside(fn, *args) for fn, *args in calls]]
 
 
-def _in_chunks(fly: Callable[[int, int], None], n: int) -> None:
+def _in_chunks(fly: Callable[[int, int], None], n: int, chunks: int = CHUNKS) -> None:
     """``fly(j0, j1)`` over chunks of the n drones on a pool of threads, one per core: the compiled
     loops release Python's lock, so the chunks run in parallel (nothing to compile, unlike numba's
     parallel loops; their threading layer also had to be thread-safe, as the API and the designer
     fly from several threads)."""
     pool = _the_pool()
-    chunks = min(n, CHUNKS)
+    chunks = min(n, chunks)
     for job in [pool.submit(fly, c * n // chunks, (c + 1) * n // chunks) for c in range(chunks)]:
         job.result()
 
@@ -416,7 +416,8 @@ def simulate_runs(
                 law = law._replace(est=np.full((1, 1), 3.0))
         start_err = float(np.max(np.linalg.norm(ref0[:, :3, 0] - s0[:, [0, 2, 4]], axis=1)))
         err_bound = max(1000.0, 10.0 * start_err)
-        if estimator is not None and per_step == 1 and n_sub == 1 and feedforward != "flat" and LANES:
+        lanes = estimator is not None and per_step == 1 and n_sub == 1 and feedforward != "flat" and LANES
+        if lanes:
 
             def fly(j0: int, j1: int) -> None:  # in blocks of at most LANES drones, as even as may be
                 blocks = -(-(j1 - j0) // _lanes.LANES)
@@ -429,7 +430,9 @@ def simulate_runs(
                 _loops.nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_bound, out)
 
         if _parallel_pays(n * n_samples * 4 // per_step, model, runs):
-            _in_chunks(fly, n)
+            # the lanes in one chunk a thread: their blocks vectorise over its drones (21 drones x 30 s,
+            # Kalman 100 Hz: 60 ms in 2 chunks, 70-73 ms in 4; the scalar loop 75 ms either way)
+            _in_chunks(fly, n, THREADS if lanes else CHUNKS)
         else:
             fly(0, n)
 
