@@ -4,12 +4,13 @@ An estimator that measures at every sample forces one integrator step a sample (
 jumps there), three or four right-hand sides of 24 or 28 numbers each: the flights the scalar
 loop (``_loops.nonlinear_range``) is slowest at. Here a block of drones is held as structure of
 arrays, (quantity, drone), as in ``_loops.linear_block``, so that the arithmetic of the
-controller, the rotors, the Newton–Euler model and the estimate runs over drones in SIMD lanes;
-only the libm calls (the attitude's sines and cosines, the references) stay one drone at a time,
-in loops of their own. Every operation is the scalar loop's, in its order, on the same libm: the
-flights are the scalar loop's bit for bit (tested), and so are its rare paths, taken one drone at
-a time by the scalar code itself: a step in which a rotor saturates is redone in ``REFINE``
-pieces, and a drone that diverges stops there.
+controller, the rotors, the Newton–Euler model and the estimate runs over drones in SIMD lanes,
+the sines and cosines too (:func:`sincos`, Cephes's algorithm, within 2 units in the last place of
+libm's). Every other operation is the scalar loop's, in its order: the flights are the scalar
+loop's to rounding (3e-14 m apart over 30 s; with libm's sin and cos, one drone at a time, they
+were bit for bit the same), and so are its rare paths, taken one drone at a time by the scalar
+code itself: a step in which a rotor saturates is redone in ``REFINE`` pieces, and a drone that
+diverges stops there (tests/test_lanes.py).
 
 Taken where the scalar loop would take one step a sample (``per_step`` = ``n_sub`` = 1) with hover
 feedforward; flat feedforward's per-drone inversion, and flights with coarser steps, keep the
@@ -66,6 +67,41 @@ def _integrals_of(S, q, integral):
         return lambda S, q, integral: (0.0, 0.0, 0.0, 0.0)
     return lambda S, q, integral: (S[(INTEGRALS + 0) * L + q], S[(INTEGRALS + 1) * L + q], S[(INTEGRALS + 2) * L + q],
                                    S[(INTEGRALS + 3) * L + q])  # fmt: skip
+
+
+# sin and cos as Cephes computes them (S. L. Moshier's sin.c: the octant by x·4/π, the argument
+# reduced by π/4 in three parts, degree-13 and -14 polynomials on [−π/4, π/4]), written without a
+# branch so that a lanes' loop of them vectorises: 4.7-5.1 ns a pair of a drone against 21.4 ns for
+# libm's sin and cos (numba's calls, one drone at a time), within 2 units in the last place of them
+# (tests/test_lanes.py). A third of the estimator's loop was libm's sincos.
+_FOPI = 1.27323954473516268615  # 4/π
+_DP1, _DP2, _DP3 = 7.85398125648498535156e-1, 3.77489470793079817668e-8, 2.69515142907905952645e-15
+_S = (1.58962301576546568060e-10, -2.50507477628578072866e-8, 2.75573136213857245213e-6, -1.98412698295895385996e-4,
+      8.33333333332211858878e-3, -1.66666666666666307295e-1)  # fmt: skip
+_C = (-1.13585365213876817300e-11, 2.08757008419747316778e-9, -2.75573141792967388112e-7, 2.48015872888517045348e-5,
+      -1.38888888888730564116e-3, 4.16666666666665929218e-2)  # fmt: skip
+
+
+@nb.njit(**INLINE)
+def sincos(x):
+    """(sin x, cos x) for |x| up to about 10⁸ (Cephes's reduction; see above)."""
+    ax = abs(x)
+    y = math.floor(ax * _FOPI)
+    j = np.int64(y)
+    odd = (j & 1) == 1  # to the even octant above: z in [−π/4, π/4]
+    j = j + 1 if odd else j
+    y = y + 1.0 if odd else y
+    j = j & 7
+    flip = j > 3
+    j = j - 4 if flip else j
+    z = ((ax - y * _DP1) - y * _DP2) - y * _DP3
+    zz = z * z
+    ps = z + z * zz * (((((_S[0] * zz + _S[1]) * zz + _S[2]) * zz + _S[3]) * zz + _S[4]) * zz + _S[5])
+    pc = 1.0 - 0.5 * zz + zz * zz * (((((_C[0] * zz + _C[1]) * zz + _C[2]) * zz + _C[3]) * zz + _C[4]) * zz + _C[5])
+    swap = (j == 1) | (j == 2)
+    s = pc if swap else ps
+    c = ps if swap else pc
+    return (-s if flip != (x < 0.0) else s), (-c if flip != (j > 1) else c)
 
 
 @nb.njit(**INLINE)
@@ -133,16 +169,10 @@ def _rhs(w, ns, S, R, law, CS, U, W2, SAT, D):
     lane q saturated (left as it was elsewhere)."""
     _command(w, S, R, law, U, W2)
     X = STATE
-    for q in range(w):  # libm, one drone at a time (no vector sin and cos here)
-        a = S[(X + 6) * L + q]
-        CS[0 * L + q] = math.cos(a)
-        CS[1 * L + q] = math.sin(a)
-        a = S[(X + 8) * L + q]
-        CS[2 * L + q] = math.cos(a)
-        CS[3 * L + q] = math.sin(a)
-        a = S[(X + 10) * L + q]
-        CS[4 * L + q] = math.cos(a)
-        CS[5 * L + q] = math.sin(a)
+    for a in range(3):  # cos and sin of φ, θ, ψ into rows 2a, 2a + 1 (one site of sincos: each costs compiling)
+        src, c, s = _row(X + 6 + 2 * a), _row(2 * a), _row(2 * a + 1)
+        for q in range(w):
+            CS[s + q], CS[c + q] = sincos(S[src + q])
     ph = law.phys
     g, m, Ixx, Iyy, Izz, IM = ph[0], ph[1], ph[2], ph[3], ph[4], ph[5]
     wmax2 = ph[6] * ph[6]
@@ -295,12 +325,11 @@ def terms_block(w, j0, refs, TB):
 def _terms_at(w, K, TB, freqs, TAU, CSK, R):
     """``_kernels.reference_at`` of each lane q at TAU[q] (terms ``TB``, see :func:`terms_block`), over
     lanes: the same sums in the same order (a term whose amplitudes are both zero is skipped, as there)."""
-    for kk in range(K):  # libm, lane by lane
+    for kk in range(K):
         f = freqs[kk]
+        ic, js = _row(2 * kk), _row(2 * kk + 1)
         for q in range(w):
-            x = f * TAU[q]
-            CSK[2 * kk * L + q] = math.cos(x)
-            CSK[(2 * kk + 1) * L + q] = math.sin(x)
+            CSK[js + q], CSK[ic + q] = sincos(f * TAU[q])
     for c in range(4):
         r0, r1, r2, r3, r4 = _row(5 * c), _row(5 * c + 1), _row(5 * c + 2), _row(5 * c + 3), _row(5 * c + 4)
         p0, p1 = _row(1 + c), _row(5 + c)
@@ -447,7 +476,7 @@ def _refined(j, q, ns, S, SN, R1, refs, law, ts, h, cs, s, k1, snew, stages, tmp
 def estimator_block(j0, j1, refs, law, s0, dt, n_samples, err_bound, out):
     """``_loops.nonlinear_range`` with ``per_step`` = ``n_sub`` = 1 (one RK4 or, where ``rk3_on``,
     Kutta third-order step a sample) for an estimator's flight with hover feedforward, drones
-    j0..j1 (at most ``LANES``) as one block: the same flights, bit for bit."""
+    j0..j1 (at most ``LANES``) as one block: the same flights, to rounding."""
     refs, law = uncounted(refs), uncounted(law)
     w = j1 - j0
     ns = s0.shape[1]

@@ -183,7 +183,7 @@ PARALLEL_MIN_WORK = {"linear": 400_000, "nonlinear": 30_000}
 THREADS = os.cpu_count() or 1
 PARALLEL = os.environ.get("QUADCORE_PARALLEL", "1") != "0" and THREADS > 1
 # an estimator's flight with a step a sample flies in blocks of drones vectorised over them
-# (``_lanes``: the same flights bit for bit); False: the scalar loop (the tests compare the two)
+# (``_lanes``: the same flights to rounding); False: the scalar loop (the tests compare the two)
 LANES = True
 CHUNKS = 2 * THREADS  # drone chunks handed to the threads (20 runs x 21 drones: 4 chunks 400-420 ms, 16 chunks 450-530 ms)
 _pool: ThreadPoolExecutor | None = None

@@ -1,11 +1,16 @@
 """The estimator's loop vectorised over drones (``_lanes.estimator_block``) flies the scalar loop's
-flights bit for bit: third- and fourth-order steps, integral action, a plan's blends, wind and
-drag, saturated rotors (the refined steps), a divergence, blocks of many drones; and the flights it
-does not take keep the scalar loop."""
+flights to rounding: third- and fourth-order steps, integral action, a plan's blends, wind and
+drag, saturated rotors (the refined steps), a divergence, blocks of many drones; the flights it
+does not take keep the scalar loop; its sines and cosines are libm's within 2 units in the last place.
+
+Tolerance: the lanes' sin and cos differ from libm's by at most 2 ulp (2.2e-16), each step's
+rounding then decays in the stable closed loop: 30 s flights end 3e-14 m apart. 1e-9 (m, rad, rad/s
+relative) is five orders above that and three below the integrator's own error (1e-6 m)."""
 
 from __future__ import annotations
 
 import importlib
+import math
 
 import numpy as np
 import pytest
@@ -45,7 +50,7 @@ def both(monkeypatch, data: dict, alone: bool = False):
 
 def assert_same(a, b):
     for name in FIELDS:
-        np.testing.assert_array_equal(getattr(b, name), getattr(a, name), err_msg=name)
+        np.testing.assert_allclose(getattr(b, name), getattr(a, name), rtol=1e-9, atol=1e-9, err_msg=name)
     assert (b.status, b.message, b.diverged_at, b.diverged_drones, b.order, b.step) == (
         a.status, a.message, a.diverged_at, a.diverged_drones, a.order, a.step)  # fmt: skip
 
@@ -105,3 +110,13 @@ def test_coarser_steps_and_flat_feedforward_keep_the_scalar_loop(monkeypatch, ch
     scalar, lanes, blocks = both(monkeypatch, data)
     assert blocks == []
     assert_same(scalar, lanes)
+
+
+def test_the_lanes_sines_and_cosines_are_libms_within_two_ulp():
+    rng = np.random.default_rng(7)
+    for bound in (1.6, 7.0, 1e2, 1e4):  # attitudes, and the references' ω τ over long flights
+        x = np.concatenate([rng.uniform(-bound, bound, 20_000), [0.0, -0.0, math.pi / 4, -math.pi / 2, 5e-324]])
+        got = np.array([_lanes.sincos.py_func(v) for v in x])
+        want = np.array([(math.sin(v), math.cos(v)) for v in x])
+        # 2 ulp; near a zero of sin or cos (cos(−π/2) = 6e-17) the reduction's error, 1e-31 absolute, decides
+        assert np.all(np.abs(got - want) <= np.maximum(2 * np.spacing(np.abs(want)), 1e-30)), bound
