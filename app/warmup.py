@@ -9,9 +9,10 @@ with Python's lock held, so compiling in the server's own process stalled its re
 drawing of that picture; in a child it takes the other core. :func:`describe` says, while that
 runs, what is being prepared and about how long it takes, so that no wait is silent. Then the
 child compiles the loops of the controller options (a planned flight's, integral action, flat
-feedforward, a nonlinear flight's estimator: each its own compiled loop), so that their first
-request on a new machine does not wait 15-20 s for numba; :func:`all_ready` says when
-everything is. Should the child fail, the server compiles what is left itself.
+feedforward, a nonlinear flight's estimator measuring at every sample or less often: each its own
+compiled loop), so that their first request on a new machine does not wait 15-45 s for numba;
+:func:`all_ready` says when everything is. Should the child fail, the server compiles what is
+left itself.
 """
 
 from __future__ import annotations
@@ -38,10 +39,13 @@ _OPTIONS = (  # (model, controller) of each compiled loop: the defaults, then th
     (Model.NONLINEAR, ControllerConfig(integral=True, feedforward="flat")),
 )
 ESTIMATING = {"sensing": {"estimator": {"kind": "observer"}}}  # a nonlinear flight with an estimator has its own loops
+# measuring at every sample it flies in the lanes (``quadcore._lanes``), less often in the scalar loop
+SPARSE = {"sensing": {"estimator": {"kind": "observer"}, "rate": 25.0}}
 # every combination beyond the two defaults, each with and without a plan, and the nonlinear ones
 # with an estimator: each is a loop of its own
 VARIANTS = (tuple((m, c) for m, c in _OPTIONS[2:]) + tuple((m, c, PLANNED) for m, c in _OPTIONS)
-            + tuple((m, c, extra) for m, c in _OPTIONS if m is Model.NONLINEAR for extra in (ESTIMATING, {**PLANNED, **ESTIMATING})))  # fmt: skip
+            + tuple((m, c, extra) for m, c in _OPTIONS if m is Model.NONLINEAR
+                    for extra in (ESTIMATING, {**PLANNED, **ESTIMATING}, SPARSE, {**PLANNED, **SPARSE})))  # fmt: skip
 
 # seconds to compile on the 2-core development machine, empty cache (the child's linear compile while
 # Chromium opens the tab: 6.7-7.8 s; a first nonlinear flight: 12.2-12.5 s)
