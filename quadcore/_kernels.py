@@ -634,7 +634,6 @@ def rotor_command(u, phys, mix_inv, w2):
 @nb.njit(**INLINE)
 def nonlinear_rhs(s, w2, phys, mix, ds):
     """Newton–Euler model (eqs. 11–15): ``ds`` = d``s``/dt for clipped squared speeds ``w2``."""
-    g, m, Ixx, Iyy, Izz, IM = phys[0], phys[1], phys[2], phys[3], phys[4], phys[5]
     T = mix[0, 0] * w2[0] + mix[0, 1] * w2[1] + mix[0, 2] * w2[2] + mix[0, 3] * w2[3]
     tphi = mix[1, 0] * w2[0] + mix[1, 1] * w2[1] + mix[1, 2] * w2[2] + mix[1, 3] * w2[3]
     tth = mix[2, 0] * w2[0] + mix[2, 1] * w2[1] + mix[2, 2] * w2[2] + mix[2, 3] * w2[3]
@@ -644,13 +643,22 @@ def nonlinear_rhs(s, w2, phys, mix, ds):
     cf, sf = math.cos(phi), math.sin(phi)
     ct, st = math.cos(th), math.sin(th)
     cp, sp = math.cos(psi), math.sin(psi)
-    a = T / m
     ds[0] = s[1]
-    ds[1] = a * (cp * st * cf + sp * sf)
     ds[2] = s[3]
-    ds[3] = a * (sp * st * cf - cp * sf)
     ds[4] = s[5]
-    ds[5] = a * ct * cf - g
+    ds[6] = dphi
+    ds[8] = dth
+    ds[10] = dpsi
+    ds[1], ds[3], ds[5], ds[7], ds[9], ds[11] = accelerations(T, tphi, tth, tpsi, om_gamma, cf, sf, ct, st, cp, sp, dphi, dth, dpsi, phys)
+
+
+@nb.njit(**INLINE)
+def accelerations(T, tphi, tth, tpsi, om_gamma, cf, sf, ct, st, cp, sp, dphi, dth, dpsi, phys):
+    """The Newton–Euler model's accelerations (ẍ, ÿ, z̈, φ̈, θ̈, ψ̈) under thrust T, torques τ and the
+    rotors' Ω_Γ, with the cosines and sines of φ, θ, ψ and their rates given: the one place the model's
+    dynamics are written (``nonlinear_rhs`` and the lanes' right-hand side, ``_lanes._rhs``)."""
+    g, m, Ixx, Iyy, Izz, IM = phys[0], phys[1], phys[2], phys[3], phys[4], phys[5]
+    a = T / m
     # body rates ν = W(η) η̇ (eq. 5)
     p = dphi - st * dpsi
     q = cf * dth + ct * sf * dpsi
@@ -664,12 +672,8 @@ def nonlinear_rhs(s, w2, phys, mix, ds):
     v2 = dq + sf * dphi * dth - (ct * cf * dphi - st * sf * dth) * dpsi
     v3 = dr + cf * dphi * dth + (sf * ct * dphi + cf * st * dth) * dpsi
     tt = st / ct
-    ds[6] = dphi
-    ds[7] = v1 + sf * tt * v2 + cf * tt * v3
-    ds[8] = dth
-    ds[9] = cf * v2 - sf * v3
-    ds[10] = dpsi
-    ds[11] = (sf * v2 + cf * v3) / ct
+    return (a * (cp * st * cf + sp * sf), a * (sp * st * cf - cp * sf), a * ct * cf - g,
+            v1 + sf * tt * v2 + cf * tt * v3, cf * v2 - sf * v3, (sf * v2 + cf * v3) / ct)  # fmt: skip
 
 
 @nb.njit(**INLINE)

@@ -43,6 +43,7 @@ from ._kernels import (
     INLINE,
     JIT,
     _on,
+    accelerations,
     keep_alive,
     law_inputs,
     uncounted,
@@ -102,6 +103,11 @@ def sincos(x):
     s = pc if swap else ps
     c = ps if swap else pc
     return (-s if flip != (x < 0.0) else s), (-c if flip != (j > 1) else c)
+
+
+@nb.njit(**INLINE)
+def _numbers7(a):
+    return (a[0], a[1], a[2], a[3], a[4], a[5], a[6])
 
 
 @nb.njit(**INLINE)
@@ -173,8 +179,7 @@ def _rhs(w, ns, S, R, law, CS, U, W2, SAT, D):
         src, c, s = _row(X + 6 + 2 * a), _row(2 * a), _row(2 * a + 1)
         for q in range(w):
             CS[s + q], CS[c + q] = sincos(S[src + q])
-    ph = law.phys
-    g, m, Ixx, Iyy, Izz, IM = ph[0], ph[1], ph[2], ph[3], ph[4], ph[5]
+    ph = _numbers7(law.phys)  # (numbers, as _numbers)
     wmax2 = ph[6] * ph[6]
     mix = _numbers(law.mix)
     for q in range(w):
@@ -197,7 +202,7 @@ def _rhs(w, ns, S, R, law, CS, U, W2, SAT, D):
         elif w3 > wmax2:
             w3, sat = wmax2, True
         SAT[q] = 1.0 if sat else SAT[q]  # (a store each lane: a conditional one is not vectorised)
-        # _kernels.nonlinear_rhs, operation for operation
+        # thrust, torques and Ω_Γ as _kernels.nonlinear_rhs has them, then its accelerations
         T = mix[0] * w0 + mix[1] * w1 + mix[2] * w2 + mix[3] * w3
         tphi = mix[4] * w0 + mix[5] * w1 + mix[6] * w2 + mix[7] * w3
         tth = mix[8] * w0 + mix[9] * w1 + mix[10] * w2 + mix[11] * w3
@@ -206,29 +211,19 @@ def _rhs(w, ns, S, R, law, CS, U, W2, SAT, D):
         dphi, dth, dpsi = S[(X + 7) * L + q], S[(X + 9) * L + q], S[(X + 11) * L + q]
         cf, sf, ct, st = CS[0 * L + q], CS[1 * L + q], CS[2 * L + q], CS[3 * L + q]
         cp, sp = CS[4 * L + q], CS[5 * L + q]
-        a = T / m
         D[(X + 0) * L + q] = S[(X + 1) * L + q]
-        D[(X + 1) * L + q] = a * (cp * st * cf + sp * sf)
         D[(X + 2) * L + q] = S[(X + 3) * L + q]
-        D[(X + 3) * L + q] = a * (sp * st * cf - cp * sf)
         D[(X + 4) * L + q] = S[(X + 5) * L + q]
-        D[(X + 5) * L + q] = a * ct * cf - g
-        p = dphi - st * dpsi
-        qq = cf * dth + ct * sf * dpsi
-        r = -sf * dth + cf * ct * dpsi
-        dp = ((Iyy - Izz) * qq * r - IM * om_gamma * qq + tphi) / Ixx
-        dq = ((Izz - Ixx) * p * r + IM * om_gamma * p + tth) / Iyy
-        dr = ((Ixx - Iyy) * p * qq + tpsi) / Izz
-        v1 = dp + ct * dth * dpsi
-        v2 = dq + sf * dphi * dth - (ct * cf * dphi - st * sf * dth) * dpsi
-        v3 = dr + cf * dphi * dth + (sf * ct * dphi + cf * st * dth) * dpsi
-        tt = st / ct
         D[(X + 6) * L + q] = dphi
-        D[(X + 7) * L + q] = v1 + sf * tt * v2 + cf * tt * v3
         D[(X + 8) * L + q] = dth
-        D[(X + 9) * L + q] = cf * v2 - sf * v3
         D[(X + 10) * L + q] = dpsi
-        D[(X + 11) * L + q] = (sf * v2 + cf * v3) / ct
+        ax, ay, az, aphi, ath, apsi = accelerations(T, tphi, tth, tpsi, om_gamma, cf, sf, ct, st, cp, sp, dphi, dth, dpsi, ph)
+        D[(X + 1) * L + q] = ax
+        D[(X + 3) * L + q] = ay
+        D[(X + 5) * L + q] = az
+        D[(X + 7) * L + q] = aphi
+        D[(X + 9) * L + q] = ath
+        D[(X + 11) * L + q] = apsi
     drag = law.drag
     for c in range(3):  # translational drag −(D/m)(v − w), skipped without drag as in the scalar loop
         dc = drag[c]
