@@ -309,13 +309,17 @@ def _fly(scenario: Scenario, ctl: ControllerDesign, pl: Plan | None, runs: int, 
     chunks = [range(r0, min(r0 + per, runs)) for r0 in range(0, runs, per)]
     noise_made = beside(noise_of, chunks[0])
     air = airflow(scenario, terms, lag, pl)
+    # chunks of two or more runs return copies of their runs: the next chunk flies in the same
+    # memory (fresh memory is faulted in page by page: 10 MB an array for 7 runs x 21 drones x 30 s)
+    chunk_space = Workspace() if runs > 1 and per > 1 else workspace if runs == 1 else None
     first: FlightResult | None = None
     for i_chunk, chunk in enumerate(chunks):
         m = len(chunk)
         t_m, l_m = _stacked(terms, lag, n, phases, m) if m > 1 else (terms, lag)
         wind = None
         if air is not None:  # each run's field on the pool (numpy's work in it releases Python's lock)
-            wind = np.empty((scenario.n_samples, m * n, 3))
+            shape = (scenario.n_samples, m * n, 3)
+            wind = np.empty(shape) if chunk_space is None else chunk_space.empty("wind", shape)
             each_beside([(air.sample, seed_offset, wind[:, i * n : (i + 1) * n]) for i, seed_offset in enumerate(chunk)])
         noise = noise_made.result()
         if i_chunk + 1 < len(chunks):
@@ -324,7 +328,7 @@ def _fly(scenario: Scenario, ctl: ControllerDesign, pl: Plan | None, runs: int, 
             model=scenario.model, params=scenario.params, design=ctl, terms=t_m, lag=l_m,
             start_states=np.concatenate([s0] * m) if m > 1 else s0, duration=scenario.duration, sample_rate=scenario.sample_rate,
             record_states=record_states, record_rotors=record_rotors, design_params=scenario.controller.design_params,
-            feedforward=scenario.controller.feedforward, workspace=workspace if runs == 1 else None,
+            feedforward=scenario.controller.feedforward, workspace=chunk_space,
             schedule=None if pl is None else pl.schedule, wind=wind, runs=m, estimator=est,
             noise=noise,
         )  # fmt: skip

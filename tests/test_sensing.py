@@ -127,14 +127,16 @@ def test_noise_moves_the_drones_seeds_reproduce_and_runs_are_their_flights():
     np.testing.assert_allclose(many.spread.min_separation[1], second.metrics.min_separation, rtol=1e-12)
 
 
-def test_runs_flown_in_several_chunks_are_the_runs_flown_at_once(monkeypatch):
-    """Each chunk of runs gets its own runs' noise (drawn on the pool while its wind is made)."""
+@pytest.mark.parametrize("per_chunk", [1, 2])
+def test_runs_flown_in_several_chunks_are_the_runs_flown_at_once(monkeypatch, per_chunk):
+    """Each chunk of runs gets its own runs' noise (drawn on the pool while its wind is made); chunks
+    of two or more runs fly in the previous chunk's memory, which leaves run 0's flight as it was."""
     from quadcore import scenario as scn
 
-    data = {"n_drones": 3, "duration": 8, "model": "nonlinear", "runs": 3, "sensing": {**KALMAN, "seed": 4},
+    data = {"n_drones": 3, "duration": 8, "model": "nonlinear", "runs": 5, "sensing": {**KALMAN, "seed": 4},
             "params": {"drag": [0.25, 0.25, 0.25]}, "environment": {"wind": [3.0, 0.0, 0.0], "turbulence": {"seed": 2}}}  # fmt: skip
     once = run(Scenario.from_dict(data))
-    monkeypatch.setattr(scn, "MAX_STACK", 3 * 801)  # one run a chunk
+    monkeypatch.setattr(scn, "MAX_STACK", per_chunk * 3 * 801)  # per_chunk runs a chunk
     chunked = run(Scenario.from_dict(data))
     np.testing.assert_array_equal(chunked.result.positions, once.result.positions)
     np.testing.assert_array_equal(chunked.spread.error_percentiles, once.spread.error_percentiles)
