@@ -777,14 +777,18 @@ def wind_into(refs, j, t, ref):
 def wind_sample(wind, wrate, j, t, ref):
     """Linear between the samples of ``wind`` (n_t, n, 3) at ``wrate`` Hz, held beyond its ends
     (a plain call: inlined into the loop's five reference sites it cost a first flight 6 s of compiling)."""
-    x = t * wrate
-    last = wind.shape[0] - 1
-    if x <= 0.0:
-        k, f = 0, 0.0
-    elif x >= last:
-        k, f = last - 1, 1.0
-    else:
-        k = int(x)
-        f = x - k
+    k, f = wind_place(t * wrate, wind.shape[0] - 1)
     for c in range(3):
         ref[8, c] = wind[k, j, c] + f * (wind[k + 1, j, c] - wind[k, j, c])
+
+
+@nb.njit(**INLINE)
+def wind_place(x, last):
+    """The wind sample k and fraction f of the way to k + 1 at x samples (of 0 … ``last``), held
+    beyond the ends: ``wind_sample``'s and the lanes' (``_lanes._wind_at``)."""
+    if x <= 0.0:
+        return 0, 0.0
+    if x >= last:
+        return last - 1, 1.0
+    k = int(x)
+    return k, x - k

@@ -48,6 +48,7 @@ from ._kernels import (
     law_inputs,
     uncounted,
     uncounted_each,
+    wind_place,
 )
 from ._loops import REFINE, _ref, _reset, _rhs_call, _rk4, measurement_due, rk3_on
 
@@ -140,8 +141,7 @@ def _row_of(i, ns):
 def _command(w, S, R, law, U, W2):
     """The controller (``_kernels.control_input`` on the estimate, hover feedforward) and the
     squared rotor speeds it asks for (unclipped), lanes 0..w−1."""
-    g0, g1, g2, g3, g4, g5, g6 = law.cphys[0], law.cphys[1], law.cphys[2], law.cphys[3], law.cphys[4], law.cphys[5], law.cphys[6]
-    cp = (g0, g1, g2, g3, g4, g5, g6)
+    cp = _numbers7(law.cphys)
     gn = law.gains
     gains = (gn[0], gn[1], gn[2], gn[3], gn[4], gn[5], gn[6], gn[7], gn[8], gn[9], gn[10], gn[11], gn[12], gn[13], gn[14], gn[15])
     mi = _numbers(law.mix_inv)
@@ -363,14 +363,7 @@ def _wind_at(w, wind, wrate, TB, TAU, R):
         return
     last = wind.shape[0] - 1
     for q in range(w):  # _kernels.wind_sample
-        x = (TAU[q] + TB[q]) * wrate
-        if x <= 0.0:
-            k, f = 0, 0.0
-        elif x >= last:
-            k, f = last - 1, 1.0
-        else:
-            k = int(x)
-            f = x - k
+        k, f = wind_place((TAU[q] + TB[q]) * wrate, last)
         for c in range(3):
             R[(WIND + c) * L + q] = wind[k, q, c] + f * (wind[k + 1, q, c] - wind[k, q, c])
 
