@@ -174,12 +174,21 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return 0 if table.status == "done" else 3
 
 
+def cmd_compile(args: argparse.Namespace) -> int:
+    """Compile every loop the product can fly into numba's cache (``NUMBA_CACHE_DIR`` if set): one line each."""
+    from quadcore.compile import compile_all
+
+    for name, seconds in compile_all():
+        print(f"{name}: {seconds:.2f} s", flush=True)
+    return 0
+
+
 def cmd_serve(args: argparse.Namespace) -> int:
     if args.scenario:
         _load(args.scenario)  # a bad initial design is refused before anything starts
     from . import warmup
 
-    warmup.start(gui=not args.no_gui)  # compiling starts before the servers' imports (serve's own call is then a no-op)
+    warmup.start()  # compiling starts before the servers' imports (serve's own call is then a no-op)
     from .launcher import serve
 
     serve(host=args.host, port=args.port, gui_port=args.gui_port, scenario=args.scenario, open_gui=not args.no_gui,
@@ -240,6 +249,8 @@ def parser() -> argparse.ArgumentParser:
     w.add_argument("--time-limit", type=float, help="s; past it the sweep stops with the rows done (exit 3)")
     w.add_argument("--quiet", action="store_true", help="no progress bar")
     w.set_defaults(fn=cmd_sweep)
+    k = sub.add_parser("compile", help="compile every loop the product can fly, once per machine (numba's cache, or $NUMBA_CACHE_DIR)")
+    k.set_defaults(fn=cmd_compile)
     v = sub.add_parser("serve", help="start the REST API and the browser designer")
     v.add_argument("--host", default=DEFAULT_HOST, help=f"address to bind (default {DEFAULT_HOST})")
     v.add_argument("--port", type=int, default=DEFAULT_API_PORT, help=f"REST API and home page port (default {DEFAULT_API_PORT}; 0 = any free)")

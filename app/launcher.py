@@ -31,7 +31,7 @@ def serve(*, host: str = DEFAULT_HOST, port: int = DEFAULT_API_PORT, gui_port: i
     engine = Engine(scheduler=scheduler)  # sweeps from the API and the designer share it (made on the first sweep)
     from . import warmup
 
-    warmup.start(gui=open_gui)  # compile the simulators now, while the user opens the browser (or writes a request)
+    warmup.start()  # compile the simulators now, while the user opens the browser (or writes a request)
     api_port = sock.getsockname()[1]
     shown = f"[{host}]" if ":" in host else host
     designer_url = None

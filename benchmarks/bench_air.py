@@ -22,7 +22,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from benchmarks._timing import median_time, median_times  # noqa: E402
-from quadcore.scenario import Scenario, run  # noqa: E402
+from quadcore import Scenario, run  # noqa: E402
 
 BASE = {"n_drones": 21, "formation": {"shape": "v", "spacing": 0.3, "lag": 0.5},
         "track": {"kind": "viviani", "radius": 4, "angular_speed": 0.3, "height": 6}, "duration": 30, "sample_rate": 100}  # fmt: skip

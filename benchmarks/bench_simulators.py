@@ -24,12 +24,14 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))  # thesis_model: the loop a user would write
 
-from quadcore import _kernels  # noqa: E402
+import thesis_model as tm  # noqa: E402
 from quadcore.controller import design  # noqa: E402
+from quadcore.flight import prepare  # noqa: E402
 from quadcore.formations import Formation  # noqa: E402
-from quadcore.model import hover_linearization, physics_vector  # noqa: E402
-from quadcore.scenario import Scenario, prepare  # noqa: E402
+from quadcore.model import hover_linearization  # noqa: E402
+from quadcore.scenario import Scenario  # noqa: E402
 from quadcore.simulate import simulate  # noqa: E402
 from quadcore.start import Start  # noqa: E402
 from quadcore.tracks import evaluate, make_track  # noqa: E402
@@ -65,27 +67,21 @@ class Baselines:
 
     def __init__(self, sc: Scenario):
         self.sc = sc
-        self.terms, self.lag, self.s0 = prepare(sc)
-        self.gains = design(sc.poles).gain_vector
-        self.phys = physics_vector(sc.params)
-        self.mix, self.mix_inv = sc.params.mixer(), sc.params.mixer_inverse()
+        f = prepare(sc)
+        self.terms, self.lag, self.s0 = f.terms, f.lag, f.start_states
+        self.design = design(sc.poles)
         self.lin = hover_linearization(sc.params)
         self.t = np.arange(int(DURATION * RATE) + 1) / RATE
 
     def rhs(self, j: int, linear: bool):
         terms, lag, p = self.terms, self.lag, self.sc.params
-        e, u, w2, ds = np.empty(12), np.empty(4), np.empty(4), np.empty(12)
 
         def f(t, s):
             ref = evaluate(terms, np.array([t]), lag)[0, j]
-            _kernels.errors_from_state(s, ref, p.g, e)
-            _kernels.input_law(e, ref, self.gains, self.phys, u)
+            u = tm.control(tm.errors(s, ref, p.g), ref, self.design, p)
             if linear:
                 return self.lin.A @ s + self.lin.B @ u
-            _kernels.rotor_command(u, self.phys, self.mix_inv, w2)
-            np.clip(w2, 0.0, p.omega_limit**2, out=w2)
-            _kernels.nonlinear_rhs(s, w2, self.phys, self.mix, ds)
-            return ds.copy()
+            return tm.newton_euler(s, np.clip(tm.rotor_squares(u, p), 0.0, p.omega_limit**2), p)
 
         return f
 
@@ -117,12 +113,10 @@ def main() -> None:
     print("-" * len(head))
     for n in args.sizes:
         sc = scenario(n)
-        terms, lag, s0 = prepare(sc)
-        ctl = design(sc.poles)
 
-        def ours(model, sc=sc, ctl=ctl, terms=terms, lag=lag, s0=s0):
-            return lambda: simulate(model=model, params=sc.params, design=ctl, terms=terms, lag=lag,
-                                    start_states=s0, duration=DURATION, sample_rate=RATE)  # fmt: skip
+        def ours(model, sc=sc):
+            flight = prepare(sc.with_(model=model))
+            return lambda: simulate(flight)
 
         lin = median_ms(ours("linear"), args.repeats)
         non = median_ms(ours("nonlinear"), args.repeats)

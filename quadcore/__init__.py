@@ -8,18 +8,19 @@ and numba; it never imports the app layer.
 
 from .controller import CHAINS, ControllerDesign, Poles, design
 from .errors import InputError
+from .flight import Flight, prepare, run
 from .formations import SHAPES, Formation
 from .metrics import FlightMetrics, Limits, flight_metrics
 from .model import hover_linearization
 from .params import QuadParams
-from .scenario import Flight, Scenario, run
-from .simulate import FlightResult, Model, simulate
+from .scenario import Scenario
+from .simulate import FlightResult, Model, PreparedFlight, fly, simulate
 from .start import START_KINDS, Start
 from .tracks import TRACKS, make_track
 
 __all__ = [
     "CHAINS", "ControllerDesign", "Poles", "design", "InputError", "SHAPES", "Formation",
     "FlightMetrics", "Limits", "flight_metrics", "hover_linearization", "QuadParams", "Flight",
-    "Scenario", "run", "FlightResult", "Model", "simulate", "START_KINDS", "Start", "TRACKS",
+    "Scenario", "run", "prepare", "FlightResult", "Model", "PreparedFlight", "fly", "simulate", "START_KINDS", "Start", "TRACKS",
     "make_track",
 ]

@@ -37,10 +37,11 @@ from typing import Any
 
 import numpy as np
 
-from . import _loops
+from .engine import separation
 from .errors import InputError
 from .fields import CHOICE, CUSTOM, INTEGER, Spec, build, declare, dump, validate
-from .scenario import Flight, Scenario, formation_terms, ground_positions, plan, run
+from .flight import Flight, run
+from .scenario import Scenario, formation_terms, ground_positions, plan
 from .tracks import evaluate
 
 FORMATS: dict[str, str] = {
@@ -367,7 +368,7 @@ def _summary(path: Path, scenario: Scenario, options: ExportOptions, flight: Fli
     t = _grid(duration, 20, scenario.n_drones)
     pos = _fitted(path, scenario.n_drones, fit, t, 1)[..., 0]
     close = np.empty(scenario.n_drones, dtype=np.int64)
-    d_min = float(_loops.min_separation(np.ascontiguousarray(pos), pos.shape[0], scenario.limits.safety_distance, close)[0])
+    d_min = float(separation.min_separation(np.ascontiguousarray(pos), pos.shape[0], scenario.limits.safety_distance, close)[0])
     warnings = [{"code": w.code, "message": w.message, "drones": list(w.drones)} for w in m.warnings]
     if fit.scale < 1.0 and d_min < scenario.limits.safety_distance:
         warnings.append({"code": "separation", "message": f"fitted into the room (scale {fit.scale:.3g}) the planned paths come within "

@@ -17,7 +17,7 @@ from .errors import InputError
 from .fields import CHOICE, NUMBER, ROWS, Spec, declare, dump, validate
 from .tracks import OFFSET_MODES
 
-MAX_DRONES = 5000
+MAX_DRONES = 10_000
 
 
 @dataclass(frozen=True)

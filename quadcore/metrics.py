@@ -8,7 +8,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from . import _loops
+from .engine import separation
 from .fields import declare, dump, validate
 from .simulate import FlightResult
 
@@ -114,7 +114,7 @@ def within_safety(positions: np.ndarray, safety: float) -> np.ndarray:
     (the flight's separation sweep on one sample)."""
     n = positions.shape[0]
     close = np.empty(n, dtype=np.int64)
-    _loops.min_separation(np.ascontiguousarray(positions[None], dtype=np.float64), 1, float(safety), close)
+    separation.min_separation(np.ascontiguousarray(positions[None], dtype=np.float64), 1, float(safety), close)
     return close >= 0
 
 
@@ -127,7 +127,7 @@ def transition_checks(result: FlightResult, windows: tuple, safety: float) -> tu
         k0, k1 = result.window(w.start, w.end)
         d, k, i, j = (math.inf, -1, -1, -1)
         if k1 > k0 and n > 1:
-            d, k, i, j = _loops.min_separation(np.ascontiguousarray(result.positions[k0:k1]), k1 - k0, float(safety), close)
+            d, k, i, j = separation.min_separation(np.ascontiguousarray(result.positions[k0:k1]), k1 - k0, float(safety), close)
         has = math.isfinite(d)
         flown = bool(k1 > k0 and w.end <= result.t[-1] + 1e-9)
         out.append(TransitionCheck(kind=w.kind, index=w.index, name=w.name, start=w.start, end=w.end,
@@ -156,7 +156,7 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None, *, window
     final = float(err[-1].max())
 
     close = np.empty(n, dtype=np.int64)
-    d, k, i, j = _loops.min_separation(
+    d, k, i, j = separation.min_separation(
         np.ascontiguousarray(result.positions), n_t, float(limits.safety_distance), close
     )
     too_close = tuple(int(q) for q in np.flatnonzero(close >= 0))
@@ -328,7 +328,7 @@ class SpreadBuilder:
     def measure(self, r: FlightResult) -> RunMeasures:
         """What the spread needs of run ``r`` (any thread: it changes nothing here)."""
         flags = np.empty(self.n, dtype=np.int64)
-        d, _k, a, b = _loops.min_separation(r.positions, r.positions.shape[0], float(self.limits.safety_distance), flags)
+        d, _k, a, b = separation.min_separation(r.positions, r.positions.shape[0], float(self.limits.safety_distance), flags)
         return RunMeasures(r.tracking_error(), float(d), (int(a), int(b)) if a >= 0 else None, bool(np.any(flags >= 0)),
                            math.degrees(float(np.max(r.max_tilt))), float(np.max(r.saturated_fraction)), not r.success)  # fmt: skip
 

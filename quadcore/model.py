@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _kernels
+from . import layout
 from ._blas import single_threaded_blas
 from .params import QuadParams
 
@@ -20,29 +20,25 @@ INPUT_NAMES = ("T_minus_mg", "tau_phi", "tau_theta", "tau_psi")
 OUTPUT_NAMES = ("x", "y", "z", "psi")
 
 
-def physics_vector(params: QuadParams) -> np.ndarray:
-    """The packed parameter vector the kernels take: [g, m, Ixx, Iyy, Izz, I_M, ω_max]."""
-    p = params
-    return np.array([p.g, p.m, p.Ixx, p.Iyy, p.Izz, p.I_M, p.omega_limit], dtype=np.float64)
-
-
 def state_derivative(state: np.ndarray, omega_sq: np.ndarray, params: QuadParams) -> np.ndarray:
-    """Nonlinear model ẋ = f(x, ω²) of one drone (eqs. 11–15).
+    """Nonlinear model ẋ = f(x, ω²) of one drone (eqs. 11–15): the engine's rigid body
+    (``engine.physics.rigid_body``) on a block of one.
 
     Parameters
     ----------
     state : (12,) state, units as in ``STATE_UNITS``.
     omega_sq : (4,) squared rotor speeds, rad²/s², used as given (no clipping).
     """
-    ds = np.empty(12)
-    _kernels.nonlinear_rhs(
-        np.asarray(state, dtype=np.float64),
-        np.asarray(omega_sq, dtype=np.float64),
-        physics_vector(params),
-        params.mixer(),
-        ds,
-    )
-    return ds
+    from .engine import physics
+
+    L = layout.LANES
+    S = np.zeros(layout.N_STATE * L)
+    S[: 12 * L : L] = np.asarray(state, dtype=np.float64)
+    W = np.zeros(4 * L)
+    W[::L] = np.asarray(omega_sq, dtype=np.float64)
+    D = np.zeros(layout.N_STATE * L)
+    physics.rigid_body(1, S, layout.pack_params(params), W, np.ones(L), np.zeros(6 * L), D)
+    return D[: 12 * L : L].copy()
 
 
 def input_derivative(state: np.ndarray, u: np.ndarray, params: QuadParams) -> np.ndarray:

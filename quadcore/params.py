@@ -20,6 +20,7 @@ from .errors import InputError
 from .fields import CUSTOM, Spec, build, declare, dump, validate, vector
 
 DRAG_COEFFICIENT = Spec(kind="number", doc="translational drag coefficient", unit="kg/s", min=0.0, max=100.0)
+MIN_ROTOR_TIME_CONSTANT = 0.002  # s: the nonlinear integrator then steps 0.2 ms (h ≤ 0.1 τ)
 LUUKKONEN_DRAG = 0.25
 """kg/s per axis: the drag of the quadcopter model the thesis builds on (Luukkonen 2011, A_x = A_y = A_z = 0.25)."""
 
@@ -48,6 +49,13 @@ class QuadParams:
     omega_max: float | None = declare(None, unit="rad/s", doc="rotor speed limit; null: from thrust_to_weight (must exceed the hover speed)",
                                       min=0.0, max=1e6, min_exclusive=True, nullable=True)  # fmt: skip
 
+    rotor_time_constant: float | None = declare(None, unit="s", nullable=True, min=MIN_ROTOR_TIME_CONSTANT, max=1.0, label="Rotor lag τ",
+                                                ui=(0.005, 0.2, 0.005),
+                                                doc="first-order rotor lag: each rotor's speed follows its command as "
+                                                    "ω̇ = (ω_cmd − ω)/τ (RotorPy's motor model; the command saturates); "
+                                                    "null: the rotors turn at their commands at once (the thesis's)")  # fmt: skip
+    rotor_radius: float = declare(0.1, unit="m", doc="propeller radius R: the rotors' disk area (downwash) and ground effect",
+                                  min=0.01, max=5.0, label="Rotor radius", ui=(0.02, 0.5, 0.01))  # fmt: skip
     drag: tuple[float, float, float] = declare((0.0, 0.0, 0.0), kind=CUSTOM, unit="kg/s", custom=vector(DRAG_COEFFICIENT),
                                                doc="translational drag F = −D (v − w), D = diag(A_x, A_y, A_z) in the world frame, "
                                                    "v the velocity, w the wind; [0, 0, 0]: the thesis's model (no air); "

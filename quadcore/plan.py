@@ -5,9 +5,9 @@ phases, each a full set of reference terms (``tracks.TrackTerms``) with its lags
 formation, each ``formation_changes`` entry's formation, and, around them, the drones' ground
 positions held still (before a take-off, after a landing). Between two phases the reference
 blends over the change's duration T as (1 − s) r_a + s r_b with s the C⁴ smooth step of
-``_kernels.SMOOTH_STEP``, so every derivative up to the 4th, which the controller feeds
+``engine.reference.SMOOTH_STEP``, so every derivative up to the 4th, which the controller feeds
 forward, is continuous. Drone j flies phase p from row p·n + j of the stacked terms; the
-compiled loops evaluate the blend (``_kernels.planned_reference``).
+compiled loops evaluate the blend (``engine.reference.reference``; :func:`planned_references` here).
 
 Which drone takes which slot of the next formation is the change's ``assignment``: ``keep``
 (drone j takes slot j) or ``optimal`` (the assignment that minimises the sum of squared
@@ -22,11 +22,10 @@ from typing import Any
 
 import numpy as np
 
-from . import _kernels
+from .engine.reference import STEP_TABLE
 from .errors import InputError
 from .fields import CHOICE, NESTED, build, declare, dump, json_schema, validate
 from .formations import Formation
-from .simulate import planned
 from .tracks import TrackTerms, evaluate
 
 MAX_CHANGES = 32
@@ -131,15 +130,59 @@ class Plan:
     slots: np.ndarray
     ground: np.ndarray
 
-    @property
-    def refs(self) -> _kernels.Refs:
-        return _kernels.Refs(self.terms.poly, self.terms.cos_amp, self.terms.sin_amp, self.terms.freqs,
-                             np.zeros(self.n), self.lag, self.schedule)  # fmt: skip
-
     def evaluate(self, t: np.ndarray) -> np.ndarray:
         """Every drone's planned reference at times ``t`` (s): (n_t, n, 4, 5), channels (x, y, z, ψ),
         derivative orders 0..4."""
-        return planned(self.refs, t)
+        return planned_references(self.terms, self.lag, self.schedule, t)
+
+
+def smooth_step(u: np.ndarray, T: float) -> np.ndarray:
+    """(5, …): the blend s(u) and its first four time derivatives at u = (t − t₀)/T of a blend
+    lasting T s (``engine.reference.smooth_step``, over arrays)."""
+    out = np.zeros((5, *np.shape(u)))
+    for d, row in enumerate(STEP_TABLE):
+        for c in row[::-1]:
+            out[d] = out[d] * u + c
+        out[d] /= T**d
+    return out
+
+
+def planned_references(terms: TrackTerms, lag: np.ndarray, schedule: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Every drone's reference at times ``t`` (s) of stacked phases (rows p·n + j of ``terms`` and
+    ``lag``) and the blends ``schedule`` (P − 1, 2): (n_t, n, 4, 5), as the loops fly it — the
+    phase's terms, or inside a blend (1 − s) r_a + s r_b with every derivative by Leibniz's rule,
+    r⁽ᵈ⁾ = r_a⁽ᵈ⁾ + Σₖ C(d, k) s⁽ᵏ⁾ (r_b − r_a)⁽ᵈ⁻ᵏ⁾."""
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    schedule = np.asarray(schedule, dtype=float).reshape(-1, 2)
+    n = terms.poly.shape[0] // (schedule.shape[0] + 1)
+    if schedule.shape[0] == 0:
+        return evaluate(terms, t, lag)
+
+    def phase(p: int, ts: np.ndarray) -> np.ndarray:
+        rows = slice(p * n, (p + 1) * n)
+        return evaluate(TrackTerms(terms.poly[rows], terms.cos_amp[rows], terms.sin_amp[rows], terms.freqs), ts, lag[rows])
+
+    out = np.empty((t.shape[0], n, 4, 5))
+    ph = np.searchsorted(schedule[:, 0], t, side="right")  # the phase flown at each time
+    binom = ((1,), (1, 1), (1, 2, 1), (1, 3, 3, 1), (1, 4, 6, 4, 1))
+    for p in np.unique(ph).tolist():
+        sel = ph == p
+        ts = t[sel]
+        ref = phase(p, ts)
+        if p > 0:
+            start, dur = schedule[p - 1]
+            blend = ts < start + dur
+            if blend.any():
+                ra = phase(p - 1, ts[blend])
+                dq = ref[blend] - ra
+                s = smooth_step((ts[blend] - start) / dur, dur)  # (5, m)
+                mixed = ra.copy()
+                for d in range(5):
+                    for k in range(d + 1):
+                        mixed[..., d] += binom[d][k] * s[k][:, None, None] * dq[..., d - k]
+                ref[blend] = mixed
+        out[sel] = ref
+    return out
 
 
 def stack(phases: list[tuple[TrackTerms, np.ndarray]]) -> tuple[TrackTerms, np.ndarray]:

@@ -10,8 +10,11 @@ Linearised at hover, each chain of the flown drone under the nominal controller 
 
 the dots being reference and gravity terms that drive the errors but leave the poles alone.
 So the flown closed loop is A_t − B_t K with A_t the chain's shift matrix carrying γ, and
-B_t = β B′. The loop broken at the chain's input, L(s) = K (sI − A_t)⁻¹ B_t, gives the gain,
-phase and delay margins (python-control's ``stability_margins``).
+B_t = β B′. With rotor lag (``params.rotor_time_constant`` τ) each chain's input reaches it through
+1/(τ s + 1) (the rotor speeds, and so the thrust and torques, follow their commands so at
+hover): the chain gains that state, and its poles are the roots of (τ s + 1) sⁿ + kₙ sⁿ⁻¹ + … + k₁.
+The loop broken at the chain's input, L(s) = K (sI − A_t)⁻¹ B_t, gives the gain, phase and delay
+margins (python-control's ``stability_margins``).
 """
 
 from __future__ import annotations
@@ -42,14 +45,26 @@ def chain_factors(params: QuadParams, design_params: QuadParams | None) -> dict[
 
 def flown_chain(design: ControllerDesign, name: str, params: QuadParams,
                 design_params: QuadParams | None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
-    """(A_t, B_t, K) of one chain of the flown drone, chain order (the integrator first)."""
+    """(A_t, B_t, K) of one chain of the flown drone, chain order (the integrator first), with the
+    rotors' lag state last where the flown drone has one."""
     gamma, beta = chain_factors(params, design_params)[name]
     N = len(design.index(name))
     A, B = chain_matrices(N)
     if name in ("x", "y"):  # ė₂ = γ e₃: the velocity error's row, the acceleration error's column
         row = 2 if design.integral else 1
         A[row, row + 1] = gamma
-    return A, beta * B, design.gains[name].reshape(1, N)
+    K = design.gains[name].reshape(1, N)
+    tau = params.rotor_time_constant
+    if tau is None:
+        return A, beta * B, K
+    # the lagged input ν: ν̇ = (ε − ν)/τ drives the chain's last state as β ν
+    Al = np.zeros((N + 1, N + 1))
+    Al[:N, :N] = A
+    Al[:N, N] = beta * B[:, 0]
+    Al[N, N] = -1.0 / tau
+    Bl = np.zeros((N + 1, 1))
+    Bl[N, 0] = 1.0 / tau
+    return Al, Bl, np.hstack([K, np.zeros((1, 1))])
 
 
 def flown_eigenvalues(design: ControllerDesign, params: QuadParams, design_params: QuadParams | None) -> np.ndarray:

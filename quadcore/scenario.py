@@ -22,18 +22,18 @@ from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
-from .controller import ControllerConfig, ControllerDesign, InputWeights, Poles
+from .controller import ControllerConfig, InputWeights, Poles
 from .errors import InputError
 from .fields import CHOICE, CUSTOM, INTEGER, NESTED, TEXT, Spec, build, declare, defaults, dump, json_schema, loads, optional, plain, specs, validate
 from .formations import MAX_DRONES, Formation
-from .metrics import FlightMetrics, FlightWarning, Limits, RunSpread, SpreadBuilder, flight_metrics
+from .metrics import Limits
 from .params import QuadParams
 from .plan import FormationChange, Landing, Plan, Takeoff, build_plan, changes_schema, parse_changes
-from .sensing import Estimator, EstimatorDesign, Noise, Sensing, design_estimator, measurement_noise
-from .simulate import FlightResult, Model, Workspace, beside, each_beside, simulate_runs
+from .sensing import Estimator, EstimatorDesign, Noise, Sensing, design_estimator
+from .simulate import Model
 from .start import Start, ground_grid
-from .tracks import DEFAULT_TRACK, KIND, NO_NORMAL, TRACKS, Circle, Track, evaluate, positions, track_from_dict, tracks_schema
-from .wind import Airflow, Environment, Turbulence
+from .tracks import DEFAULT_TRACK, KIND, NO_NORMAL, TRACKS, Circle, Track, evaluate, track_from_dict, tracks_schema
+from .wind import Environment, Turbulence
 
 MAX_DURATION = 600.0  # s
 MAX_SAMPLE_RATE = 1000.0  # Hz
@@ -203,17 +203,6 @@ class Scenario:
         return replace(self, **changes)
 
 
-@dataclass(frozen=True)
-class Flight:
-    """A scenario that was flown: its controller design, the result and the metrics."""
-
-    scenario: Scenario
-    design: ControllerDesign
-    result: FlightResult  # the flight with the scenario's seeds (run 0)
-    metrics: FlightMetrics  # of that flight, with the spread's warnings
-    spread: RunSpread | None = None  # with runs > 1: what all the runs say together
-
-
 def _after(where: str, at: float, duration: float, end: float, what: str, flight: float) -> float:
     if at < end:
         raise InputError(f"{where}.at", f"starts at {at:g} s, before {what} ends at {end:g} s; allowed: [{end:g}, {flight:g}] s")
@@ -250,136 +239,6 @@ def plan(scenario: Scenario) -> Plan | None:
         return None
     phases = [formation_terms(scenario, f) for f in (scenario.formation, *(c.formation for c in scenario.formation_changes))]
     return build_plan(phases, scenario.formation_changes, ground_positions(scenario), scenario.takeoff, scenario.landing)
-
-
-def prepare(scenario: Scenario, pl: Plan | None = None):
-    """The reference terms, lags and start states of a scenario's drones (for a planned flight,
-    its plan ``pl`` if given, the stacked phases' terms and lags: :class:`~quadcore.plan.Plan`)."""
-    pl = pl or plan(scenario)
-    if pl is not None:
-        s0 = scenario.start.states(scenario.n_drones, pl.evaluate(np.zeros(1))[0, :, :3, 0])
-        return pl.terms, pl.lag, s0
-    terms, lag = formation_terms(scenario, scenario.formation)
-    ref0 = evaluate(terms, np.zeros(1), lag)[0, :, :3, 0]
-    s0 = scenario.start.states(scenario.n_drones, ref0)
-    return terms, lag, s0
-
-
-def airflow(scenario: Scenario, terms, lag, pl: Plan | None) -> Airflow | None:
-    """The wind the drones meet at their reference positions on the sample grid (``wind.Airflow``:
-    run r's with the turbulence seed + r); None where the air exerts no force (still air, or no drag)."""
-    env = scenario.environment
-    if env.calm or not any(scenario.params.drag):
-        return None
-    t = np.arange(scenario.n_samples) / scenario.sample_rate
-    at = pl.evaluate(t)[:, :, :3, 0] if pl is not None else positions(terms, t, lag)
-    return Airflow(env, at, scenario.sample_rate)
-
-
-MAX_STACK = 500_000  # drone-samples flown at once by the runs (their outputs: 72 bytes each, 36 MB)
-
-
-def _stacked(terms, lag, n: int, phases: int, runs: int):
-    """Terms and lags of ``runs`` copies of n drones (rows p·runs·n + r·n + j for phase p)."""
-
-    def tile(a: np.ndarray) -> np.ndarray:
-        return np.ascontiguousarray(np.repeat(a.reshape(phases, 1, n, *a.shape[1:]), runs, axis=1).reshape(phases * runs * n, *a.shape[1:]))
-
-    return replace(terms, poly=tile(terms.poly), cos_amp=tile(terms.cos_amp), sin_amp=tile(terms.sin_amp)), tile(lag)
-
-
-def _fly(scenario: Scenario, ctl: ControllerDesign, pl: Plan | None, runs: int, record_states: bool, record_rotors: bool,
-         workspace: Workspace | None, spread: SpreadBuilder | None = None) -> FlightResult:  # fmt: skip
-    """Every run of a scenario, as many at once as MAX_STACK allows; returns run 0's flight, and
-    adds every run to ``spread`` (memory: run 0's arrays, a chunk of runs' and the spread's errors)."""
-    terms, lag, s0 = prepare(scenario, pl)
-    n = scenario.n_drones
-    phases = 1 if pl is None else pl.schedule.shape[0] + 1
-    per = max(1, MAX_STACK // (n * scenario.n_samples))
-    per = -(-runs // -(-runs // per))  # as many in each chunk as the chunks allow (20 runs in 7s: 7, 7, 6)
-    est = scenario.estimator()
-    n_meas = 0 if est is None else max(1, (scenario.n_samples - 1) // est.every)
-
-    def noise_of(chunk: range) -> np.ndarray | None:
-        return None if est is None else np.concatenate([measurement_noise(est, n_meas, n, scenario.sensing.seed + r) for r in chunk], axis=1)
-
-    # the chunks of runs, each with its runs' wind and noise made for it (memory: one chunk's wind,
-    # two chunks' noise); a chunk's noise is drawn on the flights' pool while its wind is made here (both
-    # release Python's lock: a 100 Hz Kalman flight's 252,000 normal draws took 3.6 ms of its 48)
-    chunks = [range(r0, min(r0 + per, runs)) for r0 in range(0, runs, per)]
-    noise_made = beside(noise_of, chunks[0])
-    air = airflow(scenario, terms, lag, pl)
-    # chunks of two or more runs return copies of their runs: the next chunk flies in the same
-    # memory (fresh memory is faulted in page by page: 10 MB an array for 7 runs x 21 drones x 30 s)
-    chunk_space = Workspace() if runs > 1 and per > 1 else workspace if runs == 1 else None
-    first: FlightResult | None = None
-    for i_chunk, chunk in enumerate(chunks):
-        m = len(chunk)
-        t_m, l_m = _stacked(terms, lag, n, phases, m) if m > 1 else (terms, lag)
-        wind = None
-        if air is not None:  # each run's field on the pool (numpy's work in it releases Python's lock)
-            shape = (scenario.n_samples, m * n, 3)
-            wind = np.empty(shape) if chunk_space is None else chunk_space.empty("wind", shape)
-            each_beside([(air.sample, seed_offset, wind[:, i * n : (i + 1) * n]) for i, seed_offset in enumerate(chunk)])
-        noise = noise_made.result()
-        if i_chunk + 1 < len(chunks):
-            noise_made = beside(noise_of, chunks[i_chunk + 1])
-        flown = simulate_runs(
-            model=scenario.model, params=scenario.params, design=ctl, terms=t_m, lag=l_m,
-            start_states=np.concatenate([s0] * m) if m > 1 else s0, duration=scenario.duration, sample_rate=scenario.sample_rate,
-            record_states=record_states, record_rotors=record_rotors, design_params=scenario.controller.design_params,
-            feedforward=scenario.controller.feedforward, workspace=chunk_space,
-            schedule=None if pl is None else pl.schedule, wind=wind, runs=m, estimator=est,
-            noise=noise,
-        )  # fmt: skip
-        first = first or flown[0]
-        if spread is not None:  # each run's measures on the pool, gathered in order
-            for measured in each_beside([(SpreadBuilder.measure, spread, r) for r in flown]):
-                spread.add(measured)
-        del flown
-    assert first is not None
-    return first
-
-
-def run(scenario: Scenario, *, record_states: bool = False, record_rotors: bool = False, workspace: Workspace | None = None) -> Flight:
-    """Fly a scenario: design the controller, simulate, and measure (``workspace``: reuse its
-    memory for the outputs, see :class:`~quadcore.simulate.Workspace`). With ``runs`` > 1 every
-    run is flown (vectorised over runs × drones); the result and metrics are run 0's (the
-    scenario's seeds), ``Flight.spread`` the runs' spread."""
-    ctl = scenario.controller.designed()
-    pl = plan(scenario)
-    builder = None
-    if scenario.runs > 1:
-        seeds = tuple(scenario.seed + r for r in range(scenario.runs))
-        builder = SpreadBuilder(scenario.n_samples, scenario.n_drones, scenario.runs, seeds, scenario.limits, scenario.sample_rate)
-    result = _fly(scenario, ctl, pl, scenario.runs, record_states, record_rotors, workspace, builder)
-    metrics = explain(scenario, flight_metrics(result, scenario.limits, windows=() if pl is None else pl.windows))
-    spread = None
-    if builder is not None:
-        spread = builder.finish()
-        metrics = replace(metrics, warnings=metrics.warnings + spread.warnings(scenario.limits.safety_distance))
-    return Flight(scenario=scenario, design=ctl, result=result, metrics=metrics, spread=spread)
-
-
-VIVIANI_WHY = (" Why: on Viviani's curve the thesis's offsets (offset_mode 'radius') scale x and y by χ + δ, so every "
-               "lateral offset passes through x = y = 0 where cos ωτ = 0; formation.offset_mode 'normal' keeps the distance.")  # fmt: skip
-
-
-def explain(scenario: Scenario, metrics: FlightMetrics) -> FlightMetrics:
-    """Warnings that the design itself explains get the reason: the thesis's Viviani V brings
-    drones with different lateral offsets together where cos ωτ = 0; a wind without drag does nothing."""
-    if scenario.environment.speed > 0 and not any(scenario.params.drag):
-        still = FlightWarning("still_air", "environment.wind is set but params.drag is [0, 0, 0]: the air exerts no force on this model; "
-                                           "set params.drag (the thesis's source model, Luukkonen 2011, has 0.25 kg/s per axis)")  # fmt: skip
-        metrics = replace(metrics, warnings=(*metrics.warnings, still))
-    pair = metrics.min_separation_pair
-    if scenario.track.kind != "viviani" or scenario.formation.offset_mode != "radius" or pair is None:
-        return metrics
-    lateral = scenario.formation.drone_offsets(scenario.n_drones).lateral
-    if lateral[pair[0]] == lateral[pair[1]]:
-        return metrics
-    warnings = tuple(replace(w, message=w.message + VIVIANI_WHY) if w.code == "separation" else w for w in metrics.warnings)
-    return replace(metrics, warnings=warnings)
 
 
 class Leaf(NamedTuple):

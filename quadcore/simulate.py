@@ -1,14 +1,17 @@
-"""Simulators of a whole formation: the thesis's linear model and the full nonlinear model.
+"""Flying a prepared flight: the thesis's linear model and the full nonlinear model.
 
-Both run in compiled loops (``_loops``, built from the pieces in ``_kernels``): Python runs
-once per flight (and once per drone to form the linear model's start errors), never per time
-step. The result is a :class:`FlightResult`; a flight that diverges is a result
-with ``status == "diverged"`` whose arrays stop at the last good sample (never NaN).
+A :class:`PreparedFlight` holds everything about a flight that does not change from one flight
+of it to the next (its terms, plan, start states, controller, air and sensing); :func:`fly`
+hands it to the engine (``quadcore.engine``): one compiled loop per model, over blocks of
+drones, on a pool of threads for large flights. Python runs once per flight, never per time
+step. The result is a :class:`FlightResult`; a flight that diverges is a result with
+``status == "diverged"`` whose arrays stop at the last good sample (never NaN).
 """
 
 from __future__ import annotations
 
 import enum
+import functools
 import math
 import os
 import threading
@@ -20,13 +23,17 @@ from typing import Any
 
 import numpy as np
 
-from . import _kernels, _lanes, _loops
+from . import layout
 from .controller import FEEDFORWARDS, ControllerDesign
+from .engine import linear, nonlinear, separation
+from .engine.physics import Constants
+from .engine.reference import lane_terms
 from .errors import InputError
-from .model import physics_vector
 from .params import QuadParams
+from .plan import planned_references
 from .sensing import EstimatorDesign, augmented_step
-from .tracks import TrackTerms, evaluate
+from .tracks import TrackTerms
+from .variant import WIND, Variant
 
 MAX_STEP = 0.04  # s, largest fixed RK4 step of the nonlinear simulator
 STEP_TIMES_POLE = 0.1  # h · max|p| ≤ this keeps RK4 far inside its accuracy region
@@ -35,6 +42,9 @@ STEP_TIMES_POLE = 0.1  # h · max|p| ≤ this keeps RK4 far inside its accuracy 
 # estimator's measurements force steps that much shorter than accuracy asks (a measurement each
 # 10 ms against the 40 ms step: 3 right-hand sides a sample instead of 4)
 RK3_STEP_TIMES_POLE = (24.0 * STEP_TIMES_POLE**4 / 120.0) ** (1.0 / 3.0)  # 0.0271
+NO_PLAN = np.zeros((0, 2))
+CALM = np.zeros((1, 1, 3))  # no wind samples: still air
+NO_NOISE = np.zeros((1, 1, 1))
 
 
 class Model(str, enum.Enum):
@@ -107,7 +117,7 @@ class FlightResult:
         metrics, the API payload and the GUI plot all read it)."""
         if not self._error:
             err = np.empty(self.positions.shape[:2])
-            _loops.error_norms(self.references, self.positions, err)
+            separation.error_norms(self.references, self.positions, err)
             err.flags.writeable = False
             self._error.append(err)
         return self._error[0]
@@ -118,9 +128,13 @@ def tilt_angles(attitudes: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip(np.cos(attitudes[..., 0]) * np.cos(attitudes[..., 1]), -1.0, 1.0))
 
 
-def fastest_rate(design: ControllerDesign, terms: TrackTerms, shortest_blend: float | None = None) -> float:
-    """The fastest rate (1/s) the nonlinear integrator must follow: max(|p|, 2 max ω_k, 2π / shortest blend)."""
+def fastest_rate(design: ControllerDesign, terms: TrackTerms, shortest_blend: float | None = None,
+                 rotor_time_constant: float | None = None) -> float:
+    """The fastest rate (1/s) the nonlinear integrator must follow: max(|p|, 2 max ω_k, 2π / shortest
+    blend, 1/τ of a rotor lag)."""
     rates = [design.fastest_rate]
+    if rotor_time_constant is not None:
+        rates.append(1.0 / rotor_time_constant)
     if terms.freqs.size:
         rates.append(2.0 * float(np.max(np.abs(terms.freqs))))
     if shortest_blend is not None:
@@ -128,7 +142,8 @@ def fastest_rate(design: ControllerDesign, terms: TrackTerms, shortest_blend: fl
     return max(rates)
 
 
-def integrator_step(design: ControllerDesign, terms: TrackTerms, sample_step: float, shortest_blend: float | None = None) -> tuple[float, int, int]:
+def integrator_step(design: ControllerDesign, terms: TrackTerms, sample_step: float, shortest_blend: float | None = None,
+                    rotor_time_constant: float | None = None) -> tuple[float, int, int]:
     """The nonlinear RK4 step h (s), samples per macro step, and RK4 steps per macro step.
 
     h ≤ 0.04 s and h·max(|p|, 2 max ω_k) ≤ 0.1, with p the poles and ω_k the track's
@@ -138,7 +153,7 @@ def integrator_step(design: ControllerDesign, terms: TrackTerms, sample_step: fl
     are Hermite-interpolated; otherwise one sample step is split into n_sub RK4 steps. A test
     shows the result agrees with a tight-tolerance ``solve_ivp`` reference.
     """
-    h_max = min(MAX_STEP, STEP_TIMES_POLE / fastest_rate(design, terms, shortest_blend))
+    h_max = min(MAX_STEP, STEP_TIMES_POLE / fastest_rate(design, terms, shortest_blend, rotor_time_constant))
     if h_max >= sample_step:
         per_step = int(math.floor(h_max / sample_step + 1e-9))
         return per_step * sample_step, per_step, 1
@@ -166,26 +181,15 @@ class Workspace:
         return flat[:size].reshape(shape)
 
 
-def planned(refs: _kernels.Refs, t: np.ndarray) -> np.ndarray:
-    """A planned flight's references at times ``t`` (s): (n_t, n, 4, 5), as :func:`tracks.evaluate`."""
-    t = np.ascontiguousarray(np.atleast_1d(t), dtype=float)
-    n = refs.plag.shape[0] // (refs.sched.shape[0] + 1)
-    out = np.empty((t.shape[0], n, 4, 5))
-    _kernels.planned_grid(refs.poly, refs.cos_amp, refs.sin_amp, refs.freqs, refs.plag, refs.sched, t, out)
-    return out
-
-
 # below these, waking threads costs more than it saves: the linear loop's drone-samples (its blocks
 # vectorise over drones: 21 drones x 3,001 samples took 8.5 ms in 4 chunks against 6.1 ms in one),
 # the nonlinear loop's RK4 stages x drone-samples (21 x 3,001 at 4 samples a step: 15.0 ms against 20.7;
 # 11 drones 10.0 against 11.3; with a Kalman filter at every sample 42.7 against 63.0; same minutes)
+# below these, waking threads costs more than it saves (drone-samples of the linear loop, RK
+# stages x drone-samples of the nonlinear one)
 PARALLEL_MIN_WORK = {"linear": 400_000, "nonlinear": 30_000}
 THREADS = os.cpu_count() or 1
 PARALLEL = os.environ.get("QUADCORE_PARALLEL", "1") != "0" and THREADS > 1
-# an estimator's flight with a step a sample flies in blocks of drones vectorised over them
-# (``_lanes``: the same flights to rounding); False: the scalar loop (the tests compare the two)
-LANES = True
-CHUNKS = 2 * THREADS  # drone chunks handed to the threads (20 runs x 21 drones: 4 chunks 400-420 ms, 16 chunks 450-530 ms)
 _pool: ThreadPoolExecutor | None = None
 _pool_lock = threading.Lock()
 
@@ -244,14 +248,23 @@ def each_beside(calls: list[tuple[Any, ...]]) -> list[Any]:
     return [f.result() for f in [beside(fn, *args) for fn, *args in calls]]
 
 
-def _in_chunks(fly: Callable[[int, int], None], n: int, chunks: int = CHUNKS) -> None:
-    """``fly(j0, j1)`` over chunks of the n drones on a pool of threads, one per core: the compiled
-    loops release Python's lock, so the chunks run in parallel (nothing to compile, unlike numba's
-    parallel loops; their threading layer also had to be thread-safe, as the API and the designer
-    fly from several threads)."""
+def _chunks(n: int) -> list[tuple[int, int]]:
+    """The drone ranges the threads fly: one a thread for a flight of up to a block a thread, else
+    whole blocks (``layout.LANES``), about two chunks a thread (the last ones may be shorter)."""
+    if n <= THREADS * layout.LANES:
+        parts = min(n, THREADS)
+        return [(c * n // parts, (c + 1) * n // parts) for c in range(parts)]
+    blocks = -(-n // layout.LANES)
+    per = -(-blocks // (2 * THREADS))
+    step = per * layout.LANES
+    return [(j0, min(j0 + step, n)) for j0 in range(0, n, step)]
+
+
+def _in_chunks(fly: Callable[[int, int], None], n: int) -> None:
+    """``fly(j0, j1)`` over chunks of the n drones on the pool of threads, one per core: the compiled
+    loops release Python's lock, so the chunks run in parallel."""
     pool = _the_pool()
-    chunks = min(n, chunks)
-    for job in [pool.submit(fly, c * n // chunks, (c + 1) * n // chunks) for c in range(chunks)]:
+    for job in [pool.submit(fly, j0, j1) for j0, j1 in _chunks(n)]:
         job.result()
 
 
@@ -265,184 +278,263 @@ def _check_run(duration: float, sample_rate: float) -> int:
     return n_samples
 
 
-def simulate(**kwargs: Any) -> FlightResult:
-    """Fly n drones with the same controller, each on its own reference: :func:`simulate_runs`
-    with one run (the same keyword parameters but ``runs``)."""
-    return simulate_runs(**kwargs)[0]
+class Integrator:
+    """How the nonlinear loop steps (:func:`integrator_step`): step h (s), samples per macro step,
+    steps per macro step, and its order (4: RK4, 3: Kutta's third-order steps where an estimator's
+    measurements force steps much shorter than accuracy asks)."""
+
+    def __init__(self, step: float, per_step: int, n_sub: int, order: int) -> None:
+        self.step, self.per_step, self.n_sub, self.order = step, per_step, n_sub, order
 
 
-def simulate_runs(
-    *,
-    model: Model | str,
-    params: QuadParams,
-    design: ControllerDesign,
-    terms: TrackTerms,
-    lag: np.ndarray,
-    start_states: np.ndarray,
-    duration: float,
-    sample_rate: float,
-    record_states: bool = False,
-    record_rotors: bool = False,
-    design_params: QuadParams | None = None,
-    feedforward: str = "hover",
-    workspace: Workspace | None = None,
-    schedule: np.ndarray | None = None,
-    wind: np.ndarray | None = None,
-    runs: int = 1,
-    estimator: EstimatorDesign | None = None,
-    noise: np.ndarray | None = None,
-) -> list[FlightResult]:
-    """Fly n drones with the same controller, each on its own reference.
+@dataclass(frozen=True, eq=False)
+class PreparedFlight:
+    """A flight ready for the engine: n drones with the same controller, each on its own reference.
 
     Parameters
     ----------
     model : ``"linear"`` (exact solution of the thesis's hover model) or ``"nonlinear"``
         (Newton–Euler with rotor saturation, fixed-step RK4).
-    terms, lag : the drones' reference terms and time lags (n,), s (see ``tracks``).
+    params : the drone flown; ``design_params`` the one the controller was designed for (its
+        feedforward, error states and mixer), None: ``params``.
+    design : the controller's gains; ``feedforward`` ``"hover"`` (the thesis's) or ``"flat"``
+        (exact for the nonlinear model; the linear model's hover feedforward is already exact for it).
+    terms, lag : the drones' reference terms and time lags (rows,), s (``tracks``); for a planned
+        flight (``plan.Plan``) P phases, phase p of drone j in row p·n + j, and ``schedule``
+        (P − 1, 2) each blend's start and duration (s).
     start_states : (n, 12) states at t = 0.
     duration : s; sample_rate : Hz. Samples at k / sample_rate, k = 0 … duration·rate.
-    record_states, record_rotors : also return full states / rotor speeds (memory ∝ output).
-    design_params : the parameters the controller was designed for (its feedforward, error
-        states and mixer); None: ``params``, the drone flown.
-    feedforward : ``"hover"`` (the thesis's) or ``"flat"`` (exact for the nonlinear model; the
-        linear model's hover feedforward is already exact for it).
-    workspace : memory to reuse for the outputs (see :class:`Workspace`); None: fresh arrays.
-    schedule : a planned flight's blends (P − 1, 2), start and duration in s (``plan.Plan``):
-        then ``terms`` and ``lag`` hold P phases, phase p of drone j in row p·n + j.
-    wind : (n_samples, n, 3) m/s, the wind each drone meets at each sample (``wind.wind_at``),
+    estimator : a state estimator (``sensing.design_estimator``, for the design parameters): the
+        controller feeds back its estimate; None: the true state.
+    airflow : the wind each drone meets (``wind.Airflow``: each run's by its seed), acting through
+        ``params.drag``; None: still air.
+    air_density : kg/m³.
+    windows : the blends of a plan (``plan.Window``), for the metrics.
+    """
+
+    model: Model | str
+    params: QuadParams
+    design: ControllerDesign
+    terms: TrackTerms
+    lag: np.ndarray
+    start_states: np.ndarray
+    duration: float
+    sample_rate: float
+    design_params: QuadParams | None = None
+    feedforward: str = "hover"
+    schedule: np.ndarray = field(default_factory=lambda: NO_PLAN)
+    estimator: EstimatorDesign | None = None
+    airflow: Any = None
+    air_density: float = 1.225
+    windows: tuple = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "model", Model(self.model))
+        _check_run(self.duration, self.sample_rate)
+        if self.feedforward not in FEEDFORWARDS:
+            raise InputError("controller.feedforward", f"unknown value {self.feedforward!r}; allowed: {list(FEEDFORWARDS)}")
+        if self.model is Model.LINEAR and self.controller_params != self.params:
+            raise InputError("controller.design_params", "differs from params: the linear model flies the drone the "
+                                                         "controller was designed for; choose the nonlinear model to fly another")  # fmt: skip
+        rows = self.terms.poly.shape[0]
+        sched = np.ascontiguousarray(self.schedule, dtype=float).reshape(-1, 2)
+        object.__setattr__(self, "schedule", sched)
+        object.__setattr__(self, "lag", np.ascontiguousarray(self.lag, dtype=float).reshape(rows))
+        object.__setattr__(self, "start_states", np.ascontiguousarray(self.start_states, dtype=float).reshape(self.n, 12))
+
+    # --- what follows from it (each computed once) -------------------------------------
+    @property
+    def n(self) -> int:
+        """Drones."""
+        return self.terms.poly.shape[0] // (self.schedule.shape[0] + 1)
+
+    @property
+    def n_samples(self) -> int:
+        return int(round(self.duration * self.sample_rate)) + 1
+
+    @property
+    def controller_params(self) -> QuadParams:
+        return self.params if self.design_params is None else self.design_params
+
+    @functools.cached_property
+    def integrator(self) -> Integrator:
+        """The nonlinear loop's steps (the linear loop's is the sample step, order 0)."""
+        dt = 1.0 / self.sample_rate
+        if self.model is Model.LINEAR:
+            return Integrator(dt, 1, 1, 0)
+        shortest = float(np.min(self.schedule[:, 1])) if self.schedule.shape[0] else None
+        tau = self.params.rotor_time_constant
+        step, per_step, n_sub = integrator_step(self.design, self.terms, dt, shortest, tau)
+        order = 4
+        if self.estimator is not None:  # the estimate jumps at measurements: macro steps end on them
+            if per_step > 1:
+                per_step = max(d for d in range(1, per_step + 1) if self.estimator.every % d == 0)
+                step = per_step * dt
+            if per_step == 1 and step * fastest_rate(self.design, self.terms, shortest, tau) <= RK3_STEP_TIMES_POLE:
+                order = 3
+        return Integrator(step, per_step, n_sub, order)
+
+    @functools.cached_property
+    def variant(self) -> Variant:
+        """What changes this flight's code path (``variant.Variant``)."""
+        return Variant.of(self, rk3=self.integrator.order == 3)
+
+    @functools.cached_property
+    def lane_terms(self) -> np.ndarray:
+        """The terms as the engine's blocks hold them (``engine.reference.lane_terms``)."""
+        t = self.terms
+        return lane_terms(t.poly, t.cos_amp, t.sin_amp, t.freqs, self.lag, self.schedule.shape[0] + 1)
+
+    @functools.cached_property
+    def constants(self) -> Constants:
+        """The engine's constants: both drones' parameters (``layout.pack_params``), gains, estimator gain."""
+        est = self.estimator
+        K = np.zeros((12, 1)) if est is None else np.ascontiguousarray(est.gain)
+        idx = np.zeros(1, dtype=np.int64) if est is None else np.array(est.outputs, dtype=np.int64)
+        return Constants(layout.pack_params(self.params, air_density=self.air_density),
+                         layout.pack_params(self.controller_params, air_density=self.air_density),
+                         np.ascontiguousarray(self.design.gain_vector), K, idx)  # fmt: skip
+
+    @functools.cached_property
+    def start_reference(self) -> np.ndarray:
+        """(n, 4, 5): every drone's reference at t = 0."""
+        return planned_references(self.terms, self.lag, self.schedule, np.zeros(1))[0]
+
+    @functools.cached_property
+    def linear_steps(self) -> linear.Steps:
+        """The linear loop's exact step (``engine.linear.Steps``)."""
+        dt = 1.0 / self.sample_rate
+        design, params, est = self.design, self.params, self.estimator
+        jump, mgain = (np.zeros((12, 12)), np.zeros((12, 1))) if est is None else est.error_jump()
+        if est is not None:  # the estimation errors η = e − ê join the errors
+            phi, gam, blocks = augmented_step(design, est, params, dt)
+        elif any(params.drag):
+            phi, gam = design.air_step(dt, params.drag_rates)
+            blocks = design.chain_blocks()
+        else:
+            phi, gam, blocks = design.transition_matrix(dt), np.zeros((1, 3)), design.chain_blocks()
+        blocks = np.ascontiguousarray(np.pad(blocks, ((0, 0), (0, 10 - blocks.shape[1])), constant_values=-1))
+        return linear.Steps(np.ascontiguousarray(phi), np.ascontiguousarray(gam), blocks, np.ascontiguousarray(jump),
+                            np.ascontiguousarray(mgain))  # fmt: skip
+
+    def with_design(self, design: ControllerDesign) -> PreparedFlight:
+        """The same flight with other gains (a tune's or a sweep's next design): the terms, plan and
+        start states are kept."""
+        out = PreparedFlight(**{f: getattr(self, f) for f in self.__dataclass_fields__ if f != "design"}, design=design)
+        out.__dict__["lane_terms"] = self.lane_terms
+        out.__dict__["start_reference"] = self.start_reference
+        return out
+
+
+def simulate(flight: PreparedFlight, **options: Any) -> FlightResult:
+    """Fly a prepared flight once: :func:`fly` with one run."""
+    return fly(flight, **options)[0]
+
+
+def fly(flight: PreparedFlight, *, runs: int = 1, wind: np.ndarray | None = None, noise: np.ndarray | None = None,
+        record_states: bool = False, record_rotors: bool = False, workspace: Workspace | None = None) -> list[FlightResult]:  # fmt: skip
+    """Fly a prepared flight: one :class:`FlightResult` per run.
+
+    runs : the drones flown as ``runs`` copies at once, each its own flight (run r holds drones
+        r·n … (r + 1)·n − 1 of ``wind`` and ``noise``), each ending at its own first divergence.
+        Drones are flown independently, so a run is bit for bit the flight of its drones alone.
+    wind : (n_samples, runs·n, 3) m/s, the wind each drone meets at each sample (``wind.Airflow``),
         interpolated linearly between samples by the nonlinear model and held over each sample
         step by the linear one; None: still air. It acts through ``params.drag``.
-    runs : the drones are ``runs`` groups flown at once (the runs of a scenario: run r holds drones
-        r·n/runs … (r + 1)·n/runs − 1 of every array), each its own flight: the result per run,
-        each ending at its own first divergence. Drones are flown independently, so a run is
-        bit for bit the flight of its drones alone.
-    estimator, noise : a state estimator (``sensing.design_estimator``, for the controller's
-        design parameters) and each measurement's noise (n_measurements, n, ny)
-        (``sensing.measurement_noise``): the controller feeds back the estimate; None: the true state.
+    noise : (n_measurements, runs·n, ny): each measurement's noise of an estimator's flight
+        (``sensing.measurement_noise``); None: none.
+    record_states, record_rotors : also return full states / rotor speeds (memory ∝ output).
+    workspace : memory to reuse for the outputs (see :class:`Workspace`); None: fresh arrays.
     """
-    model = Model(model)
-    n_samples = _check_run(duration, sample_rate)
-    dt = 1.0 / sample_rate
-    rows = terms.poly.shape[0]
-    phases = 1 if schedule is None else schedule.shape[0] + 1
-    n = rows // phases
-    if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1 or n % runs:
-        raise InputError("runs", f"must be a whole number ≥ 1 that divides the {n} drones, got {runs!r}")
-    s0 = np.ascontiguousarray(start_states, dtype=float).reshape(n, 12)
-    lag = np.ascontiguousarray(lag, dtype=float).reshape(rows)
-    air = _kernels.CALM
+    f = flight
+    n1 = f.n
+    if isinstance(runs, bool) or not isinstance(runs, int) or runs < 1:
+        raise InputError("runs", f"must be a whole number ≥ 1, got {runs!r}")
+    n = n1 * runs
+    n_samples = f.n_samples
+    dt = 1.0 / f.sample_rate
+    air = CALM
     if wind is not None:
         air = np.ascontiguousarray(wind, dtype=float)
         if air.shape != (n_samples, n, 3):
             raise InputError("wind", f"needs shape {(n_samples, n, 3)} (samples, drones, 3), got {air.shape}")
-    if schedule is None:
-        refs = _kernels.Refs(terms.poly, terms.cos_amp, terms.sin_amp, terms.freqs, lag, lag, _kernels.OFF, air, float(sample_rate))
-    else:
-        sched = np.ascontiguousarray(schedule, dtype=float).reshape(phases - 1, 2)
-        refs = _kernels.Refs(terms.poly, terms.cos_amp, terms.sin_amp, terms.freqs, np.zeros(n), lag, sched, air, float(sample_rate))
-    cparams = params if design_params is None else design_params
-    if feedforward not in FEEDFORWARDS:
-        raise InputError("controller.feedforward", f"unknown value {feedforward!r}; allowed: {list(FEEDFORWARDS)}")
-    if model is Model.LINEAR and cparams != params:
-        raise InputError("controller.design_params", "differs from params: the linear model flies the drone the "
-                                                     "controller was designed for; choose the nonlinear model to fly another")  # fmt: skip
-    law = _kernels.Law(design.gain_vector, physics_vector(params), params.mixer(), cparams.mixer_inverse(),
-                       physics_vector(cparams), _kernels.ON if design.integral else _kernels.OFF,
-                       _kernels.ON if feedforward == "flat" and model is Model.NONLINEAR else _kernels.OFF,
-                       params.drag_rates)  # fmt: skip
-    if estimator is not None:
-        n_meas = (n_samples - 1) // estimator.every
-        v = np.zeros((max(n_meas, 1), n, len(estimator.outputs))) if noise is None else np.ascontiguousarray(noise, dtype=float)
-        if v.shape[0] < n_meas or v.shape[1:] != (n, len(estimator.outputs)):
-            raise InputError("noise", f"needs shape ({n_meas}, {n}, {len(estimator.outputs)}) (measurements, drones, outputs), got {v.shape}")
-        refs = refs._replace(noise=v)
-        jump, mgain = estimator.error_jump()
-        law = law._replace(est=_kernels.ON if model is Model.NONLINEAR else _kernels.OFF, est_gain=estimator.gain,
-                           est_idx=np.array(estimator.outputs, dtype=np.int64), est_every=estimator.every,
-                           est_jump=jump, est_mgain=mgain, cdrag=cparams.drag_rates)
-    ns = 16 if design.integral else 12
-    if design.integral:  # the error integrals start at zero
-        s0 = np.concatenate([s0, np.zeros((n, 4))], axis=1)
+    v = NO_NOISE
+    est = f.estimator
+    if est is not None:
+        n_meas = (n_samples - 1) // est.every
+        v = np.zeros((max(n_meas, 1), n, len(est.outputs))) if noise is None else np.ascontiguousarray(noise, dtype=float)
+        if v.shape[0] < n_meas or v.shape[1:] != (n, len(est.outputs)):
+            raise InputError("noise", f"needs shape ({n_meas}, {n}, {len(est.outputs)}) (measurements, drones, outputs), got {v.shape}")
+    TT = f.lane_terms if runs == 1 else np.tile(f.lane_terms, (1, 1, runs))
+    course = nonlinear.Course(TT, np.ascontiguousarray(f.terms.freqs, dtype=float), f.schedule, air, float(f.sample_rate), v)
+    variant = f.variant
+    flags = (variant.flags & ~WIND) | (WIND if wind is not None else 0)  # the wind acts where it is given
+    s0 = f.start_states if runs == 1 else np.tile(f.start_states, (runs, 1))
 
     def alloc(shape: tuple[int, ...], name: str) -> np.ndarray:
         return np.empty(shape) if workspace is None else workspace.empty(name, shape)
 
-    out = _kernels.Outputs(
+    out = nonlinear.Out(
         pos=alloc((n_samples, n, 3), "pos"),
         ref=alloc((n_samples, n, 3), "ref"),
         att=alloc((n_samples, n, 3), "att"),
         state=alloc((n_samples, n, 12), "state") if record_states else np.empty((1, 1, 12)),
         rotor=alloc((n_samples, n, 4), "rotor") if record_rotors else np.empty((1, 1, 4)),
-        acc=np.zeros((n, _kernels.N_ACC)),
-        est=alloc((n_samples, n, 12), "est") if record_states and estimator is not None else np.empty((1, 1, 12)),
+        est=alloc((n_samples, n, 12), "est") if record_states and est is not None else np.empty((1, 1, 12)),
+        acc=np.zeros((n, layout.N_ACC)),
     )
-    ref0 = evaluate(terms, np.zeros(1), lag)[0] if schedule is None else planned(refs, np.zeros(1))[0]  # (n, 4, 5) at t = 0
+    out.acc[:, layout.ACC_STOPPED] = -1.0
+    every = 1 if est is None else est.every
+    integ = f.integrator
+    if f.model is Model.LINEAR:
+        ne = (16 if f.design.integral else 12) + (12 if est is not None else 0)
+        e0 = np.zeros((n, ne))
+        ref0 = f.start_reference if runs == 1 else np.tile(f.start_reference, (runs, 1, 1))
+        _start_errors(s0, ref0, f.params.g, e0)
+        steps = f.linear_steps
 
-    if model is Model.LINEAR:
-        e0 = np.zeros((n, ns))
-        # the start errors by the kernel's own Python, over all drones at once (rows are drones'
-        # columns; the same IEEE operations, bit for bit, and nothing to compile on a first start)
-        _kernels.errors_from_state.py_func(s0[:, :12].T, ref0.transpose(1, 2, 0), params.g, e0.T)
-        if estimator is not None:  # the estimation errors η = e − ê join the errors (zero at the start)
-            phi, gam, blocks = augmented_step(design, estimator, params, dt)
-            e0 = np.concatenate([e0, np.zeros((n, 12))], axis=1)
-        elif any(params.drag):
-            phi, gam = design.air_step(dt, params.drag_rates)
-            blocks = design.chain_blocks()
-        else:
-            phi, gam = design.transition_matrix(dt), np.zeros((1, 3))
-            blocks = design.chain_blocks()
+        def fly_blocks(j0: int, j1: int) -> None:
+            linear.fly(j0, j1, flags, course, f.constants, steps, e0, dt, n_samples, every, out)
 
-        def fly_linear(j0: int, j1: int) -> None:
-            for b0 in range(j0, j1, _loops.BLOCK):  # blocks looped here: a compiled loop over them re-optimised the block (1.5 s)
-                _loops.linear_block(b0, min(b0 + _loops.BLOCK, j1), refs, law, e0, phi, gam, blocks, dt, n_samples, out)
-
-        if _parallel_pays(n * n_samples, model, runs):
-            _in_chunks(fly_linear, n)
-        else:
-            fly_linear(0, n)
-        step, order = dt, 0
+        work = n * n_samples
     else:
-        shortest = None if schedule is None else float(np.min(refs.sched[:, 1]))
-        step, per_step, n_sub = integrator_step(design, terms, dt, shortest)
-        order = 4
-        if estimator is not None:  # the estimate jumps at measurements: macro steps end on them
-            s0 = np.concatenate([s0, s0[:, :12]], axis=1)  # x̂(0): the true start
-            if per_step > 1:
-                per_step = max(d for d in range(1, per_step + 1) if estimator.every % d == 0)
-                step = per_step * dt
-            if per_step == 1 and step * fastest_rate(design, terms, shortest) <= RK3_STEP_TIMES_POLE:
-                order = 3
-                law = law._replace(est=np.full((1, 1), 3.0))
-        start_err = float(np.max(np.linalg.norm(ref0[:, :3, 0] - s0[:, [0, 2, 4]], axis=1)))
+        start_err = float(np.max(np.linalg.norm(f.start_reference[:, :3, 0] - f.start_states[:, [0, 2, 4]], axis=1)))
         err_bound = max(1000.0, 10.0 * start_err)
-        lanes = estimator is not None and per_step == 1 and n_sub == 1 and feedforward != "flat" and LANES
-        if lanes:
+        keep = nonlinear.Keep(np.zeros((n, layout.N_STATE)), np.zeros((n, layout.N_STATE)), np.ones(n))
+        n_macro = (n_samples - 1 + integ.per_step - 1) // integ.per_step
+        ns = variant.rows
 
-            def fly(j0: int, j1: int) -> None:  # in blocks of at most LANES drones, as even as may be
-                blocks = -(-(j1 - j0) // _lanes.LANES)
-                for b in range(blocks):
-                    b0, b1 = j0 + b * (j1 - j0) // blocks, j0 + (b + 1) * (j1 - j0) // blocks
-                    _lanes.estimator_block(b0, b1, refs, law, s0, dt, n_samples, err_bound, out)
-        else:
+        def fly_blocks(j0: int, j1: int) -> None:
+            nonlinear.fly(j0, j1, 0, n_macro, flags, ns, course, f.constants, s0, keep, dt, integ.per_step, integ.n_sub, n_samples,
+                          every, err_bound, out)  # fmt: skip
 
-            def fly(j0: int, j1: int) -> None:
-                _loops.nonlinear_range(j0, j1, refs, law, s0, dt, per_step, n_sub, n_samples, err_bound, out)
-
-        if _parallel_pays(n * n_samples * 4 // per_step, model, runs):
-            # the lanes in one chunk a thread: their blocks vectorise over its drones (21 drones x 30 s,
-            # Kalman 100 Hz: 60 ms in 2 chunks, 70-73 ms in 4; the scalar loop 75 ms either way)
-            _in_chunks(fly, n, THREADS if lanes else CHUNKS)
-        else:
-            fly(0, n)
-
-    each = n // runs
+        work = n * n_samples * 4 // integ.per_step * integ.n_sub
+    if _parallel_pays(work, Model(f.model), runs):
+        _in_chunks(fly_blocks, n)
+    else:
+        fly_blocks(0, n)
     # each run's copies of its drones' columns, on the pool (copying releases Python's lock)
-    return each_beside([(_result, model, out, slice(r * each, (r + 1) * each), n_samples, sample_rate, step, order, params,
-                         record_states, record_rotors) for r in range(runs)])  # fmt: skip
+    return each_beside([(_result, f.model, out, slice(r * n1, (r + 1) * n1), n_samples, f.sample_rate, integ.step, integ.order,
+                         f.params, record_states, record_rotors) for r in range(runs)])  # fmt: skip
 
 
-def _result(model: Model, out: _kernels.Outputs, drones: slice, n_samples: int, sample_rate: float, step: float, order: int,
+def _start_errors(s0: np.ndarray, ref0: np.ndarray, g: float, e0: np.ndarray) -> None:
+    """The error states (eqs. 31–34) at the start, e0[:, :12] of states s0 (n, 12) against ref0 (n, 4, 5)."""
+    e0[:, 0] = ref0[:, 0, 0] - s0[:, 0]
+    e0[:, 1] = ref0[:, 0, 1] - s0[:, 1]
+    e0[:, 2] = ref0[:, 0, 2] - g * s0[:, 8]
+    e0[:, 3] = ref0[:, 0, 3] - g * s0[:, 9]
+    e0[:, 4] = ref0[:, 1, 0] - s0[:, 2]
+    e0[:, 5] = ref0[:, 1, 1] - s0[:, 3]
+    e0[:, 6] = ref0[:, 1, 2] + g * s0[:, 6]
+    e0[:, 7] = ref0[:, 1, 3] + g * s0[:, 7]
+    e0[:, 8] = ref0[:, 2, 0] - s0[:, 4]
+    e0[:, 9] = ref0[:, 2, 1] - s0[:, 5]
+    e0[:, 10] = ref0[:, 3, 0] - s0[:, 10]
+    e0[:, 11] = ref0[:, 3, 1] - s0[:, 11]
+
+
+def _result(model: Model, out: nonlinear.Out, drones: slice, n_samples: int, sample_rate: float, step: float, order: int,
             params: QuadParams, record_states: bool, record_rotors: bool) -> FlightResult:  # fmt: skip
     """The flight of the drones ``drones`` of a loop's outputs (all of them: views of its arrays;
     a run of several: copies), its data ending at its own first divergence."""
@@ -452,7 +544,7 @@ def _result(model: Model, out: _kernels.Outputs, drones: slice, n_samples: int, 
         return a[:n_valid] if whole else np.ascontiguousarray(a[:n_valid, drones])
 
     acc = out.acc[drones]
-    stopped = acc[:, _kernels.ACC_STOPPED]
+    stopped = acc[:, layout.ACC_STOPPED]
     diverged = stopped >= 0
     n_valid = n_samples
     status, message, diverged_at = "ok", "flight completed", None
@@ -471,7 +563,7 @@ def _result(model: Model, out: _kernels.Outputs, drones: slice, n_samples: int, 
         )
     t = np.arange(n_valid) / sample_rate  # on the sample grid, correctly rounded (0.7, not 0.7000000000000001)
     flown = np.where(diverged, stopped, n_samples)  # samples each drone itself flew
-    tilt, tilt_sample = acc[:, _kernels.ACC_TILT].copy(), acc[:, _kernels.ACC_TILT_SAMPLE].copy()
+    tilt, tilt_sample = acc[:, layout.ACC_TILT].copy(), acc[:, layout.ACC_TILT_SAMPLE].copy()
     if n_valid < n_samples:  # after a divergence the data end: no time past their end is reported
         att = part(out.att, n_valid)
         tilts = tilt_angles(att)
@@ -490,8 +582,8 @@ def _result(model: Model, out: _kernels.Outputs, drones: slice, n_samples: int, 
         estimates=part(out.est, n_valid) if out.est.shape[0] > 1 else None,
         max_tilt=tilt,
         max_tilt_time=tilt_sample / sample_rate,
-        max_rotor_speed=np.sqrt(acc[:, _kernels.ACC_TOP_W2]),
-        saturated_fraction=acc[:, _kernels.ACC_SATURATED] / np.maximum(flown, 1),
+        max_rotor_speed=np.sqrt(acc[:, layout.ACC_TOP_W2]),
+        saturated_fraction=acc[:, layout.ACC_SATURATED] / np.maximum(flown, 1),
         rotor_limit=params.omega_limit,
         step=step,
         order=order,

@@ -39,7 +39,8 @@ import numpy as np
 
 from .errors import InputError
 from .fields import BOOLEAN, CHOICE, CUSTOM, INTEGER, NUMBER, build, declare, dump, json_schema, set_path, validate
-from .scenario import Flight, Leaf, Scenario, leaf_fields, run
+from .flight import Flight, run
+from .scenario import Leaf, Scenario, leaf_fields
 from .simulate import Workspace, flights_in_this_thread
 from .tune import judge
 

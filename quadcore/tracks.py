@@ -16,14 +16,12 @@ scale with χ + δ in ``radius`` mode, so that every lateral offset meets where 
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
 
-from . import _kernels
 from .errors import InputError
 from .fields import CHOICE, Spec, build, declare, describe, dump, json_schema, validate
 
@@ -58,30 +56,24 @@ def evaluate(terms: TrackTerms, t: np.ndarray, lag: np.ndarray | None = None) ->
     -------
     (n_t, n_drones, 4, 5) array: channel (x, y, z, ψ), derivative order 0..4.
     """
-    t = np.ascontiguousarray(np.atleast_1d(t), dtype=float)
+    t = np.atleast_1d(np.asarray(t, dtype=float))
     n = terms.poly.shape[0]
-    lag = np.zeros(n) if lag is None else np.ascontiguousarray(lag, dtype=float)
-    out = np.empty((t.shape[0], n, 4, 5))
-    if t.shape[0] <= FEW_TIMES:
-        for k in range(t.shape[0]):
-            for j in range(n):
-                _reference_at(terms, j, float(t[k] - lag[j]), out[k, j])
-    else:
-        _kernels.reference_grid(terms.poly, terms.cos_amp, terms.sin_amp, terms.freqs, lag, t, out)
+    lag = np.zeros(n) if lag is None else np.asarray(lag, dtype=float).reshape(n)
+    tau = t[:, None] - lag[None, :]  # (n_t, n)
+    out = np.zeros((t.shape[0], n, 4, 5))
+    out[..., 0] = terms.poly[None, :, :, 0] + terms.poly[None, :, :, 1] * tau[..., None]
+    out[..., 1] = terms.poly[None, :, :, 1]
+    for k, w in enumerate(terms.freqs.tolist()):
+        cw, sw = np.cos(w * tau)[..., None], np.sin(w * tau)[..., None]
+        a, b = terms.cos_amp[None, :, :, k], terms.sin_amp[None, :, :, k]
+        v0 = a * cw + b * sw  # a cos wτ + b sin wτ and its derivatives v0, w v1, −w² v0, −w³ v1, w⁴ v0
+        v1 = b * cw - a * sw
+        out[..., 0] += v0
+        out[..., 1] += w * v1
+        out[..., 2] -= w * w * v0
+        out[..., 3] -= w * w * w * v1
+        out[..., 4] += w**4 * v0
     return out
-
-
-FEW_TIMES = 2  # up to this many times (a flight's start, a formation change) in Python: the kernel costs a first start 0.5-0.8 s of compiling
-
-
-def _reference_at(terms: TrackTerms, j: int, tau: float, ref: np.ndarray) -> None:
-    """``_kernels.reference_at`` run as Python: its sines and cosines (libm's, as the kernel's), then
-    the kernel's own sums (``reference_from_cs.py_func``), so bit for bit the kernel's numbers."""
-    cs = np.empty((1, terms.freqs.shape[0], 2))
-    for kk in range(terms.freqs.shape[0]):
-        cs[0, kk, 0] = math.cos(terms.freqs[kk] * tau)
-        cs[0, kk, 1] = math.sin(terms.freqs[kk] * tau)
-    _kernels.reference_from_cs.py_func(terms.poly, terms.cos_amp, terms.sin_amp, j, terms.freqs, tau, cs, 0, ref)
 
 
 def positions(terms: TrackTerms, t: np.ndarray, lag: np.ndarray) -> np.ndarray:

@@ -20,11 +20,12 @@ from typing import ClassVar
 
 import numpy as np
 
-from . import _loops
 from .controller import MAX_POLE
+from .engine import separation
 from .errors import InputError
+from .flight import Flight, prepare, run
 from .plan import MIN_BLEND
-from .scenario import Flight, Scenario, run
+from .scenario import Scenario
 from .simulate import Model, tilt_angles
 
 LIMITS: dict[str, str] = {
@@ -139,12 +140,14 @@ def fastest_safe(
     unit = base.controller.designed().fastest_rate / own  # the fastest pole at pole_scale 1
     top = MAX_POLE / unit  # the largest scale the declarations allow
     cache: dict[float, Trial] = {}  # pole scale → its trial, in the order flown
+    prepared = prepare(base)  # terms, plan, start states and air, once for every trial
 
     def fly(scale: float) -> Trial:
         scale = min(scale, top)
         if scale in cache:
             return cache[scale]
-        flight = run(base.with_(controller=replace(base.controller, pole_scale=scale)))
+        trial_sc = base.with_(controller=replace(base.controller, pole_scale=scale))
+        flight = run(trial_sc, prepared=prepared.with_design(trial_sc.controller.designed()))
         broken, details = judge(flight, max_saturation)
         trial = Trial(scale, broken, details)
         cache[scale] = trial
@@ -270,7 +273,7 @@ def judge_window(flight: Flight, start: float, end: float, max_saturation: float
     n = r.n_drones
     if n > 1:
         close = np.empty(n, dtype=np.int64)
-        d, k, i, j = _loops.min_separation(np.ascontiguousarray(r.positions[k0:k1]), k1 - k0, float(lim.safety_distance), close)
+        d, k, i, j = separation.min_separation(np.ascontiguousarray(r.positions[k0:k1]), k1 - k0, float(lim.safety_distance), close)
         if d < lim.safety_distance:
             broken.append("separation")
             details.append(f"separation {d:.3f} m < {lim.safety_distance:g} m (#{i} and #{j} at t = {(k0 + k) / r.sample_rate:.2f} s)")

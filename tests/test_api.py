@@ -111,7 +111,7 @@ def test_analyze_matches_the_core():
     "patch, field",
     [
         ({"n_drones": 0}, "n_drones"),
-        ({"n_drones": 6000}, "n_drones"),
+        ({"n_drones": 10_001}, "n_drones"),
         ({"duration": float("inf")}, "duration"),
         ({"track": {"kind": "spiral"}}, "track.kind"),
         ({"formation": {"shape": "blob"}}, "formation.shape"),

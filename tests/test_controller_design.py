@@ -12,13 +12,15 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+import thesis_model as tm
 from conftest import ROOT, SCENARIOS
-from quadcore import InputError, Scenario, _kernels, run
+from quadcore import InputError, Scenario, run
 from quadcore.controller import CHAINS, ControllerConfig, LqrWeights, Poles, StateWeights, chain_matrices, error_system
-from quadcore.model import physics_vector
+from quadcore.engine.law import flat_state
+from quadcore.flight import prepare
+from quadcore.layout import pack_params
 from quadcore.params import QuadParams
 from quadcore.robustness import flown_eigenvalues, margins
-from quadcore.scenario import prepare
 from quadcore.start import Start
 from quadcore.tracks import evaluate, make_track
 from quadcore.tune import fastest_safe, judge
@@ -106,11 +108,12 @@ def test_the_linear_model_with_integral_action_is_the_exact_solution_of_its_erro
     f = run(sc)
     ctl = sc.controller.designed()
     ref0 = f.result.references[0]
-    terms, lag, s0 = prepare(sc)
-    full_ref0 = evaluate(terms, np.zeros(1), lag)[0]
+    pf = prepare(sc)
+    s0 = pf.start_states
+    full_ref0 = evaluate(pf.terms, np.zeros(1), pf.lag)[0]
     for j in range(sc.n_drones):
         e0 = np.zeros(16)
-        _kernels.errors_from_state(s0[j], full_ref0[j], sc.params.g, e0)  # eqs. 31-34; the integrals start at 0
+        e0[:12] = tm.errors(s0[j], full_ref0[j], sc.params.g)  # eqs. 31-34; the integrals start at 0
         sol = solve_ivp(lambda _t, e: ctl.A_cl @ e, (0, sc.duration), e0, t_eval=f.result.t, rtol=1e-11, atol=1e-12)
         np.testing.assert_allclose(f.result.references[:, j] - f.result.positions[:, j], sol.y[[0, 4, 8]].T, atol=1e-8)
     assert np.abs(ref0 - f.result.positions[0]).max() > 1.0  # a real transient
@@ -120,7 +123,7 @@ def test_flat_reference_is_an_exact_inverse_of_the_newton_euler_model():
     """The flat state and input fed to the model give the reference's acceleration exactly and
     the flat angles' own second derivatives (central differences of the flat rates)."""
     p = QuadParams()
-    phys, mix, mix_inv = physics_vector(p), p.mixer(), p.mixer_inverse()
+    packed = pack_params(p)
     tr = make_track("viviani", radius=6.0, angular_speed=0.5, height=3.0)
     terms = tr.terms(np.array([1.5]), "radius")
     lag = np.zeros(1)
@@ -129,11 +132,9 @@ def test_flat_reference_is_an_exact_inverse_of_the_newton_euler_model():
         refs = evaluate(terms, np.array([t - h, t, t + h]), lag)[:, 0]  # (3, 4, 5)
         out = np.empty((3, 16))
         for i in range(3):
-            _kernels.flat_reference(refs[i], phys, mix_inv, out[i])
+            flat_state(np.ascontiguousarray(refs[i]), packed, out[i])
         s, uff = out[1, :12], out[1, 12:]
-        w2 = mix_inv @ (uff + np.array([p.m * p.g, 0, 0, 0]))
-        ds = np.empty(12)
-        _kernels.nonlinear_rhs(s, w2, phys, mix, ds)
+        ds = tm.newton_euler(s, tm.rotor_squares(uff, p), p)  # the thesis's model (not the engine's)
         np.testing.assert_allclose(ds[[1, 3, 5]], refs[1][:3, 2], rtol=1e-10, atol=1e-12)  # ẍ, ÿ, z̈ of the reference
         for angle, rate in ((6, 7), (8, 9)):
             assert out[1, rate] == pytest.approx((out[2, angle] - out[0, angle]) / (2 * h), rel=1e-6, abs=1e-9)
@@ -180,23 +181,21 @@ def test_margins_equal_python_controls_on_the_loop_transfer_function():
 def test_flown_poles_are_the_nonlinear_closed_loops_jacobian_at_its_equilibrium():
     """A drone 20 % heavier, with other inertias and rotors than designed: the flown poles of
     the robustness analysis equal the eigenvalues of the numerically linearised nonlinear closed
-    loop (the kernel's own right-hand side with the controller's parameters) at its hover."""
+    loop (the thesis's equations, ``thesis_model``: the controller computes with the design's
+    parameters, the drone flown has its own) at its hover."""
     n = QuadParams()
     t = QuadParams(m=0.468 * 1.2, Ixx=4.856e-3 * 0.8, Iyy=4.856e-3 * 1.3, Izz=8.801e-3 * 0.9, k=2.98e-6 * 1.1, l=0.2, b=1.0e-7)
     cfg = ControllerConfig(design_params=n)
     d = cfg.designed()
-    law = _kernels.Law(d.gain_vector, physics_vector(t), t.mixer(), n.mixer_inverse(), physics_vector(n), _kernels.OFF, _kernels.OFF)
     ref = np.zeros((4, 5))
     ref[2, 0] = 5.0
     eps3 = n.g - t.m * t.g * n.k / (t.k * n.m)  # the thrust balance
     s_eq = np.zeros(12)
     s_eq[4] = 5.0 + eps3 / d.gains["z"][0]
-    e, u, w2, wk = np.empty(12), np.empty(4), np.empty(4), np.empty(16)
 
     def f(s):
-        ds = np.empty(12)
-        _kernels.closed_loop_rhs(s, ref, law, e, u, w2, wk, ds)
-        return ds
+        u = tm.control(tm.errors(s, ref, n.g), ref, d, n)
+        return tm.newton_euler(s, np.clip(tm.rotor_squares(u, n), 0.0, t.omega_limit**2), t)
 
     assert np.max(np.abs(f(s_eq))) < 1e-9  # it is the equilibrium
     J = np.empty((12, 12))

@@ -185,25 +185,25 @@ def test_fields_without_a_control_survive_a_change(session):
     assert session.flight.scenario.description == "heavier (changed in the designer)"  # a changed design says so
 
 
-def test_first_start_shows_the_linear_model_until_the_nonlinear_is_ready(monkeypatch):
-    """While serve's warm-up still compiles the nonlinear simulator, a new tab gets a linear
-    picture at once, says so, and flies the design again when the nonlinear one is ready."""
+def test_first_start_says_what_it_waits_for_then_shows_the_flight(monkeypatch):
+    """While serve's warm-up still compiles the nonlinear loop, a new tab says so (the loop, about
+    how long, and that the design's options are switches inside it), then shows the nonlinear flight."""
     import threading as th
 
     from app import warmup
     from quadcore import Model
 
     monkeypatch.setattr(warmup, "_thread", th.current_thread())
-    monkeypatch.setattr(warmup, "_state", {Model.LINEAR: "ready", Model.NONLINEAR: "preparing"})
-    monkeypatch.setattr(warmup, "_since", {Model.NONLINEAR: 0.0})
+    monkeypatch.setattr(warmup, "_state", {"nonlinear loop": "preparing", "linear loop": "ready", "flight measures": "ready"})
+    monkeypatch.setattr(warmup, "_since", {"nonlinear loop": 0.0})
     srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     s = Session(srv, default_example())
     try:
+        assert wait_until(lambda: "Preparing the nonlinear simulator" in s.status.content, 30), s.status.content
+        assert "switched inside that one loop" in s.status.content and s.runs == 0
+        warmup._state["nonlinear loop"] = "ready"
         assert wait_until(lambda: s.runs >= 1, 60), s.error
-        assert s.flight.result.model is Model.LINEAR and s.scenario.model is Model.NONLINEAR
-        assert "for now" in s.status.content and "Preparing the nonlinear simulator" in s.status.content
-        warmup._state[Model.NONLINEAR] = "ready"
-        assert wait_until(lambda: s.flight.result.model is Model.NONLINEAR and "for now" not in s.status.content, 60), s.status.content
+        assert s.flight.result.model is Model.NONLINEAR and "Preparing" not in s.status.content
     finally:
         s.close()
         srv.stop()

@@ -7,8 +7,9 @@ import pytest
 
 from conftest import SCENARIOS
 from quadcore import InputError, Scenario, run
-from quadcore._kernels import smooth_step
+from quadcore.engine.reference import smooth_step
 from quadcore.plan import FormationChange, assign
+from quadcore.plan import smooth_step as smooth_step_array
 from quadcore.scenario import plan
 from quadcore.tune import shortest_safe_change
 
@@ -28,7 +29,8 @@ def derivative(f, h):
 def test_smooth_step_is_c4_and_its_derivatives_are_exact():
     u = np.linspace(0, 1, 2001)
     T = 2.5
-    s = np.array([smooth_step(x, T) for x in u])
+    s = np.array([smooth_step.py_func(x, T) for x in u])  # the loops' (compiled from this source)
+    np.testing.assert_allclose(smooth_step_array(u, T).T, s, rtol=1e-13, atol=1e-13)  # and numpy's, for the plan's references
     assert s[0, 0] == 0.0 and s[-1, 0] == pytest.approx(1.0, abs=1e-13)
     # every derivative up to the 4th vanishes at both ends
     np.testing.assert_allclose(s[[0, -1], 1:], 0.0, atol=1e-9)

@@ -13,10 +13,11 @@ import scipy.linalg
 
 from quadcore.controller import ControllerConfig
 from quadcore.errors import InputError
+from quadcore.flight import run
 from quadcore.params import QuadParams
-from quadcore.scenario import Scenario, run
+from quadcore.scenario import Scenario
 from quadcore.sensing import CHAIN_STATES, design_estimator, measurement_noise, parse_sensing
-from quadcore.simulate import simulate
+from quadcore.simulate import PreparedFlight, simulate
 from quadcore.tracks import TrackTerms
 
 KALMAN = {"estimator": {"kind": "kalman"}, "noise": {"position": 0.02, "angles": 0.01}}
@@ -78,8 +79,8 @@ def _hover(model: str, sensing: dict, T: float = 300.0, seed: int = 1, rate: flo
     s0[0, 4] = 3.0
     est = design_estimator(parse_sensing(sensing, "sensing"), p, rate)
     v = measurement_noise(est, int(T * rate) // est.every, 1, seed)
-    r = simulate(model=model, params=p, design=design, terms=terms, lag=np.zeros(1), start_states=s0, duration=T,
-                 sample_rate=rate, estimator=est, noise=v, record_states=True)  # fmt: skip
+    r = simulate(PreparedFlight(model=model, params=p, design=design, terms=terms, lag=np.zeros(1), start_states=s0, duration=T,
+                                sample_rate=rate, estimator=est), noise=v, record_states=True)  # fmt: skip
     return r, est
 
 
@@ -131,7 +132,7 @@ def test_noise_moves_the_drones_seeds_reproduce_and_runs_are_their_flights():
 def test_runs_flown_in_several_chunks_are_the_runs_flown_at_once(monkeypatch, per_chunk):
     """Each chunk of runs gets its own runs' noise (drawn on the pool while its wind is made); chunks
     of two or more runs fly in the previous chunk's memory, which leaves run 0's flight as it was."""
-    from quadcore import scenario as scn
+    from quadcore import flight as scn
 
     data = {"n_drones": 3, "duration": 8, "model": "nonlinear", "runs": 5, "sensing": {**KALMAN, "seed": 4},
             "params": {"drag": [0.25, 0.25, 0.25]}, "environment": {"wind": [3.0, 0.0, 0.0], "turbulence": {"seed": 2}}}  # fmt: skip

@@ -1,19 +1,21 @@
 """Simulators: exact linear = solve_ivp; fixed-step nonlinear = tight solve_ivp;
 vectorised = one drone at a time; divergence is a status, never NaN."""
 
+import dataclasses
 import re
 
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
+import thesis_model as tm
 from conftest import ROOT, SCENARIOS
-from quadcore import _kernels
 from quadcore.controller import ControllerConfig, Poles, design
-from quadcore.model import hover_linearization, physics_vector
+from quadcore.flight import prepare, run
+from quadcore.model import hover_linearization
 from quadcore.params import QuadParams
-from quadcore.scenario import Scenario, prepare, run
-from quadcore.simulate import simulate
+from quadcore.scenario import Scenario
+from quadcore.simulate import PreparedFlight, simulate
 from quadcore.start import Start
 from quadcore.tracks import evaluate, make_track
 
@@ -32,36 +34,26 @@ def _scenario(**kw):
     return Scenario(**base)
 
 
-def _fly(sc, model, **kw):
-    terms, lag, s0 = prepare(sc)
-    return simulate(
-        model=model, params=sc.params, design=design(sc.poles), terms=terms, lag=lag,
-        start_states=s0, duration=sc.duration, sample_rate=sc.sample_rate, **kw,
-    )  # fmt: skip
+def _prepared(sc, model, estimator=None):
+    return dataclasses.replace(prepare(sc.with_(model=model)), estimator=estimator)
+
+
+def _fly(sc, model, estimator=None, **kw):
+    return simulate(_prepared(sc, model, estimator), **kw)
 
 
 def _closed_loop(sc, j, linear):
-    """ẋ of drone j under the thesis controller, built from the public pieces."""
-    terms, lag, _ = prepare(sc)
-    gains = design(sc.poles).gain_vector
-    phys = physics_vector(sc.params)
-    mix, mix_inv = sc.params.mixer(), sc.params.mixer_inverse()
-    lin = hover_linearization(sc.params)
+    """ẋ of drone j under the thesis controller, from the thesis's equations (``thesis_model``)."""
+    f0 = prepare(sc)
+    ctl, p = design(sc.poles), sc.params
+    lin = hover_linearization(p)
 
     def f(t, s):
-        ref = evaluate(terms, np.array([t]), lag)[0, j]
-        e = np.empty(12)
-        u = np.empty(4)
-        _kernels.errors_from_state(s, ref, sc.params.g, e)
-        _kernels.input_law(e, ref, gains, phys, u)
+        ref = evaluate(f0.terms, np.array([t]), f0.lag)[0, j]
+        u = tm.control(tm.errors(s, ref, p.g), ref, ctl, p)
         if linear:
             return lin.A @ s + lin.B @ u
-        w2 = np.empty(4)
-        _kernels.rotor_command(u, phys, mix_inv, w2)
-        w2 = np.clip(w2, 0.0, sc.params.omega_limit**2)
-        ds = np.empty(12)
-        _kernels.nonlinear_rhs(s, w2, phys, mix, ds)
-        return ds
+        return tm.newton_euler(s, np.clip(tm.rotor_squares(u, p), 0.0, p.omega_limit**2), p)
 
     return f
 
@@ -69,7 +61,7 @@ def _closed_loop(sc, j, linear):
 def test_linear_exact_solution_equals_solve_ivp_of_the_state_model():
     sc = _scenario()
     res = _fly(sc, "linear", record_states=True)
-    _, _, s0 = prepare(sc)
+    s0 = prepare(sc).start_states
     for j in range(sc.n_drones):
         sol = solve_ivp(_closed_loop(sc, j, True), (0, sc.duration), s0[j], t_eval=res.t, rtol=1e-11, atol=1e-11, method="DOP853")
         np.testing.assert_allclose(res.states[:, j, :], sol.y.T, atol=2e-8)
@@ -90,7 +82,7 @@ def test_nonlinear_fixed_step_agrees_with_tight_solve_ivp(poles, start, tol):
     sc = _scenario(controller=ControllerConfig(poles=poles), start=Start(kind=start), duration=6.0)
     res = _fly(sc, "nonlinear", record_states=True)
     assert res.status == "ok"
-    _, _, s0 = prepare(sc)
+    s0 = prepare(sc).start_states
     for j in range(sc.n_drones):
         sol = solve_ivp(_closed_loop(sc, j, False), (0, sc.duration), s0[j], t_eval=res.t, rtol=1e-10, atol=1e-10, method="DOP853")
         assert sol.success
@@ -118,21 +110,18 @@ def test_an_estimators_third_order_steps_agree_with_a_tight_solve_ivp_of_the_hyb
     v = measurement_noise(est, n_meas, sc.n_drones, seed=3)
     res = _fly(sc, "nonlinear", record_states=True, estimator=est, noise=v)
     assert res.status == "ok" and res.order == 3 and 0.01 * design(sc.poles).fastest_rate <= RK3_STEP_TIMES_POLE
-    terms, lag, s0 = prepare(sc)
-    gains, phys = design(sc.poles).gain_vector, physics_vector(sc.params)
-    mix, mix_inv = sc.params.mixer(), sc.params.mixer_inverse()
-    lin = hover_linearization(sc.params)
+    f0 = prepare(sc)
+    terms, lag, s0 = f0.terms, f0.lag, f0.start_states
+    ctl, p = design(sc.poles), sc.params
+    lin = hover_linearization(p)
     K, outputs = est.gain, list(est.outputs)
     for j in range(sc.n_drones):
 
         def f(t, y, j=j):
             x, xh = y[:12], y[12:]
             ref = evaluate(terms, np.array([t]), lag)[0, j]
-            e, u, w2, ds = np.empty(12), np.empty(4), np.empty(4), np.empty(12)
-            _kernels.errors_from_state(xh, ref, sc.params.g, e)  # the controller sees the estimate
-            _kernels.input_law(e, ref, gains, phys, u)
-            _kernels.rotor_command(u, phys, mix_inv, w2)
-            _kernels.nonlinear_rhs(x, np.clip(w2, 0.0, sc.params.omega_limit**2), phys, mix, ds)
+            u = tm.control(tm.errors(xh, ref, p.g), ref, ctl, p)  # the controller sees the estimate
+            ds = tm.newton_euler(x, np.clip(tm.rotor_squares(u, p), 0.0, p.omega_limit**2), p)
             return np.concatenate([ds, lin.A @ xh + lin.B @ u])
 
         y = np.concatenate([s0[j], s0[j]])
@@ -149,15 +138,16 @@ def test_an_estimators_third_order_steps_agree_with_a_tight_solve_ivp_of_the_hyb
 
 @pytest.mark.parametrize("model", ["linear", "nonlinear"])
 def test_vectorised_equals_one_drone_at_a_time(model):
+    """Lanes of a block are independent: each drone of a 5-drone block flies bit for bit as alone."""
     sc = _scenario(n_drones=5)
-    terms, lag, s0 = prepare(sc)
-    ctl = design(sc.poles)
-    together = simulate(model=model, params=P, design=ctl, terms=terms, lag=lag, start_states=s0,
-                        duration=sc.duration, sample_rate=sc.sample_rate, record_states=True)  # fmt: skip
+    f = _prepared(sc, model)
+    together = simulate(f, record_states=True)
     for j in range(sc.n_drones):
-        one = type(terms)(terms.poly[j : j + 1], terms.cos_amp[j : j + 1], terms.sin_amp[j : j + 1], terms.freqs)
-        alone = simulate(model=model, params=P, design=ctl, terms=one, lag=lag[j : j + 1], start_states=s0[j : j + 1],
-                         duration=sc.duration, sample_rate=sc.sample_rate, record_states=True)  # fmt: skip
+        t = f.terms
+        one = type(t)(t.poly[j : j + 1], t.cos_amp[j : j + 1], t.sin_amp[j : j + 1], t.freqs)
+        alone = simulate(PreparedFlight(model=model, params=P, design=f.design, terms=one, lag=f.lag[j : j + 1],
+                                        start_states=f.start_states[j : j + 1], duration=sc.duration, sample_rate=sc.sample_rate),
+                         record_states=True)  # fmt: skip
         np.testing.assert_array_equal(together.states[:, j], alone.states[:, 0])
         assert together.max_tilt[j] == alone.max_tilt[0]
 
@@ -209,13 +199,13 @@ def test_reference_start_on_a_hover_point_stays_put_in_both_models():
 
 
 def test_min_separation_matches_brute_force():
-    from quadcore import _loops
+    from quadcore.engine import separation
 
     rng = np.random.default_rng(5)
     for n, spread in ((2, 1.0), (7, 2.0), (40, 3.0), (40, 0.2)):
         pos = rng.normal(size=(30, n, 3)) * spread
         close = np.empty(n, dtype=np.int64)
-        d, k, i, j = _loops.min_separation(pos, 30, 0.5, close)
+        d, k, i, j = separation.min_separation(pos, 30, 0.5, close)
         diff = pos[:, :, None, :] - pos[:, None, :, :]
         dist = np.linalg.norm(diff, axis=3)
         dist[:, np.arange(n), np.arange(n)] = np.inf
@@ -227,7 +217,7 @@ def test_min_separation_matches_brute_force():
 
 
 def test_concurrent_simulations_from_threads_agree():
-    """The API and the GUI simulate from several threads at once (parallel kernels included)."""
+    """The API and the GUI simulate from several threads at once (the flights' pool included)."""
     from concurrent.futures import ThreadPoolExecutor
 
     sc = _scenario(n_drones=40)
@@ -247,16 +237,16 @@ def test_a_flight_in_chunks_on_the_pool_equals_it_in_one_thread_and_a_sweep_keep
     sim = importlib.import_module("quadcore.simulate")  # (the package's name ``simulate`` is the function)
     sc = _scenario(n_drones=21, duration=30.0, sample_rate=100.0)
     threads: list[str] = []
-    loop = sim._loops.nonlinear_range
+    loop = sim.nonlinear.fly
 
     def spy(*args):
         threads.append(threading.current_thread().name)
         return loop(*args)
 
-    monkeypatch.setattr(sim._loops, "nonlinear_range", spy)
+    monkeypatch.setattr(sim.nonlinear, "fly", spy)
     monkeypatch.setattr(sim, "PARALLEL", True)
     pooled = _fly(sc, "nonlinear")
-    assert len(threads) == sim.CHUNKS and all(t.startswith("quadcore-flight") for t in threads)
+    assert len(threads) == min(sim.THREADS, 21) and all(t.startswith("quadcore-flight") for t in threads)
     threads.clear()
     with sim.flights_in_this_thread():
         alone = _fly(sc, "nonlinear")
@@ -271,17 +261,13 @@ def test_linear_rotor_speeds_follow_the_shared_input_law():
     recorded state."""
     sc = _scenario(n_drones=4, duration=4.0)
     res = _fly(sc, "linear", record_states=True, record_rotors=True)
-    terms, lag, _ = prepare(sc)
+    f0 = prepare(sc)
     ctl = design(sc.poles)
-    phys = physics_vector(P)
-    refs = evaluate(terms, res.t, lag)
-    e, u, w2 = np.empty(12), np.empty(4), np.empty(4)
+    refs = evaluate(f0.terms, res.t, f0.lag)
     for k in range(0, len(res.t), 7):
         for j in range(sc.n_drones):
-            _kernels.errors_from_state(res.states[k, j], refs[k, j], P.g, e)
-            _kernels.input_law(e, refs[k, j], ctl.gain_vector, phys, u)
-            _kernels.rotor_command(u, phys, P.mixer_inverse(), w2)
-            want = np.sqrt(np.clip(w2, 0.0, P.omega_limit**2))
+            u = tm.control(tm.errors(res.states[k, j], refs[k, j], P.g), refs[k, j], ctl, P)
+            want = np.sqrt(np.clip(tm.rotor_squares(u, P), 0.0, P.omega_limit**2))
             np.testing.assert_allclose(res.rotor_speeds[k, j], want, rtol=1e-9)
 
 
@@ -298,8 +284,6 @@ def test_tracking_error_is_the_distance_to_the_reference(model):
 def test_no_metric_reports_a_time_after_the_data_end(model):
     """Pattern speed 6 diverges within a second on the nonlinear model; every time a metric or
     warning names lies within the data kept."""
-    from quadcore import run
-
     fast = Poles(x=(-6,) * 4, y=(-6,) * 4, z=(-6,) * 2, yaw=(-6,) * 2)
     sc = Scenario.load(ROOT / "scenarios" / "fig14_viviani_v21.json").with_(controller=ControllerConfig(poles=fast), model=model)
     f = run(sc)

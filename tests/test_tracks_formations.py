@@ -156,26 +156,3 @@ def test_formation_offsets():
         Formation(shape="diamond")
     with pytest.raises(InputError, match="n_drones"):
         Formation().drone_offsets(0)
-
-
-def test_a_few_times_are_evaluated_in_python_bit_for_bit_as_the_kernel():
-    """A flight's start is evaluated in Python (no kernel to compile on a first start): the same
-    numbers as the compiled reference, to the last bit, on every track kind and random terms."""
-    from quadcore import _kernels
-    from quadcore.tracks import FEW_TIMES, TrackTerms
-
-    rng = np.random.default_rng(3)
-    cases = [make_track(kind).terms(np.linspace(-1.0, 1.0, 5)) for kind in TRACKS]
-    k = 4
-    random = TrackTerms(rng.normal(size=(6, 4, 2)), rng.normal(size=(6, 4, k)), rng.normal(size=(6, 4, k)), rng.uniform(0.1, 3.0, k))
-    random.cos_amp[1, 2, :] = 0.0
-    random.sin_amp[1, 2, :] = 0.0  # a channel without harmonics (skipped, as in the kernel)
-    cases.append(random)
-    for terms in cases:
-        n = terms.poly.shape[0]
-        lag = rng.uniform(0.0, 2.0, n)
-        for t in (np.zeros(1), rng.uniform(-5.0, 40.0, FEW_TIMES)):
-            got = evaluate(terms, t, lag)
-            want = np.empty_like(got)
-            _kernels.reference_grid(terms.poly, terms.cos_amp, terms.sin_amp, terms.freqs, lag, t, want)
-            np.testing.assert_array_equal(got, want)

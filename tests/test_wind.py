@@ -16,9 +16,10 @@ import scipy.signal
 from quadcore import wind
 from quadcore.controller import ControllerConfig
 from quadcore.errors import InputError
+from quadcore.flight import run
 from quadcore.params import QuadParams
-from quadcore.scenario import Scenario, run
-from quadcore.simulate import simulate
+from quadcore.scenario import Scenario
+from quadcore.simulate import PreparedFlight, simulate
 from quadcore.tracks import TrackTerms
 
 HOLD_HEIGHT = 3.0
@@ -31,8 +32,8 @@ def _hold(params: QuadParams, wind_samples: np.ndarray, duration: float, model: 
     terms.poly[0, 2, 0] = HOLD_HEIGHT
     s0 = np.zeros((1, 12))
     s0[0, 4] = HOLD_HEIGHT
-    return simulate(model=model, params=params, design=design, terms=terms, lag=np.zeros(1), start_states=s0,
-                    duration=duration, sample_rate=rate, wind=wind_samples)  # fmt: skip
+    return simulate(PreparedFlight(model=model, params=params, design=design, terms=terms, lag=np.zeros(1), start_states=s0,
+                                   duration=duration, sample_rate=rate), wind=wind_samples)  # fmt: skip
 
 
 def _steady(w: np.ndarray, T: float, rate: float = 100.0) -> np.ndarray:

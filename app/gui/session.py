@@ -16,14 +16,14 @@ from typing import Any
 
 import numpy as np
 
-from quadcore import Flight, InputError, Model, Scenario
+from quadcore import Flight, InputError, Model, Scenario, prepare
 from quadcore.controller import ControllerConfig
 from quadcore.fields import specs
 from quadcore.scenario import leaf_fields
 from quadcore.sweep import Engine
 from quadcore.tracks import TRACKS
 
-from .. import summary, sweeps, warmup
+from .. import sweeps, warmup
 from ..analysis import analysis_dict
 from ..outputs import OutputOptions
 from ..runs import check_budget, fly
@@ -59,7 +59,6 @@ class Outcome:
     other: Flight | None
     analysis: dict[str, Any]
     simulate_s: float
-    note: str | None = None  # shown after the status: why this flight is not quite the design's
 
 
 DRAWN = OutputOptions(include=frozenset({"rotors"}))  # rotor speeds: the drones show saturation when it happens
@@ -88,7 +87,6 @@ class Session:
         self.runs = 0  # completed re-simulations
         self.error: str | None = None
         self._closed = False
-        self._refly: threading.Thread | None = None
         sc = Scenario.from_dict(initial)
         self.controls = Controls(self.gui, sc.to_dict(), on_change=lambda _path: self.changed())
         self.drawer = SceneDrawer(target)
@@ -355,42 +353,18 @@ class Session:
     def _simulate(self, job: Job) -> Outcome:
         sc = job.scenario
         other_model = Model.LINEAR if sc.model is Model.NONLINEAR else Model.NONLINEAR
-        note = None
-        if sc.model is Model.NONLINEAR and not warmup.ready(Model.NONLINEAR):
-            # a first start: show the linear model (prepared first, in half the time) until the
-            # nonlinear simulator is ready, then fly the design again
-            note = (f"Showing the {summary.MODEL_WORDS[Model.LINEAR]} for now. {warmup.describe(Model.NONLINEAR) or ''} "
-                    "The nonlinear flight replaces this one when it is ready.")  # fmt: skip
-            self.status.content = "**Computing a first picture…** " + (warmup.describe(Model.LINEAR) or note)
-            self._refly_when_ready(Model.NONLINEAR)
-            sc = sc.with_(model=Model.LINEAR)
-        else:
-            waits = [w for w in (warmup.describe(sc.model), warmup.describe(other_model) if job.show_other else None) if w]
-            if waits:
-                self.status.content = "**Computing the flight…** " + " ".join(waits)
-        variant = _variant(sc)
-        if variant and variant not in _FLOWN_VARIANTS:  # its own compiled loop: say why the wait
-            self.status.content = (f"**Computing the flight…** the first flight with {variant} on this server: its "
-                                   "simulator is compiled once (up to about 20 s on a new machine; cached afterwards).")  # fmt: skip
+        waits = [w for w in (warmup.describe(sc.model), warmup.describe(other_model) if job.show_other else None) if w]
+        if waits:  # a first start: say what the flight waits for (the loop compiled once for every option it has)
+            words = prepare(sc).variant.words()
+            with_what = f"This design's {words} are" if words else "Every option is"
+            self.status.content = (f"**Computing the flight…** {' '.join(waits)} {with_what} switched inside that one loop: "
+                                   "nothing more is compiled for them.")  # fmt: skip
         ts = time.perf_counter()
         flight = fly(sc, DRAWN)
-        _FLOWN_VARIANTS.add(variant)
         other = None
-        if job.show_other and note is None:
+        if job.show_other:
             other = fly(sc.with_(model=other_model))
-        return Outcome(flight, other, analysis_dict(sc), time.perf_counter() - ts, note)
-
-    def _refly_when_ready(self, model: Model) -> None:
-        if self._refly is not None:
-            return
-
-        def wait_then_refly() -> None:
-            if warmup.wait(model) and not self._closed:
-                self._refly = None
-                self.changed()
-
-        self._refly = threading.Thread(target=wait_then_refly, daemon=True, name="refly")
-        self._refly.start()
+        return Outcome(flight, other, analysis_dict(sc), time.perf_counter() - ts)
 
     def _failed(self, job: Job, exc: BaseException) -> None:
         self._show_error(f"Simulation failed: {type(exc).__name__}: {exc}")
@@ -402,11 +376,8 @@ class Session:
             with self.target.atomic():
                 self.drawer.draw_flight(out.flight, out.other)
                 self._update_panels(out.flight, out.analysis)
-                if out.note:
-                    self.status.content += f" {out.note}"
                 self._show_time()
         t_end = time.perf_counter()
-        warmup.first_picture_sent()
         self.timing = Timing(simulate_ms=1e3 * out.simulate_s, send_ms=1e3 * (t_end - tsend), total_ms=1e3 * (t_end - job.started))
         self.timing_md.content = (
             f"Last update: {self.timing.total_ms:.0f} ms from change to scene sent "
@@ -494,17 +465,6 @@ def view_script(uuid: str) -> str:
           "if(m&&m.sendMessage)m.sendMessage({type:'GuiUpdateMessage',uuid:U,updates:{value:v}});}"
           "setInterval(report,2000);document.addEventListener('visibilitychange',report);})();")  # fmt: skip
     return f'<img alt="" src="data:," style="display:none" onerror="{js}">'
-
-
-_FLOWN_VARIANTS: set[str] = set()  # the compiled loop variants flown in this process
-
-
-def _variant(sc: Scenario) -> str:
-    """The options that select their own compiled loop ('' for the default one)."""
-    c = sc.controller
-    words = [w for w, on in (("take-off, formation changes or landing", sc.planned), ("integral action", c.integral),
-                             ("flat feedforward", c.feedforward == "flat" and sc.model is Model.NONLINEAR)) if on]  # fmt: skip
-    return " and ".join(words) + (f" ({sc.model.value})" if words else "")
 
 
 def _pole_label(chain: str) -> str:

@@ -1,0 +1,50 @@
+"""Compile every loop the product can fly, once per machine (into numba's cache, or
+``NUMBA_CACHE_DIR``): what ``formation-designer compile`` runs and ``serve``'s warm-up compiles.
+
+One compiled loop per model (``variant.LOOPS``: every option is a run-time switch inside it)
+and the flight's measures; each is compiled by flying or measuring a tiny flight through the
+same code a user's flight takes, so that nothing a user flies compiles again.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterator
+
+import numpy as np
+
+from .variant import LOOPS
+
+
+def _fly(model: str) -> Callable[[], None]:
+    def go() -> None:
+        from .flight import prepare
+        from .scenario import Scenario
+        from .simulate import Model, fly
+
+        fly(prepare(Scenario(n_drones=2, duration=0.1, model=Model(model))))
+
+    return go
+
+
+def _measures() -> None:
+    from .engine import separation
+
+    pos = np.zeros((2, 2, 3))
+    separation.min_separation(pos, 2, 0.5, np.empty(2, dtype=np.int64))
+    separation.error_norms(pos, pos, np.empty((2, 2)))
+
+
+ITEMS: tuple[tuple[str, Callable[[], None]], ...] = (
+    *((f"{model} loop", _fly(model)) for model in reversed(LOOPS)),  # the nonlinear first: the designer's first picture
+    ("flight measures", _measures),
+)
+"""What is compiled, in order: (name, what compiles it)."""
+
+
+def compile_all() -> Iterator[tuple[str, float]]:
+    """Compile (or load from the cache) each of ``ITEMS``; yields (name, seconds) as each is done."""
+    for name, go in ITEMS:
+        t0 = time.perf_counter()
+        go()
+        yield name, time.perf_counter() - t0

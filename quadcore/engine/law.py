@@ -1,0 +1,227 @@
+"""The control law over a block of drones: the one place it is written (both loops call it).
+
+The thesis's error states (eqs. 31–34) of each chain, e₁ … e₁₂, the feedback ε = −K e per chain
+(eq. 43; with integral action −k₀∫e added), and the input u = (T − m g, τφ, τθ, τψ) with the
+hover feedforward (eq. 36 corrected) or the exact one by differential flatness (``flat``), all
+by the parameters of the drone the controller was designed for (``CP``). Then the squared rotor
+speeds ω² that realise u through the design's inverse mixer (unclipped: the actuators clip).
+
+Arrays are a block's flat rows (``layout``): the state ``S``, the references ``R``, the errors
+``E`` (12 rows, then the 4 integrals), the flat feedforward's reference state and input ``FF``
+(16 rows), the input ``U`` (4 rows) and the commanded ω², ``W2`` (4 rows).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from ..layout import (
+    DPHI,
+    DPSI,
+    DTHETA,
+    ESTIMATE,
+    G_INT,
+    INTEGRALS,
+    LANES,
+    P_G,
+    P_IM,
+    P_IXX,
+    P_IYY,
+    P_IZZ,
+    P_M,
+    P_MIXINV,
+    PHI,
+    PSI,
+    REF_PSI,
+    REF_X,
+    REF_Y,
+    REF_Z,
+    THETA,
+    VX,
+    VY,
+    VZ,
+    W_E,
+    W_FF,
+    W_U,
+    W_W2,
+    X,
+    Y,
+    Z,
+)
+from ..variant import ESTIMATOR, FLAT, INTEGRAL
+from .lanes import INLINE, LEAF
+
+L = LANES
+# error state e_i = r − scale·s (eqs. 31–34): its reference row, state row and the scale (1 or ±g)
+ERROR_REF = (REF_X, REF_X + 1, REF_X + 2, REF_X + 3, REF_Y, REF_Y + 1, REF_Y + 2, REF_Y + 3, REF_Z, REF_Z + 1, REF_PSI, REF_PSI + 1)
+ERROR_STATE = (X, VX, THETA, DTHETA, Y, VY, PHI, DPHI, Z, VZ, PSI, DPSI)
+ERROR_G = (0, 0, 1, 1, 0, 0, -1, -1, 0, 0, 0, 0)  # the scale in units of g
+
+
+@nb.njit(**LEAF)
+def errors(w, S, o, R, g, E):
+    """Error states e₁ … e₁₂ (eqs. 31–34) of the state rows from ``o`` (the state, or its estimate):
+    e = r − s for positions, velocities and yaw, e₃ = ẍ_r − gθ, e₇ = ÿ_r + gφ and their rates."""
+    for i in range(12):
+        k = 1.0 if ERROR_G[i] == 0 else ERROR_G[i] * g
+        r, s, e = ERROR_REF[i] * L, (o + ERROR_STATE[i]) * L, i * L
+        for q in range(w):
+            E[e + q] = R[r + q] - k * S[s + q]
+
+
+@nb.njit(**LEAF)
+def inputs(w, flags, E, R, FF, CP, G, U):
+    """The input u of each lane from its errors ``E`` (and integrals, with integral action): hover
+    feedforward from ``R``, or the flat feedforward's input in ``FF`` rows 12 … 15."""
+    g, m, Ixx, Iyy, Izz = CP[P_G], CP[P_M], CP[P_IXX], CP[P_IYY], CP[P_IZZ]
+    k = (G[0], G[1], G[2], G[3], G[4], G[5], G[6], G[7], G[8], G[9], G[10], G[11])
+    ki = (G[G_INT], G[G_INT + 1], G[G_INT + 2], G[G_INT + 3])
+    integral = (flags & INTEGRAL) != 0
+    flat = (flags & FLAT) != 0
+    for q in range(w):
+        eps1 = -(k[0] * E[0 * L + q] + k[1] * E[1 * L + q] + k[2] * E[2 * L + q] + k[3] * E[3 * L + q])
+        eps2 = -(k[4] * E[4 * L + q] + k[5] * E[5 * L + q] + k[6] * E[6 * L + q] + k[7] * E[7 * L + q])
+        eps3 = -(k[8] * E[8 * L + q] + k[9] * E[9 * L + q])
+        eps4 = -(k[10] * E[10 * L + q] + k[11] * E[11 * L + q])
+        if integral:
+            eps1 = eps1 - ki[0] * E[12 * L + q]
+            eps2 = eps2 - ki[1] * E[13 * L + q]
+            eps3 = eps3 - ki[2] * E[14 * L + q]
+            eps4 = eps4 - ki[3] * E[15 * L + q]
+        if flat:
+            U[0 * L + q] = FF[12 * L + q] - m * eps3
+            U[1 * L + q] = FF[13 * L + q] + (Ixx / g) * eps2
+            U[2 * L + q] = FF[14 * L + q] - (Iyy / g) * eps1
+            U[3 * L + q] = FF[15 * L + q] - Izz * eps4
+        else:
+            U[0 * L + q] = m * (R[(REF_Z + 2) * L + q] - eps3)
+            U[1 * L + q] = -(Ixx / g) * (R[(REF_Y + 4) * L + q] - eps2)
+            U[2 * L + q] = (Iyy / g) * (R[(REF_X + 4) * L + q] - eps1)
+            U[3 * L + q] = Izz * (R[(REF_PSI + 2) * L + q] - eps4)
+
+
+@nb.njit(**LEAF)
+def rotor_command(w, U, CP, W2):
+    """Squared rotor speeds ω² (unclipped) that realise input ``U`` by the design's inverse mixer."""
+    mg = CP[P_M] * CP[P_G]
+    for i in range(4):
+        a, b, c, d = CP[P_MIXINV + 4 * i], CP[P_MIXINV + 4 * i + 1], CP[P_MIXINV + 4 * i + 2], CP[P_MIXINV + 4 * i + 3]
+        for q in range(w):
+            W2[i * L + q] = a * (mg + U[0 * L + q]) + b * U[1 * L + q] + c * U[2 * L + q] + d * U[3 * L + q]
+
+
+@nb.njit(**LEAF)
+def command(w, flags, S, R, CP, G, WK):
+    """The controller of lanes 0 … w − 1: errors of the state (or, with an estimator, of the
+    estimate) against the references, the input and the commanded ω², into the scratch ``WK``'s
+    rows ``W_E``, ``W_FF``, ``W_U`` and ``W_W2`` (``layout``)."""
+    E, FF, U, W2 = WK[W_E * L : (W_E + 16) * L], WK[W_FF * L : (W_FF + 16) * L], WK[W_U * L : (W_U + 4) * L], WK[W_W2 * L : (W_W2 + 4) * L]
+    o = ESTIMATE if flags & ESTIMATOR else 0
+    if flags & FLAT:
+        flat_errors(w, S, o, R, CP, E, FF)
+    else:
+        errors(w, S, o, R, CP[P_G], E)
+    if flags & INTEGRAL:
+        for i in range(4):
+            for q in range(w):
+                E[(12 + i) * L + q] = S[(INTEGRALS + i) * L + q]
+    inputs(w, flags, E, R, FF, CP, G, U)
+    rotor_command(w, U, CP, W2)
+
+
+@nb.njit(**INLINE)
+def _atan2_jet(y0, y1, y2, x0, x1, x2):
+    """atan2(y, x) and its first two time derivatives from those of y and x."""
+    d = x0 * x0 + y0 * y0
+    n = x0 * y1 - y0 * x1
+    dn = x0 * y2 - y0 * x2
+    dd = 2.0 * (x0 * x1 + y0 * y1)
+    return math.atan2(y0, x0), n / d, (dn * d - n * dd) / (d * d)
+
+
+@nb.njit(**LEAF)
+def flat_state(ref, CP, out):
+    """The state and input that fly a reference ``ref`` (4 channels × 5 derivatives) exactly on the
+    Newton–Euler model (differential flatness, Mellinger & Kumar 2011): ``out[0:12]`` the
+    reference state, ``out[12:16]`` the input u = (T − m g, τφ, τθ, τψ).
+
+    Thrust m‖a + g e_z‖ along the body z axis; with b = Rz(−ψ)(a + g e_z) = ‖·‖ (sθ cφ, −sφ, cθ cφ)
+    (thesis eq. 3), θ = atan2(b_x, b_z) and φ = atan2(−b_y, √(b_x² + b_z²)), differentiated
+    twice through jerk and snap; torques by Euler's equation inverted, the rotors' gyroscopic
+    term from the speeds the torques ask for (one fixed-point pass: I_M is 0.7 % of I_xx).
+    """
+    g, m, Ixx, Iyy, Izz, IM = CP[P_G], CP[P_M], CP[P_IXX], CP[P_IYY], CP[P_IZZ], CP[P_IM]
+    ax, jx, sx = ref[0, 2], ref[0, 3], ref[0, 4]
+    ay, jy, sy = ref[1, 2], ref[1, 3], ref[1, 4]
+    az, jz, sz = ref[2, 2] + g, ref[2, 3], ref[2, 4]
+    psi, dpsi, ddpsi = ref[3, 0], ref[3, 1], ref[3, 2]
+    c0, s0 = math.cos(psi), math.sin(psi)
+    c1, s1 = -s0 * dpsi, c0 * dpsi
+    c2, s2 = -c0 * dpsi * dpsi - s0 * ddpsi, -s0 * dpsi * dpsi + c0 * ddpsi
+    bx0 = c0 * ax + s0 * ay
+    bx1 = c1 * ax + c0 * jx + s1 * ay + s0 * jy
+    bx2 = c2 * ax + 2.0 * c1 * jx + c0 * sx + s2 * ay + 2.0 * s1 * jy + s0 * sy
+    by0 = -s0 * ax + c0 * ay
+    by1 = -s1 * ax - s0 * jx + c1 * ay + c0 * jy
+    by2 = -s2 * ax - 2.0 * s1 * jx - s0 * sx + c2 * ay + 2.0 * c1 * jy + c0 * sy
+    th0, th1, th2 = _atan2_jet(bx0, bx1, bx2, az, jz, sz)
+    q0 = bx0 * bx0 + az * az
+    q1 = 2.0 * (bx0 * bx1 + az * jz)
+    q2 = 2.0 * (bx1 * bx1 + bx0 * bx2 + jz * jz + az * sz)
+    h0 = math.sqrt(q0)
+    h1 = q1 / (2.0 * h0)
+    h2 = (q2 - 2.0 * h1 * h1) / (2.0 * h0)
+    ph0, ph1, ph2 = _atan2_jet(-by0, -by1, -by2, h0, h1, h2)
+    thrust = m * math.sqrt(ax * ax + ay * ay + az * az)
+    cf, sf = math.cos(ph0), math.sin(ph0)
+    ct, st = math.cos(th0), math.sin(th0)
+    # body rates ν = W η̇ and their derivative ν̇ = W η̈ + Ẇ η̇ (the model's eq. 5 and its inverse)
+    p = ph1 - st * dpsi
+    q = cf * th1 + ct * sf * dpsi
+    r = -sf * th1 + cf * ct * dpsi
+    v1 = ph2 - st * ddpsi
+    v2 = cf * th2 + sf * ct * ddpsi
+    v3 = -sf * th2 + cf * ct * ddpsi
+    dp = v1 - ct * th1 * dpsi
+    dq = v2 - sf * ph1 * th1 + (ct * cf * ph1 - st * sf * th1) * dpsi
+    dr = v3 - cf * ph1 * th1 - (sf * ct * ph1 + cf * st * th1) * dpsi
+    tphi = Ixx * dp - (Iyy - Izz) * q * r
+    tth = Iyy * dq - (Izz - Ixx) * p * r
+    tpsi = Izz * dr - (Ixx - Iyy) * p * q
+    og = 0.0
+    for i in range(4):
+        mi = P_MIXINV + 4 * i
+        w2 = CP[mi] * thrust + CP[mi + 1] * tphi + CP[mi + 2] * tth + CP[mi + 3] * tpsi
+        og += (1.0 if i % 2 == 0 else -1.0) * math.sqrt(max(w2, 0.0))
+    tphi += IM * og * q
+    tth -= IM * og * p
+    for c in range(3):
+        out[2 * c] = ref[c, 0]
+        out[2 * c + 1] = ref[c, 1]
+    out[6], out[7], out[8], out[9], out[10], out[11] = ph0, ph1, th0, th1, psi, dpsi
+    out[12], out[13], out[14], out[15] = thrust - m * g, tphi, tth, tpsi
+
+
+@nb.njit(**LEAF)
+def flat_errors(w, S, o, R, CP, E, FF):
+    """Flat feedforward: each lane's reference state and input (:func:`flat_state`) into ``FF`` and
+    the thesis's error states about that state (equal to eqs. 31–34 at hover) into ``E``."""
+    g = CP[P_G]
+    ref = np.empty((4, 5))
+    out = np.empty(16)
+    for q in range(w):
+        for c in range(4):
+            for d in range(5):
+                ref[c, d] = R[(5 * c + d) * L + q]
+        flat_state(ref, CP, out)
+        for i in range(16):
+            FF[i * L + q] = out[i]
+    # e = r_flat − scale·s with the flat reference state's rows: the hover errors' pattern
+    for i in range(12):
+        k = 1.0 if ERROR_G[i] == 0 else ERROR_G[i] * g
+        f, s, e = ERROR_STATE[i] * L, (o + ERROR_STATE[i]) * L, i * L
+        for q in range(w):
+            E[e + q] = k * (FF[f + q] - S[s + q])

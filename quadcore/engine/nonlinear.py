@@ -1,0 +1,380 @@
+"""The nonlinear loop: every nonlinear flight, over blocks of drones held as structure of arrays.
+
+Fixed-step RK4 of the closed loop (``physics.rates``), or Kutta's third-order steps where an
+estimator's measurements force steps much shorter than accuracy asks (the ``RK3`` flag). A macro
+step of ``per_step`` samples is taken in ``n_sub`` steps of h = per_step·dt / n_sub; when
+per_step > 1 the samples inside it come from cubic Hermite interpolation of the state (the same
+order as RK4). Two paths are rare and taken lane by lane inside the block: a step in which a
+rotor saturates (its right-hand side has a kink there) is redone for those lanes in ``REFINE``
+pieces, and a drone that diverges (a non-finite state, tilt past 90°, |θ| near the Euler
+singularity at 1.45 rad, or a position error over ``err_bound`` m) stops there: it flies on
+harmlessly from its start, unrecorded.
+
+Drones are independent unless the air couples them (downwash): :func:`fly` takes macro steps
+``step0`` … ``step1`` − 1 of drones j0 … j1 − 1 and keeps each drone's state, first stage and
+liveness in ``Keep``, so that a caller may fly every step at once or one step at a time with the
+wakes made between them.
+
+The loop calls compiled pieces ("leaves": the right-hand side, the references, a sample's
+record, …) and nothing else compiled; numba compiles each leaf once and links it in.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba as nb
+import numpy as np
+
+from ..layout import (
+    ACC_SATURATED,
+    ACC_STOPPED,
+    ACC_TILT,
+    ACC_TILT_SAMPLE,
+    ACC_TOP_W2,
+    ESTIMATE,
+    LANES,
+    N_REF,
+    N_STATE,
+    N_WORK,
+    P_WMAX,
+    PHI,
+    PSI,
+    REF_X,
+    REF_Y,
+    REF_Z,
+    ROTORS,
+    THETA,
+    W_GE,
+    W_SAT,
+    W_W2,
+    X,
+    Y,
+    Z,
+)
+from ..variant import ESTIMATOR, RK3, ROTOR_LAG
+from .lanes import JIT, LEAF
+from .law import command
+from .physics import rates
+from .reference import load_terms, references
+
+L = LANES
+REFINE = 8  # RK4 pieces a step is split into where a rotor saturates inside it
+
+
+class Course(NamedTuple):
+    """What the drones fly through: their terms (``reference.lane_terms`` (P, rows, n)), the terms'
+    frequencies (K,) rad/s and a plan's blends ``sched`` (P − 1, 2) s; the wind (n_w, n, 3) m/s at
+    ``rate`` Hz (one sample: still air); an estimator's measurement noise (n_m, n, ny)."""
+
+    TT: np.ndarray
+    freqs: np.ndarray
+    sched: np.ndarray
+    wind: np.ndarray
+    rate: float
+    noise: np.ndarray
+
+
+class Out(NamedTuple):
+    """What the loop fills: pos, ref, att (n_t, n, 3); state (n_t, n, 12), rotor (n_t, n, 4) and est
+    (n_t, n, 12), or (1, 1, ·) when not recorded; acc (n, N_ACC) per drone (``layout.ACC_*``)."""
+
+    pos: np.ndarray
+    ref: np.ndarray
+    att: np.ndarray
+    state: np.ndarray
+    rotor: np.ndarray
+    est: np.ndarray
+    acc: np.ndarray
+
+
+class Keep(NamedTuple):
+    """Each drone's state S (n, N_STATE) and its rate F there (the next step's first stage), and
+    whether it still flies (``alive`` (n,) 1.0 or 0.0), between calls of :func:`fly`."""
+
+    S: np.ndarray
+    F: np.ndarray
+    alive: np.ndarray
+
+
+@nb.njit(**LEAF)
+def combine(w, ns, kind, h, S, F, K2, K3, K4, OUT):
+    """The RK steps' sums, rows 0 … ns − 1 of lanes 0 … w − 1: kind 0: S + h/2 F; 1: S + h/2 K2;
+    2: S + h K3; 3: RK4's S + h/6 (F + 2 K2 + 2 K3 + K4); 4: Kutta's S + h (2 K2 − F); 5: Kutta's
+    S + h/6 (F + 4 K2 + K3)."""
+    for i in range(ns):
+        o = i * L
+        if kind == 0:
+            for q in range(w):
+                OUT[o + q] = S[o + q] + 0.5 * h * F[o + q]
+        elif kind == 1:
+            for q in range(w):
+                OUT[o + q] = S[o + q] + 0.5 * h * K2[o + q]
+        elif kind == 2:
+            for q in range(w):
+                OUT[o + q] = S[o + q] + h * K3[o + q]
+        elif kind == 3:
+            for q in range(w):
+                OUT[o + q] = S[o + q] + h / 6.0 * (F[o + q] + 2.0 * K2[o + q] + 2.0 * K3[o + q] + K4[o + q])
+        elif kind == 4:
+            for q in range(w):
+                OUT[o + q] = S[o + q] + h * (2.0 * K2[o + q] - F[o + q])
+        else:
+            for q in range(w):
+                OUT[o + q] = S[o + q] + h / 6.0 * (F[o + q] + 4.0 * K2[o + q] + K3[o + q])
+
+
+@nb.njit(**LEAF)
+def copy_rows(w, ns, SRC, DST):
+    """Rows 0 … ns − 1 of lanes 0 … w − 1 of ``SRC`` into ``DST``."""
+    for i in range(ns):
+        o = i * L
+        for q in range(w):
+            DST[o + q] = SRC[o + q]
+
+
+@nb.njit(**LEAF)
+def hermite(w, ns, th, H, SA, FA, S, F, OUT):
+    """The cubic Hermite interpolant at θ ∈ (0, 1) of a macro step of H s from (SA, FA) to (S, F)."""
+    h00 = (1.0 + 2.0 * th) * (1.0 - th) * (1.0 - th)
+    h10 = th * (1.0 - th) * (1.0 - th)
+    h01 = th * th * (3.0 - 2.0 * th)
+    h11 = th * th * (th - 1.0)
+    for i in range(ns):
+        o = i * L
+        for q in range(w):
+            OUT[o + q] = h00 * SA[o + q] + H * h10 * FA[o + q] + h01 * S[o + q] + H * h11 * F[o + q]
+
+
+@nb.njit(**LEAF)
+def record(k, w, flags, S, R, alive, ids, P, W2, out):
+    """Sample k of the live lanes (their commanded ω² ``W2`` at this state): outputs and the
+    per-drone accumulators (the command's saturation and largest ω², the largest tilt)."""
+    acc = out.acc
+    wmax2 = P[P_WMAX] * P[P_WMAX]
+    states, rotors, ests = out.state.shape[0] > 1, out.rotor.shape[0] > 1, out.est.shape[0] > 1
+    lag = (flags & ROTOR_LAG) != 0
+    for q in range(w):
+        if not alive[q]:
+            continue
+        j = ids[q]
+        sat = False
+        top = 0.0
+        for i in range(4):
+            v = W2[i * L + q]
+            if v < 0.0 or v > wmax2:
+                sat = True
+            if v > top:
+                top = v
+        if sat:
+            acc[j, ACC_SATURATED] += 1.0
+        if top > acc[j, ACC_TOP_W2]:
+            acc[j, ACC_TOP_W2] = top
+        for c, (r, s) in enumerate(((REF_X, X), (REF_Y, Y), (REF_Z, Z))):
+            out.ref[k, j, c] = R[r * L + q]
+            out.pos[k, j, c] = S[s * L + q]
+        phi, th = S[PHI * L + q], S[THETA * L + q]
+        out.att[k, j, 0] = phi
+        out.att[k, j, 1] = th
+        out.att[k, j, 2] = S[PSI * L + q]
+        if states:
+            for i in range(12):
+                out.state[k, j, i] = S[i * L + q]
+        if rotors:
+            for i in range(4):  # the speeds the rotors turn at
+                out.rotor[k, j, i] = S[(ROTORS + i) * L + q] if lag else math.sqrt(min(max(W2[i * L + q], 0.0), wmax2))
+        if ests:
+            for i in range(12):
+                out.est[k, j, i] = S[(ESTIMATE + i) * L + q]
+        # tilt = acos(cos φ cos θ) ≤ sqrt(φ² + θ²) (spherical Pythagoras): only then can it be a new max
+        if phi * phi + th * th > acc[j, ACC_TILT] * acc[j, ACC_TILT]:
+            tilt = math.acos(min(1.0, max(-1.0, math.cos(phi) * math.cos(th))))
+            if tilt > acc[j, ACC_TILT]:
+                acc[j, ACC_TILT] = tilt
+                acc[j, ACC_TILT_SAMPLE] = k
+
+
+@nb.njit(**LEAF)
+def measure(w, S, noise, m, j0, K, idx, RES, ACC):
+    """The estimator's correction at measurement m: x̂ += K (C x + v − C x̂) for each lane, drones
+    j0 … j0 + w − 1 (``RES`` (ny rows) and ``ACC`` (1 row) scratch)."""
+    ny = idx.shape[0]
+    for r in range(ny):
+        a, e = idx[r] * L, (ESTIMATE + idx[r]) * L
+        for q in range(w):
+            RES[r * L + q] = S[a + q] + noise[m, j0 + q, r] - S[e + q]
+    for i in range(12):
+        for q in range(w):
+            ACC[q] = 0.0
+        for r in range(ny):
+            k = K[i, r]
+            for q in range(w):
+                ACC[q] += k * RES[r * L + q]
+        o = (ESTIMATE + i) * L
+        for q in range(w):
+            S[o + q] += ACC[q]
+
+
+@nb.njit(**LEAF)
+def diverged(w, ns, step_sample, alive, ids, R1, s0, err_bound, SN, FIN, acc):
+    """Stop the lanes whose new state ``SN`` diverged: non-finite, |θ| > 1.45, tilt past 90° (needs
+    |φ| > 1.5 once |θ| ≤ 1.45), or farther than ``err_bound`` from the reference ``R1``."""
+    for q in range(w):
+        FIN[q] = 0.0
+    for i in range(ns):  # x·0 is 0 for finite x and NaN otherwise
+        for q in range(w):
+            FIN[q] += SN[i * L + q] * 0.0
+    for q in range(w):
+        if not alive[q]:
+            continue
+        dx = R1[REF_X * L + q] - SN[X * L + q]
+        dy = R1[REF_Y * L + q] - SN[Y * L + q]
+        dz = R1[REF_Z * L + q] - SN[Z * L + q]
+        phi, th = SN[PHI * L + q], SN[THETA * L + q]
+        if (FIN[q] != 0.0 or abs(th) > 1.45 or (abs(phi) > 1.5 and math.cos(phi) * math.cos(th) <= 0.0)
+                or dx * dx + dy * dy + dz * dz > err_bound * err_bound):  # fmt: skip
+            alive[q] = False
+            j = ids[q]
+            acc[j, ACC_STOPPED] = step_sample
+            for i in range(ns):  # it flies on harmlessly from its start, unrecorded
+                SN[i * L + q] = s0[j, i] if i < 12 else 0.0
+
+
+@nb.njit(**LEAF)
+def lanes_copy(src, qs, dst, qd, rows):
+    """Rows 0 … rows − 1 of lane qs of ``src`` into lane qd of ``dst``."""
+    for i in range(rows):
+        dst[i * L + qd] = src[i * L + qs]
+
+
+@nb.njit(**JIT)
+def fly(j0, j1, step0, step1, flags, ns, co, c, s0, keep, dt, per_step, n_sub, n_samples, every, err_bound, out):
+    """Macro steps step0 … step1 − 1 of drones j0 … j1 − 1, block by block (see the module's text).
+    At step 0 the drones start from ``s0`` (n, 12); ``keep`` holds their state between calls."""
+    ny = c.idx.shape[0]
+    rows = co.TT.shape[0] * co.TT.shape[1]
+    n = N_STATE * L
+    # the block's arrays, and those of the sub-block of its lanes redone in pieces ("b" for both)
+    ids, ids_b = np.zeros(L, dtype=np.int64), np.zeros(L, dtype=np.int64)
+    alive, alive_b = np.zeros(L, dtype=np.bool_), np.zeros(L, dtype=np.bool_)
+    S, SN, F, K2, K3, K4, TMP, SA, FA, SI = (np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n),
+                                              np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n))  # fmt: skip
+    S_b, SN_b, F_b = np.zeros(n), np.zeros(n), np.zeros(n)
+    RM, R1, RQ, RB = np.zeros(N_REF * L), np.zeros(N_REF * L), np.zeros(N_REF * L), np.zeros(N_REF * L)
+    TB, TB_b = np.zeros(rows * L), np.zeros(rows * L)
+    WAKE, WAKE_b = np.zeros(3 * L), np.zeros(3 * L)
+    FIN, RES = np.zeros(L), np.zeros(max(ny, 1) * L)
+    wk = np.zeros(N_WORK * L)  # the scratch rows (``layout.W_*``)
+    for q in range(L):
+        wk[W_GE * L + q] = 1.0
+    W2, SAT = wk[W_W2 * L : (W_W2 + 4) * L], wk[W_SAT * L : (W_SAT + 1) * L]
+    rk3 = (flags & RK3) != 0
+    H = dt * per_step
+    h = H / n_sub
+    n_macro = (n_samples - 1 + per_step - 1) // per_step
+    for b0 in range(j0, j1, L):
+        w = min(L, j1 - b0)
+        for q in range(w):
+            ids[q] = b0 + q
+        load_terms(co.TT, b0, w, TB)
+        if step0 == 0:  # sample 0: the integrals zero, the estimate the true state, the rotors at their first command
+            for q in range(w):
+                alive[q] = True
+                for i in range(N_STATE):
+                    S[i * L + q] = s0[b0 + q, i] if i < 12 else 0.0
+                if flags & ESTIMATOR:
+                    for i in range(12):
+                        S[(ESTIMATE + i) * L + q] = S[i * L + q]
+            references(0.0, w, ids, TB, co.freqs, co.sched, co.wind, co.rate, WAKE, RB, R1)
+            command(w, flags, S, R1, c.CP, c.G, wk)
+            if flags & ROTOR_LAG:
+                wmax2 = c.P[P_WMAX] * c.P[P_WMAX]
+                for i in range(4):
+                    for q in range(w):
+                        S[(ROTORS + i) * L + q] = math.sqrt(min(max(W2[i * L + q], 0.0), wmax2))
+            rates(w, flags, S, R1, c, wk, F)
+            record(np.int64(0), w, flags, S, R1, alive, ids, c.P, W2, out)
+        else:
+            for q in range(w):
+                j = b0 + q
+                alive[q] = keep.alive[j] != 0.0
+                for i in range(ns):
+                    S[i * L + q] = keep.S[j, i]
+                    F[i * L + q] = keep.F[j, i]
+        for step in range(step0, step1):
+            t0 = step * H
+            k_end = (step + 1) * per_step  # the sample at the step's end (none after the last step: nothing flies on)
+            m = k_end // every - 1 if flags & ESTIMATOR and step + 1 < n_macro and k_end % every == 0 else -1
+            if per_step > 1:  # the Hermite interpolation's start
+                copy_rows(w, ns, S, SA)
+                copy_rows(w, ns, F, FA)
+            for sq in range(n_sub):
+                ts = t0 + sq * h
+                references(ts + 0.5 * h, w, ids, TB, co.freqs, co.sched, co.wind, co.rate, WAKE, RB, RM)
+                references(ts + h, w, ids, TB, co.freqs, co.sched, co.wind, co.rate, WAKE, RB, R1)
+                # one step (RK4, or Kutta's third order), then the lanes whose rotors saturated inside
+                # it again in REFINE pieces of h/REFINE, each from its own first stage (the "b" arrays)
+                m_b = np.int64(0)  # (not the literal 0: numba would compile the calls given it for that constant)
+                for piece in range(1 + REFINE):
+                    if piece == 0:
+                        wp, hp, Sp, Fp, SNp, RMp, R1p = w, h, S, F, SN, RM, R1
+                        for q in range(w):
+                            SAT[q] = 0.0
+                    else:
+                        if piece == 1:  # FIN: which lanes are refined
+                            for q in range(w):
+                                FIN[q] = 1.0 if alive[q] and SAT[q] != 0.0 else 0.0
+                                if FIN[q] != 0.0:
+                                    ids_b[m_b] = ids[q]
+                                    alive_b[m_b] = True
+                                    lanes_copy(S, q, S_b, m_b, ns)
+                                    lanes_copy(TB, q, TB_b, m_b, rows)
+                                    lanes_copy(WAKE, q, WAKE_b, m_b, np.int64(3))
+                                    m_b += 1
+                        if m_b == 0:
+                            break
+                        wp, hp, Sp, Fp, SNp, RMp, R1p = m_b, h / REFINE, S_b, F_b, SN_b, RQ, RB
+                        tr = ts + (piece - 1) * hp
+                        references(tr, wp, ids_b, TB_b, co.freqs, co.sched, co.wind, co.rate, WAKE_b, SI, R1p)
+                        rates(wp, flags, Sp, R1p, c, wk, Fp)
+                        references(tr + 0.5 * hp, wp, ids_b, TB_b, co.freqs, co.sched, co.wind, co.rate, WAKE_b, SI, RMp)
+                        references(tr + hp, wp, ids_b, TB_b, co.freqs, co.sched, co.wind, co.rate, WAKE_b, SI, R1p)
+                    for st in range(2 if rk3 else 3):
+                        kind = 0 if st == 0 else (4 if rk3 else 1) if st == 1 else 2
+                        dst = K2 if st == 0 else K3 if st == 1 else K4
+                        combine(wp, ns, kind, hp, Sp, Fp, K2, K3, K4, TMP)
+                        rates(wp, flags, TMP, RMp if st == 0 or (st == 1 and not rk3) else R1p, c, wk, dst)
+                    combine(wp, ns, 5 if rk3 else 3, hp, Sp, Fp, K2, K3, K4, SNp)
+                    if piece > 0:
+                        copy_rows(wp, ns, SNp, Sp)
+                if m_b > 0:
+                    m_b = np.int64(0)
+                    for q in range(w):  # the refined lanes' ends
+                        if FIN[q] != 0.0:
+                            lanes_copy(S_b, m_b, SN, q, ns)
+                            m_b += 1
+                diverged(w, ns, step * per_step + 1, alive, ids, R1, s0, err_bound, SN, FIN, out.acc)
+                copy_rows(w, ns, SN, S)
+                if sq < n_sub - 1 or per_step > 1 or m < 0:
+                    rates(w, flags, S, R1, c, wk, F)
+            for qq in range(1, per_step + 1):
+                k = step * per_step + qq
+                if k >= n_samples:
+                    break
+                Sk, Rk = S, R1  # the step's end: its state and reference as they are
+                if qq < per_step:
+                    hermite(w, ns, qq / per_step, H, SA, FA, S, F, SI)
+                    references(k * dt, w, ids, TB, co.freqs, co.sched, co.wind, co.rate, WAKE, RB, RQ)
+                    Sk, Rk = SI, RQ
+                command(w, flags, Sk, Rk, c.CP, c.G, wk)
+                record(k, w, flags, Sk, Rk, alive, ids, c.P, W2, out)
+            if m >= 0:  # recorded with the estimate before it, then x̂ corrected
+                measure(w, S, co.noise, m, b0, c.K, c.idx, RES, FIN)
+                rates(w, flags, S, R1, c, wk, F)
+        for q in range(w):
+            j = b0 + q
+            keep.alive[j] = 1.0 if alive[q] else 0.0
+            for i in range(ns):
+                keep.S[j, i] = S[i * L + q]
+                keep.F[j, i] = F[i * L + q]

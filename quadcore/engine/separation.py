@@ -1,0 +1,84 @@
+"""Compiled measures of a whole flight: each drone's tracking error, and the closest pair."""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+from .lanes import JIT
+
+
+@nb.njit(**JIT)
+def error_norms(ref, pos, out):
+    """out[k, j] = ‖ref[k, j] − pos[k, j]‖ in one pass (numpy's norm makes three temporaries)."""
+    for k in range(ref.shape[0]):
+        for j in range(ref.shape[1]):
+            dx = ref[k, j, 0] - pos[k, j, 0]
+            dy = ref[k, j, 1] - pos[k, j, 1]
+            dz = ref[k, j, 2] - pos[k, j, 2]
+            out[k, j] = math.sqrt(dx * dx + dy * dy + dz * dz)
+
+
+@nb.njit(**JIT)
+def min_separation(pos, n_valid, safety, close):
+    """Closest pair over samples 0..n_valid−1: returns (distance m, sample, i, j).
+
+    At each sample the drones are kept sorted by x (insertion sort from the previous order,
+    nearly linear) and swept: forward within the best distance so far for the minimum, and,
+    for drones not yet flagged, both ways within ``safety``. ``close`` (n,) gets the first
+    sample at which each drone came within ``safety`` m of another (−1 if never). A flagged
+    drone costs only the minimum's sweep, so dense formations stay near O(n) per sample.
+    """
+    n = pos.shape[1]
+    best = np.inf
+    bk, bi, bj = -1, -1, -1
+    for i in range(n):
+        close[i] = -1
+    if n < 2 or n_valid < 1:
+        return best, bk, bi, bj
+    s2 = safety * safety
+    order = np.empty(n, dtype=np.int64)  # sorted by x at sample 0 by the insertion sort below (np.argsort costs 1.5 s
+    for i in range(n):  # to compile, np.arange 0.2 s)
+        order[i] = i
+    for k in range(n_valid):
+        for a in range(1, n):  # insertion sort by x at sample k
+            v = order[a]
+            x = pos[k, v, 0]
+            b = a - 1
+            while b >= 0 and pos[k, order[b], 0] > x:
+                order[b + 1] = order[b]
+                b -= 1
+            order[b + 1] = v
+        for a in range(n):
+            ia = order[a]
+            xa, ya, za = pos[k, ia, 0], pos[k, ia, 1], pos[k, ia, 2]
+            for b in range(a + 1, n):
+                ib = order[b]
+                dx = pos[k, ib, 0] - xa
+                if dx >= best:
+                    break
+                dy = pos[k, ib, 1] - ya
+                dz = pos[k, ib, 2] - za
+                d = math.sqrt(dx * dx + dy * dy + dz * dz)
+                if d < best:
+                    best = d
+                    bk = k
+                    bi = min(ia, ib)
+                    bj = max(ia, ib)
+            if close[ia] >= 0:
+                continue
+            for step in (1, -1):
+                b = a + step
+                while 0 <= b < n and close[ia] < 0:
+                    ib = order[b]
+                    dx = pos[k, ib, 0] - xa
+                    if dx * step > safety:
+                        break
+                    dy = pos[k, ib, 1] - ya
+                    dz = pos[k, ib, 2] - za
+                    if dx * dx + dy * dy + dz * dz < s2:
+                        close[ia] = k
+                    b += step
+    return best, bk, bi, bj

@@ -1,0 +1,259 @@
+"""The flight engine (``quadcore.engine``): one loop per model over blocks of drones.
+
+- Lanes are independent: every option's flight of several drones in a block equals each drone
+  flown alone, bit for bit (refined saturated steps, divergence, an estimator's measurements,
+  plans, wind, rotor lag included).
+- The references the loop flies are the terms' and the plan's own (numpy, ``tracks.evaluate``).
+- Rotor lag, the first new term: τ → 0 gives today's flight (to first order in τ); a hover step
+  agrees with ``solve_ivp`` of the same equations written independently (``thesis_model``); the
+  flown poles with the lag are the eigenvalues of a finite-difference linearisation.
+- The options are data: one Variant per flight, one compiled loop per model.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+import thesis_model as tm
+from quadcore import QuadParams, Scenario
+from quadcore.compile import ITEMS
+from quadcore.controller import ControllerConfig
+from quadcore.engine.lanes import sincos
+from quadcore.flight import prepare, run
+from quadcore.plan import planned_references
+from quadcore.robustness import flown_eigenvalues
+from quadcore.simulate import PreparedFlight, fly, simulate
+from quadcore.variant import LOOPS, OPTIONS, Variant
+
+KALMAN = {"estimator": {"kind": "kalman"}, "noise": {"position": 0.02, "angles": 0.01}, "seed": 3}
+WINDY = {"params": {"drag": [0.25, 0.25, 0.25]}, "environment": {"wind": [4.0, 1.0, 0.0], "turbulence": {"seed": 1}}}
+FAST = {"x": [-6, -6.5, -7, -7.5], "y": [-6, -6.5, -7, -7.5], "z": [-6, -7], "yaw": [-3, -3]}
+FIELDS = ("positions", "attitudes", "references", "states", "rotor_speeds", "estimates", "max_tilt", "max_tilt_time",
+          "max_rotor_speed", "saturated_fraction", "t")  # fmt: skip
+CASES = {
+    "still air": {},
+    "saturating rotors": {"controller": {"poles": FAST}, "start": {"kind": "ground"}},
+    "a divergence": {"controller": {"poles": {"x": [-30, -32, -34, -36], "y": [-30, -32, -34, -36]}}, "start": {"kind": "ground"}},
+    "integral action": {"controller": {"integral": True}, "start": {"kind": "ground"}},
+    "flat feedforward": {"controller": {"feedforward": "flat"}},
+    "a plan": {"takeoff": {"duration": 2.0}, "start": {"kind": "below"},
+               "formation_changes": [{"at": 3.0, "duration": 2.0, "formation": {"shape": "line", "spacing": 1.2}}]},
+    "wind and drag": WINDY,
+    "a Kalman filter": {"sensing": KALMAN},
+    "an observer at 25 Hz": {"sensing": {**KALMAN, "rate": 25.0, "estimator": {"kind": "observer"}}},
+    "rotor lag": {"params": {"rotor_time_constant": 0.03}, "start": {"kind": "ground"}},
+}
+
+
+def _flights_together_and_alone(data: dict, model: str):
+    sc = Scenario.from_dict({"n_drones": 5, "duration": 6.0, "model": model, **data})
+    f = prepare(sc)
+    est = f.estimator
+    wind = None if f.airflow is None else f.airflow.sample(0)
+    noise = None
+    if est is not None:
+        from quadcore.sensing import measurement_noise
+
+        noise = measurement_noise(est, (sc.n_samples - 1) // est.every, sc.n_drones, 3)
+    together = fly(f, wind=wind, noise=noise, record_states=True, record_rotors=True)[0]
+    alone = []
+    for j in range(sc.n_drones):
+        rows = np.arange(j, f.terms.poly.shape[0], sc.n_drones)  # drone j of every phase
+        t = f.terms
+        one = dataclasses.replace(f, terms=type(t)(t.poly[rows], t.cos_amp[rows], t.sin_amp[rows], t.freqs), lag=f.lag[rows],
+                                  start_states=f.start_states[j : j + 1])  # fmt: skip
+        alone.append(fly(one, wind=None if wind is None else wind[:, j : j + 1], noise=None if noise is None else noise[:, j : j + 1],
+                         record_states=True, record_rotors=True)[0])  # fmt: skip
+    return together, alone
+
+
+@pytest.mark.parametrize("case", list(CASES))
+@pytest.mark.parametrize("model", LOOPS)
+def test_each_drone_of_a_block_flies_as_it_would_alone(case, model):
+    if model == "linear" and case in ("flat feedforward", "rotor lag", "a divergence"):
+        pytest.skip("a nonlinear option")
+    together, alone = _flights_together_and_alone(CASES[case], model)
+    if case == "saturating rotors" and model == "nonlinear":
+        assert together.saturated_fraction.max() > 0  # the refined steps were taken
+    if case == "a divergence":
+        assert together.status == "diverged"
+    for j, one in enumerate(alone):
+        n = min(one.positions.shape[0], together.positions.shape[0])  # a flight's data end at its first divergence
+        for name in ("positions", "attitudes", "references", "states", "rotor_speeds"):
+            np.testing.assert_array_equal(getattr(together, name)[:n, j], getattr(one, name)[:n, 0], err_msg=f"{name} of #{j}")
+        if together.estimates is not None:
+            np.testing.assert_array_equal(together.estimates[:n, j], one.estimates[:n, 0])
+        if together.status == "ok":
+            assert together.max_tilt[j] == one.max_tilt[0] and together.saturated_fraction[j] == one.saturated_fraction[0]
+
+
+@pytest.mark.parametrize("model", LOOPS)
+def test_the_loop_flies_the_references_of_the_terms_and_the_plan(model):
+    """The references recorded by the loop (its own evaluation: angle differences of a block's
+    harmonics, the blend in compiled code) against numpy's evaluation of the same terms."""
+    sc = Scenario.from_dict({"n_drones": 7, "duration": 12.0, "model": model, "takeoff": {"duration": 2.0}, "start": {"kind": "below"},
+                             "track": {"kind": "viviani", "radius": 4, "angular_speed": 0.3, "height": 6},
+                             "formation_changes": [{"at": 4.0, "duration": 3.0, "formation": {"shape": "line", "spacing": 0.8}}],
+                             "landing": {"at": 8.0, "duration": 3.0}})  # fmt: skip
+    f = prepare(sc)
+    r = simulate(f)
+    want = planned_references(f.terms, f.lag, f.schedule, r.t)[:, :, :3, 0]
+    np.testing.assert_allclose(r.references, want, rtol=0, atol=1e-12)
+
+
+def test_the_lanes_sines_and_cosines_are_libms_within_two_ulp():
+    rng = np.random.default_rng(7)
+    for bound in (1.6, 7.0, 1e2, 1e4):  # attitudes, and arguments far from zero
+        x = np.concatenate([rng.uniform(-bound, bound, 20_000), [0.0, -0.0, math.pi / 4, -math.pi / 2, 5e-324]])
+        got = np.array([sincos.py_func(v) for v in x])
+        want = np.array([(math.sin(v), math.cos(v)) for v in x])
+        # 2 ulp; near a zero of sin or cos (cos(−π/2) = 6e-17) the reduction's error, 1e-31 absolute, decides
+        assert np.all(np.abs(got - want) <= np.maximum(2 * np.spacing(np.abs(want)), 1e-30)), bound
+
+
+# --- rotor lag ----------------------------------------------------------------------------
+
+
+def _lagged(sc: Scenario, tau: float | None) -> Scenario:
+    return sc.with_(params=dataclasses.replace(sc.params, rotor_time_constant=tau))
+
+
+def test_rotor_lag_tends_to_todays_flight_as_tau_goes_to_zero():
+    """ω̇ = (ω_cmd − ω)/τ: the flight's distance from the instantaneous rotors' halves with τ (first order)."""
+    sc = Scenario.from_dict({"n_drones": 3, "duration": 8.0, "start": {"kind": "ground"}, "model": "nonlinear"})
+    today = run(sc).result
+    gaps = []
+    for tau in (0.04, 0.02, 0.01):
+        f = run(_lagged(sc, tau)).result
+        assert f.status == "ok"
+        gaps.append(float(np.abs(f.positions - today.positions).max()))
+    assert gaps[0] > gaps[1] > gaps[2] > 0
+    for a, b in zip(gaps, gaps[1:], strict=False):
+        assert a / b == pytest.approx(2.0, rel=0.15)  # first order in τ
+    assert gaps[-1] < 0.05
+
+
+def test_a_hover_step_with_rotor_lag_agrees_with_solve_ivp_of_the_same_equations():
+    """One drone 0.5 m below and 0.3 m beside its hover reference, τ = 0.05 s: the engine's flight
+    against DOP853 of the thesis's equations (``thesis_model``) with four rotor states,
+    ω̇ = (√clip(ω²_cmd) − ω)/τ, thrust and torques from ω², the rotors starting at their first command."""
+    tau = 0.05
+    p = QuadParams(rotor_time_constant=tau)
+    sc = Scenario.from_dict({"n_drones": 1, "duration": 4.0, "sample_rate": 50.0, "model": "nonlinear", "params": {"rotor_time_constant": tau},
+                             "track": {"kind": "line", "speed": 1e-12, "height": 2.0},
+                             "start": {"kind": "positions", "positions": [[0.3, 0.0, 1.5]]}})  # fmt: skip
+    f = prepare(sc)
+    res = simulate(f, record_states=True, record_rotors=True)
+    ctl = sc.controller.designed()
+    ref0 = planned_references(f.terms, f.lag, f.schedule, np.zeros(1))[0, 0]
+
+    def command(t, s):
+        ref = planned_references(f.terms, f.lag, f.schedule, np.array([t]))[0, 0]
+        u = tm.control(tm.errors(s, ref, p.g), ref, ctl, p)
+        return np.sqrt(np.clip(tm.rotor_squares(u, p), 0.0, p.omega_limit**2))
+
+    def rhs(t, y):
+        s, w = y[:12], y[12:]
+        return np.concatenate([tm.newton_euler(s, w * w, p), (command(t, s) - w) / tau])
+
+    s0 = f.start_states[0]
+    assert np.abs(ref0[:3, 0] - [0.0, 0.0, 2.0]).max() < 1e-9
+    sol = solve_ivp(rhs, (0.0, sc.duration), np.concatenate([s0, command(0.0, s0)]), t_eval=res.t, rtol=1e-10, atol=1e-10, method="DOP853")
+    assert sol.success
+    np.testing.assert_allclose(res.states[:, 0], sol.y[:12].T, atol=2e-6)
+    np.testing.assert_allclose(res.rotor_speeds[:, 0], sol.y[12:].T, rtol=1e-6)
+    assert res.positions[-1, 0, 2] == pytest.approx(2.0, abs=5e-3)  # it is settling
+
+
+@pytest.mark.parametrize("integral", [False, True])
+def test_the_flown_poles_with_rotor_lag_are_the_eigenvalues_of_the_linearised_closed_loop(integral):
+    """At hover each chain's input lags by 1/(τ s + 1): its poles are the roots of (τ s + 1) sⁿ +
+    kₙ sⁿ⁻¹ + … + k₁ (``robustness.flown_eigenvalues``); the 16 (20) eigenvalues of a central-difference
+    Jacobian of the thesis's closed loop with four rotor states (and four integrals) are the same."""
+    tau = 0.08
+    p = QuadParams(rotor_time_constant=tau)
+    ctl = ControllerConfig(integral=integral).designed()
+    ref = np.zeros((4, 5))
+    ref[2, 0] = 3.0
+    w_h = p.omega_hover
+
+    def rhs(y):
+        s, w = y[:12], y[12:16]
+        e = tm.errors(s, ref, p.g)
+        u = tm.control(e, ref, ctl, p, y[16:] if integral else None)
+        dy = [tm.newton_euler(s, w * w, p), (np.sqrt(np.clip(tm.rotor_squares(u, p), 0.0, None)) - w) / tau]
+        if integral:
+            dy.append(e[[0, 4, 8, 10]])
+        return np.concatenate(dy)
+
+    y0 = np.zeros(20 if integral else 16)
+    y0[4], y0[12:16] = 3.0, w_h
+    assert np.abs(rhs(y0)).max() < 1e-8  # hover is the equilibrium
+    J = np.empty((y0.size, y0.size))
+    for i in range(y0.size):
+        d = np.zeros(y0.size)
+        d[i] = 1e-6 * max(1.0, abs(y0[i]))
+        J[:, i] = (rhs(y0 + d) - rhs(y0 - d)) / (2 * d[i])
+    want = np.linalg.eigvals(J)
+    got = flown_eigenvalues(ctl, p, None)
+    assert got.shape == want.shape
+    _same_roots(got, want, 1e-5)
+    for k in ctl.gains.values():  # and the closed form: (τ s + 1) sⁿ + kₙ sⁿ⁻¹ + … + k₁
+        poly = np.polyadd(np.polymul([tau, 1.0], np.r_[1.0, np.zeros(len(k))]), k[::-1])
+        _same_roots(np.roots(poly), got, 1e-6, subset=True)
+
+
+def _same_roots(a: np.ndarray, b: np.ndarray, tol: float, subset: bool = False) -> None:
+    """Each of ``a`` matched to a distinct nearest of ``b`` within ``tol`` (all of b too, unless a subset)."""
+    left = list(b)
+    for r in a:
+        i = int(np.argmin([abs(r - x) for x in left]))
+        assert abs(r - left[i]) < tol * max(1.0, abs(r)), (r, left[i])
+        left.pop(i)
+    assert subset or not left
+
+
+def test_rotor_lag_reaches_the_catalog_and_is_refused_out_of_range():
+    from quadcore import InputError
+    from quadcore.scenario import field_catalog
+
+    entry = field_catalog()["params.rotor_time_constant"]
+    assert entry["unit"] == "s" and entry["default"] is None
+    with pytest.raises(InputError, match="params.rotor_time_constant"):
+        Scenario.from_dict({"params": {"rotor_time_constant": 0.0}})
+
+
+# --- options as data ----------------------------------------------------------------------
+
+
+def test_one_variant_per_flight_names_every_option_it_has():
+    sc = Scenario.from_dict({"model": "nonlinear", "controller": {"integral": True, "feedforward": "flat"}, "takeoff": {"duration": 1.0},
+                             "params": {"rotor_time_constant": 0.02, "drag": [0.1, 0.1, 0.1]}, "sensing": KALMAN})  # fmt: skip
+    v = prepare(sc).variant
+    assert v.options == {"plan", "integral", "flat", "estimator", "drag", "rotor_lag"}
+    assert v.loop == "nonlinear" and v.rows == 32
+    assert v.words() == "take-off, formation changes or landing, integral action, flat feedforward, a state estimator, drag and rotor lag"
+    assert prepare(Scenario()).variant == Variant("nonlinear")
+    assert prepare(sc.with_(model="linear")).variant.options == {"plan", "integral", "estimator", "drag"}  # flat and lag: nonlinear only
+    assert len({o.flag for o in OPTIONS.values()}) == len(OPTIONS)
+
+
+def test_the_product_compiles_one_loop_per_model_and_the_measures():
+    assert [name for name, _ in ITEMS] == ["nonlinear loop", "linear loop", "flight measures"]
+    assert len(ITEMS) <= 4
+
+
+def test_a_prepared_flight_flies_again_with_other_gains_keeping_its_terms():
+    f = prepare(Scenario.from_dict({"n_drones": 4, "duration": 3.0, "takeoff": {"duration": 1.0}}))
+    g = f.with_design(ControllerConfig(pole_scale=1.5).designed())
+    assert g.lane_terms is f.lane_terms and np.shares_memory(g.start_states, f.start_states)
+    assert isinstance(g, PreparedFlight) and g.design.fastest_rate == pytest.approx(1.5 * f.design.fastest_rate)
+    a = simulate(g).positions
+    b = simulate(prepare(Scenario.from_dict({"n_drones": 4, "duration": 3.0, "takeoff": {"duration": 1.0},
+                                            "controller": {"pole_scale": 1.5}}))).positions  # fmt: skip
+    np.testing.assert_array_equal(a, b)
