@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import numpy as np
 
-LANES = 64  # drones in a block (a block's working arrays, ~0.1 MB, stay in the L2 cache)
+LANES = 128  # drones in a block (a block's working arrays, ~0.1 MB, stay in the L2 cache)
 
 # --- state rows ---------------------------------------------------------------------------
 X, VX, Y, VY, Z, VZ, PHI, DPHI, THETA, DTHETA, PSI, DPSI = range(12)

@@ -34,10 +34,10 @@ def state_derivative(state: np.ndarray, omega_sq: np.ndarray, params: QuadParams
     L = layout.LANES
     S = np.zeros(layout.N_STATE * L)
     S[: 12 * L : L] = np.asarray(state, dtype=np.float64)
-    W = np.zeros(4 * L)
-    W[::L] = np.asarray(omega_sq, dtype=np.float64)
+    wk = physics.work()
+    wk[layout.W_W * L : (layout.W_W + 4) * L : L] = np.asarray(omega_sq, dtype=np.float64)
     D = np.zeros(layout.N_STATE * L)
-    physics.rigid_body(1, S, layout.pack_params(params), W, np.ones(L), np.zeros(6 * L), D)
+    physics.rigid_body(1, S, layout.pack_params(params), wk, D)
     return D[: 12 * L : L].copy()
 
 

@@ -27,7 +27,7 @@ from . import layout
 from .controller import FEEDFORWARDS, ControllerDesign
 from .engine import linear, nonlinear, separation
 from .engine.physics import Constants
-from .engine.reference import lane_terms
+from .engine.reference import active, lane_terms
 from .errors import InputError
 from .params import QuadParams
 from .plan import planned_references
@@ -249,15 +249,10 @@ def each_beside(calls: list[tuple[Any, ...]]) -> list[Any]:
 
 
 def _chunks(n: int) -> list[tuple[int, int]]:
-    """The drone ranges the threads fly: one a thread for a flight of up to a block a thread, else
-    whole blocks (``layout.LANES``), about two chunks a thread (the last ones may be shorter)."""
-    if n <= THREADS * layout.LANES:
-        parts = min(n, THREADS)
-        return [(c * n // parts, (c + 1) * n // parts) for c in range(parts)]
-    blocks = -(-n // layout.LANES)
-    per = -(-blocks // (2 * THREADS))
-    step = per * layout.LANES
-    return [(j0, min(j0 + step, n)) for j0 in range(0, n, step)]
+    """The drone ranges the threads fly: n split evenly, one range a thread (the loops split each
+    into blocks of at most ``layout.LANES`` drones, as even as may be)."""
+    parts = min(n, THREADS)
+    return [(c * n // parts, (c + 1) * n // parts) for c in range(parts)]
 
 
 def _in_chunks(fly: Callable[[int, int], None], n: int) -> None:
@@ -466,7 +461,8 @@ def fly(flight: PreparedFlight, *, runs: int = 1, wind: np.ndarray | None = None
         if v.shape[0] < n_meas or v.shape[1:] != (n, len(est.outputs)):
             raise InputError("noise", f"needs shape ({n_meas}, {n}, {len(est.outputs)}) (measurements, drones, outputs), got {v.shape}")
     TT = f.lane_terms if runs == 1 else np.tile(f.lane_terms, (1, 1, runs))
-    course = nonlinear.Course(TT, np.ascontiguousarray(f.terms.freqs, dtype=float), f.schedule, air, float(f.sample_rate), v)
+    course = nonlinear.Course(TT, np.ascontiguousarray(f.terms.freqs, dtype=float), f.schedule,
+                              active(f.terms.cos_amp, f.terms.sin_amp, f.schedule.shape[0] + 1), air, float(f.sample_rate), v)  # fmt: skip
     variant = f.variant
     flags = (variant.flags & ~WIND) | (WIND if wind is not None else 0)  # the wind acts where it is given
     s0 = f.start_states if runs == 1 else np.tile(f.start_states, (runs, 1))
@@ -502,10 +498,10 @@ def fly(flight: PreparedFlight, *, runs: int = 1, wind: np.ndarray | None = None
         err_bound = max(1000.0, 10.0 * start_err)
         keep = nonlinear.Keep(np.zeros((n, layout.N_STATE)), np.zeros((n, layout.N_STATE)), np.ones(n))
         n_macro = (n_samples - 1 + integ.per_step - 1) // integ.per_step
-        ns = variant.rows
+        segs = np.array(variant.segments, dtype=np.int64)
 
         def fly_blocks(j0: int, j1: int) -> None:
-            nonlinear.fly(j0, j1, 0, n_macro, flags, ns, course, f.constants, s0, keep, dt, integ.per_step, integ.n_sub, n_samples,
+            nonlinear.fly(j0, j1, 0, n_macro, flags, segs, course, f.constants, s0, keep, dt, integ.per_step, integ.n_sub, n_samples,
                           every, err_bound, out)  # fmt: skip
 
         work = n * n_samples * 4 // integ.per_step * integ.n_sub

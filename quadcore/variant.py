@@ -77,16 +77,17 @@ class Variant:
         return sum(OPTIONS[name].flag for name in self.options) | (RK3 if self.rk3 else 0)
 
     @property
-    def rows(self) -> int:
-        """The state rows the nonlinear loop integrates (``layout``): the body's, then up to the last
-        part an option adds (integrals, rotor speeds, an estimate)."""
-        if "estimator" in self.options:
-            return ESTIMATE + N_BODY
-        if "rotor_lag" in self.options:
-            return ROTORS + 4
-        if "integral" in self.options:
-            return INTEGRALS + 4
-        return N_BODY
+    def segments(self) -> tuple[tuple[int, int], ...]:
+        """The state rows the nonlinear loop integrates (``layout``), as (start, stop) ranges: the
+        body's and those of the parts the options add (integrals, rotor speeds, an estimate)."""
+        parts = [(0, N_BODY)]
+        for name, (start, size) in (("integral", (INTEGRALS, 4)), ("rotor_lag", (ROTORS, 4)), ("estimator", (ESTIMATE, N_BODY))):
+            if name in self.options:
+                if parts[-1][1] == start:
+                    parts[-1] = (parts[-1][0], start + size)
+                else:
+                    parts.append((start, start + size))
+        return tuple(parts)
 
     def words(self) -> str:
         """The options in words (for the designer: "integral action and rotor lag"); '' for none."""

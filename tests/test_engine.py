@@ -236,7 +236,8 @@ def test_one_variant_per_flight_names_every_option_it_has():
                              "params": {"rotor_time_constant": 0.02, "drag": [0.1, 0.1, 0.1]}, "sensing": KALMAN})  # fmt: skip
     v = prepare(sc).variant
     assert v.options == {"plan", "integral", "flat", "estimator", "drag", "rotor_lag"}
-    assert v.loop == "nonlinear" and v.rows == 32
+    assert v.loop == "nonlinear" and v.segments == ((0, 32),)
+    assert prepare(Scenario.from_dict({"sensing": KALMAN})).variant.segments == ((0, 12), (20, 32))
     assert v.words() == "take-off, formation changes or landing, integral action, flat feedforward, a state estimator, drag and rotor lag"
     assert prepare(Scenario()).variant == Variant("nonlinear")
     assert prepare(sc.with_(model="linear")).variant.options == {"plan", "integral", "estimator", "drag"}  # flat and lag: nonlinear only

@@ -17,3 +17,33 @@ Both loops hold a block of up to ``layout.LANES`` drones as structure of arrays 
 lane q at ``r * LANES + q``), so that each step's arithmetic runs over the block's drones in
 SIMD lanes, and call the same control law.
 """
+
+import hashlib
+import os
+from pathlib import Path
+
+
+def _invalidate_stale_caches() -> None:
+    """numba's cache checks each compiled function against its own source file only: a loop whose
+    file is unchanged keeps the machine code of the pieces it links from other files, even after
+    those changed (a ``git pull`` into an editable install does just that). So the engine's sources
+    (its files, ``layout.py`` and ``variant.py``, whose constants it compiles in) are hashed; where the
+    hash differs from the one of the last import, every source's modification time is renewed, which
+    invalidates every cached function of the engine. Read-only installs are left alone (an upgrade
+    writes every file anew)."""
+    here = Path(__file__).resolve().parent
+    sources = sorted(here.glob("*.py")) + [here.parent / "layout.py", here.parent / "variant.py"]
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources)).hexdigest()
+    stamp = here / "__pycache__" / "engine-sources.sha256"
+    try:
+        if stamp.exists() and stamp.read_text() == digest:
+            return
+        stamp.parent.mkdir(exist_ok=True)
+        for p in sources:
+            os.utime(p)
+        stamp.write_text(digest)
+    except OSError:
+        pass
+
+
+_invalidate_stale_caches()

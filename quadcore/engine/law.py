@@ -6,9 +6,9 @@ hover feedforward (eq. 36 corrected) or the exact one by differential flatness (
 by the parameters of the drone the controller was designed for (``CP``). Then the squared rotor
 speeds ω² that realise u through the design's inverse mixer (unclipped: the actuators clip).
 
-Arrays are a block's flat rows (``layout``): the state ``S``, the references ``R``, the errors
-``E`` (12 rows, then the 4 integrals), the flat feedforward's reference state and input ``FF``
-(16 rows), the input ``U`` (4 rows) and the commanded ω², ``W2`` (4 rows).
+Arrays are a block's flat rows (``layout``): the state ``S``, the references ``R`` and the scratch
+``WK``, whose rows (``layout.W_*``) the law fills: the errors (12, then the 4 integrals), the flat
+feedforward's reference state and input (16), the input (4) and the commanded ω² (4).
 """
 
 from __future__ import annotations
@@ -61,75 +61,81 @@ ERROR_STATE = (X, VX, THETA, DTHETA, Y, VY, PHI, DPHI, Z, VZ, PSI, DPSI)
 ERROR_G = (0, 0, 1, 1, 0, 0, -1, -1, 0, 0, 0, 0)  # the scale in units of g
 
 
-@nb.njit(**LEAF)
-def errors(w, S, o, R, g, E):
-    """Error states e₁ … e₁₂ (eqs. 31–34) of the state rows from ``o`` (the state, or its estimate):
-    e = r − s for positions, velocities and yaw, e₃ = ẍ_r − gθ, e₇ = ÿ_r + gφ and their rates."""
-    for i in range(12):
+@nb.njit(**INLINE)
+def errors(w, S, o, R, g, WK):
+    """Error states e₁ … e₁₂ (eqs. 31–34) of the state rows from ``o`` (the state, or its estimate)
+    into ``WK``'s rows ``W_E``: e = r − s for positions, velocities and yaw, e₃ = ẍ_r − gθ,
+    e₇ = ÿ_r + gφ and their rates."""
+    for i in range(12):  # (the rows outside the lanes' loop: it vectorises)
         k = 1.0 if ERROR_G[i] == 0 else ERROR_G[i] * g
-        r, s, e = ERROR_REF[i] * L, (o + ERROR_STATE[i]) * L, i * L
+        r, s, e = ERROR_REF[i] * L, (o + ERROR_STATE[i]) * L, (W_E + i) * L
         for q in range(w):
-            E[e + q] = R[r + q] - k * S[s + q]
+            WK[e + q] = R[r + q] - k * S[s + q]
 
 
-@nb.njit(**LEAF)
-def inputs(w, flags, E, R, FF, CP, G, U):
-    """The input u of each lane from its errors ``E`` (and integrals, with integral action): hover
-    feedforward from ``R``, or the flat feedforward's input in ``FF`` rows 12 … 15."""
+@nb.njit(**INLINE)
+def inputs(w, flags, R, CP, G, WK):
+    """The input u (``WK`` rows ``W_U``) of each lane from its errors (rows ``W_E``, the integrals
+    after them with integral action): hover feedforward from ``R``, or the flat feedforward's
+    input (rows ``W_FF`` 12 … 15)."""
     g, m, Ixx, Iyy, Izz = CP[P_G], CP[P_M], CP[P_IXX], CP[P_IYY], CP[P_IZZ]
     k = (G[0], G[1], G[2], G[3], G[4], G[5], G[6], G[7], G[8], G[9], G[10], G[11])
     ki = (G[G_INT], G[G_INT + 1], G[G_INT + 2], G[G_INT + 3])
     integral = (flags & INTEGRAL) != 0
     flat = (flags & FLAT) != 0
+    E, F, U = W_E * L, W_FF * L, W_U * L
     for q in range(w):
-        eps1 = -(k[0] * E[0 * L + q] + k[1] * E[1 * L + q] + k[2] * E[2 * L + q] + k[3] * E[3 * L + q])
-        eps2 = -(k[4] * E[4 * L + q] + k[5] * E[5 * L + q] + k[6] * E[6 * L + q] + k[7] * E[7 * L + q])
-        eps3 = -(k[8] * E[8 * L + q] + k[9] * E[9 * L + q])
-        eps4 = -(k[10] * E[10 * L + q] + k[11] * E[11 * L + q])
+        eps1 = -(k[0] * WK[E + q] + k[1] * WK[E + L + q] + k[2] * WK[E + 2 * L + q] + k[3] * WK[E + 3 * L + q])
+        eps2 = -(k[4] * WK[E + 4 * L + q] + k[5] * WK[E + 5 * L + q] + k[6] * WK[E + 6 * L + q] + k[7] * WK[E + 7 * L + q])
+        eps3 = -(k[8] * WK[E + 8 * L + q] + k[9] * WK[E + 9 * L + q])
+        eps4 = -(k[10] * WK[E + 10 * L + q] + k[11] * WK[E + 11 * L + q])
         if integral:
-            eps1 = eps1 - ki[0] * E[12 * L + q]
-            eps2 = eps2 - ki[1] * E[13 * L + q]
-            eps3 = eps3 - ki[2] * E[14 * L + q]
-            eps4 = eps4 - ki[3] * E[15 * L + q]
+            eps1 = eps1 - ki[0] * WK[E + 12 * L + q]
+            eps2 = eps2 - ki[1] * WK[E + 13 * L + q]
+            eps3 = eps3 - ki[2] * WK[E + 14 * L + q]
+            eps4 = eps4 - ki[3] * WK[E + 15 * L + q]
         if flat:
-            U[0 * L + q] = FF[12 * L + q] - m * eps3
-            U[1 * L + q] = FF[13 * L + q] + (Ixx / g) * eps2
-            U[2 * L + q] = FF[14 * L + q] - (Iyy / g) * eps1
-            U[3 * L + q] = FF[15 * L + q] - Izz * eps4
+            WK[U + q] = WK[F + 12 * L + q] - m * eps3
+            WK[U + L + q] = WK[F + 13 * L + q] + (Ixx / g) * eps2
+            WK[U + 2 * L + q] = WK[F + 14 * L + q] - (Iyy / g) * eps1
+            WK[U + 3 * L + q] = WK[F + 15 * L + q] - Izz * eps4
         else:
-            U[0 * L + q] = m * (R[(REF_Z + 2) * L + q] - eps3)
-            U[1 * L + q] = -(Ixx / g) * (R[(REF_Y + 4) * L + q] - eps2)
-            U[2 * L + q] = (Iyy / g) * (R[(REF_X + 4) * L + q] - eps1)
-            U[3 * L + q] = Izz * (R[(REF_PSI + 2) * L + q] - eps4)
+            WK[U + q] = m * (R[(REF_Z + 2) * L + q] - eps3)
+            WK[U + L + q] = -(Ixx / g) * (R[(REF_Y + 4) * L + q] - eps2)
+            WK[U + 2 * L + q] = (Iyy / g) * (R[(REF_X + 4) * L + q] - eps1)
+            WK[U + 3 * L + q] = Izz * (R[(REF_PSI + 2) * L + q] - eps4)
 
 
-@nb.njit(**LEAF)
-def rotor_command(w, U, CP, W2):
-    """Squared rotor speeds ω² (unclipped) that realise input ``U`` by the design's inverse mixer."""
+@nb.njit(**INLINE)
+def rotor_command(w, CP, WK):
+    """Squared rotor speeds ω² (unclipped, ``WK`` rows ``W_W2``) that realise the input (rows ``W_U``)
+    by the design's inverse mixer."""
     mg = CP[P_M] * CP[P_G]
-    for i in range(4):
-        a, b, c, d = CP[P_MIXINV + 4 * i], CP[P_MIXINV + 4 * i + 1], CP[P_MIXINV + 4 * i + 2], CP[P_MIXINV + 4 * i + 3]
-        for q in range(w):
-            W2[i * L + q] = a * (mg + U[0 * L + q]) + b * U[1 * L + q] + c * U[2 * L + q] + d * U[3 * L + q]
+    mi, U, W2 = P_MIXINV, W_U * L, W_W2 * L
+    for q in range(w):
+        t, u1, u2, u3 = mg + WK[U + q], WK[U + L + q], WK[U + 2 * L + q], WK[U + 3 * L + q]
+        for i in range(4):
+            WK[W2 + i * L + q] = CP[mi + 4 * i] * t + CP[mi + 4 * i + 1] * u1 + CP[mi + 4 * i + 2] * u2 + CP[mi + 4 * i + 3] * u3
 
 
-@nb.njit(**LEAF)
-def command(w, flags, S, R, CP, G, WK):
+@nb.njit(**INLINE)
+def control(w, flags, S, R, CP, G, WK):
     """The controller of lanes 0 … w − 1: errors of the state (or, with an estimator, of the
     estimate) against the references, the input and the commanded ω², into the scratch ``WK``'s
-    rows ``W_E``, ``W_FF``, ``W_U`` and ``W_W2`` (``layout``)."""
-    E, FF, U, W2 = WK[W_E * L : (W_E + 16) * L], WK[W_FF * L : (W_FF + 16) * L], WK[W_U * L : (W_U + 4) * L], WK[W_W2 * L : (W_W2 + 4) * L]
+    rows ``W_E``, ``W_FF``, ``W_U`` and ``W_W2`` (``layout``). Inlined where it is called: the
+    right-hand side (``physics.rates``) and a sample's record (``nonlinear.sample``)."""
     o = ESTIMATE if flags & ESTIMATOR else 0
     if flags & FLAT:
-        flat_errors(w, S, o, R, CP, E, FF)
+        flat_errors(w, S, o, R, CP, WK)
     else:
-        errors(w, S, o, R, CP[P_G], E)
+        errors(w, S, o, R, CP[P_G], WK)
     if flags & INTEGRAL:
         for i in range(4):
+            e, s = (W_E + 12 + i) * L, (INTEGRALS + i) * L
             for q in range(w):
-                E[(12 + i) * L + q] = S[(INTEGRALS + i) * L + q]
-    inputs(w, flags, E, R, FF, CP, G, U)
-    rotor_command(w, U, CP, W2)
+                WK[e + q] = S[s + q]
+    inputs(w, flags, R, CP, G, WK)
+    rotor_command(w, CP, WK)
 
 
 @nb.njit(**INLINE)
@@ -142,7 +148,7 @@ def _atan2_jet(y0, y1, y2, x0, x1, x2):
     return math.atan2(y0, x0), n / d, (dn * d - n * dd) / (d * d)
 
 
-@nb.njit(**LEAF)
+@nb.njit(**INLINE)
 def flat_state(ref, CP, out):
     """The state and input that fly a reference ``ref`` (4 channels × 5 derivatives) exactly on the
     Newton–Euler model (differential flatness, Mellinger & Kumar 2011): ``out[0:12]`` the
@@ -206,9 +212,9 @@ def flat_state(ref, CP, out):
 
 
 @nb.njit(**LEAF)
-def flat_errors(w, S, o, R, CP, E, FF):
-    """Flat feedforward: each lane's reference state and input (:func:`flat_state`) into ``FF`` and
-    the thesis's error states about that state (equal to eqs. 31–34 at hover) into ``E``."""
+def flat_errors(w, S, o, R, CP, WK):
+    """Flat feedforward: each lane's reference state and input (:func:`flat_state`) into ``WK``'s rows
+    ``W_FF`` and the thesis's error states about that state (equal to eqs. 31–34 at hover) into rows ``W_E``."""
     g = CP[P_G]
     ref = np.empty((4, 5))
     out = np.empty(16)
@@ -218,10 +224,9 @@ def flat_errors(w, S, o, R, CP, E, FF):
                 ref[c, d] = R[(5 * c + d) * L + q]
         flat_state(ref, CP, out)
         for i in range(16):
-            FF[i * L + q] = out[i]
+            WK[(W_FF + i) * L + q] = out[i]
     # e = r_flat − scale·s with the flat reference state's rows: the hover errors' pattern
-    for i in range(12):
-        k = 1.0 if ERROR_G[i] == 0 else ERROR_G[i] * g
-        f, s, e = ERROR_STATE[i] * L, (o + ERROR_STATE[i]) * L, i * L
-        for q in range(w):
-            E[e + q] = k * (FF[f + q] - S[s + q])
+    for q in range(w):
+        for i in range(12):
+            k = 1.0 if ERROR_G[i] == 0 else ERROR_G[i] * g
+            WK[(W_E + i) * L + q] = k * (WK[(W_FF + ERROR_STATE[i]) * L + q] - S[(o + ERROR_STATE[i]) * L + q])

@@ -26,6 +26,7 @@ from ..layout import (
     AIR,
     LANES,
     N_REF,
+    N_WORK,
     P_DRAG,
     P_G,
     P_WMAX,
@@ -33,6 +34,8 @@ from ..layout import (
     REF_X,
     REF_Y,
     REF_Z,
+    W_E,
+    W_W2,
 )
 from ..variant import DRAG, ESTIMATOR, FLAT, WIND
 from .lanes import JIT, LEAF
@@ -76,14 +79,18 @@ def fly(j0, j1, flags, co, c, st, e0, dt, n_samples, every, out):
     WAKE = np.zeros(3 * L)
     E = np.zeros(ne * L)
     En = np.zeros(ne * L)
-    C = np.zeros(16 * L)  # the errors the controller sees (ê = e − η with an estimator), then the integrals
+    # the scratch (``layout.W_*``): rows W_E the errors the controller sees (ê = e − η with an
+    # estimator), then the integrals; the law's input and commanded ω²
+    wk = np.zeros(N_WORK * L)
     Dst = np.zeros(6 * L)  # the disturbances of the step: d = (D/m)(v_r − w) per axis, then w
     ids = np.zeros(L, dtype=np.int64)
     top = np.zeros(L)
     sat = np.zeros(L)
-    U, W2, FF = np.zeros(4 * L), np.zeros(4 * L), np.zeros(16 * L)
-    for b0 in range(j0, j1, L):
-        w = min(L, j1 - b0)
+    W2 = wk[W_W2 * L : (W_W2 + 4) * L]
+    n_blocks = -(-(j1 - j0) // L)
+    for blk in range(n_blocks):  # blocks of at most L drones, as even as may be
+        b0 = j0 + blk * (j1 - j0) // n_blocks
+        w = j0 + (blk + 1) * (j1 - j0) // n_blocks - b0
         load_terms(co.TT, b0, w, TB)
         for q in range(w):
             ids[q] = b0 + q
@@ -93,16 +100,16 @@ def fly(j0, j1, flags, co, c, st, e0, dt, n_samples, every, out):
                 E[i * L + q] = e0[b0 + q, i]
         for k in range(n_samples):
             t = k * dt
-            references(t, w, ids, TB, co.freqs, co.sched, co.wind, co.rate, WAKE, RB, R)
+            references(t, w, ids, TB, co.freqs, co.sched, co.act, co.wind, co.rate, WAKE, RB, R)
             for i in range(16):
                 for q in range(w):
-                    C[i * L + q] = E[i * L + q] if i < ne0 else 0.0
+                    wk[(W_E + i) * L + q] = E[i * L + q] if i < ne0 else 0.0
             if estimating:
                 for i in range(12):
                     for q in range(w):
-                        C[i * L + q] = E[i * L + q] - E[(ne0 + i) * L + q]
-            inputs(w, law_flags, C, R, FF, c.CP, c.G, U)
-            rotor_command(w, U, c.CP, W2)
+                        wk[(W_E + i) * L + q] = E[i * L + q] - E[(ne0 + i) * L + q]
+            inputs(w, law_flags, R, c.CP, c.G, wk)
+            rotor_command(w, c.CP, wk)
             for q in range(w):
                 j = b0 + q
                 lo = min(min(W2[q], W2[L + q]), min(W2[2 * L + q], W2[3 * L + q]))

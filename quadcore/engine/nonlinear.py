@@ -54,8 +54,8 @@ from ..layout import (
     Z,
 )
 from ..variant import ESTIMATOR, RK3, ROTOR_LAG
-from .lanes import JIT, LEAF
-from .law import command
+from .lanes import INLINE, JIT, LEAF
+from .law import control
 from .physics import rates
 from .reference import load_terms, references
 
@@ -65,12 +65,14 @@ REFINE = 8  # RK4 pieces a step is split into where a rotor saturates inside it
 
 class Course(NamedTuple):
     """What the drones fly through: their terms (``reference.lane_terms`` (P, rows, n)), the terms'
-    frequencies (K,) rad/s and a plan's blends ``sched`` (P − 1, 2) s; the wind (n_w, n, 3) m/s at
+    frequencies (K,) rad/s and a plan's blends ``sched`` (P − 1, 2) s, which harmonics each phase has
+    (``reference.active``); the wind (n_w, n, 3) m/s at
     ``rate`` Hz (one sample: still air); an estimator's measurement noise (n_m, n, ny)."""
 
     TT: np.ndarray
     freqs: np.ndarray
     sched: np.ndarray
+    act: np.ndarray
     wind: np.ndarray
     rate: float
     noise: np.ndarray
@@ -99,58 +101,90 @@ class Keep(NamedTuple):
 
 
 @nb.njit(**LEAF)
-def combine(w, ns, kind, h, S, F, K2, K3, K4, OUT):
-    """The RK steps' sums, rows 0 … ns − 1 of lanes 0 … w − 1: kind 0: S + h/2 F; 1: S + h/2 K2;
-    2: S + h K3; 3: RK4's S + h/6 (F + 2 K2 + 2 K3 + K4); 4: Kutta's S + h (2 K2 − F); 5: Kutta's
-    S + h/6 (F + 4 K2 + K3)."""
-    for i in range(ns):
-        o = i * L
-        if kind == 0:
+def step_input(w, segs, a, S, X, OUT):
+    """OUT = S + a X, the state's rows (``segs``: (start, stop) ranges) of lanes 0 … w − 1 (an RK
+    stage's input: S + h/2 F, …)."""
+    for g in range(segs.shape[0]):
+        for i in range(segs[g, 0], segs[g, 1]):
+            o = max(i, 0) * L  # (≥ 0, which numba's indexing cannot see of a row read at run time)
             for q in range(w):
-                OUT[o + q] = S[o + q] + 0.5 * h * F[o + q]
-        elif kind == 1:
-            for q in range(w):
-                OUT[o + q] = S[o + q] + 0.5 * h * K2[o + q]
-        elif kind == 2:
-            for q in range(w):
-                OUT[o + q] = S[o + q] + h * K3[o + q]
-        elif kind == 3:
+                OUT[o + q] = S[o + q] + a * X[o + q]
+
+
+@nb.njit(**LEAF)
+def rk4_step(w, segs, h, S, F, K2, K3, K4, OUT):
+    """RK4's step OUT = S + h/6 (F + 2 K2 + 2 K3 + K4)."""
+    for g in range(segs.shape[0]):
+        for i in range(segs[g, 0], segs[g, 1]):
+            o = max(i, 0) * L
             for q in range(w):
                 OUT[o + q] = S[o + q] + h / 6.0 * (F[o + q] + 2.0 * K2[o + q] + 2.0 * K3[o + q] + K4[o + q])
-        elif kind == 4:
+
+
+@nb.njit(**LEAF)
+def kutta_stage(w, segs, h, S, F, K2, OUT):
+    """Kutta's third stage's input OUT = S + h (2 K2 − F)."""
+    for g in range(segs.shape[0]):
+        for i in range(segs[g, 0], segs[g, 1]):
+            o = max(i, 0) * L
             for q in range(w):
                 OUT[o + q] = S[o + q] + h * (2.0 * K2[o + q] - F[o + q])
-        else:
+
+
+@nb.njit(**LEAF)
+def kutta_step(w, segs, h, S, F, K2, K3, OUT):
+    """Kutta's third-order step OUT = S + h/6 (F + 4 K2 + K3)."""
+    for g in range(segs.shape[0]):
+        for i in range(segs[g, 0], segs[g, 1]):
+            o = max(i, 0) * L
             for q in range(w):
                 OUT[o + q] = S[o + q] + h / 6.0 * (F[o + q] + 4.0 * K2[o + q] + K3[o + q])
 
 
 @nb.njit(**LEAF)
-def copy_rows(w, ns, SRC, DST):
-    """Rows 0 … ns − 1 of lanes 0 … w − 1 of ``SRC`` into ``DST``."""
-    for i in range(ns):
-        o = i * L
-        for q in range(w):
-            DST[o + q] = SRC[o + q]
-
-
-@nb.njit(**LEAF)
-def hermite(w, ns, th, H, SA, FA, S, F, OUT):
-    """The cubic Hermite interpolant at θ ∈ (0, 1) of a macro step of H s from (SA, FA) to (S, F)."""
+def hermite(w, segs, th, H, SA, FA, S, F, OUT):
+    """The cubic Hermite interpolant at θ ∈ (0, 1) of a macro step of H s from (SA, FA) to (S, F)
+    (θ = 0: a copy of SA)."""
     h00 = (1.0 + 2.0 * th) * (1.0 - th) * (1.0 - th)
     h10 = th * (1.0 - th) * (1.0 - th)
     h01 = th * th * (3.0 - 2.0 * th)
     h11 = th * th * (th - 1.0)
-    for i in range(ns):
-        o = i * L
-        for q in range(w):
-            OUT[o + q] = h00 * SA[o + q] + H * h10 * FA[o + q] + h01 * S[o + q] + H * h11 * F[o + q]
+    for g in range(segs.shape[0]):
+        for i in range(segs[g, 0], segs[g, 1]):
+            o = max(i, 0) * L
+            if th == 0.0:
+                for q in range(w):
+                    OUT[o + q] = SA[o + q]
+            else:
+                for q in range(w):
+                    OUT[o + q] = h00 * SA[o + q] + H * h10 * FA[o + q] + h01 * S[o + q] + H * h11 * F[o + q]
+
+
+@nb.njit(**INLINE)
+def rk_step(w, segs, flags, h, S, F, RM, R1, P, CP, G, wk, K2, K3, K4, TMP, SN):
+    """One step of h s from the state ``S`` with first stage ``F`` into ``SN``, the references at its
+    middle and end in ``RM`` and ``R1``: RK4, or with the RK3 flag Kutta's third-order step (k2 at
+    the middle from S + h/2 k1, k3 at the end from S + h (2 k2 − k1), S + h/6 (k1 + 4 k2 + k3))."""
+    step_input(w, segs, 0.5 * h, S, F, TMP)
+    rates(w, flags, TMP, RM, P, CP, G, wk, K2)
+    if flags & RK3:
+        kutta_stage(w, segs, h, S, F, K2, TMP)
+        rates(w, flags, TMP, R1, P, CP, G, wk, K3)
+        kutta_step(w, segs, h, S, F, K2, K3, SN)
+    else:
+        step_input(w, segs, 0.5 * h, S, K2, TMP)
+        rates(w, flags, TMP, RM, P, CP, G, wk, K3)
+        step_input(w, segs, h, S, K3, TMP)
+        rates(w, flags, TMP, R1, P, CP, G, wk, K4)
+        rk4_step(w, segs, h, S, F, K2, K3, K4, SN)
 
 
 @nb.njit(**LEAF)
-def record(k, w, flags, S, R, alive, ids, P, W2, out):
-    """Sample k of the live lanes (their commanded ω² ``W2`` at this state): outputs and the
-    per-drone accumulators (the command's saturation and largest ω², the largest tilt)."""
+def sample(k, w, flags, S, R, alive, ids, P, CP, G, WK, out):
+    """Sample k of the live lanes: the controller's command at this state (``law.control``), the
+    outputs and the per-drone accumulators (the command's saturation and largest ω², the largest tilt)."""
+    control(w, flags, S, R, CP, G, WK)
+    W2 = W_W2 * L
     acc = out.acc
     wmax2 = P[P_WMAX] * P[P_WMAX]
     states, rotors, ests = out.state.shape[0] > 1, out.rotor.shape[0] > 1, out.est.shape[0] > 1
@@ -162,7 +196,7 @@ def record(k, w, flags, S, R, alive, ids, P, W2, out):
         sat = False
         top = 0.0
         for i in range(4):
-            v = W2[i * L + q]
+            v = WK[W2 + i * L + q]
             if v < 0.0 or v > wmax2:
                 sat = True
             if v > top:
@@ -183,7 +217,7 @@ def record(k, w, flags, S, R, alive, ids, P, W2, out):
                 out.state[k, j, i] = S[i * L + q]
         if rotors:
             for i in range(4):  # the speeds the rotors turn at
-                out.rotor[k, j, i] = S[(ROTORS + i) * L + q] if lag else math.sqrt(min(max(W2[i * L + q], 0.0), wmax2))
+                out.rotor[k, j, i] = S[(ROTORS + i) * L + q] if lag else math.sqrt(min(max(WK[W2 + i * L + q], 0.0), wmax2))
         if ests:
             for i in range(12):
                 out.est[k, j, i] = S[(ESTIMATE + i) * L + q]
@@ -196,35 +230,37 @@ def record(k, w, flags, S, R, alive, ids, P, W2, out):
 
 
 @nb.njit(**LEAF)
-def measure(w, S, noise, m, j0, K, idx, RES, ACC):
+def measure(w, S, noise, m, j0, K, idx, RES):
     """The estimator's correction at measurement m: x̂ += K (C x + v − C x̂) for each lane, drones
-    j0 … j0 + w − 1 (``RES`` (ny rows) and ``ACC`` (1 row) scratch)."""
+    j0 … j0 + w − 1 (``RES`` (ny rows) scratch). K is sparse (each output corrects its own chain):
+    its zeros are skipped."""
     ny = idx.shape[0]
+    v = noise[max(m, 0)]  # (n, ny): this measurement's noise
+    j0 = max(j0, 0)  # (≥ 0, which numba's indexing cannot see: it would wrap each lane's index)
     for r in range(ny):
-        a, e = idx[r] * L, (ESTIMATE + idx[r]) * L
+        a, e, o = max(idx[r], 0) * L, (ESTIMATE + max(idx[r], 0)) * L, r * L
         for q in range(w):
-            RES[r * L + q] = S[a + q] + noise[m, j0 + q, r] - S[e + q]
-    for i in range(12):
-        for q in range(w):
-            ACC[q] = 0.0
-        for r in range(ny):
+            RES[o + q] = S[a + q] + v[j0 + q, r] - S[e + q]
+    for r in range(ny):
+        for i in range(12):
             k = K[i, r]
-            for q in range(w):
-                ACC[q] += k * RES[r * L + q]
-        o = (ESTIMATE + i) * L
-        for q in range(w):
-            S[o + q] += ACC[q]
+            if k != 0.0:
+                o, res = (ESTIMATE + i) * L, r * L
+                for q in range(w):
+                    S[o + q] += k * RES[res + q]
 
 
 @nb.njit(**LEAF)
-def diverged(w, ns, step_sample, alive, ids, R1, s0, err_bound, SN, FIN, acc):
+def diverged(w, segs, step_sample, alive, ids, R1, s0, err_bound, SN, FIN, acc):
     """Stop the lanes whose new state ``SN`` diverged: non-finite, |θ| > 1.45, tilt past 90° (needs
     |φ| > 1.5 once |θ| ≤ 1.45), or farther than ``err_bound`` from the reference ``R1``."""
     for q in range(w):
         FIN[q] = 0.0
-    for i in range(ns):  # x·0 is 0 for finite x and NaN otherwise
-        for q in range(w):
-            FIN[q] += SN[i * L + q] * 0.0
+    for g in range(segs.shape[0]):  # x·0 is 0 for finite x and NaN otherwise
+        for i in range(segs[g, 0], segs[g, 1]):
+            o = max(i, 0) * L
+            for q in range(w):
+                FIN[q] += SN[o + q] * 0.0
     for q in range(w):
         if not alive[q]:
             continue
@@ -237,7 +273,7 @@ def diverged(w, ns, step_sample, alive, ids, R1, s0, err_bound, SN, FIN, acc):
             alive[q] = False
             j = ids[q]
             acc[j, ACC_STOPPED] = step_sample
-            for i in range(ns):  # it flies on harmlessly from its start, unrecorded
+            for i in range(N_STATE):  # it flies on harmlessly from its start, unrecorded
                 SN[i * L + q] = s0[j, i] if i < 12 else 0.0
 
 
@@ -249,19 +285,27 @@ def lanes_copy(src, qs, dst, qd, rows):
 
 
 @nb.njit(**JIT)
-def fly(j0, j1, step0, step1, flags, ns, co, c, s0, keep, dt, per_step, n_sub, n_samples, every, err_bound, out):
-    """Macro steps step0 … step1 − 1 of drones j0 … j1 − 1, block by block (see the module's text).
-    At step 0 the drones start from ``s0`` (n, 12); ``keep`` holds their state between calls."""
-    ny = c.idx.shape[0]
-    rows = co.TT.shape[0] * co.TT.shape[1]
+def fly(j0, j1, step0, step1, flags, segs, co, c, s0, keep, dt, per_step, n_sub, n_samples, every, err_bound, out):
+    """Macro steps step0 … step1 − 1 of drones j0 … j1 − 1, block by block (see the module's text),
+    integrating the state rows ``segs`` ((start, stop) ranges, ``Variant.segments``). At step 0 the
+    drones start from ``s0`` (n, 12); ``keep`` holds their state between calls."""
+    # the arrays the loop reads, taken out of their groups once (each use of a group's member counts
+    # a reference to it: atomic operations on counts the other threads' flights share); the small
+    # constants copied into this call's own memory
+    TT, freqs, sched, act, wind, rate, noise = co.TT, co.freqs.copy(), co.sched.copy(), co.act.copy(), co.wind, co.rate, co.noise
+    P, CP, G, Kest, idx = c.P.copy(), c.CP.copy(), c.G.copy(), c.K.copy(), c.idx.copy()
+    acc = out.acc
+    ny = idx.shape[0]
+    rows = TT.shape[0] * TT.shape[1]
     n = N_STATE * L
-    # the block's arrays, and those of the sub-block of its lanes redone in pieces ("b" for both)
+    # the block's arrays, and those of the sub-block of its lanes whose saturated steps are refined ("_b")
     ids, ids_b = np.zeros(L, dtype=np.int64), np.zeros(L, dtype=np.int64)
-    alive, alive_b = np.zeros(L, dtype=np.bool_), np.zeros(L, dtype=np.bool_)
+    alive = np.zeros(L, dtype=np.bool_)
     S, SN, F, K2, K3, K4, TMP, SA, FA, SI = (np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n),
                                               np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n))  # fmt: skip
     S_b, SN_b, F_b = np.zeros(n), np.zeros(n), np.zeros(n)
     RM, R1, RQ, RB = np.zeros(N_REF * L), np.zeros(N_REF * L), np.zeros(N_REF * L), np.zeros(N_REF * L)
+    RM_b, R1_b = np.zeros(N_REF * L), np.zeros(N_REF * L)
     TB, TB_b = np.zeros(rows * L), np.zeros(rows * L)
     WAKE, WAKE_b = np.zeros(3 * L), np.zeros(3 * L)
     FIN, RES = np.zeros(L), np.zeros(max(ny, 1) * L)
@@ -269,15 +313,16 @@ def fly(j0, j1, step0, step1, flags, ns, co, c, s0, keep, dt, per_step, n_sub, n
     for q in range(L):
         wk[W_GE * L + q] = 1.0
     W2, SAT = wk[W_W2 * L : (W_W2 + 4) * L], wk[W_SAT * L : (W_SAT + 1) * L]
-    rk3 = (flags & RK3) != 0
     H = dt * per_step
     h = H / n_sub
     n_macro = (n_samples - 1 + per_step - 1) // per_step
-    for b0 in range(j0, j1, L):
-        w = min(L, j1 - b0)
+    n_blocks = -(-(j1 - j0) // L)
+    for blk in range(n_blocks):  # blocks of at most L drones, as even as may be
+        b0 = j0 + blk * (j1 - j0) // n_blocks
+        w = j0 + (blk + 1) * (j1 - j0) // n_blocks - b0
         for q in range(w):
             ids[q] = b0 + q
-        load_terms(co.TT, b0, w, TB)
+        load_terms(TT, b0, w, TB)
         if step0 == 0:  # sample 0: the integrals zero, the estimate the true state, the rotors at their first command
             for q in range(w):
                 alive[q] = True
@@ -286,20 +331,20 @@ def fly(j0, j1, step0, step1, flags, ns, co, c, s0, keep, dt, per_step, n_sub, n
                 if flags & ESTIMATOR:
                     for i in range(12):
                         S[(ESTIMATE + i) * L + q] = S[i * L + q]
-            references(0.0, w, ids, TB, co.freqs, co.sched, co.wind, co.rate, WAKE, RB, R1)
-            command(w, flags, S, R1, c.CP, c.G, wk)
+            references(0.0, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, R1)
+            rates(w, flags, S, R1, P, CP, G, wk, F)  # (its command sets the rotors' start)
             if flags & ROTOR_LAG:
-                wmax2 = c.P[P_WMAX] * c.P[P_WMAX]
+                wmax2 = P[P_WMAX] * P[P_WMAX]
                 for i in range(4):
                     for q in range(w):
                         S[(ROTORS + i) * L + q] = math.sqrt(min(max(W2[i * L + q], 0.0), wmax2))
-            rates(w, flags, S, R1, c, wk, F)
-            record(np.int64(0), w, flags, S, R1, alive, ids, c.P, W2, out)
+            rates(w, flags, S, R1, P, CP, G, wk, F)
+            sample(np.int64(0), w, flags, S, R1, alive, ids, P, CP, G, wk, out)
         else:
             for q in range(w):
                 j = b0 + q
                 alive[q] = keep.alive[j] != 0.0
-                for i in range(ns):
+                for i in range(N_STATE):
                     S[i * L + q] = keep.S[j, i]
                     F[i * L + q] = keep.F[j, i]
         for step in range(step0, step1):
@@ -307,74 +352,61 @@ def fly(j0, j1, step0, step1, flags, ns, co, c, s0, keep, dt, per_step, n_sub, n
             k_end = (step + 1) * per_step  # the sample at the step's end (none after the last step: nothing flies on)
             m = k_end // every - 1 if flags & ESTIMATOR and step + 1 < n_macro and k_end % every == 0 else -1
             if per_step > 1:  # the Hermite interpolation's start
-                copy_rows(w, ns, S, SA)
-                copy_rows(w, ns, F, FA)
+                hermite(w, segs, 0.0, H, S, F, S, F, SA)
+                hermite(w, segs, 0.0, H, F, F, F, F, FA)
             for sq in range(n_sub):
                 ts = t0 + sq * h
-                references(ts + 0.5 * h, w, ids, TB, co.freqs, co.sched, co.wind, co.rate, WAKE, RB, RM)
-                references(ts + h, w, ids, TB, co.freqs, co.sched, co.wind, co.rate, WAKE, RB, R1)
-                # one step (RK4, or Kutta's third order), then the lanes whose rotors saturated inside
-                # it again in REFINE pieces of h/REFINE, each from its own first stage (the "b" arrays)
+                references(ts + 0.5 * h, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, RM)
+                references(ts + h, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, R1)
+                for q in range(w):
+                    SAT[q] = 0.0
+                rk_step(w, segs, flags, h, S, F, RM, R1, P, CP, G, wk, K2, K3, K4, TMP, SN)
+                # the lanes whose rotors saturated inside the step (the right-hand side has a kink
+                # there) again in REFINE pieces of h/REFINE, each from its own first stage
                 m_b = np.int64(0)  # (not the literal 0: numba would compile the calls given it for that constant)
-                for piece in range(1 + REFINE):
-                    if piece == 0:
-                        wp, hp, Sp, Fp, SNp, RMp, R1p = w, h, S, F, SN, RM, R1
-                        for q in range(w):
-                            SAT[q] = 0.0
-                    else:
-                        if piece == 1:  # FIN: which lanes are refined
-                            for q in range(w):
-                                FIN[q] = 1.0 if alive[q] and SAT[q] != 0.0 else 0.0
-                                if FIN[q] != 0.0:
-                                    ids_b[m_b] = ids[q]
-                                    alive_b[m_b] = True
-                                    lanes_copy(S, q, S_b, m_b, ns)
-                                    lanes_copy(TB, q, TB_b, m_b, rows)
-                                    lanes_copy(WAKE, q, WAKE_b, m_b, np.int64(3))
-                                    m_b += 1
-                        if m_b == 0:
-                            break
-                        wp, hp, Sp, Fp, SNp, RMp, R1p = m_b, h / REFINE, S_b, F_b, SN_b, RQ, RB
-                        tr = ts + (piece - 1) * hp
-                        references(tr, wp, ids_b, TB_b, co.freqs, co.sched, co.wind, co.rate, WAKE_b, SI, R1p)
-                        rates(wp, flags, Sp, R1p, c, wk, Fp)
-                        references(tr + 0.5 * hp, wp, ids_b, TB_b, co.freqs, co.sched, co.wind, co.rate, WAKE_b, SI, RMp)
-                        references(tr + hp, wp, ids_b, TB_b, co.freqs, co.sched, co.wind, co.rate, WAKE_b, SI, R1p)
-                    for st in range(2 if rk3 else 3):
-                        kind = 0 if st == 0 else (4 if rk3 else 1) if st == 1 else 2
-                        dst = K2 if st == 0 else K3 if st == 1 else K4
-                        combine(wp, ns, kind, hp, Sp, Fp, K2, K3, K4, TMP)
-                        rates(wp, flags, TMP, RMp if st == 0 or (st == 1 and not rk3) else R1p, c, wk, dst)
-                    combine(wp, ns, 5 if rk3 else 3, hp, Sp, Fp, K2, K3, K4, SNp)
-                    if piece > 0:
-                        copy_rows(wp, ns, SNp, Sp)
+                for q in range(w):
+                    FIN[q] = 1.0 if alive[q] and SAT[q] != 0.0 else 0.0
+                    if FIN[q] != 0.0:
+                        ids_b[m_b] = ids[q]
+                        lanes_copy(S, q, S_b, m_b, np.int64(N_STATE))
+                        lanes_copy(TB, q, TB_b, m_b, rows)
+                        lanes_copy(WAKE, q, WAKE_b, m_b, np.int64(3))
+                        m_b += 1
                 if m_b > 0:
+                    hr = h / REFINE
+                    for piece in range(REFINE):
+                        tr = ts + piece * hr
+                        references(tr, m_b, ids_b, TB_b, freqs, sched, act, wind, rate, WAKE_b, RB, R1_b)
+                        rates(m_b, flags, S_b, R1_b, P, CP, G, wk, F_b)
+                        references(tr + 0.5 * hr, m_b, ids_b, TB_b, freqs, sched, act, wind, rate, WAKE_b, RB, RM_b)
+                        references(tr + hr, m_b, ids_b, TB_b, freqs, sched, act, wind, rate, WAKE_b, RB, R1_b)
+                        rk_step(m_b, segs, flags, hr, S_b, F_b, RM_b, R1_b, P, CP, G, wk, K2, K3, K4, TMP, SN_b)
+                        S_b, SN_b = SN_b, S_b
                     m_b = np.int64(0)
                     for q in range(w):  # the refined lanes' ends
                         if FIN[q] != 0.0:
-                            lanes_copy(S_b, m_b, SN, q, ns)
+                            lanes_copy(S_b, m_b, SN, q, np.int64(N_STATE))
                             m_b += 1
-                diverged(w, ns, step * per_step + 1, alive, ids, R1, s0, err_bound, SN, FIN, out.acc)
-                copy_rows(w, ns, SN, S)
+                diverged(w, segs, step * per_step + 1, alive, ids, R1, s0, err_bound, SN, FIN, acc)
+                S, SN = SN, S
                 if sq < n_sub - 1 or per_step > 1 or m < 0:
-                    rates(w, flags, S, R1, c, wk, F)
+                    rates(w, flags, S, R1, P, CP, G, wk, F)
             for qq in range(1, per_step + 1):
                 k = step * per_step + qq
                 if k >= n_samples:
                     break
-                Sk, Rk = S, R1  # the step's end: its state and reference as they are
-                if qq < per_step:
-                    hermite(w, ns, qq / per_step, H, SA, FA, S, F, SI)
-                    references(k * dt, w, ids, TB, co.freqs, co.sched, co.wind, co.rate, WAKE, RB, RQ)
-                    Sk, Rk = SI, RQ
-                command(w, flags, Sk, Rk, c.CP, c.G, wk)
-                record(k, w, flags, Sk, Rk, alive, ids, c.P, W2, out)
+                if qq == per_step:  # the step's end: its state and reference as they are
+                    sample(k, w, flags, S, R1, alive, ids, P, CP, G, wk, out)
+                else:
+                    hermite(w, segs, qq / per_step, H, SA, FA, S, F, SI)
+                    references(k * dt, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, RQ)
+                    sample(k, w, flags, SI, RQ, alive, ids, P, CP, G, wk, out)
             if m >= 0:  # recorded with the estimate before it, then x̂ corrected
-                measure(w, S, co.noise, m, b0, c.K, c.idx, RES, FIN)
-                rates(w, flags, S, R1, c, wk, F)
+                measure(w, S, noise, m, b0, Kest, idx, RES)
+                rates(w, flags, S, R1, P, CP, G, wk, F)
         for q in range(w):
             j = b0 + q
             keep.alive[j] = 1.0 if alive[q] else 0.0
-            for i in range(ns):
+            for i in range(N_STATE):
                 keep.S[j, i] = S[i * L + q]
                 keep.F[j, i] = F[i * L + q]

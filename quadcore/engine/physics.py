@@ -61,7 +61,7 @@ from ..layout import (
 )
 from ..variant import DRAG, ESTIMATOR, GROUND_EFFECT, INTEGRAL, ROTOR_LAG
 from .lanes import INLINE, LEAF, sincos
-from .law import command
+from .law import control
 
 L = LANES
 
@@ -86,74 +86,71 @@ def work() -> np.ndarray:
 
 
 @nb.njit(**INLINE)
-def rows(WK, first, n):
-    """Rows first … first + n − 1 of a block's flat array, as one (a view)."""
-    return WK[first * L : (first + n) * L]
-
-
-@nb.njit(**LEAF)
-def actuators(w, flags, S, P, W2, W, SAT, D):
-    """The rotors. Each commanded ω² (``W2``) clipped to [0, ω_max²] (``SAT`` set where one was
-    outside); the rotors turn at the clipped command, or with rotor lag (``P_TAU`` = τ > 0) at the
-    speeds ω in the state, which follow the command as ω̇ = (ω_cmd − ω)/τ (first order, as RotorPy's
-    multirotor). ``W`` gets the ω² the rotors turn at."""
+def actuators(w, flags, S, P, WK, D):
+    """The rotors. Each commanded ω² (``WK`` rows ``W_W2``) clipped to [0, ω_max²] (row ``W_SAT`` set
+    where one was outside); the rotors turn at the clipped command, or with rotor lag (``P_TAU`` =
+    τ > 0) at the speeds ω in the state, which follow the command as ω̇ = (ω_cmd − ω)/τ (first
+    order, as RotorPy's multirotor). Rows ``W_W`` get the ω² the rotors turn at."""
     wmax2 = P[P_WMAX] * P[P_WMAX]
-    for i in range(4):
-        for q in range(w):
-            v = W2[i * L + q]
-            out = (v < 0.0) | (v > wmax2)
-            W[i * L + q] = min(max(v, 0.0), wmax2)
-            SAT[q] = 1.0 if out else SAT[q]
-    if flags & ROTOR_LAG:
-        tau = P[P_TAU]
+    lag = (flags & ROTOR_LAG) != 0
+    tau = P[P_TAU]
+    W2, W, SAT = W_W2 * L, W_W * L, W_SAT * L
+    for q in range(w):
+        out = False
         for i in range(4):
-            for q in range(w):
+            v = WK[W2 + i * L + q]
+            out |= (v < 0.0) | (v > wmax2)
+            WK[W + i * L + q] = min(max(v, 0.0), wmax2)
+        WK[SAT + q] = 1.0 if out else WK[SAT + q]
+        if lag:
+            for i in range(4):
                 om = S[(ROTORS + i) * L + q]
-                D[(ROTORS + i) * L + q] = (math.sqrt(W[i * L + q]) - om) / tau
-                W[i * L + q] = om * om
+                D[(ROTORS + i) * L + q] = (math.sqrt(WK[W + i * L + q]) - om) / tau
+                WK[W + i * L + q] = om * om
 
 
-@nb.njit(**LEAF)
-def ground_effect(w, S, P, GE):
-    """The ground's factor on each rotor's thrust at height z (m) above the ground z = 0
-    (Cheeseman and Bennett 1955, a rotor of radius R): 1 / (1 − (R/4z)²). It grows without bound
-    as z → R/4, outside the range the formula was derived for, so z is taken no lower than R/2
-    (a factor of at most 4/3)."""
+@nb.njit(**INLINE)
+def ground_effect(w, S, P, WK):
+    """The ground's factor (``WK`` row ``W_GE``) on each rotor's thrust at height z (m) above the
+    ground z = 0 (Cheeseman and Bennett 1955, a rotor of radius R): 1 / (1 − (R/4z)²). It grows
+    without bound as z → R/4, outside the range the formula was derived for, so z is taken no lower
+    than R/2 (a factor of at most 4/3)."""
     R = P[P_RADIUS]
     zmin = 0.5 * R
     for q in range(w):
         z = max(S[Z * L + q], zmin)
         a = R / (4.0 * z)
-        GE[q] = 1.0 / (1.0 - a * a)
+        WK[W_GE * L + q] = 1.0 / (1.0 - a * a)
 
 
-@nb.njit(**LEAF)
-def rigid_body(w, S, P, W, GE, CS, D):
-    """Newton–Euler (eqs. 11–15): the state's rates ``D`` under the rotors' ω² (``wk.W``): thrust
-    and torques by the flown drone's mixer (the thrust and the torques it makes scaled by the
-    ground's factor ``GE``), the rotors' gyroscopic term, Euler's equation and η̈ = W⁻¹(ν̇ − Ẇη̇);
-    ``CS`` (6 rows) scratch for cos and sin of φ, θ, ψ."""
+@nb.njit(**INLINE)
+def rigid_body(w, S, P, WK, D):
+    """Newton–Euler (eqs. 11–15): the state's rates ``D`` under the rotors' ω² (``WK`` rows ``W_W``):
+    thrust and torques by the flown drone's mixer (the thrust and the torques it makes scaled by
+    the ground's factor, row ``W_GE``), the rotors' gyroscopic term, Euler's equation and
+    η̈ = W⁻¹(ν̇ − Ẇη̇); rows ``W_CS`` get cos and sin of φ, θ, ψ."""
     g, m, Ixx, Iyy, Izz, IM = P[P_G], P[P_M], P[P_IXX], P[P_IYY], P[P_IZZ], P[P_IM]
     mx = P_MIX
     m00, m01, m02, m03 = P[mx], P[mx + 1], P[mx + 2], P[mx + 3]
     m10, m11, m12, m13 = P[mx + 4], P[mx + 5], P[mx + 6], P[mx + 7]
     m20, m21, m22, m23 = P[mx + 8], P[mx + 9], P[mx + 10], P[mx + 11]
     m30, m31, m32, m33 = P[mx + 12], P[mx + 13], P[mx + 14], P[mx + 15]
-    for a in range(3):  # cos and sin of φ, θ, ψ
+    W, GE, CS = W_W * L, W_GE * L, W_CS * L
+    for a in range(3):  # cos and sin of φ, θ, ψ (the angles outside the lanes' loop: it vectorises)
         src = (PHI + 2 * a) * L
         for q in range(w):
-            CS[(2 * a + 1) * L + q], CS[2 * a * L + q] = sincos(S[src + q])
+            WK[CS + (2 * a + 1) * L + q], WK[CS + 2 * a * L + q] = sincos(S[src + q])
     for q in range(w):
-        w0, w1, w2, w3 = W[q], W[L + q], W[2 * L + q], W[3 * L + q]
-        ge = GE[q]
+        w0, w1, w2, w3 = WK[W + q], WK[W + L + q], WK[W + 2 * L + q], WK[W + 3 * L + q]
+        ge = WK[GE + q]
         T = (m00 * w0 + m01 * w1 + m02 * w2 + m03 * w3) * ge
         tphi = (m10 * w0 + m11 * w1 + m12 * w2 + m13 * w3) * ge
         tth = (m20 * w0 + m21 * w1 + m22 * w2 + m23 * w3) * ge
         tpsi = m30 * w0 + m31 * w1 + m32 * w2 + m33 * w3
         om_gamma = math.sqrt(w0) - math.sqrt(w1) + math.sqrt(w2) - math.sqrt(w3)
         dphi, dth, dpsi = S[DPHI * L + q], S[DTHETA * L + q], S[DPSI * L + q]
-        cf, sf, ct, st = CS[q], CS[L + q], CS[2 * L + q], CS[3 * L + q]
-        cp, sp = CS[4 * L + q], CS[5 * L + q]
+        cf, sf, ct, st = WK[CS + q], WK[CS + L + q], WK[CS + 2 * L + q], WK[CS + 3 * L + q]
+        cp, sp = WK[CS + 4 * L + q], WK[CS + 5 * L + q]
         acc = T / m
         # body rates ν = W(η) η̇ (eq. 5)
         p = dphi - st * dpsi
@@ -182,7 +179,7 @@ def rigid_body(w, S, P, W, GE, CS, D):
         D[DPSI * L + q] = (sf * v2 + cf * v3) / ct
 
 
-@nb.njit(**LEAF)
+@nb.njit(**INLINE)
 def drag(w, S, R, P, D):
     """Translational drag −(D/m)(v − a) on each axis, ``a`` the air the drone meets (``R`` rows
     ``AIR``: the wind and the wakes); an axis without drag is skipped."""
@@ -195,60 +192,50 @@ def drag(w, S, R, P, D):
                 D[v + q] -= d * (S[v + q] - R[a + q])
 
 
-@nb.njit(**LEAF)
-def integral_rates(w, E, D):
+@nb.njit(**INLINE)
+def integral_rates(w, WK, D):
     """d/dt of the error integrals: the position (yaw) errors e₁, e₅, e₉, e₁₁ the controller sees."""
-    for i, e in enumerate((0, 4, 8, 10)):
-        for q in range(w):
-            D[(INTEGRALS + i) * L + q] = E[e * L + q]
-
-
-@nb.njit(**LEAF)
-def estimator_rates(w, S, U, CP, D):
-    """d x̂/dt: the hover model of the drone the controller was designed for, its drag included,
-    driven by the commanded input (the wind is unknown to it): the positions and angles follow
-    their rates; ẍ̂ = gθ̂ − (D/m)ẋ̂, ÿ̂ = −gφ̂ − (D/m)ẏ̂, z̈̂ = u₁/m − (D/m)ż̂; φ̈̂, θ̈̂, ψ̈̂ = u₂/Ixx, u₃/Iyy, u₄/Izz."""
-    g, m, Ixx, Iyy, Izz = CP[P_G], CP[P_M], CP[P_IXX], CP[P_IYY], CP[P_IZZ]
-    o = ESTIMATE
-    for i in range(0, 12, 2):
-        a, v = (o + i) * L, (o + i + 1) * L
-        for q in range(w):
-            D[a + q] = S[v + q]
-    for c, (coupled, k) in enumerate(((THETA, g), (PHI, -g))):
-        a, v = (o + coupled) * L, (o + VX + 2 * c) * L
-        d = CP[P_DRAG + c]
-        for q in range(w):
-            D[v + q] = k * S[a + q] - d * S[v + q]
-    d2 = CP[P_DRAG + 2]
-    for i, (row, inertia) in enumerate(((VZ, m), (DPHI, Ixx), (DTHETA, Iyy), (DPSI, Izz))):
-        r = (o + row) * L
-        for q in range(w):
-            D[r + q] = U[i * L + q] / inertia - (d2 * S[r + q] if i == 0 else 0.0)
-
-
-@nb.njit(**LEAF)
-def dynamics(w, flags, S, R, P, CP, WK, D):
-    """The terms of the right-hand side after the controller (its commanded ω² in the scratch
-    ``WK``): the rates D = dS/dt of lanes 0 … w − 1; the scratch's ``W_SAT`` row set to 1 where a
-    rotor of the lane saturated."""
-    W, GE = rows(WK, W_W, 4), rows(WK, W_GE, 1)
-    actuators(w, flags, S, P, rows(WK, W_W2, 4), W, rows(WK, W_SAT, 1), D)
-    if flags & GROUND_EFFECT:
-        ground_effect(w, S, P, GE)
-    rigid_body(w, S, P, W, GE, rows(WK, W_CS, 6), D)
-    if flags & DRAG:
-        drag(w, S, R, P, D)
-    if flags & INTEGRAL:
-        integral_rates(w, rows(WK, W_E, 16), D)
-    if flags & ESTIMATOR:
-        estimator_rates(w, S, rows(WK, W_U, 4), CP, D)
+    for q in range(w):
+        for i, e in enumerate((0, 4, 8, 10)):
+            D[(INTEGRALS + i) * L + q] = WK[(W_E + e) * L + q]
 
 
 @nb.njit(**INLINE)
-def rates(w, flags, S, R, c, WK, D):
+def estimator_rates(w, S, CP, WK, D):
+    """d x̂/dt: the hover model of the drone the controller was designed for, its drag included,
+    driven by the commanded input (``WK`` rows ``W_U``; the wind is unknown to it): the positions and
+    angles follow their rates; ẍ̂ = gθ̂ − (D/m)ẋ̂, ÿ̂ = −gφ̂ − (D/m)ẏ̂, z̈̂ = u₁/m − (D/m)ż̂; φ̈̂, θ̈̂,
+    ψ̈̂ = u₂/Ixx, u₃/Iyy, u₄/Izz."""
+    g, m, Ixx, Iyy, Izz = CP[P_G], CP[P_M], CP[P_IXX], CP[P_IYY], CP[P_IZZ]
+    d0, d1, d2 = CP[P_DRAG], CP[P_DRAG + 1], CP[P_DRAG + 2]
+    o, U = ESTIMATE * L, W_U * L
+    for q in range(w):
+        for i in range(0, 12, 2):
+            D[o + i * L + q] = S[o + (i + 1) * L + q]
+        D[o + VX * L + q] = g * S[o + THETA * L + q] - d0 * S[o + VX * L + q]
+        D[o + VY * L + q] = -g * S[o + PHI * L + q] - d1 * S[o + VY * L + q]
+        D[o + VZ * L + q] = WK[U + q] / m - d2 * S[o + VZ * L + q]
+        D[o + DPHI * L + q] = WK[U + L + q] / Ixx
+        D[o + DTHETA * L + q] = WK[U + 2 * L + q] / Iyy
+        D[o + DPSI * L + q] = WK[U + 3 * L + q] / Izz
+
+
+@nb.njit(**LEAF)
+def rates(w, flags, S, R, P, CP, G, WK, D):
     """The closed loop's right-hand side D = dS/dt of lanes 0 … w − 1 at state ``S`` and references
-    ``R`` (constants ``c``, scratch ``WK``): the controller (``law.command``), then the terms
-    (:func:`dynamics`); the scratch's ``W_SAT`` row is set to 1 where a rotor of the lane saturated
-    (left as it was elsewhere)."""
-    command(w, flags, S, R, c.CP, c.G, WK)
-    dynamics(w, flags, S, R, c.P, c.CP, WK, D)
+    ``R`` (the parameters of the flown drone ``P`` and of the design ``CP``, the gains ``G``, the
+    scratch ``WK``): the controller (``law.control``), then each term; the scratch's ``W_SAT`` row
+    is set to 1 where a rotor of the lane saturated (left as it was elsewhere).
+
+    The one place the terms are called: a new one is its function above and its flag's line here."""
+    control(w, flags, S, R, CP, G, WK)
+    actuators(w, flags, S, P, WK, D)
+    if flags & GROUND_EFFECT:
+        ground_effect(w, S, P, WK)
+    rigid_body(w, S, P, WK, D)
+    if flags & DRAG:
+        drag(w, S, R, P, D)
+    if flags & INTEGRAL:
+        integral_rates(w, WK, D)
+    if flags & ESTIMATOR:
+        estimator_rates(w, S, CP, WK, D)

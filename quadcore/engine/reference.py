@@ -89,6 +89,13 @@ def lane_terms(poly: np.ndarray, cos_amp: np.ndarray, sin_amp: np.ndarray, freqs
     return out
 
 
+def active(cos_amp: np.ndarray, sin_amp: np.ndarray, phases: int) -> np.ndarray:
+    """(P·4·K,): 1.0 where some drone of phase p has channel c's harmonic k (index (p·4 + c)·K + k), else 0.0."""
+    n = cos_amp.shape[0] // phases
+    has = (cos_amp != 0.0) | (sin_amp != 0.0)  # (P·n, 4, K)
+    return np.ascontiguousarray(has.reshape(phases, n, *has.shape[1:]).any(axis=1), dtype=float).reshape(-1)
+
+
 @nb.njit(**LEAF)
 def load_terms(TT, j0, w, TB):
     """The terms of drones j0 … j0 + w − 1 (``TT`` from :func:`lane_terms`) into a block's ``TB``."""
@@ -100,11 +107,12 @@ def load_terms(TT, j0, w, TB):
                 TB[o + q] = TT[p, r, j0 + q]
 
 
-@nb.njit(**LEAF)
-def _terms_at(t, w, K, freqs, TB, base, R):
-    """Rows 0 … 19 of ``R``: lanes 0 … w − 1 of one phase's terms (``TB`` from row ``base``) at τ = t − lag."""
+@nb.njit(**INLINE)
+def _terms_at(t, w, K, freqs, TB, base, act, R):
+    """Rows 0 … 19 of ``R``: lanes 0 … w − 1 of one phase's terms (``TB`` from row ``base``) at τ = t − lag;
+    a channel's harmonic that no drone has (``act[c K + k]`` zero: ψ on every track) is skipped."""
     b = max(base, 0) * L  # (≥ 0, which numba's indexing cannot see of a row computed at run time)
-    for c in range(4):
+    for c in range(4):  # (channels outside the lanes' loops: those vectorise)
         r0 = 5 * c * L
         a0, a1 = b + (T_A0 + c) * L, b + (T_A1 + c) * L
         for q in range(w):
@@ -119,6 +127,8 @@ def _terms_at(t, w, K, freqs, TB, base, R):
         ct, st = math.cos(wk * t), math.sin(wk * t)
         cl, sl = b + (T_HARM + 8 * K + k) * L, b + (T_HARM + 9 * K + k) * L
         for c in range(4):
+            if act[c * K + k] == 0.0:
+                continue
             r0 = 5 * c * L
             ia, ib = b + (T_HARM + c * K + k) * L, b + (T_HARM + (4 + c) * K + k) * L
             for q in range(w):
@@ -143,8 +153,8 @@ def phase_at(sched, t):
     return p
 
 
-@nb.njit(**LEAF)
-def reference(t, w, freqs, sched, TB, RB, R):
+@nb.njit(**INLINE)
+def reference(t, w, freqs, sched, act, TB, RB, R):
     """Rows 0 … 19 of ``R`` (N_REF · LANES): lanes 0 … w − 1's references at absolute time t, their
     phase's terms or, inside a blend, r⁽ᵈ⁾ = r_a⁽ᵈ⁾ + Σₖ C(d, k) s⁽ᵏ⁾ (r_b − r_a)⁽ᵈ⁻ᵏ⁾ (Leibniz's
     rule; ``RB`` scratch like R)."""
@@ -153,18 +163,19 @@ def reference(t, w, freqs, sched, TB, RB, R):
     p = phase_at(sched, t)
     blending = p > 0 and t < sched[p - 1, 0] + sched[p - 1, 1]
     for a in range(2 if blending else 1):  # the phase, or the phase blended from (into R) and to (RB)
-        _terms_at(t, w, K, freqs, TB, (p - 1 + a if blending else p) * rows, RB if a == 1 else R)
+        ph = p - 1 + a if blending else p
+        _terms_at(t, w, K, freqs, TB, ph * rows, act[max(ph, 0) * 4 * K :], RB if a == 1 else R)
     if blending:
         w0, w1, w2, w3, w4 = smooth_step((t - sched[p - 1, 0]) / sched[p - 1, 1], sched[p - 1, 1])
         _blend(w, R, RB, w0, w1, w2, w3, w4)
 
 
-@nb.njit(**LEAF)
+@nb.njit(**INLINE)
 def _blend(w, R, RB, w0, w1, w2, w3, w4):
     """R ← R + Leibniz's blend towards RB with the smooth step's derivatives w0 … w4."""
-    for c in range(4):
-        o = 5 * c * L
-        for q in range(w):
+    for q in range(w):
+        for c in range(4):
+            o = 5 * c * L
             a0, a1, a2, a3, a4 = R[o + q], R[o + L + q], R[o + 2 * L + q], R[o + 3 * L + q], R[o + 4 * L + q]
             q0, q1, q2 = RB[o + q] - a0, RB[o + L + q] - a1, RB[o + 2 * L + q] - a2
             q3, q4 = RB[o + 3 * L + q] - a3, RB[o + 4 * L + q] - a4
@@ -176,14 +187,15 @@ def _blend(w, R, RB, w0, w1, w2, w3, w4):
 
 
 @nb.njit(**LEAF)
-def references(t, w, ids, TB, freqs, sched, wind, rate, WAKE, RB, R):
+def references(t, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, R):
     """The references (:func:`reference`) and the air (:func:`air`) of the block's lanes at absolute
-    time t into ``R``: the loops' one call for both."""
-    reference(t, w, freqs, sched, TB, RB, R)
+    time t into ``R``: the loops' one call for both. ``act`` (P·4·K) 1 where some drone's phase p has
+    channel c's harmonic k (``active``)."""
+    reference(t, w, freqs, sched, act, TB, RB, R)
     air(t, w, ids, wind, rate, WAKE, R)
 
 
-@nb.njit(**LEAF)
+@nb.njit(**INLINE)
 def air(t, w, ids, wind, rate, WAKE, R):
     """Rows ``AIR`` of ``R``: the wind of each lane's drone (``wind`` (n_t, n, 3) sampled at ``rate``
     Hz, linear between samples and held beyond the ends; one sample: still air) plus the wake it
@@ -196,13 +208,12 @@ def air(t, w, ids, wind, rate, WAKE, R):
     elif last > 0 and x > 0.0:
         k = int(x)
         f = x - k
-    for c in range(3):
-        o = (AIR + c) * L
-        for q in range(w):
+    for q in range(w):
+        j = ids[q]
+        for c in range(3):
+            o = (AIR + c) * L
             R[o + q] = WAKE[c * L + q]
-        if last > 0:
-            for q in range(w):
-                j = ids[q]
+            if last > 0:
                 R[o + q] += wind[k, j, c] + f * (wind[k + 1, j, c] - wind[k, j, c])
 
 
