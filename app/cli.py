@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from quadcore import InputError, Model, Scenario, run
-from quadcore.fields import loads
+from quadcore.fields import loads, set_path
 from quadcore.sweep import SCHEDULER_ENV
 
 from . import summary
@@ -18,16 +18,29 @@ from .settings import DEFAULT_API_PORT, DEFAULT_GUI_PORT, DEFAULT_HOST
 from .sweeps import MAX_JOB_SECONDS
 
 
-def _load(path: str) -> Scenario:
+def _load(path: str, sets: list[str] | None = None) -> Scenario:
+    """A scenario file, with each ``--set PATH=VALUE`` applied (VALUE as JSON: 0.4, true, [0.3, 0.3, 0.8]; else text)."""
     p = Path(path)
     if not p.is_file():
         raise InputError("SCENARIO", f"no such file: {path}")
-    return Scenario.from_json(p.read_text(encoding="utf-8"))
+    if not sets:
+        return Scenario.from_json(p.read_text(encoding="utf-8"))
+    data = loads(p.read_text(encoding="utf-8"), "scenario")
+    for item in sets:
+        key, eq, text = item.partition("=")
+        if not eq or not key.strip():
+            raise InputError("--set", f"needs PATH=VALUE (e.g. environment.downwash=true), got {item!r}")
+        try:
+            value = json.loads(text)
+        except ValueError:
+            value = text
+        set_path(data, key.strip(), value)
+    return Scenario.from_dict(data)
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     fmt = format_for_path(args.out) if args.out else None  # a bad suffix is refused before flying
-    sc = _load(args.scenario)
+    sc = _load(args.scenario, args.set)
     if args.model:
         sc = sc.with_(model=Model(args.model))
     if args.duration is not None:
@@ -44,7 +57,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 def cmd_analyze(args: argparse.Namespace) -> int:
-    a = analysis_dict(_load(args.scenario))
+    a = analysis_dict(_load(args.scenario, args.set))
     if args.json:
         drop = ("A", "B", "C", "K", "outputs", "units")  # the matrices: /api/analyze has them
         print(json.dumps({k: v for k, v in a.items() if k not in drop}, indent=2))
@@ -58,7 +71,7 @@ def cmd_tune(args: argparse.Namespace) -> int:
 
     from .runs import tune_dict
 
-    sc = _load(args.scenario)
+    sc = _load(args.scenario, args.set)
     done = [0]
 
     def progress(trial) -> None:  # one line per flight, on stderr, so that --json stays clean
@@ -82,7 +95,7 @@ def cmd_change_search(args: argparse.Namespace) -> int:
 
     from .runs import change_dict
 
-    sc = _load(args.scenario)
+    sc = _load(args.scenario, args.set)
     done = [0]
 
     def progress(trial) -> None:  # one line per flight on stderr
@@ -107,7 +120,7 @@ def cmd_export(args: argparse.Namespace) -> int:
 
     options = ExportOptions.from_dict({"format": args.format, "pieces": args.pieces, "segment": args.segment, "csv_rate": args.csv_rate,
                                        "room": args.room, "max_speed": args.max_speed, "max_acceleration": args.max_acceleration})  # fmt: skip
-    sc = _load(args.scenario)
+    sc = _load(args.scenario, args.set)
     exp = export(sc, options)
     s = exp.summary
     fit = s["fit"]
@@ -203,6 +216,8 @@ def _search_args(p: argparse.ArgumentParser, share: str, out: str, route: str, f
     p.add_argument("--time-limit", type=float, default=5.0, help="s, wall time of the search (default 5)")
     p.add_argument("--out", help=f"write {out} JSON here")
     p.add_argument("--json", action="store_true", help=f"print the result as JSON (as POST {route})")
+    p.add_argument("--set", action="append", metavar="PATH=VALUE", help="change a field of the scenario (repeatable), e.g. "
+                   "--set environment.downwash=true --set limits.safety_ellipsoid=[0.3,0.3,0.8]")  # fmt: skip
     p.set_defaults(fn=fn)
 
 
@@ -220,10 +235,14 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--duration", type=float, help="override the duration, s")
     s.add_argument("--states", action="store_true", help="include full 12-state trajectories in --out (.json, .npz)")
     s.add_argument("--runs", type=int, help="override runs: fly that many turbulence/noise seeds of the design and report their spread")
+    s.add_argument("--set", action="append", metavar="PATH=VALUE", help="change a field of the scenario (repeatable), e.g. "
+                   "--set environment.downwash=true --set limits.safety_ellipsoid=[0.3,0.3,0.8]")  # fmt: skip
     s.set_defaults(fn=cmd_simulate)
     a = sub.add_parser("analyze", help="print the controller analysis (ranks, gains, poles, settling)")
     a.add_argument("scenario")
     a.add_argument("--json", action="store_true", help="print JSON instead of a summary")
+    a.add_argument("--set", action="append", metavar="PATH=VALUE", help="change a field of the scenario (repeatable), e.g. "
+                   "--set environment.downwash=true --set limits.safety_ellipsoid=[0.3,0.3,0.8]")  # fmt: skip
     a.set_defaults(fn=cmd_analyze)
     t = sub.add_parser("tune", help="find the fastest safe speed of the design's poles (nonlinear model)")
     _search_args(t, "the time", "the tuned scenario", "/api/tune", cmd_tune)
@@ -240,6 +259,8 @@ def parser() -> argparse.ArgumentParser:
     e.add_argument("--room", type=float, nargs=3, metavar=("X", "Y", "Z"), help="fit into a room of this size, m (box centred on the origin)")
     e.add_argument("--max-speed", type=float, help="m/s, the fitted design's largest speed (time stretches)")
     e.add_argument("--max-acceleration", type=float, help="m/s², the fitted design's largest acceleration (time stretches)")
+    e.add_argument("--set", action="append", metavar="PATH=VALUE", help="change a field of the scenario (repeatable), e.g. "
+                   "--set environment.downwash=true --set limits.safety_ellipsoid=[0.3,0.3,0.8]")  # fmt: skip
     e.set_defaults(fn=cmd_export)
     w = sub.add_parser("sweep", help="fly many variations of a design on Dask and write one row per design")
     w.add_argument("sweep", help="sweep JSON: {base, vary: [{path, values | min, max, count, scale}], mode, samples, seed}")

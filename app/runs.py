@@ -10,6 +10,7 @@ from typing import Any
 
 from quadcore import Flight, InputError, Scenario, run
 from quadcore.export import Export, ExportOptions, export
+from quadcore.flight import step_factor
 from quadcore.tune import LIMITS, ChangeSearch, TuneResult, fastest_safe, shortest_safe_change
 
 from . import warmup
@@ -35,8 +36,19 @@ _slots = threading.BoundedSemaphore(MAX_CONCURRENT_RUNS)
 
 
 def check_budget(sc: Scenario, opts: OutputOptions = OutputOptions(), budget: Budget = Budget()) -> None:
-    """Refuse, up front, a run whose work or output would exceed the budget (InputError)."""
-    work = sc.n_drones * sc.n_samples * sc.runs
+    """Refuse, up front, a run whose work or output would exceed the budget (InputError). A nonlinear
+    flight whose integrator must take shorter steps than 40 ms (fast poles, a fast rotor lag) counts
+    as that many times more drone-samples (``quadcore.flight.step_factor``)."""
+    factor = step_factor(sc)
+    work = int(sc.n_drones * sc.n_samples * sc.runs * factor)
+    if factor > 1.0 and work > budget.max_drone_samples:
+        raise InputError(
+            "params.rotor_time_constant" if sc.params.rotor_time_constant is not None else "n_drones",
+            f"n_drones × samples × runs × step factor = {sc.n_drones} × {sc.n_samples} × {sc.runs} × {factor:.3g} = {work:,} exceeds "
+            f"the budget of {budget.max_drone_samples:,}: the nonlinear integrator steps {factor:.3g} times more often than at "
+            f"40 ms (its step is at most 0.1 over the fastest rate: poles, rotor lag 1/τ); lower n_drones or duration, or raise the "
+            f"rotor time constant",
+        )
     if work > budget.max_drone_samples:
         runs = f" × {sc.runs} runs" if sc.runs > 1 else ""
         raise InputError(

@@ -82,7 +82,7 @@ class TransitionOut(BaseModel):
     min_separation: Num = Field(description="m, on the flown paths during the blend; null for one drone")
     pair: list[int] | None = Field(description="the closest pair")
     time: Num = Field(description="s, when they were closest")
-    safe: bool = Field(description="flown to its end with no two drones within limits.safety_distance")
+    safe: bool = Field(description="flown to its end with no two drones within limits.safety_distance (or inside limits.safety_ellipsoid)")
     flown: bool = Field(description="false where the data end (a divergence) before the blend does")
 
 
@@ -105,7 +105,11 @@ class MetricsOut(BaseModel):
     saturated_fraction: Num
     saturated_drones: list[int]
     transitions: list[TransitionOut] = Field(description="each take-off, formation change and landing, checked")
-    limits: dict[str, float]
+    min_clearance: Num = Field(None, description="with limits.safety_ellipsoid: the least ‖diag(1/rx, 1/ry, 1/rz)(p_i − p_j)‖ "
+                                                 "over the flight (below 1: too close); null with the sphere or one drone")
+    clearance_pair: list[int] | None = Field(None, description="the pair of min_clearance")
+    clearance_time: Num = Field(None, description="s, when min_clearance was reached")
+    limits: dict[str, float | list[float]]
     units: dict[str, str]
 
 
@@ -157,6 +161,7 @@ class FlightOut(BaseModel):
     spread: SpreadOut | None = Field(None, description="with runs > 1: the runs' spread (run 0's flight is the one shown)")
     spread_t: Series | None = None
     error_percentiles: Grid2 | None = None
+    wake_speeds: Grid2 | None = Field(None, description="with environment.downwash: each drone's wake speed, m/s")
     shapes: dict[str, str]
 
 

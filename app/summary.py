@@ -41,11 +41,42 @@ def flight_rows(flight: Flight) -> Rows:
         ("settling time", f"{settle} (error ≤ {lim.settle_tolerance:g} m)"),
         ("steady error", f"{m.steady_error:.3g} m (largest over the last 10 %), final {m.final_error:.3g} m"),
         ("min separation", sep),
+        *clearance_rows(flight),
         ("max tilt", f"{m.max_tilt:.1f}° (drone #{m.max_tilt_drone} at t = {m.max_tilt_time:.2f} s, limit {lim.tilt_limit:g}°)"),
         ("rotor speed", f"up to {m.max_rotor_speed:.0f} rad/s commanded, limit {m.rotor_limit:.0f} rad/s; "
                         f"saturated {100 * m.saturated_fraction:.1f} % of the time at worst"),  # fmt: skip
         *air_rows(flight),
     ]
+
+
+def clearance_rows(flight: Flight) -> Rows:
+    """The safety ellipsoid's check, where one is set."""
+    m, lim = flight.metrics, flight.scenario.limits
+    if lim.safety_ellipsoid is None or m.min_clearance is None or m.clearance_pair is None:
+        return []
+    a, b = m.clearance_pair
+    verdict = "TOO CLOSE: one inside the other's ellipsoid" if m.min_clearance < 1.0 else "clear"
+    return [("safety ellipsoid", f"{lim.words()}: closest #{a} and #{b} at t = {m.clearance_time:.2f} s, "
+                                 f"{m.min_clearance:.2f} × the ellipsoid (below 1: inside) — {verdict}")]  # fmt: skip
+
+
+def close_air_rows(flight: Flight) -> Rows:
+    """The drones' own air: downwash (the strongest wake a drone met) and ground effect."""
+    sc, r = flight.scenario, flight.result
+    env = sc.environment
+    rows: Rows = []
+    if env.downwash:
+        if r.wake_speeds is None or not r.wake_speeds.size or r.wake_speeds.max() == 0.0:
+            rows.append(("downwash", f"on (air density {env.air_density:g} kg/m³): no drone flew in another's wake"))
+        else:
+            k, j = divmod(int(r.wake_speeds.argmax()), r.wake_speeds.shape[1])
+            inside = int((r.wake_speeds > 0).any(axis=0).sum())
+            rows.append(("downwash", f"{drones(inside)} flew in another's wake; the strongest: {r.wake_speeds[k, j]:.2f} m/s "
+                                     f"at #{j}, t = {r.t[k]:.2f} s (air density {env.air_density:g} kg/m³)"))  # fmt: skip
+    if env.ground_effect:
+        rows.append(("ground effect", "on: T / (1 − (R/4z)²), R = params.rotor_radius "
+                                      f"{sc.params.rotor_radius:g} m, z taken no lower than R/2 (at most 4/3)"))  # fmt: skip
+    return rows
 
 
 def air_rows(flight: Flight) -> Rows:
@@ -60,6 +91,7 @@ def air_rows(flight: Flight) -> Rows:
             f"Dryden turbulence σ {'low-altitude' if turb.intensity is None else f'{turb.intensity:g} m/s'}, "
             f"L {'low-altitude' if turb.length_scale is None else f'{turb.length_scale:g} m'}, seed {turb.seed}")  # fmt: skip
         rows.append(("air", f"wind [{wind}] m/s, {gusts}; drag [{', '.join(f'{v:g}' for v in drag)}] kg/s"))
+    rows += close_air_rows(flight)
     sen = sc.sensing
     if not sen.perfect:
         units = {"position": "m", "velocity": "m/s", "angles": "rad", "rates": "rad/s"}

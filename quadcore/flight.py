@@ -48,6 +48,8 @@ def prepare(scenario: Scenario, design: ControllerDesign | None = None) -> Prepa
         start_states=s0, duration=scenario.duration, sample_rate=scenario.sample_rate,
         design_params=scenario.controller.design_params, feedforward=scenario.controller.feedforward, schedule=schedule,
         estimator=scenario.estimator(), airflow=airflow(scenario, terms, lag, pl), windows=windows,
+        air_density=scenario.environment.air_density, downwash=scenario.environment.downwash,
+        ground_effect=scenario.environment.ground_effect,
     )  # fmt: skip
 
 
@@ -60,6 +62,23 @@ def airflow(scenario: Scenario, terms, lag, pl: Plan | None) -> Airflow | None:
     t = np.arange(scenario.n_samples) / scenario.sample_rate
     at = pl.evaluate(t)[:, :, :3, 0] if pl is not None else positions(terms, t, lag)
     return Airflow(env, at, scenario.sample_rate)
+
+
+def step_factor(scenario: Scenario) -> float:
+    """How many more right-hand sides a nonlinear sample of this scenario costs for its rotor lag
+    (≥ 1): the integrator's step is at most 0.1 over the fastest rate it follows, 1/τ with a fast
+    rotor lag (``simulate.integrator_step``); work budgets count drone-samples × this."""
+    tau = scenario.params.rotor_time_constant
+    if scenario.model.value != "nonlinear" or tau is None:
+        return 1.0
+    from .simulate import MAX_STEP, STEP_TIMES_POLE, fastest_rate
+
+    shortest = min([c.duration for c in scenario.formation_changes] + [b.duration for b in (scenario.takeoff, scenario.landing) if b],
+                   default=None)  # fmt: skip
+    terms = scenario.track.terms(np.zeros(1), "radius")
+    design = scenario.controller.designed()
+    step = min(MAX_STEP, STEP_TIMES_POLE / fastest_rate(design, terms, shortest))
+    return max(1.0, step / min(MAX_STEP, STEP_TIMES_POLE / fastest_rate(design, terms, shortest, tau)))
 
 
 MAX_STACK = 500_000  # drone-samples flown at once by the runs (their outputs: 72 bytes each, 36 MB)
@@ -124,7 +143,7 @@ def run(scenario: Scenario, *, record_states: bool = False, record_rotors: bool 
     spread = None
     if builder is not None:
         spread = builder.finish()
-        metrics = replace(metrics, warnings=metrics.warnings + spread.warnings(scenario.limits.safety_distance))
+        metrics = replace(metrics, warnings=metrics.warnings + spread.warnings(scenario.limits))
     return Flight(scenario=scenario, design=flight.design, result=result, metrics=metrics, spread=spread)
 
 
@@ -134,11 +153,21 @@ VIVIANI_WHY = (" Why: on Viviani's curve the thesis's offsets (offset_mode 'radi
 
 def explain(scenario: Scenario, metrics: FlightMetrics) -> FlightMetrics:
     """Warnings that the design itself explains get the reason: the thesis's Viviani V brings
-    drones with different lateral offsets together where cos ωτ = 0; a wind without drag does nothing."""
+    drones with different lateral offsets together where cos ωτ = 0; a wind or downwash without drag
+    does nothing; the linear model has no ground effect."""
     if scenario.environment.speed > 0 and not any(scenario.params.drag):
         still = FlightWarning("still_air", "environment.wind is set but params.drag is [0, 0, 0]: the air exerts no force on this model; "
                                            "set params.drag (the thesis's source model, Luukkonen 2011, has 0.25 kg/s per axis)")  # fmt: skip
         metrics = replace(metrics, warnings=(*metrics.warnings, still))
+    env = scenario.environment
+    if env.downwash and scenario.params.drag[2] == 0.0:
+        still = FlightWarning("still_air", "environment.downwash is on but params.drag[2] is 0: the wakes exert no force on this model; "
+                                           "set params.drag (the thesis's source model, Luukkonen 2011, has 0.25 kg/s per axis)")  # fmt: skip
+        metrics = replace(metrics, warnings=(*metrics.warnings, still))
+    if env.ground_effect and scenario.model.value == "linear":
+        metrics = replace(metrics, warnings=(*metrics.warnings, FlightWarning(
+            "not_modelled", "environment.ground_effect acts on the nonlinear model only (the linear model is linearised at hover "
+                            "in free air); choose model 'nonlinear' to fly it")))  # fmt: skip
     pair = metrics.min_separation_pair
     if scenario.track.kind != "viviani" or scenario.formation.offset_mode != "radius" or pair is None:
         return metrics

@@ -9,8 +9,10 @@ from typing import NamedTuple
 import numpy as np
 
 from .engine import separation
-from .fields import declare, dump, validate
+from .fields import CUSTOM, Spec, declare, dump, validate, vector
 from .simulate import FlightResult
+
+SEMI_AXIS = Spec(kind="number", doc="semi-axis of the safety ellipsoid", unit="m", min=0.0, max=100.0, min_exclusive=True)
 
 
 @dataclass(frozen=True)
@@ -23,24 +25,57 @@ class Limits:
                                 label="Tilt limit", ui=(5.0, 90.0, 1.0))  # fmt: skip
     settle_tolerance: float = declare(0.05, unit="m", doc="tracking error counted as settled", min=1e-9, max=100.0,
                                       label="Settle tolerance", ui=(0.01, 1.0, 0.01))  # fmt: skip
+    safety_ellipsoid: tuple[float, float, float] | None = declare(
+        None, kind=CUSTOM, nullable=True, unit="m", custom=vector(SEMI_AXIS, ("rx", "ry", "rz"), nullable=True), label="Safety ellipsoid",
+        doc="the safety check shaped like the air: two drones are too close when ‖diag(1/rx, 1/ry, 1/rz)(p_i − p_j)‖ < 1 "
+            "(taller than wide keeps a drone out of the wake of the one above; null: the sphere of safety_distance)")  # fmt: skip
 
     def __post_init__(self) -> None:
         validate(self, "limits.")
 
     def to_dict(self) -> dict[str, float]:
-        return dump(self)
+        """The JSON form; the ellipsoid only where it is set (a file keeps its form)."""
+        out = dump(self)
+        if out["safety_ellipsoid"] is None:
+            del out["safety_ellipsoid"]
+        return out
+
+    @property
+    def bound(self) -> float:
+        """The least allowed value of :meth:`safety_check`'s measure: the safety distance (m), or 1 (the ellipsoid's surface)."""
+        return self.safety_distance if self.safety_ellipsoid is None else 1.0
+
+    def words(self) -> str:
+        """The check in words: "0.5 m" or "the safety ellipsoid [0.3, 0.3, 0.8] m"."""
+        if self.safety_ellipsoid is None:
+            return f"{self.safety_distance:g} m"
+        return "the safety ellipsoid [" + ", ".join(f"{r:g}" for r in self.safety_ellipsoid) + "] m"
+
+    def safety_check(self, positions: np.ndarray, n_valid: int | None = None) -> tuple[float, int, int, int, np.ndarray]:
+        """The closest approach by the check's measure over samples 0 … n_valid − 1 of ``positions``
+        (n_t, n, 3): the distance (m) with the sphere, ‖diag(1/r)(p_i − p_j)‖ with the ellipsoid;
+        its sample and pair (i < j), and each drone's first sample closer than :attr:`bound` to
+        another (−1: never), ``separation.min_separation`` in the frame where the check is a sphere."""
+        n_t, n = positions.shape[:2]
+        close = np.empty(n, dtype=np.int64)
+        pos = np.ascontiguousarray(positions if n_valid is None else positions[:n_valid], dtype=np.float64)
+        if self.safety_ellipsoid is not None:
+            pos = pos / np.asarray(self.safety_ellipsoid)
+        d, k, i, j = separation.min_separation(pos, pos.shape[0], float(self.bound), close)
+        return float(d), int(k), int(i), int(j), close
 
 
 WARNING_CODES: dict[str, str] = {
     "diverged": "a drone diverged: the data end there",
-    "separation": "two drones came within the safety distance",
+    "separation": "two drones came within the safety distance (or inside limits.safety_ellipsoid)",
     "tilt": "a drone tilted past the tilt limit",
     "saturation": "a rotor command left [0, ω_max]",
     "ground": "a drone went below the ground",
     "not_settled": "a drone still misses its reference at the end",
     "transition": "two drones came within the safety distance during a take-off, formation change or landing",
     "runs": "in some of the runs (turbulence and noise seeds) two drones came within the safety distance, or a run diverged",
-    "still_air": "a wind is set but params.drag is zero: the air exerts no force on the thesis's model",
+    "still_air": "a wind or downwash is set but params.drag is zero: the air exerts no force on the thesis's model",
+    "not_modelled": "an option the chosen model does not fly (ground effect on the linear model)",
 }
 """The registry of warning codes → meaning (the GUI and the API read it)."""
 
@@ -93,6 +128,10 @@ class FlightMetrics:
     saturated_drones: tuple[int, ...] = ()
     warnings: tuple[FlightWarning, ...] = ()
     transitions: tuple[TransitionCheck, ...] = ()
+    # with limits.safety_ellipsoid: the least ‖diag(1/r)(p_i − p_j)‖ over the flight (< 1: too close), its pair and time
+    min_clearance: float | None = None
+    clearance_pair: tuple[int, int] | None = None
+    clearance_time: float | None = None
 
 
 def _count(n: int, noun: str = "drone") -> str:
@@ -109,31 +148,36 @@ def _names(drones: tuple[int, ...] | list[int], limit: int = 8) -> str:
     return shown + (f" and {len(drones) - limit} more" if len(drones) > limit else "")
 
 
-def within_safety(positions: np.ndarray, safety: float) -> np.ndarray:
-    """(n,) bool: which drones are closer than ``safety`` m to another at ``positions`` (n, 3), m
+def within_safety(positions: np.ndarray, limits: Limits) -> np.ndarray:
+    """(n,) bool: which drones are too close to another by the limits' check at ``positions`` (n, 3), m
     (the flight's separation sweep on one sample)."""
-    n = positions.shape[0]
-    close = np.empty(n, dtype=np.int64)
-    separation.min_separation(np.ascontiguousarray(positions[None], dtype=np.float64), 1, float(safety), close)
-    return close >= 0
+    return limits.safety_check(positions[None])[4] >= 0
 
 
-def transition_checks(result: FlightResult, windows: tuple, safety: float) -> tuple[TransitionCheck, ...]:
-    """The closest approach during each blend ``windows`` (``plan.Window``) of a planned flight."""
+def above_words(positions: np.ndarray, i: int, j: int) -> str:
+    """How two drones at ``positions`` (n, 3) stood: "#3 0.42 m above #5, 0.05 m apart horizontally"."""
+    d = positions[i] - positions[j]
+    hi, lo = (i, j) if d[2] >= 0 else (j, i)
+    return f"#{hi} {abs(d[2]):.2f} m above #{lo}, {math.hypot(d[0], d[1]):.2f} m apart horizontally"
+
+
+def transition_checks(result: FlightResult, windows: tuple, limits: Limits) -> tuple[TransitionCheck, ...]:
+    """The closest approach during each blend ``windows`` (``plan.Window``) of a planned flight, by
+    the limits' check (``min_separation``: the pair's distance, m)."""
     out = []
-    n_t, n = result.positions.shape[:2]
-    close = np.empty(n, dtype=np.int64)
+    n = result.positions.shape[1]
     for w in windows:
         k0, k1 = result.window(w.start, w.end)
         d, k, i, j = (math.inf, -1, -1, -1)
         if k1 > k0 and n > 1:
-            d, k, i, j = separation.min_separation(np.ascontiguousarray(result.positions[k0:k1]), k1 - k0, float(safety), close)
+            d, k, i, j, _close = limits.safety_check(result.positions[k0:k1])
         has = math.isfinite(d)
         flown = bool(k1 > k0 and w.end <= result.t[-1] + 1e-9)
+        dist = d if not has or limits.safety_ellipsoid is None else float(np.linalg.norm(result.positions[k0 + k, i] - result.positions[k0 + k, j]))
         out.append(TransitionCheck(kind=w.kind, index=w.index, name=w.name, start=w.start, end=w.end,
-                                   min_separation=float(d) if has else None, pair=(int(i), int(j)) if has else None,
+                                   min_separation=float(dist) if has else None, pair=(int(i), int(j)) if has else None,
                                    time=float((k0 + k) / result.sample_rate) if has else None,
-                                   safe=flown and not (has and d < safety), flown=flown))  # fmt: skip
+                                   safe=flown and not (has and d < limits.bound), flown=flown))  # fmt: skip
     return tuple(out)
 
 
@@ -159,6 +203,10 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None, *, window
     d, k, i, j = separation.min_separation(
         np.ascontiguousarray(result.positions), n_t, float(limits.safety_distance), close
     )
+    ellipsoid = limits.safety_ellipsoid is not None
+    de, ke, ie, je = math.inf, 0, 0, 0
+    if ellipsoid:  # the check in the ellipsoid's measure; the closest pair above stays the one in metres
+        de, ke, ie, je, close = limits.safety_check(result.positions)
     too_close = tuple(int(q) for q in np.flatnonzero(close >= 0))
     has_pair = n > 1 and math.isfinite(d)
     where = 0.5 * (result.positions[k, i] + result.positions[k, j]) if has_pair else np.zeros(3)
@@ -170,7 +218,16 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None, *, window
     warnings: list[FlightWarning] = []
     if result.status == "diverged":
         warnings.append(FlightWarning("diverged", result.message, result.diverged_drones))
-    if too_close:
+    if too_close and ellipsoid:
+        mid = 0.5 * (result.positions[ke, ie] + result.positions[ke, je])
+        warnings.append(FlightWarning(
+            "separation",
+            f"{_count(len(too_close))} came inside {limits.words()} of another (deepest: #{ie} and #{je} at t = {t[ke]:.2f} s, "
+            f"{de:.2f} of the way out: {above_words(result.positions[ke], ie, je)}): {_names(too_close)}; they met near "
+            f"({mid[0]:.2f}, {mid[1]:.2f}, {mid[2]:.2f}) m.",
+            too_close,
+        ))  # fmt: skip
+    elif too_close:
         warnings.append(
             FlightWarning(
                 "separation",
@@ -205,13 +262,16 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None, *, window
     ground = tuple(int(q) for q in np.flatnonzero(low))
     if ground:
         warnings.append(FlightWarning("ground", f"{_count(len(ground))} went below the ground (z < 0): {_names(ground)}", ground))
-    transitions = transition_checks(result, windows, limits.safety_distance)
+    transitions = transition_checks(result, windows, limits)
     for tc in transitions:
         if tc.flown and not tc.safe and tc.pair is not None:
+            how = ""
+            if ellipsoid and tc.time is not None:
+                how = f" ({above_words(result.positions[int(round(tc.time * result.sample_rate))], *tc.pair)})"
             warnings.append(FlightWarning(
                 "transition",
                 f"during {tc.name} ({tc.start:g}-{tc.end:g} s) #{tc.pair[0]} and #{tc.pair[1]} came within "
-                f"{limits.safety_distance:g} m: {tc.min_separation:.3f} m at t = {tc.time:.2f} s",
+                f"{limits.words()}: {tc.min_separation:.3f} m at t = {tc.time:.2f} s{how}",
                 tc.pair,
             ))  # fmt: skip
     unsettled = tuple(int(q) for q in np.flatnonzero(~np.isfinite(settling)))
@@ -244,6 +304,9 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None, *, window
         saturated_drones=sat_drones,
         warnings=tuple(warnings),
         transitions=transitions,
+        min_clearance=de if ellipsoid and has_pair else None,
+        clearance_pair=(ie, je) if ellipsoid and has_pair else None,
+        clearance_time=float(t[ke]) if ellipsoid and has_pair else None,
     )
 
 
@@ -281,14 +344,14 @@ class RunSpread:
         """The run with the smallest separation."""
         return int(np.argmin(self.min_separation))
 
-    def warnings(self, safety: float) -> tuple[FlightWarning, ...]:
+    def warnings(self, limits: Limits) -> tuple[FlightWarning, ...]:
         out = []
         n_close = int(np.sum(self.close))
         if n_close:
             pairs = [p for p, c in zip(self.pairs, self.close, strict=True) if c and p is not None]
             common = max(set(pairs), key=pairs.count)
             w = self.worst_run
-            out.append(FlightWarning("runs", f"in {n_close} of {self.runs} runs two drones came within {safety:g} m "
+            out.append(FlightWarning("runs", f"in {n_close} of {self.runs} runs two drones came within {limits.words()} "
                                              f"(most often #{common[0]} and #{common[1]}, in {pairs.count(common)}); the closest: "
                                              f"{self.min_separation[w]:.3f} m in run {w} (seed {self.seeds[w]})", common))  # fmt: skip
         n_div = int(np.sum(self.diverged))
@@ -329,6 +392,8 @@ class SpreadBuilder:
         """What the spread needs of run ``r`` (any thread: it changes nothing here)."""
         flags = np.empty(self.n, dtype=np.int64)
         d, _k, a, b = separation.min_separation(r.positions, r.positions.shape[0], float(self.limits.safety_distance), flags)
+        if self.limits.safety_ellipsoid is not None:  # too close by the ellipsoid; the closest pair in metres as above
+            flags = self.limits.safety_check(r.positions)[4]
         return RunMeasures(r.tracking_error(), float(d), (int(a), int(b)) if a >= 0 else None, bool(np.any(flags >= 0)),
                            math.degrees(float(np.max(r.max_tilt))), float(np.max(r.saturated_fraction)), not r.success)  # fmt: skip
 

@@ -170,7 +170,7 @@ class Scenario:
         for name in ("formation_changes", "takeoff", "landing"):  # absent: files keep their form
             if not out[name]:
                 del out[name]
-        if self.environment.calm:
+        if self.environment == Environment():
             del out["environment"]
         if self.sensing == Sensing():
             del out["sensing"]
@@ -256,7 +256,7 @@ def leaf_fields() -> dict[str, Leaf]:
     out: dict[str, Leaf] = {}
     for prefix, cls in (("", Scenario), ("formation.", Formation), ("start.", Start), ("controller.", ControllerConfig),
                         ("controller.lqr.r.", InputWeights), ("params.", QuadParams), ("limits.", Limits),
-                        ("environment.turbulence.", Turbulence), ("sensing.", Sensing), ("sensing.noise.", Noise),
+                        ("environment.", Environment), ("environment.turbulence.", Turbulence), ("sensing.", Sensing), ("sensing.noise.", Noise),
                         ("sensing.estimator.", Estimator)):  # fmt: skip
         dflt = defaults(cls)
         for name, spec in specs(cls).items():

@@ -10,6 +10,7 @@ step. The result is a :class:`FlightResult`; a flight that diverges is a result 
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 import functools
 import math
@@ -25,7 +26,7 @@ import numpy as np
 
 from . import layout
 from .controller import FEEDFORWARDS, ControllerDesign
-from .engine import linear, nonlinear, separation
+from .engine import linear, nonlinear, separation, wake
 from .engine.physics import Constants
 from .engine.reference import active, lane_terms
 from .errors import InputError
@@ -42,9 +43,11 @@ STEP_TIMES_POLE = 0.1  # h · max|p| ≤ this keeps RK4 far inside its accuracy 
 # estimator's measurements force steps that much shorter than accuracy asks (a measurement each
 # 10 ms against the 40 ms step: 3 right-hand sides a sample instead of 4)
 RK3_STEP_TIMES_POLE = (24.0 * STEP_TIMES_POLE**4 / 120.0) ** (1.0 / 3.0)  # 0.0271
+IN_LOOP = layout.LANES  # the most drones a run may have for the loop itself to couple them (downwash: a block holds whole runs)
 NO_PLAN = np.zeros((0, 2))
 CALM = np.zeros((1, 1, 3))  # no wind samples: still air
 NO_NOISE = np.zeros((1, 1, 1))
+LINEAR_WAKES = " (downwash: the linear model takes each wake at the drones' reference positions and the hover thrust m g)"
 
 
 class Model(str, enum.Enum):
@@ -86,6 +89,7 @@ class FlightResult:
     diverged_at: float | None = None  # s, first divergence
     diverged_drones: tuple[int, ...] = ()
     estimates: np.ndarray | None = None  # (n_t, n, 12): the estimator's x̂, recorded with the states
+    wake_speeds: np.ndarray | None = None  # (n_t, n) m/s: the speed of the wakes each drone stood in (downwash), else None
     order: int = 4  # of the nonlinear integrator: 4 (RK4), 3 where an estimator's measurements force short steps
     # (``RK3_STEP_TIMES_POLE``); 0: the linear model's exact solution
     _error: list = field(default_factory=list, init=False, repr=False, compare=False)  # memo
@@ -248,18 +252,19 @@ def each_beside(calls: list[tuple[Any, ...]]) -> list[Any]:
     return [f.result() for f in [beside(fn, *args) for fn, *args in calls]]
 
 
-def _chunks(n: int) -> list[tuple[int, int]]:
-    """The drone ranges the threads fly: n split evenly, one range a thread (the loops split each
-    into blocks of at most ``layout.LANES`` drones, as even as may be)."""
-    parts = min(n, THREADS)
-    return [(c * n // parts, (c + 1) * n // parts) for c in range(parts)]
+def _chunks(n: int, unit: int = 1) -> list[tuple[int, int]]:
+    """The drone ranges the threads fly: n split evenly in whole units of ``unit`` drones, one range
+    a thread (the loops split each into blocks of at most ``layout.LANES`` drones, as even as may be)."""
+    units = n // unit
+    parts = min(units, THREADS)
+    return [(c * units // parts * unit, (c + 1) * units // parts * unit) for c in range(parts)]
 
 
-def _in_chunks(fly: Callable[[int, int], None], n: int) -> None:
-    """``fly(j0, j1)`` over chunks of the n drones on the pool of threads, one per core: the compiled
-    loops release Python's lock, so the chunks run in parallel."""
+def _in_chunks(fly: Callable[[int, int], None], n: int, unit: int = 1) -> None:
+    """``fly(j0, j1)`` over chunks of the n drones (whole units of ``unit``) on the pool of threads,
+    one per core: the compiled loops release Python's lock, so the chunks run in parallel."""
     pool = _the_pool()
-    for job in [pool.submit(fly, j0, j1) for j0, j1 in _chunks(n)]:
+    for job in [pool.submit(fly, j0, j1) for j0, j1 in _chunks(n, unit)]:
         job.result()
 
 
@@ -304,6 +309,11 @@ class PreparedFlight:
     airflow : the wind each drone meets (``wind.Airflow``: each run's by its seed), acting through
         ``params.drag``; None: still air.
     air_density : kg/m³.
+    downwash : each drone's wake acts on the drones below it (``quadcore.downwash``): the nonlinear
+        model flies its drones together, taking the wakes at their positions and thrusts each
+        step; the linear one takes them at the reference positions and the hover thrust.
+    ground_effect : the ground raises the rotors' thrust near it (``engine.physics.ground_effect``;
+        the nonlinear model).
     windows : the blends of a plan (``plan.Window``), for the metrics.
     """
 
@@ -322,6 +332,8 @@ class PreparedFlight:
     airflow: Any = None
     air_density: float = 1.225
     windows: tuple = ()
+    downwash: bool = False
+    ground_effect: bool = False
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "model", Model(self.model))
@@ -412,6 +424,19 @@ class PreparedFlight:
         return linear.Steps(np.ascontiguousarray(phi), np.ascontiguousarray(gam), blocks, np.ascontiguousarray(jump),
                             np.ascontiguousarray(mgain))  # fmt: skip
 
+    @functools.cached_property
+    def linear_wakes(self) -> np.ndarray:
+        """(n_samples, n, 3) m/s: the wakes each drone stands in at the reference positions, every
+        drone at the hover thrust m g (the linear model's downwash)."""
+        t = np.arange(self.n_samples) / self.sample_rate
+        pos = np.empty((t.size, self.n, 3))
+        for k0 in range(0, t.size, 256):  # the references a few samples at a time (each holds 4 derivatives of 4 channels)
+            pos[k0 : k0 + 256] = planned_references(self.terms, self.lag, self.schedule, t[k0 : k0 + 256])[:, :, :3, 0]
+        out = np.empty_like(pos)
+        p = self.params
+        wake.wake_field(pos, p.m * p.g, p.rotor_radius, self.air_density, self.n, out)
+        return out
+
     def with_design(self, design: ControllerDesign) -> PreparedFlight:
         """The same flight with other gains (a tune's or a sweep's next design): the terms, plan and
         start states are kept."""
@@ -460,11 +485,18 @@ def fly(flight: PreparedFlight, *, runs: int = 1, wind: np.ndarray | None = None
         v = np.zeros((max(n_meas, 1), n, len(est.outputs))) if noise is None else np.ascontiguousarray(noise, dtype=float)
         if v.shape[0] < n_meas or v.shape[1:] != (n, len(est.outputs)):
             raise InputError("noise", f"needs shape ({n_meas}, {n}, {len(est.outputs)}) (measurements, drones, outputs), got {v.shape}")
-    TT = f.lane_terms if runs == 1 else np.tile(f.lane_terms, (1, 1, runs))
-    course = nonlinear.Course(TT, np.ascontiguousarray(f.terms.freqs, dtype=float), f.schedule,
-                              active(f.terms.cos_amp, f.terms.sin_amp, f.schedule.shape[0] + 1), air, float(f.sample_rate), v)  # fmt: skip
     variant = f.variant
     flags = (variant.flags & ~WIND) | (WIND if wind is not None else 0)  # the wind acts where it is given
+    coupled = f.downwash and f.model is Model.NONLINEAR  # the drones step together, each step in the others' wakes
+    field_ = None
+    if f.downwash and f.model is Model.LINEAR:  # the wakes at the references and hover thrust, as wind
+        field_ = f.linear_wakes
+        air = np.tile(field_, (1, runs, 1)) if wind is None else air + np.tile(field_, (1, runs, 1))
+        flags |= WIND
+    TT = f.lane_terms if runs == 1 else np.tile(f.lane_terms, (1, 1, runs))
+    course = nonlinear.Course(TT, np.ascontiguousarray(f.terms.freqs, dtype=float), f.schedule,
+                              active(f.terms.cos_amp, f.terms.sin_amp, f.schedule.shape[0] + 1), air, float(f.sample_rate), v,
+                              np.zeros((n, 3) if coupled else (1, 3)))  # fmt: skip
     s0 = f.start_states if runs == 1 else np.tile(f.start_states, (runs, 1))
 
     def alloc(shape: tuple[int, ...], name: str) -> np.ndarray:
@@ -478,8 +510,11 @@ def fly(flight: PreparedFlight, *, runs: int = 1, wind: np.ndarray | None = None
         rotor=alloc((n_samples, n, 4), "rotor") if record_rotors else np.empty((1, 1, 4)),
         est=alloc((n_samples, n, 12), "est") if record_states and est is not None else np.empty((1, 1, 12)),
         acc=np.zeros((n, layout.N_ACC)),
+        wake=alloc((n_samples, n), "wake") if f.downwash else np.empty((1, 1)),
     )
     out.acc[:, layout.ACC_STOPPED] = -1.0
+    if field_ is not None:
+        out.wake[:] = np.tile(np.linalg.norm(field_, axis=2), (1, runs))
     every = 1 if est is None else est.every
     integ = f.integrator
     if f.model is Model.LINEAR:
@@ -489,29 +524,50 @@ def fly(flight: PreparedFlight, *, runs: int = 1, wind: np.ndarray | None = None
         _start_errors(s0, ref0, f.params.g, e0)
         steps = f.linear_steps
 
-        def fly_blocks(j0: int, j1: int) -> None:
+        def fly_linear(j0: int, j1: int) -> None:
             linear.fly(j0, j1, flags, course, f.constants, steps, e0, dt, n_samples, every, out)
+
+        fly_blocks: Callable[[int, int], None] = fly_linear
 
         work = n * n_samples
     else:
         start_err = float(np.max(np.linalg.norm(f.start_reference[:, :3, 0] - f.start_states[:, [0, 2, 4]], axis=1)))
         err_bound = max(1000.0, 10.0 * start_err)
-        keep = nonlinear.Keep(np.zeros((n, layout.N_STATE)), np.zeros((n, layout.N_STATE)), np.ones(n))
+        keep = nonlinear.Keep(np.zeros((layout.N_STATE, n)), np.zeros((layout.N_STATE, n)), np.ones(n), np.zeros(n))
         n_macro = (n_samples - 1 + integ.per_step - 1) // integ.per_step
         segs = np.array(variant.segments, dtype=np.int64)
 
-        def fly_blocks(j0: int, j1: int) -> None:
-            nonlinear.fly(j0, j1, 0, n_macro, flags, segs, course, f.constants, s0, keep, dt, integ.per_step, integ.n_sub, n_samples,
-                          every, err_bound, out)  # fmt: skip
+        # downwash couples a run's drones: in the loop where a run fits in a block, else step by step here
+        group = n1 if coupled and n1 <= IN_LOOP else 0
 
+        def fly_steps(step0: int, step1: int) -> Callable[[int, int], None]:
+            def fly_nonlinear(j0: int, j1: int) -> None:
+                nonlinear.fly(j0, j1, step0, step1, flags, segs, group, course, f.constants, s0, keep, dt, integ.per_step,
+                              integ.n_sub, n_samples, every, err_bound, out)  # fmt: skip
+
+            return fly_nonlinear
+
+        fly_blocks = fly_steps(0, n_macro)
         work = n * n_samples * 4 // integ.per_step * integ.n_sub
-    if _parallel_pays(work, Model(f.model), runs):
-        _in_chunks(fly_blocks, n)
+    parallel = _parallel_pays(work, Model(f.model), runs)
+    if coupled and group == 0:  # step by step: the wakes at the drones' states and thrusts, then a step of every drone in them
+        order = np.tile(np.arange(n1, dtype=np.int64), runs)
+        drag_z = float(f.params.drag_rates[2])
+        at = [fly_steps(0, 0)] + [fly_steps(step, step + 1) for step in range(n_macro)]
+        for step, fly_step in enumerate(at):
+            if step > 0:  # (step 1 starts the flight again, now in the start's wakes)
+                wake.wakes(keep.S, keep.T, keep.alive, f.params.rotor_radius, f.air_density, n1, order, course.wake, keep.F, drag_z)
+            _in_chunks(fly_step, n) if parallel else fly_step(0, n)
+    elif parallel:
+        _in_chunks(fly_blocks, n, n1 if coupled else 1)
     else:
         fly_blocks(0, n)
     # each run's copies of its drones' columns, on the pool (copying releases Python's lock)
-    return each_beside([(_result, f.model, out, slice(r * n1, (r + 1) * n1), n_samples, f.sample_rate, integ.step, integ.order,
+    results = each_beside([(_result, f.model, out, slice(r * n1, (r + 1) * n1), n_samples, f.sample_rate, integ.step, integ.order,
                          f.params, record_states, record_rotors) for r in range(runs)])  # fmt: skip
+    if field_ is not None:
+        results = [dataclasses.replace(r, message=r.message + LINEAR_WAKES) for r in results]
+    return results
 
 
 def _start_errors(s0: np.ndarray, ref0: np.ndarray, g: float, e0: np.ndarray) -> None:
@@ -586,4 +642,5 @@ def _result(model: Model, out: nonlinear.Out, drones: slice, n_samples: int, sam
         sample_rate=float(sample_rate),
         diverged_at=diverged_at,
         diverged_drones=bad,
+        wake_speeds=part(out.wake, n_valid) if out.wake.shape[0] > 1 else None,
     )

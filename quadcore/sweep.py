@@ -342,7 +342,8 @@ def design_scenario(sweep: Sweep, index: int) -> Scenario:
 COLUMNS: dict[str, str] = {
     "design": "the design's number in the enumeration",
     "status": "ok | diverged | invalid (the values break a rule between fields: see message)",
-    "safe": "no divergence, tilt within limits.tilt_limit, no pair within limits.safety_distance, saturation ≤ max_saturation",
+    "safe": "no divergence, tilt within limits.tilt_limit, no pair within limits.safety_distance (or inside limits.safety_ellipsoid), "
+            "saturation ≤ max_saturation",
     "broken": "the limits broken, ';'-separated (tune.LIMITS names)",
     "settling_time": "s, when every drone's error stays below limits.settle_tolerance (NaN: never)",
     "steady_error": "m, largest tracking error over the last 10 % of the flight",

@@ -21,7 +21,6 @@ from typing import ClassVar
 import numpy as np
 
 from .controller import MAX_POLE
-from .engine import separation
 from .errors import InputError
 from .flight import Flight, prepare, run
 from .plan import MIN_BLEND
@@ -31,7 +30,7 @@ from .simulate import Model, tilt_angles
 LIMITS: dict[str, str] = {
     "diverged": "the flight diverged",
     "tilt": "a drone tilted past limits.tilt_limit",
-    "separation": "two drones came within limits.safety_distance",
+    "separation": "two drones came within limits.safety_distance (or inside limits.safety_ellipsoid)",
     "saturation": "a rotor saturated more than max_saturation of the time",
     "pole_limit": "the fastest pole reached 200 rad/s, the largest allowed",
 }
@@ -106,7 +105,11 @@ def judge(flight: Flight, max_saturation: float) -> tuple[tuple[str, ...], tuple
     if m.max_tilt > lim.tilt_limit:
         broken.append("tilt")
         details.append(f"tilt {m.max_tilt:.1f}° > {lim.tilt_limit:g}° (drone #{m.max_tilt_drone} at t = {m.max_tilt_time:.2f} s)")
-    if m.min_separation is not None and m.min_separation < lim.safety_distance:
+    if m.min_clearance is not None and m.min_clearance < 1.0:
+        a, b = m.clearance_pair or (0, 0)
+        broken.append("separation")
+        details.append(f"inside {lim.words()}: {m.min_clearance:.2f} of the way out (#{a} and #{b} at t = {m.clearance_time:.2f} s)")
+    elif m.min_clearance is None and m.min_separation is not None and m.min_separation < lim.safety_distance:
         a, b = m.min_separation_pair or (0, 0)
         broken.append("separation")
         details.append(f"separation {m.min_separation:.3f} m < {lim.safety_distance:g} m (#{a} and #{b} at t = {m.min_separation_time:.2f} s)")
@@ -272,11 +275,13 @@ def judge_window(flight: Flight, start: float, end: float, max_saturation: float
         return tuple(broken), tuple(details)
     n = r.n_drones
     if n > 1:
-        close = np.empty(n, dtype=np.int64)
-        d, k, i, j = separation.min_separation(np.ascontiguousarray(r.positions[k0:k1]), k1 - k0, float(lim.safety_distance), close)
-        if d < lim.safety_distance:
+        d, k, i, j, _close = lim.safety_check(r.positions[k0:k1])
+        if d < lim.bound:
             broken.append("separation")
-            details.append(f"separation {d:.3f} m < {lim.safety_distance:g} m (#{i} and #{j} at t = {(k0 + k) / r.sample_rate:.2f} s)")
+            what = f"separation {d:.3f} m < {lim.safety_distance:g} m"
+            if lim.safety_ellipsoid is not None:
+                what = f"inside {lim.words()} ({d:.2f} of the way out)"
+            details.append(f"{what} (#{i} and #{j} at t = {(k0 + k) / r.sample_rate:.2f} s)")
     tilt = np.degrees(tilt_angles(r.attitudes[k0:k1]))
     kt, jt = np.unravel_index(int(np.argmax(tilt)), tilt.shape)
     if tilt[kt, jt] > lim.tilt_limit:

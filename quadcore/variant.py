@@ -49,6 +49,8 @@ OPTIONS: dict[str, Option] = {
     "wind": Option(WIND, "wind", lambda f: f.airflow is not None),
     "drag": Option(DRAG, "drag", lambda f: any(f.params.drag)),
     "rotor_lag": Option(ROTOR_LAG, "rotor lag", lambda f: f.params.rotor_time_constant is not None and _nonlinear(f), ("nonlinear",)),
+    "ground_effect": Option(GROUND_EFFECT, "ground effect", lambda f: f.ground_effect and _nonlinear(f), ("nonlinear",)),
+    "downwash": Option(DOWNWASH, "downwash", lambda f: f.downwash and _nonlinear(f), ("nonlinear",)),
 }
 """The registry of the engine's options: name → :class:`Option`."""
 

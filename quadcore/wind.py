@@ -44,7 +44,7 @@ import numpy as np
 
 from ._blas import single_threaded_blas
 from .errors import InputError
-from .fields import CUSTOM, INTEGER, Spec, declare, dump, optional, validate, vector
+from .fields import BOOLEAN, CUSTOM, INTEGER, Spec, declare, defaults, dump, optional, validate, vector
 
 WIND_SPEED = Spec(kind="number", doc="mean wind component", unit="m/s", min=-30.0, max=30.0)
 MIN_CARRY = 0.1  # m/s: the least mean wind that carries a frozen turbulence field
@@ -89,12 +89,24 @@ class Turbulence:
 
 @dataclass(frozen=True)
 class Environment:
-    """The air: a mean wind and, optionally, turbulence (it acts through ``params.drag``)."""
+    """The air: a mean wind and, optionally, turbulence (they act through ``params.drag``); the
+    drones' own air: each one's downwash on the drones below it (``downwash``) and the ground's
+    effect on the rotors' thrust (``ground_effect``)."""
 
     wind: tuple[float, float, float] = declare((0.0, 0.0, 0.0), kind=CUSTOM, unit="m/s", custom=vector(WIND_SPEED),
                                                doc="mean wind [w_x, w_y, w_z], world frame (the velocity of the air)")  # fmt: skip
     turbulence: Turbulence | None = declare(None, kind=CUSTOM, nullable=True, custom=optional(Turbulence),
                                             doc="Dryden gusts carried by the mean wind (null: none)")
+
+    downwash: bool = declare(False, kind=BOOLEAN, label="Downwash",
+                             doc="each drone's wake pushes down the drones below it (momentum theory at its rotors, a turbulent "
+                                 "round jet below: quadcore.downwash); it acts through params.drag")  # fmt: skip
+    ground_effect: bool = declare(False, kind=BOOLEAN, label="Ground effect",
+                                  doc="the ground raises a rotor's thrust near it: T / (1 − (R/4z)²) (Cheeseman and Bennett 1955; "
+                                      "R params.rotor_radius, z taken no lower than R/2)")  # fmt: skip
+    air_density: float = declare(1.225, unit="kg/m^3", min=0.5, max=1.5, label="Air density", ui=(0.9, 1.3, 0.005),
+                                 doc="the air's density ρ (the induced speed of the rotors' downwash, sqrt(T / 2ρA)); "
+                                     "1.225 at sea level, 15 °C")  # fmt: skip
 
     CROSS_RULES: ClassVar[tuple[str, ...]] = (f"environment.turbulence needs a mean wind of at least {MIN_CARRY} m/s to carry it",)
 
@@ -105,7 +117,12 @@ class Environment:
                                                        f"field (Taylor's hypothesis); environment.wind has {self.speed:g} m/s")  # fmt: skip
 
     def to_dict(self) -> dict[str, Any]:
-        return dump(self)
+        """The JSON form; the drones' own air only where it is switched on (a file keeps its form)."""
+        out = dump(self)
+        for name in ("downwash", "ground_effect", "air_density"):
+            if out[name] == defaults(Environment)[name]:
+                del out[name]
+        return out
 
     @property
     def speed(self) -> float:

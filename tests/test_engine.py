@@ -47,6 +47,7 @@ CASES = {
     "a Kalman filter": {"sensing": KALMAN},
     "an observer at 25 Hz": {"sensing": {**KALMAN, "rate": 25.0, "estimator": {"kind": "observer"}}},
     "rotor lag": {"params": {"rotor_time_constant": 0.03}, "start": {"kind": "ground"}},
+    "ground effect": {"environment": {"ground_effect": True}, "start": {"kind": "ground"}, "takeoff": {"duration": 3.0}},
 }
 
 
@@ -75,7 +76,7 @@ def _flights_together_and_alone(data: dict, model: str):
 @pytest.mark.parametrize("case", list(CASES))
 @pytest.mark.parametrize("model", LOOPS)
 def test_each_drone_of_a_block_flies_as_it_would_alone(case, model):
-    if model == "linear" and case in ("flat feedforward", "rotor lag", "a divergence"):
+    if model == "linear" and case in ("flat feedforward", "rotor lag", "a divergence", "ground effect"):
         pytest.skip("a nonlinear option")
     together, alone = _flights_together_and_alone(CASES[case], model)
     if case == "saturating rotors" and model == "nonlinear":

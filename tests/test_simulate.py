@@ -303,14 +303,17 @@ def test_no_metric_reports_a_time_after_the_data_end(model):
 
 
 def test_within_safety_is_the_brute_force_pairwise_check():
-    from quadcore.metrics import within_safety
+    from quadcore.metrics import Limits, within_safety
 
     rng = np.random.default_rng(3)
     for n in (1, 2, 7, 60):
         pos = rng.uniform(-1.5, 1.5, (n, 3))
         d = np.linalg.norm(pos[:, None] - pos[None], axis=2) + np.eye(n) * 1e9
         for safety in (0.0, 0.3, 0.8):
-            np.testing.assert_array_equal(within_safety(pos, safety), d.min(axis=1) < safety)
+            np.testing.assert_array_equal(within_safety(pos, Limits(safety_distance=safety)), d.min(axis=1) < safety)
+        for radii in ((0.2, 0.3, 0.9), (1.0, 0.1, 0.1)):  # the ellipsoid: the same check in the frame scaled by 1/r
+            e = np.linalg.norm((pos[:, None] - pos[None]) / np.array(radii), axis=2) + np.eye(n) * 1e9
+            np.testing.assert_array_equal(within_safety(pos, Limits(safety_ellipsoid=radii)), e.min(axis=1) < 1.0)
 
 
 def test_a_workspace_flight_equals_a_fresh_one_and_reuses_its_memory():

@@ -2,6 +2,7 @@
 measures and how it estimates the state, and the number of runs.
 
 The wind is shown as speed, direction (the way it blows, degrees from +x) and a vertical part;
+then the drones' own air: downwash, ground effect and the air's density.
 ``read`` writes ``environment``, ``params.drag``, ``sensing`` and ``runs`` into a design dict, ``load``
 shows a scenario's. A value the sliders cannot show exactly (a drag that differs per axis, a
 wind given to more digits) is kept as loaded until its slider is moved, so that loading a file
@@ -18,7 +19,7 @@ from quadcore import Flight, Scenario
 from quadcore.fields import specs
 from quadcore.params import LUUKKONEN_DRAG, QuadParams
 from quadcore.sensing import DEFAULT_OBSERVER_POLES, Estimator, Noise, Sensing
-from quadcore.wind import Turbulence
+from quadcore.wind import Environment, Turbulence
 
 from . import poles as pole_patterns
 from .plan_tab import _control
@@ -53,6 +54,12 @@ class AirTab:
         self.intensity = _slider(gui, "intensity", "Turbulence σ (m/s)", 1.0)
         self.length = _slider(gui, "length_scale", "Length scale L (m)", 50.0)
         self.seed = gui.add_number("Seed", initial_value=0, min=0, max=2**31 - 1, step=1, hint=specs(Turbulence)["seed"].doc)
+        gui.add_markdown("**The drones' own air** (close formations, take-off and landing)")
+        env_specs = specs(Environment)
+        self.downwash = gui.add_checkbox("Downwash", initial_value=False, hint=env_specs["downwash"].describe_text())
+        self.ground_effect = gui.add_checkbox("Ground effect", initial_value=False, hint=env_specs["ground_effect"].describe_text())
+        self.density = _control(gui, Environment, "air_density", "Air density (kg/m³)")
+        self.own_air_md = gui.add_markdown("")
         gui.add_markdown("**Sensing** (what the controller measures and how it estimates the state)")
         self.kind = _control(gui, Estimator, "kind", "Estimator")
         self.outputs = _control(gui, Sensing, "outputs", "Measured")
@@ -68,7 +75,8 @@ class AirTab:
         self._loaded: dict[str, Any] = {}
         self._shown: dict[str, Any] = {}
         for h in (self.speed, self.direction, self.vertical, self.drag, self.turbulence, self.auto, self.intensity, self.length,
-                  self.seed, self.runs, self.kind, self.outputs, self.every, self.process, self.angular,
+                  self.seed, self.downwash, self.ground_effect, self.density, self.runs, self.kind, self.outputs, self.every,
+                  self.process, self.angular,
                   *self.noise.values(), *self.observer.values()):  # fmt: skip
             h.on_update(lambda _e: self._changed())
         self._show_state()
@@ -89,6 +97,10 @@ class AirTab:
         for h in self.observer.values():
             h.visible = kind == "observer"
         self.process.visible = self.angular.visible = kind == "kalman"
+        self.density.disabled = not self.downwash.value
+        self.own_air_md.content = (
+            "<small>⚠ Downwash acts through drag: set the drag above 0 (0.25 kg/s is Luukkonen's) or the wakes push nothing.</small>"
+            if self.downwash.value and float(self.drag.value) == 0.0 else "")  # fmt: skip
 
     # --- design <-> controls ---------------------------------------------------------------
     def _vectors(self) -> tuple[list[float], list[float]]:
@@ -113,6 +125,12 @@ class AirTab:
             auto = bool(self.auto.value)
             env["turbulence"] = {"intensity": None if auto else float(self.intensity.value),
                                  "length_scale": None if auto else float(self.length.value), "seed": int(self.seed.value)}  # fmt: skip
+        if self.downwash.value:
+            env["downwash"] = True
+        if self.ground_effect.value:
+            env["ground_effect"] = True
+        if float(self.density.value) != Environment().air_density:
+            env["air_density"] = float(self.density.value) if self.density.value != self._shown.get("density") else self._loaded["density"]
         d["environment"] = env
         params = d.setdefault("params", {})
         if any(drag):
@@ -160,6 +178,10 @@ class AirTab:
                 if turb.length_scale is not None:
                     self.length.value = min(max(turb.length_scale, self.length.min), self.length.max)
                 self.seed.value = turb.seed
+            self.downwash.value = env.downwash
+            self.ground_effect.value = env.ground_effect
+            self.density.min, self.density.max = min(self.density.min, env.air_density), max(self.density.max, env.air_density)
+            self.density.value = env.air_density
             self.runs.value = sc.runs
             sen = sc.sensing
             self.kind.value = sen.estimator.kind
@@ -178,9 +200,10 @@ class AirTab:
                 h.value = v
             if turb is None:
                 self.seed.value = sen.seed
-            self._loaded = {"wind": w, "drag": drag, "sensing_seed": sen.seed, "turbulence_seed": None if turb is None else turb.seed}
+            self._loaded = {"wind": w, "drag": drag, "sensing_seed": sen.seed, "turbulence_seed": None if turb is None else turb.seed,
+                            "density": env.air_density}  # fmt: skip
             self._shown = {"wind": (self.speed.value, self.direction.value, self.vertical.value), "drag": self.drag.value,
-                           "seed": self.seed.value}  # fmt: skip
+                           "seed": self.seed.value, "density": self.density.value}  # fmt: skip
             self._show_state()
         finally:
             self.suspended = False

@@ -1,6 +1,6 @@
 """Designer controls generated from the core's field declarations (label, unit, slider range,
-hint): a slider for a number with a ``ui`` range, a dropdown for a choice, a checkbox for a
-yes/no, a text box for rows.
+hint): a slider for a number with a ``ui`` range (with a checkbox before it where the field may be
+null: off is null), a dropdown for a choice, a checkbox for a yes/no, a text box for rows.
 
 A :class:`Controls` keeps the scenario's JSON form (``design``) and maps each control to its
 dotted path in it; a control changes only its own path, so everything without a control
@@ -45,6 +45,7 @@ class Controls:
         self.design = copy.deepcopy(design)
         self.handles: dict[str, Handle] = {}
         self.specs: dict[str, Spec] = {}
+        self.toggles: dict[str, Handle] = {}  # a nullable number's checkbox: off is null
         self._on_change = on_change
         self._suspended = 0
 
@@ -57,6 +58,11 @@ class Controls:
         hint = spec.describe_text()
         g = self.gui
         if spec.kind in (NUMBER, INTEGER) and spec.ui is not None:
+            if spec.nullable:  # off: null (the field's meaning without it); on: the slider's value
+                toggle = g.add_checkbox(spec.label or name, initial_value=value is not None, hint=hint, visible=visible)
+                self.toggles[path] = toggle
+                toggle.on_update(lambda _e, p=path: self._changed(p))
+                value = spec.ui[0] if value is None else value
             lo, hi, step = slider_range(spec, float(value))
             h = g.add_slider(label_of(spec, name), min=lo, max=hi, step=step, initial_value=value, hint=hint, visible=visible)
         elif spec.kind == BOOLEAN:
@@ -83,6 +89,8 @@ class Controls:
             except json.JSONDecodeError:
                 raise InputError(path, "is not valid JSON: write [[…], …], one row per drone") from None
             return rows if rows else None
+        if path in self.toggles and not self.toggles[path].value:
+            return None
         if spec.kind == INTEGER:
             return int(h.value)
         return h.value
@@ -102,6 +110,8 @@ class Controls:
                 spec = self.specs[path]
                 v = get_path(self.design, path)
                 v = defaults.get(path) if v is None else v
+                if path in self.toggles:
+                    self.toggles[path].value = v is not None
                 if v is None:
                     if spec.kind == ROWS:
                         h.value = "[]"
@@ -133,3 +143,53 @@ class _Suspend:
 
     def __exit__(self, *exc: object) -> None:
         self.c._suspended -= 1
+
+
+class NullableVector:
+    """A nullable [a, b, c] field (``limits.safety_ellipsoid``): a checkbox (off: null) and a slider
+    per entry, over ``ui`` (min, max, step); ``read`` writes the field's path of a design dict."""
+
+    def __init__(self, gui: Any, path: str, spec: Spec, names: tuple[str, ...], ui: tuple[float, float, float], initial: tuple[float, ...],
+                 on_change: Callable[[], None]) -> None:  # fmt: skip
+        self.path = path
+        self.toggle = gui.add_checkbox(spec.label or path.rsplit(".", 1)[-1], initial_value=False, hint=spec.describe_text())
+        lo, hi, step = ui
+        self.sliders = [gui.add_slider(f"{name} ({spec.unit})", min=lo, max=hi, step=step, initial_value=v, hint=spec.describe_text())
+                        for name, v in zip(names, initial, strict=True)]  # fmt: skip
+        self._loaded: list[float] | None = None
+        self._shown: tuple[float, ...] = ()
+        self.suspended = False
+        for h in (self.toggle, *self.sliders):
+            h.on_update(lambda _e: self._changed(on_change))
+        self._show()
+
+    def _changed(self, on_change: Callable[[], None]) -> None:
+        self._show()
+        if not self.suspended:
+            on_change()
+
+    def _show(self) -> None:
+        for h in self.sliders:
+            h.disabled = not self.toggle.value
+
+    def read(self, d: dict[str, Any]) -> None:
+        if not self.toggle.value:
+            value = None
+        elif self._loaded is not None and tuple(h.value for h in self.sliders) == self._shown:
+            value = list(self._loaded)  # as loaded, until a slider moves
+        else:
+            value = [float(h.value) for h in self.sliders]
+        set_path(d, self.path, value)
+
+    def load(self, value: Any) -> None:
+        self.suspended = True
+        try:
+            self.toggle.value = value is not None
+            self._loaded = None if value is None else list(value)
+            for h, v in zip(self.sliders, value or (), strict=False):
+                h.min, h.max = min(h.min, v), max(h.max, v)
+                h.value = v
+            self._shown = tuple(h.value for h in self.sliders)
+            self._show()
+        finally:
+            self.suspended = False

@@ -2,8 +2,10 @@
 
 Geometry is re-sent only when it changed (new flight); playback sends poses (and colours when
 they change). A drone is red while it breaks a limit at the time shown (closer than the safety
-distance to another, tilted past the limit, a rotor saturated), orange if it does so at some
-other time of the flight.
+distance to another, or inside its safety ellipsoid; tilted past the limit, a rotor saturated),
+violet while it flies in another's wake (downwash), orange if it breaks a limit at some other
+time of the flight. With a safety ellipsoid, the ellipsoid is drawn around each drone in
+trouble at the time shown.
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ import numpy as np
 
 from quadcore import Flight
 from quadcore.frames import euler_to_wxyz
-from quadcore.metrics import within_safety
+from quadcore.metrics import Limits, within_safety
 from quadcore.simulate import tilt_angles
 
 from .geometry import quad_mesh
@@ -24,6 +26,9 @@ LEADER = (212, 160, 23)
 FOLLOWER = (60, 130, 220)
 NOW = (200, 0, 0)  # breaks a limit at the shown time (a deep red: light makes it paler)
 OTHER_TIME = (255, 140, 0)  # breaks a limit at some other time of the flight
+IN_WAKE = (150, 60, 210)  # in another drone's wake at the shown time
+WAKE_SHOWN = 0.2  # m/s: a wake that colours the drone in it
+MAX_ELLIPSOIDS = 60  # drones in trouble that get their safety ellipsoid drawn
 MAX_SEGMENTS = 24_000  # lines drawn per flight: enough for smooth paths, light for software WebGL
 MAX_DROP_LINES = 200  # drones that get a line down to the ground (depth cue)
 PANEL_SHIFT = 0.22  # of the framed span: the look-at point moves right so the scene clears the panel
@@ -43,12 +48,13 @@ def _segments(paths: np.ndarray, budget: int) -> np.ndarray:
 @dataclass(frozen=True)
 class Violations:
     """Which drone breaks which limit when: tilt and saturation per sample (n_t, n), the
-    drones that ever do (n,), and the safety distance for the per-time separation check."""
+    drones that ever do (n,), and the limits for the per-time separation check."""
 
     tilt: np.ndarray
     saturated: np.ndarray
     ever: np.ndarray
-    safety: float
+    limits: Limits
+    wake: np.ndarray | None = None  # (n_t, n): in a wake of more than WAKE_SHOWN m/s
 
     @classmethod
     def of(cls, flight: Flight) -> Violations:
@@ -59,19 +65,42 @@ class Violations:
             saturated = np.zeros(tilt.shape, dtype=bool)
         ever = tilt.any(axis=0) | saturated.any(axis=0)
         ever[list(flight.metrics.too_close)] = True
-        return cls(tilt=tilt, saturated=saturated, ever=ever, safety=lim.safety_distance)
+        wake = None if r.wake_speeds is None else r.wake_speeds > WAKE_SHOWN
+        return cls(tilt=tilt, saturated=saturated, ever=ever, limits=lim, wake=wake)
 
     def at(self, positions: np.ndarray, k: int) -> np.ndarray:
         """(n,) drones breaking a limit at sample k, whose positions are ``positions`` (n, 3)."""
-        return self.tilt[k] | self.saturated[k] | within_safety(positions, self.safety)
+        return self.tilt[k] | self.saturated[k] | within_safety(positions, self.limits)
 
 
-def colors(n: int, now: np.ndarray, ever: np.ndarray) -> np.ndarray:
+    def in_wake(self, k: int) -> np.ndarray | None:
+        """(n,) the drones in a wake at sample k (None: no downwash)."""
+        return None if self.wake is None else self.wake[min(k, self.wake.shape[0] - 1)]
+
+
+def colors(n: int, now: np.ndarray, ever: np.ndarray, wake: np.ndarray | None = None) -> np.ndarray:
     c = np.tile(np.array(FOLLOWER, dtype=np.uint8), (n, 1))
     c[0] = LEADER
     c[ever & ~now] = OTHER_TIME
+    if wake is not None:
+        c[wake & ~now] = IN_WAKE
     c[now] = NOW
     return c
+
+
+def ellipsoid_mesh(radii: tuple[float, float, float], rings: int = 8, segments: int = 16) -> tuple[np.ndarray, np.ndarray]:
+    """A UV ellipsoid of semi-axes ``radii`` (m) centred on the origin: vertices (V, 3), faces (F, 3)."""
+    theta = np.linspace(0.0, np.pi, rings + 1)
+    phi = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)
+    t, p = np.meshgrid(theta, phi, indexing="ij")
+    unit = np.stack([np.sin(t) * np.cos(p), np.sin(t) * np.sin(p), np.cos(t)], axis=-1).reshape(-1, 3)
+    faces = []
+    for i in range(rings):
+        for j in range(segments):
+            a, b = i * segments + j, i * segments + (j + 1) % segments
+            c, d = a + segments, b + segments
+            faces += [(a, c, b), (b, c, d)]
+    return (unit * np.asarray(radii)).astype(np.float32), np.array(faces, dtype=np.uint32)
 
 
 class SceneDrawer:
@@ -90,7 +119,9 @@ class SceneDrawer:
         self.follow = False  # the camera follows the formation during playback
         self.violations: Violations | None = None
         self.now: np.ndarray | None = None  # drones shown red now
+        self._wake_now: np.ndarray | None = None  # drones shown in a wake now
         self.wind_shown = False  # the mean wind's arrow is in the scene
+        self.ellipsoids_at: tuple[int, ...] = ()  # the drones whose safety ellipsoid is drawn
         self._offset = np.array([1.2, -1.2, 0.9])  # camera position − look-at, set by framing
 
     def draw_flight(self, flight: Flight, other: Flight | None = None) -> None:
@@ -102,7 +133,7 @@ class SceneDrawer:
         self.now = self.violations.at(r.positions[0], 0)
         pos0 = r.positions[0].astype(np.float32)
         wxyz0 = euler_to_wxyz(r.attitudes[0]).astype(np.float32)
-        col = colors(n, self.now, self.violations.ever)
+        col = colors(n, self.now, self.violations.ever, self.violations.in_wake(0))
         if self.drones is None or n != self.n:
             self.drones = self.scene.add_batched_meshes_simple(
                 "/drones", self.verts, self.faces, batched_wxyzs=wxyz0, batched_positions=pos0,
@@ -126,6 +157,7 @@ class SceneDrawer:
             self.other_paths.remove()
             self.other_paths = None
         self._drop_lines(r.positions[0])
+        self._ellipsoids(r.positions[0], redraw=True)
         self._wind(flight)
         # frame the whole flight on a new kind of design (N, shape, track kind), not on every nudge
         frame_key = (sc.n_drones, sc.formation.shape, sc.formation.offset_mode, sc.track.kind)
@@ -179,6 +211,27 @@ class SceneDrawer:
             c.camera.position = tuple(look + self._offset)
             c.camera.look_at = tuple(look)
 
+    def _ellipsoids(self, positions: np.ndarray, redraw: bool = False) -> None:
+        """The safety ellipsoid around each drone too close to another at ``positions`` (n, 3) (the
+        first MAX_ELLIPSOIDS); none without an ellipsoid or when all keep clear."""
+        v = self.violations
+        radii = None if v is None else v.limits.safety_ellipsoid
+        at: tuple[int, ...] = ()
+        if v is not None and radii is not None and positions.shape[0] > 1:
+            at = tuple(int(j) for j in np.flatnonzero(within_safety(positions, v.limits))[:MAX_ELLIPSOIDS])
+        if at == self.ellipsoids_at and not redraw:
+            return
+        if at and radii is not None:
+            verts, faces = ellipsoid_mesh(radii)
+            self.scene.add_batched_meshes_simple(
+                "/ellipsoids", verts, faces, batched_wxyzs=np.tile(np.array([1.0, 0, 0, 0], dtype=np.float32), (len(at), 1)),
+                batched_positions=positions[list(at)].astype(np.float32), batched_colors=NOW, wireframe=True, opacity=0.5,
+                lod="off", cast_shadow=False, receive_shadow=False,
+            )  # fmt: skip
+        elif self.ellipsoids_at:
+            self.scene.remove_by_name("/ellipsoids")
+        self.ellipsoids_at = at
+
     def _drop_lines(self, positions: np.ndarray) -> None:
         if positions.shape[0] > MAX_DROP_LINES:
             return
@@ -199,9 +252,12 @@ class SceneDrawer:
             self.drones.batched_wxyzs = euler_to_wxyz(r.attitudes[k]).astype(np.float32)
             if self.violations is not None and self.violations.tilt.shape[1] == r.n_drones:
                 now = self.violations.at(pos, k)
-                if self.now is None or not np.array_equal(now, self.now):
-                    self.now = now
-                    self.drones.batched_colors = colors(r.n_drones, now, self.violations.ever)
+                wake = self.violations.in_wake(k)
+                key = (now, wake)
+                if self.now is None or not np.array_equal(now, self.now) or not np.array_equal(wake, self._wake_now):
+                    self.now, self._wake_now = key
+                    self.drones.batched_colors = colors(r.n_drones, now, self.violations.ever, wake)
+                self._ellipsoids(pos)
             self._drop_lines(pos)
             if self.follow:
                 look = pos.mean(axis=0)

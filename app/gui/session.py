@@ -19,6 +19,7 @@ import numpy as np
 from quadcore import Flight, InputError, Model, Scenario, prepare
 from quadcore.controller import ControllerConfig
 from quadcore.fields import specs
+from quadcore.metrics import Limits
 from quadcore.scenario import leaf_fields
 from quadcore.sweep import Engine
 from quadcore.tracks import TRACKS
@@ -31,7 +32,7 @@ from . import files, panels
 from . import poles as pole_patterns
 from .air_tab import AirTab
 from .controller_tab import ControllerTab
-from .controls import Controls
+from .controls import Controls, NullableVector
 from .explore_tab import ExploreTab
 from .plan_tab import ExportPanel, PlanTab, timeline_html
 from .playback import HIDDEN, Playback, ViewReport
@@ -64,6 +65,8 @@ class Outcome:
 DRAWN = OutputOptions(include=frozenset({"rotors"}))  # rotor speeds: the drones show saturation when it happens
 CUSTOM = "(your design)"  # the preset list's entry for a design that is not a shipped file
 CHANGED = "(changed in the designer)"
+ELLIPSOID_UI = (0.05, 3.0, 0.05)  # m: the safety ellipsoid's sliders
+ELLIPSOID_START = (0.3, 0.3, 0.8)  # m: taller than wide, as swarm planners keep around a drone
 
 LEAVES = leaf_fields()  # every scenario field by dotted path: declaration, default, track kinds
 FIELD_DEFAULTS = {path: leaf.default for path, leaf in LEAVES.items()}
@@ -94,6 +97,7 @@ class Session:
         self.plan_tab.load(sc)
         self.plan_tab.set_duration(sc.duration)
         self.air_tab.load(sc)
+        self.ellipsoid.load(sc.limits.safety_ellipsoid)
         with self.controls.suspended():
             self.preset.value = preset if preset in files.presets() else CUSTOM
         self._show_pole_source(sc)
@@ -168,6 +172,9 @@ class Session:
                                          hint="during playback the view moves with the drones' centre")  # fmt: skip
             for name in ("safety_distance", "tilt_limit", "settle_tolerance"):
                 self._add(f"limits.{name}")
+            self.ellipsoid = NullableVector(g, "limits.safety_ellipsoid", specs(Limits)["safety_ellipsoid"], ("rx", "ry", "rz"),
+                                            ELLIPSOID_UI, ELLIPSOID_START, self.changed)  # fmt: skip
+            self._add("params.rotor_time_constant")
             self.drone_size = g.add_slider("Drone size × (display only)", min=1.0, max=10.0, step=0.5, initial_value=3.0)
         with tabs.add_tab("Results"):
             self.metrics = g.add_markdown("")
@@ -177,6 +184,14 @@ class Session:
                 title="Tracking error ‖r − p‖ (m)",
                 scales={"x": {"time": False}},
                 aspect=1.4,
+            )
+            self.wake_plot = g.add_uplot(
+                data=(np.zeros(2), np.zeros(2)),
+                series=({"label": "t (s)"}, {"label": "leader", "stroke": "#d4a017", "width": 1}),
+                title="Wake speed at each drone (m/s): the downwash of the drones above it",
+                scales={"x": {"time": False}},
+                aspect=1.4,
+                visible=False,
             )
             self.timing_md = g.add_markdown("")
         with tabs.add_tab("File"):
@@ -248,6 +263,7 @@ class Session:
         self.ctl_tab.read(d)
         self.plan_tab.read(d)
         self.air_tab.read(d)
+        self.ellipsoid.read(d)
         return d
 
     def design(self) -> Scenario:
@@ -274,6 +290,7 @@ class Session:
             self.ctl_tab.load(sc)
             self.plan_tab.load(sc)
             self.air_tab.load(sc)
+            self.ellipsoid.load(sc.limits.safety_ellipsoid)
         self.loaded = self._comparable(Scenario.from_dict(self.design_dict()))
         self.changed()
 
@@ -413,11 +430,28 @@ class Session:
         self.air_tab.show(flight)
         self.plot.series = tuple(series)
         self.plot.data = tuple(np.ascontiguousarray(x, dtype=np.float64) for x in data)
+        self._show_wakes(flight, stride)
         self.timeline.content = timeline_html(flight, flight.scenario.duration)
         self.plan_tab.set_duration(flight.scenario.duration)
         self.time.max = float(max(r.t[-1], 0.05))
         if self.time.value > self.time.max:
             self.time.value = 0.0
+
+    def _show_wakes(self, flight: Flight, stride: int) -> None:
+        """The Results tab's wake plot: each drone's wake speed (21 or fewer), else the mean and the
+        strongest; hidden without downwash."""
+        r = flight.result
+        wake = r.wake_speeds
+        self.wake_plot.visible = wake is not None
+        if wake is None:
+            return
+        if r.n_drones <= 21:
+            curves, labels = [wake[::stride, j] for j in range(r.n_drones)], ["leader"] + [f"#{j}" for j in range(1, r.n_drones)]
+        else:
+            curves, labels = [wake[::stride].mean(axis=1), wake[::stride].max(axis=1)], ["mean of all", "strongest"]
+        self.wake_plot.series = ({"label": "t (s)"}, *({"label": lab, "stroke": "#d4a017" if lab == "leader" else
+                                                        f"hsl({(37 * i) % 360},60%,45%)", "width": 1} for i, lab in enumerate(labels)))  # fmt: skip
+        self.wake_plot.data = tuple(np.ascontiguousarray(x, dtype=np.float64) for x in [r.t[::stride], *curves])
 
     def _show_error(self, text: str) -> None:
         self.error = text

@@ -91,6 +91,9 @@ def metrics_dict(flight: Flight) -> dict[str, Any]:
         "saturated_fraction": number(m.saturated_fraction),
         "saturated_drones": list(m.saturated_drones),
         "transitions": [transition_dict(tc) for tc in m.transitions],
+        "min_clearance": number(m.min_clearance),
+        "clearance_pair": list(m.clearance_pair) if m.clearance_pair else None,
+        "clearance_time": number(m.clearance_time),
         "limits": flight.scenario.limits.to_dict(),
         "units": {"time": "s", "distance": "m", "angle": "deg", "rotor_speed": "rad/s"},
     }
@@ -152,6 +155,7 @@ SHAPES = {
     "inputs": f"n_times x n_drones x 4 ({', '.join(INPUT_NAMES)}; N, N m)",
     "spread_t": "n_spread_times (s): the times of error_percentiles, up to the last sample any run reached",
     "error_percentiles": "n_spread_times x 3 (m): the 5th, 50th and 95th percentile of the tracking error over the runs' drones",
+    "wake_speeds": "n_times x n_drones (m/s): the speed of the wakes each drone stands in (environment.downwash)",
 }
 
 
@@ -185,6 +189,8 @@ def arrays(flight: Flight, opts: OutputOptions) -> dict[str, np.ndarray]:
             out["rotor_speeds"] = c(r.rotor_speeds[s])
         if "inputs" in opts.include:
             out["inputs"] = c(inputs_from_rotors(flight, r.rotor_speeds[s]))
+    if r.wake_speeds is not None:
+        out["wake_speeds"] = c(r.wake_speeds[s])
     if flight.spread is not None:
         out["spread_t"] = c(flight.spread.t[s])
         out["error_percentiles"] = c(flight.spread.error_percentiles[s])

@@ -10,6 +10,7 @@ from fastapi.responses import JSONResponse
 
 from quadcore import SHAPES, START_KINDS, Scenario
 from quadcore.controller import CHAINS, DEFAULT_POLES, DEFAULT_Q, DEFAULT_Q_INTEGRAL, DESIGNS, FEEDFORWARDS, INTEGRAL_POLE, MAX_POLE, ControllerConfig
+from quadcore.downwash import B_DECAY, DEPTH, S_SPREAD, WIDTH
 from quadcore.export import FORMATS, MAX_PIECES, ExportOptions
 from quadcore.fields import describe
 from quadcore.formations import Formation
@@ -75,7 +76,14 @@ def catalog() -> dict[str, Any]:
         "export": {"formats": FORMATS, "options": describe(ExportOptions), "max_pieces": MAX_PIECES},
         "air": {"environment": describe(Environment), "turbulence": describe(Turbulence), "drag": describe(QuadParams)["drag"],
                 "luukkonen_drag": LUUKKONEN_DRAG, "runs": top["runs"], "min_carrying_wind": MIN_CARRY,
-                "model": "Dryden (MIL-F-8785C), one frozen field carried by the mean wind; null σ and L: the low-altitude form"},
+                "model": "Dryden (MIL-F-8785C), one frozen field carried by the mean wind; null σ and L: the low-altitude form",
+                "downwash": {"model": "momentum theory at the rotors (v_i = sqrt(T / 2ρA), A = 4πR²), a turbulent round jet below "
+                                      "(Pope 2000 §5.1, Hussein et al. 1994): U_c = 2 v_i B d / (Δz + B d), r_½ = S (Δz + B d), "
+                                      "Gaussian across; wakes combined by the root of the sum of squares (Katić et al. 1986); "
+                                      "through params.drag; the linear model at the references and hover thrust",
+                             "B": B_DECAY, "S": S_SPREAD, "depth_cutoff_Bd": DEPTH, "width_cutoff_half_widths": WIDTH},
+                "ground_effect": "T / (1 − (R/4z)²) (Cheeseman and Bennett 1955), z taken no lower than R/2 (at most 4/3); "
+                                 "the nonlinear model"},
         "sensing": {"sensing": describe(Sensing), "noise": describe(Noise), "estimator": describe(Estimator),
                     "estimators": KINDS, "outputs": OUTPUTS, "cross_rules": list(Sensing.CROSS_RULES)},
         "default_scenario": default_example(),

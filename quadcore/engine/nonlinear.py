@@ -38,6 +38,7 @@ from ..layout import (
     N_REF,
     N_STATE,
     N_WORK,
+    P_K,
     P_WMAX,
     PHI,
     PSI,
@@ -48,16 +49,18 @@ from ..layout import (
     THETA,
     W_GE,
     W_SAT,
+    W_W,
     W_W2,
     X,
     Y,
     Z,
 )
-from ..variant import ESTIMATOR, RK3, ROTOR_LAG
+from ..variant import DOWNWASH, ESTIMATOR, RK3, ROTOR_LAG
 from .lanes import INLINE, JIT, LEAF
 from .law import control
 from .physics import rates
 from .reference import load_terms, references
+from .wake import lane_wakes
 
 L = LANES
 REFINE = 8  # RK4 pieces a step is split into where a rotor saturates inside it
@@ -67,7 +70,8 @@ class Course(NamedTuple):
     """What the drones fly through: their terms (``reference.lane_terms`` (P, rows, n)), the terms'
     frequencies (K,) rad/s and a plan's blends ``sched`` (P − 1, 2) s, which harmonics each phase has
     (``reference.active``); the wind (n_w, n, 3) m/s at
-    ``rate`` Hz (one sample: still air); an estimator's measurement noise (n_m, n, ny)."""
+    ``rate`` Hz (one sample: still air); an estimator's measurement noise (n_m, n, ny); the wakes
+    each drone stands in over the step (``engine.wake``), held over a call of one step."""
 
     TT: np.ndarray
     freqs: np.ndarray
@@ -76,11 +80,13 @@ class Course(NamedTuple):
     wind: np.ndarray
     rate: float
     noise: np.ndarray
+    wake: np.ndarray  # (n, 3) the air of the wakes each drone stands in this step (downwash), else (1, 3)
 
 
 class Out(NamedTuple):
     """What the loop fills: pos, ref, att (n_t, n, 3); state (n_t, n, 12), rotor (n_t, n, 4) and est
-    (n_t, n, 12), or (1, 1, ·) when not recorded; acc (n, N_ACC) per drone (``layout.ACC_*``)."""
+    (n_t, n, 12), or (1, 1, ·) when not recorded; acc (n, N_ACC) per drone (``layout.ACC_*``); wake
+    (n_t, n) the speed of the wakes each drone stands in (m/s), or (1, 1) without downwash."""
 
     pos: np.ndarray
     ref: np.ndarray
@@ -89,15 +95,18 @@ class Out(NamedTuple):
     rotor: np.ndarray
     est: np.ndarray
     acc: np.ndarray
+    wake: np.ndarray
 
 
 class Keep(NamedTuple):
-    """Each drone's state S (n, N_STATE) and its rate F there (the next step's first stage), and
-    whether it still flies (``alive`` (n,) 1.0 or 0.0), between calls of :func:`fly`."""
+    """Each drone's state S (N_STATE, n) and its rate F there (the next step's first stage), whether
+    it still flies (``alive`` (n,) 1.0 or 0.0), and its rotors' thrust there (``T`` (n,) N, the
+    source of its wake), between calls of :func:`fly`."""
 
     S: np.ndarray
     F: np.ndarray
     alive: np.ndarray
+    T: np.ndarray
 
 
 @nb.njit(**LEAF)
@@ -180,19 +189,21 @@ def rk_step(w, segs, flags, h, S, F, RM, R1, P, CP, G, wk, K2, K3, K4, TMP, SN):
 
 
 @nb.njit(**LEAF)
-def sample(k, w, flags, S, R, alive, ids, P, CP, G, WK, out):
+def sample(k, w, flags, S, R, alive, ids, P, CP, G, WK, WAKE, out):
     """Sample k of the live lanes: the controller's command at this state (``law.control``), the
     outputs and the per-drone accumulators (the command's saturation and largest ω², the largest tilt)."""
     control(w, flags, S, R, CP, G, WK)
     W2 = W_W2 * L
     acc = out.acc
     wmax2 = P[P_WMAX] * P[P_WMAX]
-    states, rotors, ests = out.state.shape[0] > 1, out.rotor.shape[0] > 1, out.est.shape[0] > 1
+    states, rotors, ests, wakes = out.state.shape[0] > 1, out.rotor.shape[0] > 1, out.est.shape[0] > 1, out.wake.shape[0] > 1
     lag = (flags & ROTOR_LAG) != 0
     for q in range(w):
         if not alive[q]:
             continue
         j = ids[q]
+        if wakes:
+            out.wake[k, j] = math.sqrt(WAKE[q] ** 2 + WAKE[L + q] ** 2 + WAKE[2 * L + q] ** 2)
         sat = False
         top = 0.0
         for i in range(4):
@@ -285,10 +296,15 @@ def lanes_copy(src, qs, dst, qd, rows):
 
 
 @nb.njit(**JIT)
-def fly(j0, j1, step0, step1, flags, segs, co, c, s0, keep, dt, per_step, n_sub, n_samples, every, err_bound, out):
+def fly(j0, j1, step0, step1, flags, segs, group, co, c, s0, keep, dt, per_step, n_sub, n_samples, every, err_bound, out):
     """Macro steps step0 … step1 − 1 of drones j0 … j1 − 1, block by block (see the module's text),
     integrating the state rows ``segs`` ((start, stop) ranges, ``Variant.segments``). At step 0 the
-    drones start from ``s0`` (n, 12); ``keep`` holds their state between calls."""
+    drones start from ``s0`` (n, 12); ``keep`` holds their state between calls.
+
+    Downwash (flag ``DOWNWASH``) couples the drones of a run: with ``group`` > 0 each block holds
+    whole runs of ``group`` drones and each step starts in the wakes of its lanes (``wake.lane_wakes``);
+    with ``group`` 0 the caller flies the steps one call each and gives their wakes in ``co.wake``
+    (and corrects ``keep.F`` for them as ``wake.lane_wakes`` does)."""
     # the arrays the loop reads, taken out of their groups once (each use of a group's member counts
     # a reference to it: atomic operations on counts the other threads' flights share); the small
     # constants copied into this call's own memory
@@ -316,12 +332,18 @@ def fly(j0, j1, step0, step1, flags, segs, co, c, s0, keep, dt, per_step, n_sub,
     H = dt * per_step
     h = H / n_sub
     n_macro = (n_samples - 1 + per_step - 1) // per_step
-    n_blocks = -(-(j1 - j0) // L)
+    unit = max(group, 1)  # blocks of whole runs where the loop couples a run's drones
+    units = (j1 - j0) // unit
+    n_blocks = -(-units // (L // unit))
+    coupled = (flags & DOWNWASH) != 0 and group > 0
     for blk in range(n_blocks):  # blocks of at most L drones, as even as may be
-        b0 = j0 + blk * (j1 - j0) // n_blocks
-        w = j0 + (blk + 1) * (j1 - j0) // n_blocks - b0
+        b0 = j0 + blk * units // n_blocks * unit
+        w = j0 + (blk + 1) * units // n_blocks * unit - b0
         for q in range(w):
             ids[q] = b0 + q
+            if flags & DOWNWASH and group == 0:
+                for c in range(3):
+                    WAKE[c * L + q] = co.wake[b0 + q, c]
         load_terms(TT, b0, w, TB)
         if step0 == 0:  # sample 0: the integrals zero, the estimate the true state, the rotors at their first command
             for q in range(w):
@@ -339,16 +361,20 @@ def fly(j0, j1, step0, step1, flags, segs, co, c, s0, keep, dt, per_step, n_sub,
                     for q in range(w):
                         S[(ROTORS + i) * L + q] = math.sqrt(min(max(W2[i * L + q], 0.0), wmax2))
             rates(w, flags, S, R1, P, CP, G, wk, F)
-            sample(np.int64(0), w, flags, S, R1, alive, ids, P, CP, G, wk, out)
+            if coupled:  # the first step's wakes, from the drones' start
+                lane_wakes(w, group, alive, S, P, wk, WAKE, F)
+            sample(np.int64(0), w, flags, S, R1, alive, ids, P, CP, G, wk, WAKE, out)
         else:
             for q in range(w):
-                j = b0 + q
-                alive[q] = keep.alive[j] != 0.0
-                for i in range(N_STATE):
-                    S[i * L + q] = keep.S[j, i]
-                    F[i * L + q] = keep.F[j, i]
+                alive[q] = keep.alive[b0 + q] != 0.0
+            for i in range(N_STATE):
+                for q in range(w):
+                    S[i * L + q] = keep.S[i, b0 + q]
+                    F[i * L + q] = keep.F[i, b0 + q]
         for step in range(step0, step1):
             t0 = step * H
+            if coupled and step > 0:  # the step in the wakes of the drones as they are
+                lane_wakes(w, group, alive, S, P, wk, WAKE, F)
             k_end = (step + 1) * per_step  # the sample at the step's end (none after the last step: nothing flies on)
             m = k_end // every - 1 if flags & ESTIMATOR and step + 1 < n_macro and k_end % every == 0 else -1
             if per_step > 1:  # the Hermite interpolation's start
@@ -396,17 +422,21 @@ def fly(j0, j1, step0, step1, flags, segs, co, c, s0, keep, dt, per_step, n_sub,
                 if k >= n_samples:
                     break
                 if qq == per_step:  # the step's end: its state and reference as they are
-                    sample(k, w, flags, S, R1, alive, ids, P, CP, G, wk, out)
+                    sample(k, w, flags, S, R1, alive, ids, P, CP, G, wk, WAKE, out)
                 else:
                     hermite(w, segs, qq / per_step, H, SA, FA, S, F, SI)
                     references(k * dt, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, RQ)
-                    sample(k, w, flags, SI, RQ, alive, ids, P, CP, G, wk, out)
+                    sample(k, w, flags, SI, RQ, alive, ids, P, CP, G, wk, WAKE, out)
             if m >= 0:  # recorded with the estimate before it, then x̂ corrected
                 measure(w, S, noise, m, b0, Kest, idx, RES)
                 rates(w, flags, S, R1, P, CP, G, wk, F)
+        kt = P[P_K]
+        for i in range(N_STATE):
+            for q in range(w):
+                keep.S[i, b0 + q] = S[i * L + q]
+                keep.F[i, b0 + q] = F[i * L + q]
         for q in range(w):
             j = b0 + q
             keep.alive[j] = 1.0 if alive[q] else 0.0
-            for i in range(N_STATE):
-                keep.S[j, i] = S[i * L + q]
-                keep.F[j, i] = F[i * L + q]
+            # the thrust the rotors give at the end (the last right-hand side's ω², ground factor)
+            keep.T[j] = kt * (wk[W_W * L + q] + wk[(W_W + 1) * L + q] + wk[(W_W + 2) * L + q] + wk[(W_W + 3) * L + q]) * wk[W_GE * L + q]

@@ -25,8 +25,9 @@ def error_norms(ref, pos, out):
 def min_separation(pos, n_valid, safety, close):
     """Closest pair over samples 0..n_valid−1: returns (distance m, sample, i, j).
 
-    At each sample the drones are kept sorted by x (insertion sort from the previous order,
-    nearly linear) and swept: forward within the best distance so far for the minimum, and,
+    At each sample the drones are kept sorted along one axis, the one they spread most along at
+    sample 0 (x of a V, y or z of a show's wall of drones; insertion sort from the previous order,
+    nearly linear), and swept: forward within the best distance so far for the minimum, and,
     for drones not yet flagged, both ways within ``safety``. ``close`` (n,) gets the first
     sample at which each drone came within ``safety`` m of another (−1 if never). A flagged
     drone costs only the minimum's sweep, so dense formations stay near O(n) per sample.
@@ -39,26 +40,37 @@ def min_separation(pos, n_valid, safety, close):
     if n < 2 or n_valid < 1:
         return best, bk, bi, bj
     s2 = safety * safety
+    a0 = 0  # the sweep's axis
+    spread = np.zeros(3)
+    for c in range(3):
+        lo, hi = np.inf, -np.inf
+        for i in range(n):
+            lo, hi = min(lo, pos[0, i, c]), max(hi, pos[0, i, c])
+        spread[c] = hi - lo
+    if spread[1] > spread[0] and spread[1] >= spread[2]:
+        a0 = 1
+    elif spread[2] > spread[0] and spread[2] > spread[1]:
+        a0 = 2
     order = np.empty(n, dtype=np.int64)  # sorted by x at sample 0 by the insertion sort below (np.argsort costs 1.5 s
     for i in range(n):  # to compile, np.arange 0.2 s)
         order[i] = i
     for k in range(n_valid):
         for a in range(1, n):  # insertion sort by x at sample k
             v = order[a]
-            x = pos[k, v, 0]
+            x = pos[k, v, a0]
             b = a - 1
-            while b >= 0 and pos[k, order[b], 0] > x:
+            while b >= 0 and pos[k, order[b], a0] > x:
                 order[b + 1] = order[b]
                 b -= 1
             order[b + 1] = v
         for a in range(n):
             ia = order[a]
-            xa, ya, za = pos[k, ia, 0], pos[k, ia, 1], pos[k, ia, 2]
+            xa, ya, za, sa = pos[k, ia, 0], pos[k, ia, 1], pos[k, ia, 2], pos[k, ia, a0]
             for b in range(a + 1, n):
                 ib = order[b]
-                dx = pos[k, ib, 0] - xa
-                if dx >= best:
+                if pos[k, ib, a0] - sa >= best:
                     break
+                dx = pos[k, ib, 0] - xa
                 dy = pos[k, ib, 1] - ya
                 dz = pos[k, ib, 2] - za
                 d = math.sqrt(dx * dx + dy * dy + dz * dz)
@@ -73,9 +85,9 @@ def min_separation(pos, n_valid, safety, close):
                 b = a + step
                 while 0 <= b < n and close[ia] < 0:
                     ib = order[b]
-                    dx = pos[k, ib, 0] - xa
-                    if dx * step > safety:
+                    if (pos[k, ib, a0] - sa) * step > safety:
                         break
+                    dx = pos[k, ib, 0] - xa
                     dy = pos[k, ib, 1] - ya
                     dz = pos[k, ib, 2] - za
                     if dx * dx + dy * dy + dz * dz < s2:
