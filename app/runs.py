@@ -21,15 +21,18 @@ MAX_DRONE_SAMPLES = 3_200_000  # n_drones Ã— n_samples simulated (1,000 drones Ã
 MAX_OUTPUT_NUMBERS = 40_000_000  # numbers in one response after thinning
 MAX_CONCURRENT_RUNS = 2  # simulations at once (the machine's cores); more requests wait
 WARMUP_WAIT_S = 120.0  # a first start's flight waits at most this long for the warm-up's loop, then compiles its own
+MAX_COUPLED_DRONES = 1_000  # drones a run may have with environment.downwash (each step's wakes: a neighbour search over them)
 
 
 @dataclass(frozen=True)
 class Budget:
     max_drone_samples: int = MAX_DRONE_SAMPLES
     max_output_numbers: int = MAX_OUTPUT_NUMBERS
+    max_coupled_drones: int = MAX_COUPLED_DRONES
 
     def to_dict(self) -> dict[str, int]:
-        return {"max_drone_samples": self.max_drone_samples, "max_output_numbers": self.max_output_numbers}
+        return {"max_drone_samples": self.max_drone_samples, "max_output_numbers": self.max_output_numbers,
+                "max_coupled_drones": self.max_coupled_drones}  # fmt: skip
 
 
 _slots = threading.BoundedSemaphore(MAX_CONCURRENT_RUNS)
@@ -58,6 +61,9 @@ def check_budget(sc: Scenario, opts: OutputOptions = OutputOptions(), budget: Bu
             f"({sc.sample_rate:g} Hz){' or runs' if runs else ''}",
         )
     out = sc.n_drones * (-(-sc.n_samples // opts.stride)) * opts.numbers_per_sample()
+    if sc.environment.downwash and sc.n_drones > budget.max_coupled_drones:
+        raise InputError("environment.downwash", f"couples every drone of a run to the others each step: at most {budget.max_coupled_drones:,} "
+                                                 f"drones with it here, got {sc.n_drones:,}; lower n_drones or switch it off")  # fmt: skip
     if out > budget.max_output_numbers:
         raise InputError(
             "output_rate",

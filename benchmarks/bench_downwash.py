@@ -11,6 +11,7 @@ Rows (medians of interleaved runs in one process, the flight alone: ``simulate``
 Ratios are on / off (for the search: numpy / engine). Drag 0.25 kg/s per axis throughout.
 
     python benchmarks/bench_downwash.py [--repeats 5]
+    python benchmarks/bench_downwash.py --verdicts   # the README's table: is a stacked formation safe with downwash on?
 """
 
 from __future__ import annotations
@@ -83,10 +84,50 @@ def search(n: int, repeats: int) -> tuple[float, float]:
     return engine, numpy
 
 
+VERDICT_CASES = {
+    "thesis Fig. 17, different heights (21, normal offsets)": ("fig17_viviani_heights21.json", {"formation": {"offset_mode": "normal"}}),
+    "stacked V (9, scenarios/stacked_v_downwash.json)": ("stacked_v_downwash.json", {}),
+}
+
+
+def verdicts() -> None:
+    """Each case with downwash off and on: safe or not, the closest pair, the ellipsoid's least
+    clearance, the strongest wake and the deepest sag below the reference (after the first third)."""
+    import json
+    from pathlib import Path
+
+    from quadcore import run
+
+    root = Path(__file__).resolve().parents[1] / "scenarios"
+    print("| formation | downwash | safe | min separation | min clearance (ellipsoid) | strongest wake | deepest sag |")
+    print("|---|---|---|---|---|---|---|")
+    for name, (file, extra) in VERDICT_CASES.items():
+        data = json.loads((root / file).read_text())
+        for key, value in extra.items():
+            data.setdefault(key, {}).update(value)
+        data.update(model="nonlinear")
+        data.setdefault("params", {})["drag"] = [0.25, 0.25, 0.25]
+        data.setdefault("limits", {})["safety_ellipsoid"] = [0.3, 0.3, 0.8]
+        for on in (False, True):
+            data.setdefault("environment", {})["downwash"] = on
+            f = run(Scenario.from_dict(data))
+            m, r = f.metrics, f.result
+            codes = {w.code for w in m.warnings}
+            safe = r.status == "ok" and not codes & {"separation", "transition", "diverged"}
+            sag = float((r.positions[:, :, 2] - r.references[:, :, 2])[len(r.t) // 3 :].min())
+            top = 0.0 if r.wake_speeds is None else float(r.wake_speeds.max())
+            print(f"| {name} | {'on' if on else 'off'} | {'yes' if safe else 'NO'} | {m.min_separation:.3f} m | {m.min_clearance:.2f} | "
+                  f"{top:.2f} m/s | {sag:.3f} m |")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--verdicts", action="store_true", help="print the README's table of stacked formations instead")
     args = ap.parse_args()
+    if args.verdicts:
+        verdicts()
+        return
     print(f"{'flight (simulate, 30 s, 100 Hz)':44s} {'off s':>8s} {'on s':>8s} {'on/off':>7s}  strongest wake")
     for name, make, n in (("21 drones, heights V (Fig. 17)", heights_v, 21), ("1,000 drones, heights V", heights_v, 1000),
                           ("1,000 drones, stacked wall 1.5 m", wall, 1000)):  # fmt: skip

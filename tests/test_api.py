@@ -137,6 +137,9 @@ def test_analyze_matches_the_core():
         ({"params": {"drag": [0.2, 0.2, 101]}}, "params.drag[2]"),
         ({"runs": 101}, "runs"),
         ({"runs": 100, "n_drones": 300, "duration": 30, "sample_rate": 100}, "runs"),  # over the work budget
+        ({"environment": {"downwash": True}, "n_drones": 1001, "duration": 2}, "environment.downwash"),  # coupled drones
+        ({"environment": {"air_density": 0.1}}, "environment.air_density"),
+        ({"limits": {"safety_ellipsoid": [0.3, -1, 0.8]}}, "limits.safety_ellipsoid[1]"),
     ],
 )
 def test_422_names_the_field(patch, field):
@@ -255,3 +258,18 @@ def test_runs_report_their_spread_as_the_core_does():
     assert len(j["spread_t"]) == len(j["error_percentiles"]) and "error_percentiles" in j["shapes"]
     assert client.post("/api/simulate", json=SMALL).json()["spread"] is None
     assert "air" in client.get("/api/catalog").json()
+
+
+def test_downwash_and_the_ellipsoid_reach_the_json():
+    body = dict(SMALL, formation={"shape": "heights", "spacing": 0.1, "height_step": 0.4, "lag": 0.0},
+                params={"drag": [0.25, 0.25, 0.25]}, environment={"downwash": True}, limits={"safety_ellipsoid": [0.3, 0.3, 0.8]})
+    r = client.post("/api/simulate", json=body)
+    assert r.status_code == 200, r.text
+    data = r.json()
+    wake = np.array(data["wake_speeds"])
+    assert wake.shape == (len(data["t"]), data["n_drones"]) and wake.max() > 0.5 and "wake_speeds" in data["shapes"]
+    m = data["metrics"]
+    assert m["limits"]["safety_ellipsoid"] == [0.3, 0.3, 0.8] and 0 < m["min_clearance"] < 1 and len(m["clearance_pair"]) == 2
+    assert any(w["code"] == "separation" and "above" in w["message"] for w in data["warnings"])
+    plain = client.post("/api/simulate", json=SMALL).json()
+    assert "wake_speeds" not in plain and plain["metrics"]["min_clearance"] is None

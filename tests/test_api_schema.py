@@ -53,7 +53,7 @@ def test_schemathesis_finds_nothing(api_url, tmp_path):
     report = tmp_path / "report.json"
     env = dict(os.environ, SCHEMATHESIS_HOOKS="st_hooks", PYTHONPATH=str(ROOT / "tests"))
     cmd = [str(ST), "run", f"{api_url}/openapi.json", "--checks", "all", "--mode", "all", "--max-examples", "30",
-           "--seed", "7", "--workers", "1", "--request-timeout", "120", "--suppress-health-check", "all",
+           "--seed", "7", "--workers", "2", "--request-timeout", "120", "--suppress-health-check", "all",
            "--report", "json", "--report-json-path", str(report)]  # fmt: skip
     r = subprocess.run(cmd, cwd=ROOT / "tests", env=env, capture_output=True, text=True, timeout=1200)
     assert r.returncode == 0, r.stdout[-6000:] + r.stderr[-2000:]

@@ -9,6 +9,7 @@ How it fits together (read in this order)::
     reference.py           a block's references at a time: track terms, a plan's blends, the air
     law.py                 the control law: errors, feedback, hover or flat feedforward, rotor command
     physics.py             the right-hand side, one function a term: actuators, ground, rigid body, air
+    wake.py                the wakes between drones (downwash): in a block, and over a whole flight
     nonlinear.py           the nonlinear loop: RK4 (RK3) steps, Hermite samples, refined and diverged lanes
     linear.py              the linear loop: the exact step of the error dynamics
     separation.py          tracking-error norms and the closest pair of a whole flight
@@ -16,6 +17,13 @@ How it fits together (read in this order)::
 Both loops hold a block of up to ``layout.LANES`` drones as structure of arrays (quantity r of
 lane q at ``r * LANES + q``), so that each step's arithmetic runs over the block's drones in
 SIMD lanes, and call the same control law.
+
+The call graph is one level deep: a loop (``nonlinear.fly``, ``linear.fly``) calls compiled
+leaves (``physics.rates``, ``reference.references``, ``nonlinear.sample``, the RK sums,
+``wake.lane_wakes``), and what those call is inlined into them (``lanes.INLINE``). numba finalises a
+function with everything it calls linked in, so each extra level compiles the pieces below it
+again (a first flight took 36 s when the graph was three deep). An option is a flag tested once
+per block and step, outside the loops over lanes: a flight without it takes none of its code.
 """
 
 import hashlib
@@ -27,12 +35,12 @@ def _invalidate_stale_caches() -> None:
     """numba's cache checks each compiled function against its own source file only: a loop whose
     file is unchanged keeps the machine code of the pieces it links from other files, even after
     those changed (a ``git pull`` into an editable install does just that). So the engine's sources
-    (its files, ``layout.py`` and ``variant.py``, whose constants it compiles in) are hashed; where the
+    (its files, ``layout.py``, ``variant.py`` and ``downwash.py``, whose constants it compiles in) are hashed; where the
     hash differs from the one of the last import, every source's modification time is renewed, which
     invalidates every cached function of the engine. Read-only installs are left alone (an upgrade
     writes every file anew)."""
     here = Path(__file__).resolve().parent
-    sources = sorted(here.glob("*.py")) + [here.parent / "layout.py", here.parent / "variant.py"]
+    sources = sorted(here.glob("*.py")) + [here.parent / name for name in ("layout.py", "variant.py", "downwash.py")]
     digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources)).hexdigest()
     stamp = here / "__pycache__" / "engine-sources.sha256"
     try:
