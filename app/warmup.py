@@ -3,10 +3,12 @@
 numba compiles each of the engine's loops (``quadcore.compile.ITEMS``: one per model, and the
 flight's measures) on its first use on a machine, then loads it from its cache in well under a
 second. :func:`start` has a child process (``python -m app.warmup``) compile them into numba's
-cache in that order, the nonlinear loop first (the designer's first picture); the server loads
-each from the cache as the child reports it. numba compiles with Python's lock held, so
-compiling in the server's own process would stall its requests; in a child it takes the other
-core. :func:`describe` says, while that runs, what is being prepared and about how long it
+cache, the server loading each from the cache as the child reports it: on two cores or more two
+children, one compiling the nonlinear loop (the longest), the other the measures and then the
+linear loop, so that the measures and the linear model are ready long before the nonlinear loop
+(the designer shows the linear flight meanwhile). numba compiles with Python's lock held, so
+compiling in the server's own process would stall its requests; in a child it takes a core of
+its own. :func:`describe` says, while that runs, what is being prepared and about how long it
 takes, so that no wait is silent; :func:`all_ready` says when everything is. Should the child
 fail, the server compiles what is left itself.
 """
@@ -25,7 +27,7 @@ from quadcore import Model
 from quadcore.compile import ITEMS, compile_all
 
 # seconds to compile on the 2-core development machine, empty cache (measured: benchmarks/bench_first_start.py)
-EXPECTED_S = {"nonlinear loop": 13.0, "linear loop": 4.0, "flight measures": 1.0}
+EXPECTED_S = {"nonlinear loop": 15.0, "linear loop": 4.0, "flight measures": 3.0}
 LOOP_OF = {Model.NONLINEAR: "nonlinear loop", Model.LINEAR: "linear loop"}
 
 _lock = threading.Lock()
@@ -63,20 +65,28 @@ def child() -> None:
         os._exit(0)  # the server has gone: so does its compiler
 
     threading.Thread(target=watch, daemon=True).start()
-    for name, seconds in compile_all():
+    for name, seconds in compile_all(tuple(sys.argv[1:]) or None):
         print(f"{name}\t{seconds:.2f}", flush=True)
 
 
-class _Child:
-    """The compiling child and what it has reported done; ``None`` where it could not start."""
+def shares() -> list[tuple[str, ...]]:
+    """What each child compiles, in order: the nonlinear loop alone and the rest beside it where
+    there are two cores, else everything in one."""
+    names = tuple(name for name, _go in ITEMS)
+    return [names[:1], names[1:]] if (os.cpu_count() or 1) >= 2 else [names]
 
-    def __init__(self) -> None:
+
+class _Child:
+    """A compiling child (of the items ``names``) and what it has reported done; ``proc`` None where
+    it could not start."""
+
+    def __init__(self, names: tuple[str, ...]) -> None:
         self.done: set[str] = set()
         root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # where ``app`` is importable from
         env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p))
         try:
             self.proc: subprocess.Popen[str] | None = subprocess.Popen(
-                [sys.executable, "-m", "app.warmup"], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                [sys.executable, "-m", "app.warmup", *names], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                 stderr=subprocess.DEVNULL, text=True, env=env)  # fmt: skip
         except OSError:
             self.proc = None
@@ -103,24 +113,38 @@ PRELOADS = ("control",)  # imported while the child compiles: python-control (th
 
 
 def _prepare() -> None:
-    kid = _Child()
+    kids = [(names, _Child(names)) for names in shares()]
     for module in PRELOADS:  # the server has nothing else to do meanwhile
         try:
             importlib.import_module(module)
         except ImportError:
             pass
-    try:
-        for name, go in ITEMS:
-            with _lock:
-                _state[name], _since[name] = "preparing", time.perf_counter()
-            kid.wait_for(name)
-            try:
-                go()  # loads the compiled loop from the cache (or, without the child, compiles it)
-            finally:  # should it fail, the sessions stop waiting: their own flight then reports the error
+    go_by_name = dict(ITEMS)
+
+    def load(names: tuple[str, ...], kid: _Child) -> None:
+        try:
+            for name in names:
                 with _lock:
-                    _state[name] = "ready"
+                    _state[name], _since[name] = "preparing", time.perf_counter()
+                kid.wait_for(name)
+                try:
+                    go_by_name[name]()  # loads the compiled loop from the cache (or, without the child, compiles it)
+                finally:  # should it fail, the sessions stop waiting: their own flight then reports the error
+                    with _lock:
+                        _state[name] = "ready"
+        finally:
+            kid.stop()
+
+    try:
+        others = [threading.Thread(target=load, args=share, daemon=True, name="warmup-load") for share in kids[1:]]
+        for t in others:
+            t.start()
+        load(*kids[0])
+        for t in others:
+            t.join()
     finally:
-        kid.stop()
+        for _names, kid in kids:
+            kid.stop()
         with _lock:  # nothing more is prepared: no one waits for it
             for name in _state:
                 _state[name] = "ready"
@@ -159,6 +183,13 @@ def wait(model: Model | str, timeout: float = 600.0) -> bool:
             return False
         time.sleep(0.1)
     return True
+
+
+def preparing_for(model: Model | str) -> float:
+    """Seconds the loop of ``model`` has been preparing (0 when it waits its turn or is ready)."""
+    name = LOOP_OF[Model(model)]
+    with _lock:
+        return time.perf_counter() - _since[name] if _thread is not None and _state.get(name) == "preparing" else 0.0
 
 
 def describe(model: Model | str) -> str | None:

@@ -2,7 +2,8 @@
 
 Rows: the CLI's ``simulate scenarios/fig09_circle_v3.json`` (nonlinear, then linear), and
 ``serve`` with a real headless Chromium opening the designer: seconds from the printed URLs to
-the panel's first words and to the first picture (the default design's 21 drones in the scene).
+the panel's first words, to the first picture (the default design's 21 drones in the scene: on a
+first start the linear model's, shown while the nonlinear loop compiles) and to the nonlinear one.
 Each is run on an empty cache (``NUMBA_CACHE_DIR`` a fresh folder, as after ``pip install``) and
 again on the cache that run left. Needs Debian's ``chromium`` for the designer rows.
 
@@ -28,6 +29,7 @@ FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftsh
          "--disable-component-update", "--disable-sync", "--no-first-run"]  # fmt: skip
 STATUS = ("Starting…", "Computing", "Preparing", "WARNINGS", "OK —", "DIVERGED")
 STATUS_JS = " || ".join(f"document.body.innerText.includes({w!r})" for w in STATUS)
+NONLINEAR = "nonlinear Newton–Euler model"  # the status of a nonlinear flight (app.summary.MODEL_WORDS)
 COUNT_JS = """() => { const m = window.__viserMutable; if (!m || !m.nodeRefFromName) return -1;
   const node = m.nodeRefFromName["/drones"]; if (!node) return -1; let c = -1;
   node.traverse(o => { if (o.isInstancedMesh) c = Math.max(c, o._instancesCount !== undefined ? o._instancesCount : o.count); });
@@ -41,8 +43,9 @@ def cli(cache: str, *args: str) -> float:
     return time.perf_counter() - t0
 
 
-def designer(cache: str, chromium: str) -> tuple[float, float, str]:
-    """Seconds from the printed URLs to the panel's first words and to the first picture."""
+def designer(cache: str, chromium: str) -> tuple[float, float, float, str]:
+    """Seconds from the printed URLs to the panel's first words, to the first picture (the linear
+    model's, shown meanwhile on a first start) and to the first picture of the nonlinear flight."""
     from playwright.sync_api import sync_playwright
 
     proc = subprocess.Popen([*CLI, "serve", "--port", "0", "--gui-port", "0"], cwd=ROOT, stdout=subprocess.PIPE,
@@ -68,8 +71,11 @@ def designer(cache: str, chromium: str) -> tuple[float, float, str]:
             words = text[max(0, i) : i + 220].replace("\n", " ")
             page.wait_for_function(f"({COUNT_JS})() === 21", timeout=180000, polling=200)
             t_pic = time.perf_counter() - t0
+            page.wait_for_function(f"() => document.body.innerText.includes({NONLINEAR!r}) && !document.body.innerText.includes('shown meanwhile')",
+                                   timeout=180000, polling=200)  # fmt: skip
+            t_nonlinear = time.perf_counter() - t0
             browser.close()
-        return t_words, t_pic, words
+        return t_words, t_pic, t_nonlinear, words
     finally:
         proc.terminate()
         proc.wait(10)
@@ -90,10 +96,11 @@ def main() -> None:
         print(f"{'CLI simulate fig09 --model linear':<44} | {cold:>20.1f} | {cli(cache, '--model', 'linear'):>7.2f}", flush=True)
     if chromium and not args.no_browser:
         with tempfile.TemporaryDirectory() as cache:
-            w0, p0, words = designer(cache, chromium)
-            w1, p1, _ = designer(cache, chromium)
+            w0, p0, n0, words = designer(cache, chromium)
+            w1, p1, n1, _ = designer(cache, chromium)
         print(f"{'designer: URLs printed -> first words':<44} | {w0:>20.1f} | {w1:>7.1f}")
         print(f"{'designer: URLs printed -> first picture':<44} | {p0:>20.1f} | {p1:>7.1f}")
+        print(f"{'designer: URLs printed -> nonlinear picture':<44} | {n0:>20.1f} | {n1:>7.1f}")
         print(f"first words on a cold start: {words!r}")
 
 

@@ -40,15 +40,18 @@ def _measures() -> None:
 
 
 ITEMS: tuple[tuple[str, Callable[[], None]], ...] = (
-    *((f"{model} loop", _fly(model)) for model in reversed(LOOPS)),  # the nonlinear first: the designer's first picture
+    ("nonlinear loop", _fly("nonlinear")),  # the designer's first picture: the nonlinear loop and the measures
     ("flight measures", _measures),
+    *((f"{model} loop", _fly(model)) for model in LOOPS if model != "nonlinear"),
 )
 """What is compiled, in order: (name, what compiles it)."""
 
 
-def compile_all() -> Iterator[tuple[str, float]]:
-    """Compile (or load from the cache) each of ``ITEMS``; yields (name, seconds) as each is done."""
+def compile_all(names: tuple[str, ...] | None = None) -> Iterator[tuple[str, float]]:
+    """Compile (or load from the cache) each of ``ITEMS`` (those named in ``names``, if given); yields
+    (name, seconds) as each is done."""
     for name, go in ITEMS:
-        t0 = time.perf_counter()
-        go()
-        yield name, time.perf_counter() - t0
+        if names is None or name in names:
+            t0 = time.perf_counter()
+            go()
+            yield name, time.perf_counter() - t0

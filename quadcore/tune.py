@@ -37,6 +37,7 @@ LIMITS: dict[str, str] = {
 """The registry of limits a tuned design can meet → meaning."""
 
 BEYOND = 1.05  # the check past the answer
+_clock = time.perf_counter  # the searches' clock (a test stops a search at any trial through it)
 MIN_SCAN = 1.0 / 8.0  # the scan starts at this share of the design's own speed
 SCAN_STEP = math.sqrt(2.0)
 
@@ -137,7 +138,7 @@ def fastest_safe(
     progress : called with every trial as it is flown.
     """
     _check_search(max_saturation, tolerance, (1e-4, 0.04, "5 % check beyond"), time_limit)
-    t0 = time.perf_counter()
+    t0 = _clock()
     base = scenario.with_(model=Model.NONLINEAR)
     own = base.controller.pole_scale
     unit = base.controller.designed().fastest_rate / own  # the fastest pole at pole_scale 1
@@ -159,7 +160,7 @@ def fastest_safe(
         return trial
 
     def out_of_time() -> bool:
-        return time.perf_counter() - t0 > time_limit
+        return _clock() - t0 > time_limit
 
     def next_unsafe(scale: float) -> float | None:
         """The first unsafe scan speed above ``scale``; the largest allowed one if none (it may be
@@ -174,7 +175,7 @@ def fastest_safe(
     scan: list[Trial] = []
     s = max(own * MIN_SCAN, min(own, 1e-6))  # (a design slower than 1e-6 × its poles starts at its own speed)
     diverged_in_a_row = 0
-    while s <= top * (1 + 1e-12) and diverged_in_a_row < 2 and not out_of_time():
+    while s <= top * (1 + 1e-12) and diverged_in_a_row < 2 and not (scan and out_of_time()):  # (one trial at least: an answer)
         t = fly(s)
         scan.append(t)
         diverged_in_a_row = diverged_in_a_row + 1 if "diverged" in t.broken else 0
@@ -182,7 +183,7 @@ def fastest_safe(
     safe = [t for t in scan if t.safe]
     if not safe:
         slowest = scan[0]
-        return TuneResult(None, None, slowest.broken, slowest, tuple(cache.values()), not out_of_time(), time.perf_counter() - t0,
+        return TuneResult(None, None, slowest.broken, slowest, tuple(cache.values()), not out_of_time(), _clock() - t0,
                           f"no safe speed from pole_scale {slowest.pole_scale:.4g} up; at the slowest: {'; '.join(slowest.details)}")  # fmt: skip
     lo = safe[-1].pole_scale
     hi = next_unsafe(lo)
@@ -199,7 +200,7 @@ def fastest_safe(
             break
         if hi / lo > 1.0 + tolerance:
             converged = False
-            beyond = cache[min(hi, top)]
+            beyond = cache.get(min(hi, top))  # None: the scan stopped before it flew the top of the bracket
             break
         beyond = fly(lo * BEYOND)
         if not beyond.safe or out_of_time():
@@ -207,7 +208,7 @@ def fastest_safe(
         lo = beyond.pole_scale  # a safe stretch beyond the boundary: its top is further up
         hi = next_unsafe(lo)
     best = base.with_(controller=replace(base.controller, pole_scale=lo), model=scenario.model)
-    elapsed = time.perf_counter() - t0
+    elapsed = _clock() - t0
     if beyond is None or beyond.safe:
         binding: tuple[str, ...] = ("pole_limit",) if lo >= top else ()
         msg = (f"safe up to the largest allowed poles: pole_scale {lo:.4g}" if lo >= top else
@@ -321,7 +322,7 @@ def shortest_safe_change(
         raise InputError("index", f"must name a formation change, in [0, {len(changes) - 1}], got {index!r}" if changes
                          else "the design has no formation_changes to search")  # fmt: skip
     _check_search(max_saturation, tolerance, (1e-3, 0.05, "10 % check"), time_limit)
-    t0 = time.perf_counter()
+    t0 = _clock()
     base = scenario.with_(model=Model.NONLINEAR)
     change = changes[index]
     nxt = [c.at for c in changes[index + 1 :]] + ([base.landing.at] if base.landing is not None else [])
@@ -346,7 +347,7 @@ def shortest_safe_change(
         return trial
 
     def out_of_time() -> bool:
-        return time.perf_counter() - t0 > time_limit
+        return _clock() - t0 > time_limit
 
     d = min(MIN_CHANGE, longest)
     last_unsafe: float | None = None
@@ -365,7 +366,7 @@ def shortest_safe_change(
         worst = cache[max(cache)] if cache else None
         why = "; ".join(worst.details) if worst else "no trial flown"
         return ChangeSearch(index, None, None, worst.broken if worst else (), worst, tuple(cache.values()), window, longest,
-                            not out_of_time(), time.perf_counter() - t0,
+                            not out_of_time(), _clock() - t0,
                             f"no safe duration up to {longest:.3g} s (the longest before the next event); at the longest: {why}")  # fmt: skip
     hi = first_safe.duration
     lo = last_unsafe
@@ -390,7 +391,7 @@ def shortest_safe_change(
     if not converged:
         msg += f" (the search stopped after {time_limit:g} s, bracketed within {100 * (hi / lo - 1):.0f} %)" if lo else ""
     return ChangeSearch(index, hi, best, binding, shorter, tuple(cache.values()), window, longest, converged,
-                        time.perf_counter() - t0, msg)  # fmt: skip
+                        _clock() - t0, msg)  # fmt: skip
 
 
 __all__ = ["LIMITS", "Trial", "TuneResult", "fastest_safe", "judge", "ChangeTrial", "ChangeSearch", "shortest_safe_change", "judge_window"]

@@ -273,3 +273,13 @@ def test_downwash_and_the_ellipsoid_reach_the_json():
     assert any(w["code"] == "separation" and "above" in w["message"] for w in data["warnings"])
     plain = client.post("/api/simulate", json=SMALL).json()
     assert "wake_speeds" not in plain and plain["metrics"]["min_clearance"] is None
+
+
+def test_a_tune_at_the_smallest_time_limit_answers_with_what_it_found():
+    # once a 500 (a KeyError) when the limit stopped the scan before the top of its bracket;
+    # tests/test_controller_design.py stops the search at every trial in turn
+    body = json.loads((SCENARIOS / "designer_default.json").read_text())
+    r = client.post("/api/tune?time_limit=0.1", json=body)
+    assert r.status_code == 200, r.text
+    got = r.json()
+    assert got["message"] and (got["pole_scale"] is None or got["scenario"]["controller"]["pole_scale"] == got["pole_scale"])

@@ -273,6 +273,59 @@ def test_tune_reports_a_design_that_no_speed_makes_safe():
     assert r.pole_scale is None and r.scenario is None and "separation" in r.binding  # the thesis's Viviani meeting
 
 
+def _stopped_after(k):
+    """A clock for the searches that reads 0 s until k trials have been flown and an hour after,
+    and the progress callback that counts them: a search stopped by its time limit at trial k."""
+    flown = [0]
+
+    def clock():
+        return 0.0 if flown[0] < k else 3600.0
+
+    def progress(_trial):
+        flown[0] += 1
+
+    return clock, progress
+
+
+def test_a_tune_stopped_by_its_time_limit_at_any_trial_answers(monkeypatch):
+    # the search once failed (a KeyError, a 500 over the API) when the limit stopped its scan before it
+    # had flown the top of the bracket; here the limit strikes after each trial in turn
+    sc = Scenario.load(SCENARIOS / "designer_default.json")
+    full = fastest_safe(sc, time_limit=20.0)
+    assert full.converged and full.pole_scale is not None
+    import quadcore.tune as tune
+
+    for k in range(1, len(full.trials) + 1):
+        clock, progress = _stopped_after(k)
+        monkeypatch.setattr(tune, "_clock", clock)
+        r = fastest_safe(sc, time_limit=0.1, progress=progress)
+        assert len(r.trials) <= k + 1  # one more at most: the 5 % check of a bracket already closed
+        flown = {t.pole_scale: t for t in r.trials}
+        if r.pole_scale is not None:  # the answer is a flight the search found safe
+            assert flown[r.pole_scale].safe and r.scenario.controller.pole_scale == r.pole_scale
+        if k < len(full.trials) - 1:
+            assert not r.converged and ("ran out of time" in r.message or "stopped after" in r.message or r.pole_scale is None)
+        assert [t.pole_scale for t in r.trials][:k] == [t.pole_scale for t in full.trials][:k]  # the same search, cut short
+
+
+def test_a_change_search_stopped_by_its_time_limit_at_any_trial_answers(monkeypatch):
+    import quadcore.tune as tune
+    from quadcore.tune import shortest_safe_change
+
+    sc = Scenario.from_dict({"n_drones": 6, "duration": 10.0, "start": {"kind": "reference"},
+                             "formation_changes": [{"at": 2.0, "duration": 3.0, "formation": {"shape": "line", "spacing": 1.0}}]})  # fmt: skip
+    full = shortest_safe_change(sc, 0, time_limit=60.0)
+    assert full.duration is not None and len(full.trials) >= 3
+    for k in range(1, len(full.trials) + 1):
+        clock, progress = _stopped_after(k)
+        monkeypatch.setattr(tune, "_clock", clock)
+        r = shortest_safe_change(sc, 0, time_limit=0.1, progress=progress)
+        assert len(r.trials) <= k + 1
+        if r.duration is not None:
+            assert {t.duration: t for t in r.trials}[r.duration].safe
+        assert [t.duration for t in r.trials][:k] == [t.duration for t in full.trials][:k]
+
+
 def test_tune_over_the_api_and_the_cli(tmp_path):
     from fastapi.testclient import TestClient
 

@@ -246,7 +246,7 @@ def test_one_variant_per_flight_names_every_option_it_has():
 
 
 def test_the_product_compiles_one_loop_per_model_and_the_measures():
-    assert [name for name, _ in ITEMS] == ["nonlinear loop", "linear loop", "flight measures"]
+    assert [name for name, _ in ITEMS] == ["nonlinear loop", "flight measures", "linear loop"]
     assert len(ITEMS) <= 4
 
 

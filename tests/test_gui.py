@@ -186,24 +186,31 @@ def test_fields_without_a_control_survive_a_change(session):
 
 
 def test_first_start_says_what_it_waits_for_then_shows_the_flight(monkeypatch):
-    """While serve's warm-up still compiles the nonlinear loop, a new tab says so (the loop, about
-    how long, and that the design's options are switches inside it), then shows the nonlinear flight."""
+    """While serve's warm-up still compiles every loop, a new tab says so (the loop, about how long,
+    and that the design's options are switches inside it); once the linear loop and the measures are
+    ready it shows the linear flight, saying so, and the nonlinear flight when its loop is ready."""
     import threading as th
 
     from app import warmup
     from quadcore import Model
 
     monkeypatch.setattr(warmup, "_thread", th.current_thread())
-    monkeypatch.setattr(warmup, "_state", {"nonlinear loop": "preparing", "linear loop": "ready", "flight measures": "ready"})
-    monkeypatch.setattr(warmup, "_since", {"nonlinear loop": 0.0})
+    monkeypatch.setattr(warmup, "_state", {"nonlinear loop": "preparing", "linear loop": "preparing", "flight measures": "preparing"})
+    monkeypatch.setattr(warmup, "_since", {"nonlinear loop": 0.0, "linear loop": 0.0, "flight measures": 0.0})
     srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
     s = Session(srv, default_example())
     try:
         assert wait_until(lambda: "Preparing the nonlinear simulator" in s.status.content, 30), s.status.content
         assert "switched inside that one loop" in s.status.content and s.runs == 0
-        warmup._state["nonlinear loop"] = "ready"
+        warmup._state["linear loop"] = warmup._state["flight measures"] = "ready"
         assert wait_until(lambda: s.runs >= 1, 60), s.error
-        assert s.flight.result.model is Model.NONLINEAR and "Preparing" not in s.status.content
+        assert s.flight.result.model is Model.LINEAR and s.flight.scenario.model is Model.LINEAR
+        assert s.design().model is Model.NONLINEAR  # the design itself is not changed
+        assert "Linear model shown meanwhile" in s.status.content and "Preparing the nonlinear simulator" in s.status.content
+        assert "linear hover model" in s.status.content.split("\n\n")[1]  # the flight's own status names the model shown
+        warmup._state["nonlinear loop"] = "ready"
+        assert wait_until(lambda: s.runs >= 2, 60), s.error
+        assert s.flight.result.model is Model.NONLINEAR and "Preparing" not in s.status.content and "meanwhile" not in s.status.content
     finally:
         s.close()
         srv.stop()

@@ -60,9 +60,11 @@ class Outcome:
     other: Flight | None
     analysis: dict[str, Any]
     simulate_s: float
+    stand_in: str | None = None  # why the flight shown is the linear model's, not the design's (a first start)
 
 
 DRAWN = OutputOptions(include=frozenset({"rotors"}))  # rotor speeds: the drones show saturation when it happens
+STAND_IN_AFTER_S = 3.0  # s the nonlinear loop has been preparing before the linear flight is shown meanwhile (loading it from the cache takes ~1 s)
 CUSTOM = "(your design)"  # the preset list's entry for a design that is not a shipped file
 CHANGED = "(changed in the designer)"
 ELLIPSOID_UI = (0.05, 3.0, 0.05)  # m: the safety ellipsoid's sliders
@@ -377,11 +379,28 @@ class Session:
             self.status.content = (f"**Computing the flight…** {' '.join(waits)} {with_what} switched inside that one loop: "
                                    "nothing more is compiled for them.")  # fmt: skip
         ts = time.perf_counter()
+        def compiling() -> bool:  # the nonlinear loop compiles (a first start), not just loaded from the cache
+            return warmup.preparing_for(Model.NONLINEAR) > STAND_IN_AFTER_S
+
+        while (sc.model is Model.NONLINEAR and not warmup.ready(sc.model) and not (warmup.ready(Model.LINEAR) and compiling())
+               and not self._closed):  # fmt: skip
+            time.sleep(0.1)  # whichever is first: the nonlinear loop, or the linear one while the nonlinear compiles
+        if sc.model is Model.NONLINEAR and not warmup.ready(sc.model) and warmup.ready(Model.LINEAR):
+            # a first start: the linear flight at once, the nonlinear one as soon as its loop is compiled
+            why = warmup.describe(sc.model)
+            threading.Thread(target=self._when_compiled, daemon=True, name="designer-first-start").start()
+            flight = fly(sc.with_(model=Model.LINEAR), DRAWN)
+            return Outcome(flight, None, analysis_dict(sc), time.perf_counter() - ts, why)
         flight = fly(sc, DRAWN)
         other = None
         if job.show_other:
             other = fly(sc.with_(model=other_model))
         return Outcome(flight, other, analysis_dict(sc), time.perf_counter() - ts)
+
+    def _when_compiled(self) -> None:
+        """After the linear stand-in of a first start: fly the design again once its loop is ready."""
+        if warmup.wait(Model.NONLINEAR) and not self._closed:
+            self.changed()
 
     def _failed(self, job: Job, exc: BaseException) -> None:
         self._show_error(f"Simulation failed: {type(exc).__name__}: {exc}")
@@ -393,6 +412,9 @@ class Session:
             with self.target.atomic():
                 self.drawer.draw_flight(out.flight, out.other)
                 self._update_panels(out.flight, out.analysis)
+                if out.stand_in:  # said above the flight's own status: this is not yet the design's model
+                    self.status.content = (f"**Linear model shown meanwhile** — the design flies the nonlinear model. {out.stand_in} "
+                                           f"It replaces this flight when ready.\n\n{self.status.content}")  # fmt: skip
                 self._show_time()
         t_end = time.perf_counter()
         self.timing = Timing(simulate_ms=1e3 * out.simulate_s, send_ms=1e3 * (t_end - tsend), total_ms=1e3 * (t_end - job.started))
