@@ -51,16 +51,17 @@ def validation_error_response(exc: RequestValidationError) -> JSONResponse:
 
 
 def create_app(*, designer_url: str | None = None, engine: Engine | None = None,
-               sweep_seconds: float = sweeps.MAX_JOB_SECONDS) -> FastAPI:  # fmt: skip
+               sweep_seconds: float = sweeps.MAX_JOB_SECONDS, data_dir: str | None = None) -> FastAPI:  # fmt: skip
     """Build the app. ``designer_url`` is where the browser designer runs (for the home page);
     ``engine`` where sweeps run (None: an embedded Dask cluster, made on the first sweep);
-    ``sweep_seconds`` the wall time of one sweep job."""
-    jobs = sweeps.Jobs(engine, time_limit=sweep_seconds)
+    ``sweep_seconds`` the wall time of one sweep job; ``data_dir`` where sweep jobs are kept
+    (None: in memory only)."""
+    jobs = sweeps.Jobs(engine, time_limit=sweep_seconds, data_dir=data_dir)
 
     @asynccontextmanager
     async def lifespan(_app: FastAPI) -> AsyncIterator[None]:
         yield
-        jobs.shutdown()  # running sweeps are cancelled; jobs live in memory only
+        jobs.shutdown()  # running sweeps stop, interrupted (kept in the data folder: resumable)
 
     app = FastAPI(
         lifespan=lifespan,

@@ -170,19 +170,29 @@ class _Bar:
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
-    from quadcore.sweep import Engine, run_sweep
+    from quadcore.sweep import Engine, TableFile, run_sweep
 
     if args.out and not args.out.lower().endswith((".parquet", ".pq", ".csv", ".json")):
         raise InputError("--out", f"name a .parquet, .csv or .json file, got {args.out!r}")
+    if args.resume and not args.out:
+        raise InputError("--resume", "needs --out: the table whose designs are not flown again")
     sweep = _load_sweep(args.sweep)
+    out = TableFile(args.out, sweep, resume=args.resume) if args.out else None  # each block's rows written as it finishes
+    if out is not None and out.rows:
+        print(f"resuming: {len(out.rows)} of {sweep.n_designs} designs already in {args.out}", file=sys.stderr)
     engine = Engine(scheduler=args.scheduler, threads=args.threads)
     try:
-        table = run_sweep(sweep, engine=engine, progress=None if args.quiet else _Bar(), time_limit=args.time_limit)
+        table = run_sweep(sweep, engine=engine, progress=None if args.quiet else _Bar(), time_limit=args.time_limit,
+                          done_rows=list(out.rows) if out else (), on_rows=out.add if out else None)  # fmt: skip
+    except KeyboardInterrupt:
+        if out is not None:
+            print(f"\ninterrupted: {len(out.rows)} rows in {args.out}; go on with --resume", file=sys.stderr)
+        return 130
     finally:
         engine.close()
     print(summary.plain(summary.sweep_rows(table)))
-    if args.out:
-        table.write(args.out)
+    if out is not None:
+        out.finish(table)
         print(f"wrote {args.out} ({len(table.rows)} rows)")
     return 0 if table.status == "done" else 3
 
@@ -205,7 +215,7 @@ def cmd_serve(args: argparse.Namespace) -> int:
     from .launcher import serve
 
     serve(host=args.host, port=args.port, gui_port=args.gui_port, scenario=args.scenario, open_gui=not args.no_gui,
-          scheduler=args.scheduler, sweep_seconds=args.sweep_seconds)  # fmt: skip
+          scheduler=args.scheduler, sweep_seconds=args.sweep_seconds, data_dir=args.data_dir)  # fmt: skip
     return 0
 
 
@@ -268,6 +278,8 @@ def parser() -> argparse.ArgumentParser:
     w.add_argument("--scheduler", help=f"run on this Dask cluster (tcp://HOST:8786; default: ${SCHEDULER_ENV}, else an embedded one)")
     w.add_argument("--threads", type=int, help="the embedded cluster's worker threads (default: one per core)")
     w.add_argument("--time-limit", type=float, help="s; past it the sweep stops with the rows done (exit 3)")
+    w.add_argument("--resume", action="store_true", help="keep the rows already in --out and fly only the designs not in it "
+                   "(each row is written to --out as it finishes: a killed sweep goes on where it stopped)")  # fmt: skip
     w.add_argument("--quiet", action="store_true", help="no progress bar")
     w.set_defaults(fn=cmd_sweep)
     k = sub.add_parser("compile", help="compile every loop the product can fly, once per machine (numba's cache, or $NUMBA_CACHE_DIR)")
@@ -279,6 +291,8 @@ def parser() -> argparse.ArgumentParser:
     v.add_argument("--scenario", help="initial design (default: scenarios/designer_default.json, the thesis's 21-drone 3-D V with normal offsets)")
     v.add_argument("--no-gui", action="store_true", help="serve the REST API only")
     v.add_argument("--scheduler", help=f"run sweeps on this Dask cluster (tcp://HOST:8786; default: ${SCHEDULER_ENV}, else embedded)")
+    v.add_argument("--data-dir", help="where sweep jobs are kept across restarts (default: $FORMATION_DESIGNER_DATA, else "
+                   "~/.local/share/formation-designer)")  # fmt: skip
     v.add_argument("--sweep-seconds", type=float, default=MAX_JOB_SECONDS, help=f"s, wall time of one sweep job (default {MAX_JOB_SECONDS:g})")
     v.set_defaults(fn=cmd_serve)
     return ap

@@ -11,7 +11,7 @@ from quadcore.sweep import Engine
 
 from .api import create_app
 from .settings import DEFAULT_API_PORT, DEFAULT_GUI_PORT, DEFAULT_HOST
-from .sweeps import MAX_JOB_SECONDS
+from .sweeps import MAX_JOB_SECONDS, default_data_dir
 
 
 def _bound_socket(host: str, port: int) -> socket.socket:
@@ -26,7 +26,8 @@ def _bound_socket(host: str, port: int) -> socket.socket:
 
 def serve(*, host: str = DEFAULT_HOST, port: int = DEFAULT_API_PORT, gui_port: int = DEFAULT_GUI_PORT,
           scenario: str | None = None, open_gui: bool = True, scheduler: str | None = None,
-          sweep_seconds: float = MAX_JOB_SECONDS) -> None:  # fmt: skip
+          sweep_seconds: float = MAX_JOB_SECONDS, data_dir: str | None = None) -> None:  # fmt: skip
+    """``data_dir``: where sweep jobs are kept across restarts (None: ``sweeps.default_data_dir()``)."""
     sock = _bound_socket(host, port)
     engine = Engine(scheduler=scheduler)  # sweeps from the API and the designer share it (made on the first sweep)
     from . import warmup
@@ -41,7 +42,8 @@ def serve(*, host: str = DEFAULT_HOST, port: int = DEFAULT_API_PORT, gui_port: i
 
         designer = Designer.start(host=host, port=gui_port, scenario_path=scenario, engine=engine)
         designer_url = f"http://{shown}:{designer.port}/"
-    app = create_app(designer_url=designer_url, engine=engine, sweep_seconds=sweep_seconds)
+    data = str(data_dir or default_data_dir())
+    app = create_app(designer_url=designer_url, engine=engine, sweep_seconds=sweep_seconds, data_dir=data)
     print(f"formation-designer home:     http://{shown}:{api_port}/", flush=True)
     if designer_url:
         print(f"formation-designer designer: {designer_url}", flush=True)

@@ -306,8 +306,9 @@ class SweepJobOut(BaseModel):
     """A sweep job: its progress and, once finished, its table (GET with format=json)."""
 
     id: str = Field(description="the job's id: GET/DELETE /api/sweeps/{id}")
-    status: Literal["running", "done", "cancelled", "timed_out", "failed"] = Field(
-        description="done: every design flown; cancelled (DELETE) and timed_out keep the rows done")
+    status: Literal["running", "done", "cancelled", "timed_out", "failed", "interrupted"] = Field(
+        description="done: every design flown; cancelled (DELETE), timed_out and interrupted (the server stopped while it ran) "
+                    "keep the rows done; timed_out and interrupted jobs resume (POST /api/sweeps/{id}/resume)")
     done: int = Field(description="designs flown so far")
     total: int = Field(description="designs in the sweep")
     elapsed: float = Field(description="s since the job started (until it finished)")
@@ -316,4 +317,5 @@ class SweepJobOut(BaseModel):
     engine: str | None = Field(description="where it ran (embedded or the scheduler's address, workers and threads)")
     finished: bool = Field(description="no more rows will come")
     columns: list[str] | None = Field(None, description="the table's columns (once finished)")
-    rows: list[dict[str, Any]] | None = Field(None, description="one object per design, in design order (once finished); NaN as null")
+    rows: list[dict[str, Any]] | None = Field(None, description="one object per design, in design order (once finished: an "
+                                                                "interrupted job's rows so far); NaN as null")

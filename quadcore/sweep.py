@@ -502,6 +502,126 @@ class SweepTable:
             f.write(data)
 
 
+def _typed(path_kinds: dict[str, str], column: str, text: str) -> Any:
+    """A CSV cell read back as the row held it (the writer's ``repr`` of a float reads back exactly)."""
+    kind = path_kinds.get(column)
+    if column in INT_COLUMNS or kind == INTEGER:
+        return int(text)
+    if column in BOOL_COLUMNS or kind == BOOLEAN:
+        if text not in ("True", "False"):
+            raise ValueError(f"{text!r} is not True or False")
+        return text == "True"
+    if column in TEXT_COLUMNS or kind == CHOICE:
+        return text
+    return math.nan if text == "" else float(text)
+
+
+def read_rows(path: str, sweep: Sweep) -> list[dict[str, Any]]:
+    """The rows of ``sweep`` in a table file that :class:`TableFile` (or :meth:`SweepTable.write`)
+    wrote, as the sweep made them. A CSV's last line cut short by a kill is left out; a table of
+    another sweep (other columns, or a design's values not this sweep's) is refused, naming
+    ``--resume``."""
+    columns = SweepTable(sweep.paths, []).columns
+    kinds = {p: _kind(p) for p in sweep.paths}
+    low = path.lower()
+    try:
+        if low.endswith((".parquet", ".pq")):
+            import pyarrow.parquet as pq  # noqa: PLC0415
+
+            t = pq.read_table(path)
+            got, rows = t.column_names, t.to_pylist()
+            for r in rows:
+                for c in columns:
+                    if r.get(c) is None and c not in INT_COLUMNS and c not in TEXT_COLUMNS and c not in BOOL_COLUMNS:
+                        r[c] = math.nan
+        elif low.endswith(".json"):
+            import json  # noqa: PLC0415
+
+            with open(path, encoding="utf-8") as f:
+                data = json.load(f)
+            got = data["columns"]
+            rows = [{c: (math.nan if v is None else v) for c, v in r.items()} for r in data["rows"]]
+        else:
+            with open(path, encoding="utf-8", newline="") as f:
+                text = f.read()
+            if text and not text.endswith("\n"):  # the last line was being written when the sweep was killed
+                text = text[: text.rfind("\n") + 1]
+            lines = list(csv.reader(io.StringIO(text)))
+            got = lines[0] if lines else columns
+            rows = [{c: _typed(kinds, c, v) for c, v in zip(got, line, strict=True)} for line in lines[1:]]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise InputError("--resume", f"cannot read the rows of {path}: {exc}") from None
+    if list(got) != columns:
+        raise InputError("--resume", f"{path} holds another sweep's table: columns {list(got)}, this sweep's are {columns}")
+    table = designs(sweep)
+    for r in rows:
+        d = r["design"]
+        if not 0 <= d < sweep.n_designs or [r[p] for p in sweep.paths] != [_plain(p, v) for p, v in zip(sweep.paths, table[d], strict=True)]:
+            raise InputError("--resume", f"{path} holds another sweep's table: its design {d} is not this sweep's")
+    return rows
+
+
+class TableFile:
+    """A sweep's table at ``path`` (``.csv``, ``.parquet``/``.pq`` or ``.json``), written as its rows
+    finish, so that a sweep killed at any moment leaves every finished row, readable: a CSV gets
+    each block's rows appended and flushed to the disk; a Parquet or JSON table cannot be appended
+    to, so it is written whole into a temporary file beside it that then replaces it (a kill leaves
+    the last whole table). ``resume``: the rows already in the file are kept (:func:`read_rows`) and
+    their designs are not flown again; else the file starts empty."""
+
+    def __init__(self, path: str, sweep: Sweep, resume: bool = False) -> None:
+        self.path, self.sweep = path, sweep
+        self.csv = not path.lower().endswith((".parquet", ".pq", ".json"))
+        self.rows: list[dict[str, Any]] = read_rows(path, sweep) if resume and os.path.exists(path) else []
+        self.rows.sort(key=lambda r: r["design"])
+        if self.csv:  # the rows read back, whole lines only (a kill may have cut the last one)
+            self._replace(SweepTable(sweep.paths, self.rows).to_csv().encode())
+        else:
+            self._write()
+
+    def done(self) -> set[int]:
+        return {r["design"] for r in self.rows}
+
+    def add(self, rows: list[dict[str, Any]]) -> None:
+        """A finished block's rows, on the disk before this returns."""
+        self.rows.extend(rows)
+        if self.csv:
+            text = SweepTable(self.sweep.paths, rows).to_csv()
+            with open(self.path, "a", encoding="utf-8", newline="") as f:
+                f.write(text[text.index("\n") + 1 :])  # (without the header)
+                f.flush()
+                os.fsync(f.fileno())
+        else:
+            self.rows.sort(key=lambda r: r["design"])
+            self._write()
+
+    def _write(self, status: str = "running") -> None:
+        t = SweepTable(self.sweep.paths, self.rows, status, total=self.sweep.n_designs)
+        if self.path.lower().endswith(".json"):
+            import json  # noqa: PLC0415
+
+            data = json.dumps({"columns": t.columns, "rows": t.records(), "status": t.status}, allow_nan=False).encode()
+        else:
+            data = t.to_parquet()
+        self._replace(data)
+
+    def _replace(self, data: bytes) -> None:
+        tmp = f"{self.path}.{os.getpid()}.tmp"
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, self.path)
+
+    def finish(self, table: SweepTable) -> None:
+        """The whole table in design order, with its status (``done``, ``cancelled``, ``timed_out``)."""
+        self.rows = list(table.rows)
+        if self.csv:
+            self._replace(table.to_csv().encode())
+        else:
+            self._write(table.status)
+
+
 # --- the engine ------------------------------------------------------------------------------------
 @dataclass
 class Progress:
@@ -584,6 +704,18 @@ def chunks(sweep: Sweep, threads: int) -> list[tuple[int, int]]:
     return [(a, min(n, a + size)) for a in range(0, n, size)]
 
 
+def _runs(flags: list[bool]) -> list[tuple[int, int]]:
+    """The [start, stop) runs of True in ``flags``."""
+    out, start = [], None
+    for k, f in enumerate([*flags, False]):
+        if f and start is None:
+            start = k
+        elif not f and start is not None:
+            out.append((start, k))
+            start = None
+    return out
+
+
 def run_sweep(
     sweep: Sweep,
     *,
@@ -592,6 +724,8 @@ def run_sweep(
     cancel: threading.Event | None = None,
     time_limit: float | None = None,
     nice: int = 0,
+    done_rows: Sequence[dict[str, Any]] = (),
+    on_rows: Callable[[list[dict[str, Any]]], None] | None = None,
 ) -> SweepTable:
     """Fly every design of ``sweep`` on ``engine`` (None: an embedded cluster made for this call
     and closed after it) and return the table, rows in design order.
@@ -599,7 +733,9 @@ def run_sweep(
     Work goes out in blocks of designs (:func:`chunks`); a worker that dies loses nothing, since
     the scheduler gives its blocks to another. ``cancel`` (set from any thread) or ``time_limit``
     (s) stops the sweep: blocks not started are cancelled, the table holds the rows done and says
-    ``cancelled`` / ``timed_out``.
+    ``cancelled`` / ``timed_out``. ``done_rows``: rows flown before (a resumed sweep): their
+    designs are not flown again, and the table holds them. ``on_rows``: called with each block's
+    rows as it finishes (in this thread), to keep them (:class:`TableFile`).
     """
     from distributed import as_completed  # noqa: PLC0415
 
@@ -610,12 +746,15 @@ def run_sweep(
         client = eng.client()
         table = designs(sweep)
         blocks = chunks(sweep, eng.threads_total())
+        skip = {r["design"] for r in done_rows}
+        if skip:  # the blocks' designs not flown yet, each block split into its runs of them
+            blocks = [(a + k0, a + k1) for a, b in blocks for k0, k1 in _runs([d not in skip for d in range(a, b)])]
         base = sweep.base.to_dict()
         futures = [client.submit(fly_rows, base, sweep.paths, table[a:b].tolist(), a, sweep.max_saturation, nice, pure=False)
                    for a, b in blocks]  # fmt: skip
         index = {f.key: i for i, f in enumerate(futures)}
         got: dict[int, list[dict[str, Any]]] = {}
-        done = 0
+        done = len(skip)
         status = "done"
         ac = as_completed(futures, loop=client.loop)
         while len(got) < len(futures):
@@ -634,14 +773,16 @@ def run_sweep(
                 rows = f.result()  # a block's own error (a bug, not bad input) ends the sweep with it
                 got[index[f.key]] = rows
                 done += len(rows)
+                if on_rows is not None:
+                    on_rows(rows)
             if progress is not None:
                 progress(Progress(done, sweep.n_designs, time.perf_counter() - t0))
-        rows = [r for i in sorted(got) for r in got[i]]
+        rows = sorted([*done_rows, *(r for i in sorted(got) for r in got[i])], key=lambda r: r["design"])
         return SweepTable(sweep.paths, rows, status, time.perf_counter() - t0, eng.describe(), sweep.n_designs)
     finally:
         if own:
             eng.close()
 
 
-__all__ = ["COLUMNS", "sweepable", "Engine", "MAX_DRONE_SAMPLES", "MAX_FLIGHTS", "Progress", "Sweep", "SweepTable", "Vary", "design_scenario",
-           "designs", "fly_rows", "run_sweep"]  # fmt: skip
+__all__ = ["COLUMNS", "sweepable", "Engine", "MAX_DRONE_SAMPLES", "MAX_FLIGHTS", "Progress", "Sweep", "SweepTable", "TableFile", "Vary",
+           "design_scenario", "designs", "fly_rows", "read_rows", "run_sweep"]  # fmt: skip

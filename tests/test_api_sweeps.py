@@ -110,3 +110,72 @@ def test_the_base_may_be_a_shipped_scenarios_name(client):
     assert state["rows"] == run_sweep(fig14).records()
     bad = client.post("/api/sweeps", json={**spec, "base": "fig99"})
     assert bad.status_code == 422 and bad.json()["detail"][0]["field"] == "base"
+
+
+# --- a server restarted under a running sweep --------------------------------------------------------
+def _serve(data_dir):
+    """A real ``serve`` (uvicorn, no designer) keeping its jobs in ``data_dir``: (process, base URL)."""
+    import re
+    import subprocess
+    import sys
+    import threading
+
+    from conftest import ROOT
+
+    proc = subprocess.Popen([sys.executable, "-m", "app.cli", "serve", "--port", "0", "--no-gui", "--data-dir", str(data_dir)],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)  # fmt: skip
+    url, deadline = None, time.time() + 60
+    while url is None and time.time() < deadline:
+        m = re.search(r"home:\s+(http://\S+)/", proc.stdout.readline())
+        url = m.group(1) if m else None
+    assert url, "server did not start"
+    threading.Thread(target=proc.stdout.read, daemon=True).start()
+    return proc, url
+
+
+def _http(method, url, body=None):
+    import urllib.error
+    import urllib.request
+
+    req = urllib.request.Request(url, method=method, data=None if body is None else json.dumps(body).encode(),
+                                 headers={"Content-Type": "application/json"})  # fmt: skip
+    try:
+        with urllib.request.urlopen(req, timeout=30) as r:
+            return r.status, json.loads(r.read())
+    except urllib.error.HTTPError as e:
+        return e.code, json.loads(e.read())
+
+
+@pytest.mark.parametrize("how", ["SIGKILL", "SIGTERM"])
+def test_a_server_restarted_under_a_running_sweep_keeps_its_rows_and_resumes_it(tmp_path, how):
+    import signal
+
+    n = 200  # ≈ 3 s of flights on two cores: a SIGTERM's graceful stop (2 s) comes before the end
+    spec = {"base": FIG14, "vary": [{"path": "formation.spacing", "min": 0.3, "max": 1.2, "count": 20},
+                                    {"path": "controller.pole_scale", "min": 0.6, "max": 1.4, "count": 10}]}  # fmt: skip
+    proc, url = _serve(tmp_path)
+    try:
+        status, job = _http("POST", f"{url}/api/sweeps", spec)
+        assert status == 202, job
+        jid = job["id"]
+        assert wait_until(lambda: _http("GET", f"{url}/api/sweeps/{jid}")[1]["done"] >= 10, 240)
+        seen = _http("GET", f"{url}/api/sweeps/{jid}")[1]["done"]
+        proc.send_signal(getattr(signal, how))
+    finally:
+        proc.wait(30)
+    proc, url = _serve(tmp_path)
+    try:
+        status, got = _http("GET", f"{url}/api/sweeps/{jid}")
+        assert status == 200 and got["status"] == "interrupted" and got["finished"], got
+        assert seen <= got["done"] < n and len(got["rows"]) == got["done"]  # every row it had reported, and more if they finished
+        assert [r["design"] for r in got["rows"]] == sorted({r["design"] for r in got["rows"]})
+        status, again = _http("POST", f"{url}/api/sweeps/{jid}/resume")
+        assert status == 202 and again["status"] == "running"
+        assert _http("POST", f"{url}/api/sweeps/{jid}/resume")[0] == 409  # running: not twice
+        assert wait_until(lambda: _http("GET", f"{url}/api/sweeps/{jid}")[1]["finished"], 240)
+        final = _http("GET", f"{url}/api/sweeps/{jid}")[1]
+    finally:
+        proc.terminate()
+        proc.wait(30)
+    assert final["status"] == "done" and final["done"] == n
+    assert final["rows"] == run_sweep(Sweep.from_dict(spec)).records()  # the rows of a sweep never interrupted, none twice

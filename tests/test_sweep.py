@@ -403,3 +403,76 @@ def test_blocks_cover_every_design_once_and_keep_to_their_size():
             per_design = sw.drone_samples() / sw.n_designs
             assert all((b - a) * per_design <= max(CHUNK_DRONE_SAMPLES, per_design) for a, b in blocks)
             assert len(blocks) >= min(sw.n_designs, TASKS_PER_THREAD * threads)  # the load evens out
+
+
+# --- long sweeps survive being killed -------------------------------------------------------------
+def _rows_in(path):
+    """The rows a table file holds now (0 while it does not exist or is replaced)."""
+    try:
+        return len(pd.read_parquet(path)) if str(path).endswith(".parquet") else max(0, len(path.read_text().splitlines()) - 1)
+    except (OSError, ValueError):
+        return 0
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".parquet"])
+def test_a_cli_sweep_killed_at_a_random_row_resumes_to_the_uninterrupted_table(tmp_path, suffix):
+    import random
+
+    base = {**FIG14, "duration": 20.0}
+    spec = {"base": base, "vary": [{"path": "formation.spacing", "min": 0.3, "max": 1.2, "count": 12},
+                                   {"path": "controller.pole_scale", "min": 0.6, "max": 1.4, "count": 5}]}  # fmt: skip
+    (tmp_path / "s.json").write_text(json.dumps(spec))
+    whole, cut = tmp_path / f"whole{suffix}", tmp_path / f"cut{suffix}"
+    args = [*CLI, "sweep", str(tmp_path / "s.json"), "--quiet", "--threads", "2"]
+    p = subprocess.run([*args, "--out", str(whole)], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    n = 60
+    target = random.Random().randint(1, n - 15)  # a random row (the last blocks may finish together)
+    proc = subprocess.Popen([*args, "--out", str(cut)], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        assert wait_until(lambda: _rows_in(cut) >= target or proc.poll() is not None, 240)
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait(30)
+    had = _rows_in(cut)
+    assert proc.returncode == -signal.SIGKILL and target <= had < n, (target, had)  # killed mid-sweep
+    p = subprocess.run([*args, "--out", str(cut), "--resume"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 0, p.stderr
+    assert f"resuming: {had} of {n} designs already in" in p.stderr
+    read = (lambda f: pd.read_parquet(f)) if suffix == ".parquet" else (lambda f: pd.read_csv(f, keep_default_na=False, na_values=[""]))
+    a, b = read(whole), read(cut)
+    assert b["design"].tolist() == list(range(n))  # every design once, in order
+    pd.testing.assert_frame_equal(a, b)  # the same rows, bit for bit
+
+
+def test_a_csv_line_cut_short_by_a_kill_is_flown_again(engine, tmp_path):
+    from quadcore.sweep import TableFile, read_rows
+
+    sweep = Sweep.from_dict({"base": SHORT, "vary": [{"path": "formation.spacing", "values": [0.4, 0.6, 0.8, 1.0]}]})
+    whole = run_sweep(sweep, engine=engine)
+    path = tmp_path / "t.csv"
+    text = whole.to_csv()
+    path.write_text(text[: text.rindex("\n", 0, len(text) - 1) + 9])  # three rows and a few bytes of the fourth
+    kept = read_rows(str(path), sweep)
+    assert [r["design"] for r in kept] == [0, 1, 2]
+    out = TableFile(str(path), sweep, resume=True)
+    t = run_sweep(sweep, engine=engine, done_rows=list(out.rows), on_rows=out.add)
+    out.finish(t)
+    assert path.read_text() == text  # whole again, the fourth row flown once
+    assert all(same(x[c], y[c]) for x, y in zip(read_rows(str(path), sweep), whole.rows, strict=True) for c in whole.columns)
+
+
+def test_resume_refuses_another_sweeps_table_naming_the_flag(engine, tmp_path):
+    from quadcore.sweep import TableFile
+
+    a = Sweep.from_dict({"base": SHORT, "vary": [{"path": "formation.spacing", "values": [0.4, 0.6]}]})
+    b = Sweep.from_dict({"base": SHORT, "vary": [{"path": "formation.spacing", "values": [0.5, 0.7]}]})
+    c = Sweep.from_dict({"base": SHORT, "vary": [{"path": "controller.pole_scale", "values": [1.0, 1.2]}]})
+    path = tmp_path / "t.csv"
+    run_sweep(a, engine=engine).write(str(path))
+    with pytest.raises(InputError) as e:
+        TableFile(str(path), b, resume=True)
+    assert e.value.field == "--resume" and "design 0 is not this sweep's" in e.value.message
+    with pytest.raises(InputError) as e:
+        TableFile(str(path), c, resume=True)
+    assert e.value.field == "--resume" and "columns" in e.value.message

@@ -46,8 +46,10 @@ async def start(request: Request) -> Any:
     """Fly every design of the sweep in the background (Dask: embedded, or the cluster ``serve
     --scheduler`` names). Answers at once with the job; poll ``GET /api/sweeps/{id}``. Bounded:
     at most 100,000 designs, a drone-sample budget, a few jobs at once and a wall time per job
-    (``/api/catalog`` → ``sweeps``). Jobs live in the server's memory: when it stops, running
-    jobs are cancelled and every job is gone."""
+    (``/api/catalog`` → ``sweeps``). A server with a data folder (``serve --data-dir``, by
+    default ``~/.local/share/formation-designer``) keeps each job and its rows there as they
+    finish: after a restart (or a crash) a job that was running is ``interrupted`` with every row
+    it had, and ``POST /api/sweeps/{id}/resume`` flies the rest."""
     sweep = sweeps.parse(await read_json(request, "sweep"))
     try:
         job = _jobs(request).submit(sweep)
@@ -82,6 +84,22 @@ def get(request: Request, job_id: str,
         return Response(table.to_csv(), media_type="text/csv", headers={"Content-Disposition": f'attachment; filename="{name}.csv"'})
     return Response(table.to_parquet(), media_type="application/vnd.apache.parquet",
                     headers={"Content-Disposition": f'attachment; filename="{name}.parquet"'})  # fmt: skip
+
+
+@router.post("/sweeps/{job_id}/resume", status_code=202, summary="Resume an interrupted or timed-out sweep", response_model=SweepJobOut,
+             responses={**NOT_FOUND, **BUSY, 409: {"model": ErrorResponse, "description": "the job is not interrupted or timed_out"}})  # fmt: skip
+def resume(request: Request, job_id: str) -> Any:
+    """Fly the designs the job has not flown (its rows are kept), in the background as a new
+    job is; poll ``GET /api/sweeps/{id}``."""
+    try:
+        job = _jobs(request).resume(job_id)
+    except KeyError:
+        return _error(404, "job_id", f"no sweep job {job_id!r}")
+    except sweeps.Busy as exc:
+        return _error(429, "sweep", str(exc))
+    except sweeps.NotResumable as exc:
+        return _error(409, "job_id", str(exc))
+    return JSONResponse(status_code=202, content=job.state())
 
 
 @router.delete("/sweeps/{job_id}", summary="Cancel a sweep", response_model=SweepJobOut, responses=NOT_FOUND)
