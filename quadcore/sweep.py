@@ -563,63 +563,74 @@ def read_rows(path: str, sweep: Sweep) -> list[dict[str, Any]]:
 
 class TableFile:
     """A sweep's table at ``path`` (``.csv``, ``.parquet``/``.pq`` or ``.json``), written as its rows
-    finish, so that a sweep killed at any moment leaves every finished row, readable: a CSV gets
-    each block's rows appended and flushed to the disk; a Parquet or JSON table cannot be appended
-    to, so it is written whole into a temporary file beside it that then replaces it (a kill leaves
-    the last whole table). ``resume``: the rows already in the file are kept (:func:`read_rows`) and
-    their designs are not flown again; else the file starts empty."""
+    finish, so that a sweep killed at any moment leaves every finished row, readable.
+
+    A CSV gets each block's rows appended and flushed to the disk. A Parquet or JSON table cannot
+    be appended to: it is written whole into a temporary file beside it that then replaces it (a
+    kill leaves the last whole table), at most as often as keeps that writing under a tenth of
+    the time (a 100,000-row Parquet table takes 0.2 s to write); the blocks' rows in between go
+    to a journal beside it, ``<path>.rows.csv``, appended like a CSV and removed once the table
+    holds them. ``resume``: the rows already in the table (and its journal) are kept
+    (:func:`read_rows`) and their designs are not flown again; else the table starts empty."""
+
+    SHARE = 0.1  # of the time, at most, spent writing a whole Parquet or JSON table
 
     def __init__(self, path: str, sweep: Sweep, resume: bool = False) -> None:
         self.path, self.sweep = path, sweep
         self.csv = not path.lower().endswith((".parquet", ".pq", ".json"))
-        self.rows: list[dict[str, Any]] = read_rows(path, sweep) if resume and os.path.exists(path) else []
-        self.rows.sort(key=lambda r: r["design"])
-        if self.csv:  # the rows read back, whole lines only (a kill may have cut the last one)
-            self._replace(SweepTable(sweep.paths, self.rows).to_csv().encode())
-        else:
-            self._write()
+        self.journal = None if self.csv else f"{path}.rows.csv"
+        rows: dict[int, dict[str, Any]] = {}
+        for f in (path, self.journal) if resume else ():
+            if f is not None and os.path.exists(f):
+                rows.update((r["design"], r) for r in read_rows(f, sweep))
+        self.rows = [rows[d] for d in sorted(rows)]
+        self._last_end, self._last_took = 0.0, 0.0
+        self._write()  # the rows read back, whole lines only (a kill may have cut a CSV's last one)
 
     def done(self) -> set[int]:
         return {r["design"] for r in self.rows}
 
     def add(self, rows: list[dict[str, Any]]) -> None:
-        """A finished block's rows, on the disk before this returns."""
+        """A finished block's rows, on the disk (in the table or its journal) before this returns."""
         self.rows.extend(rows)
-        if self.csv:
-            text = SweepTable(self.sweep.paths, rows).to_csv()
-            with open(self.path, "a", encoding="utf-8", newline="") as f:
-                f.write(text[text.index("\n") + 1 :])  # (without the header)
-                f.flush()
-                os.fsync(f.fileno())
-        else:
+        if not self.csv and time.perf_counter() - self._last_end >= self._last_took * (1 - self.SHARE) / self.SHARE:
             self.rows.sort(key=lambda r: r["design"])
             self._write()
+            return
+        target = self.path if self.csv else self.journal
+        text = SweepTable(self.sweep.paths, rows).to_csv()
+        fresh = not os.path.exists(target)
+        with open(target, "a", encoding="utf-8", newline="") as f:
+            f.write(text if fresh else text[text.index("\n") + 1 :])  # (the header once)
+            f.flush()
+            os.fsync(f.fileno())
+
+    def finish(self, table: SweepTable) -> None:
+        """The whole table in design order, with its status (``done``, ``cancelled``, ``timed_out``)."""
+        self.rows = list(table.rows)
+        self._write(table.status)
 
     def _write(self, status: str = "running") -> None:
+        t0 = time.perf_counter()
         t = SweepTable(self.sweep.paths, self.rows, status, total=self.sweep.n_designs)
-        if self.path.lower().endswith(".json"):
+        if self.csv:
+            data = t.to_csv().encode()
+        elif self.path.lower().endswith(".json"):
             import json  # noqa: PLC0415
 
             data = json.dumps({"columns": t.columns, "rows": t.records(), "status": t.status}, allow_nan=False).encode()
         else:
             data = t.to_parquet()
-        self._replace(data)
-
-    def _replace(self, data: bytes) -> None:
         tmp = f"{self.path}.{os.getpid()}.tmp"
         with open(tmp, "wb") as f:
             f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, self.path)
-
-    def finish(self, table: SweepTable) -> None:
-        """The whole table in design order, with its status (``done``, ``cancelled``, ``timed_out``)."""
-        self.rows = list(table.rows)
-        if self.csv:
-            self._replace(table.to_csv().encode())
-        else:
-            self._write(table.status)
+        if self.journal is not None and os.path.exists(self.journal):
+            os.remove(self.journal)  # the table holds its rows now
+        self._last_end = time.perf_counter()
+        self._last_took = self._last_end - t0
 
 
 # --- the engine ------------------------------------------------------------------------------------

@@ -407,11 +407,14 @@ def test_blocks_cover_every_design_once_and_keep_to_their_size():
 
 # --- long sweeps survive being killed -------------------------------------------------------------
 def _rows_in(path):
-    """The rows a table file holds now (0 while it does not exist or is replaced)."""
-    try:
-        return len(pd.read_parquet(path)) if str(path).endswith(".parquet") else max(0, len(path.read_text().splitlines()) - 1)
-    except (OSError, ValueError):
-        return 0
+    """The designs a table file (and a Parquet table's journal beside it) holds now."""
+    designs = set()
+    for f, read in ((path, pd.read_parquet if str(path).endswith(".parquet") else pd.read_csv), (f"{path}.rows.csv", pd.read_csv)):
+        try:
+            designs |= set(read(f)["design"].tolist())
+        except (OSError, ValueError, KeyError):  # not there (yet), or being replaced
+            pass
+    return len(designs)
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".parquet"])
@@ -443,6 +446,7 @@ def test_a_cli_sweep_killed_at_a_random_row_resumes_to_the_uninterrupted_table(t
     a, b = read(whole), read(cut)
     assert b["design"].tolist() == list(range(n))  # every design once, in order
     pd.testing.assert_frame_equal(a, b)  # the same rows, bit for bit
+    assert not (tmp_path / f"cut{suffix}.rows.csv").exists()  # the journal goes once the table holds its rows
 
 
 def test_a_csv_line_cut_short_by_a_kill_is_flown_again(engine, tmp_path):
@@ -476,3 +480,19 @@ def test_resume_refuses_another_sweeps_table_naming_the_flag(engine, tmp_path):
     with pytest.raises(InputError) as e:
         TableFile(str(path), c, resume=True)
     assert e.value.field == "--resume" and "columns" in e.value.message
+
+
+def test_a_parquet_tables_journal_holds_the_rows_between_its_writes(engine, tmp_path, monkeypatch):
+    from quadcore.sweep import TableFile, read_rows
+
+    sweep = Sweep.from_dict({"base": SHORT, "vary": [{"path": "formation.spacing", "values": [0.4, 0.6, 0.8, 1.0]}]})
+    whole = run_sweep(sweep, engine=engine)
+    path = tmp_path / "t.parquet"
+    out = TableFile(str(path), sweep)
+    monkeypatch.setattr(TableFile, "SHARE", 1e-9)  # writing the table now "costs" too much: the journal takes the rows
+    out.add(whole.rows[:1])
+    out.add(whole.rows[1:3])
+    assert len(pd.read_parquet(path)) == 0 and len(pd.read_csv(f"{path}.rows.csv")) == 3  # (a kill here keeps all three)
+    again = TableFile(str(path), sweep, resume=True)  # the table and its journal, read back, the journal folded in
+    assert [r["design"] for r in again.rows] == [0, 1, 2] and not (tmp_path / "t.parquet.rows.csv").exists()
+    assert all(same(x[c], y[c]) for x, y in zip(read_rows(str(path), sweep), whole.rows[:3], strict=True) for c in whole.columns)
