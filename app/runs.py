@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import dataclasses
 import threading
-from collections.abc import Iterator
+import time
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
@@ -90,11 +92,38 @@ def fly(sc: Scenario, opts: OutputOptions = OutputOptions()) -> Flight:
 MAX_TUNE_SECONDS = 10.0  # a tune request's search time (the search returns its best when it runs out)
 
 
-def tune(sc: Scenario, *, max_saturation: float, time_limit: float, progress=None) -> TuneResult:
-    """The fastest safe design of a (budget-checked) scenario, holding one run slot throughout. Blocking."""
-    check_budget(sc)
+@contextmanager
+def _search_slot(sc: Scenario, time_limit: float) -> Iterator[Callable[[Any], Any]]:
+    """A run slot for a search of ``time_limit`` s (at most MAX_TUNE_SECONDS) that counts the wait
+    for it (the warm-up's compile on a first start, other requests' runs): yields ``search``,
+    which takes the time left (at least MIN_SEARCH_S: one trial) and returns the search's answer,
+    saying how long it waited."""
+    t0 = time.perf_counter()
     with _run_slot(sc):
-        return fastest_safe(sc, max_saturation=max_saturation, time_limit=min(time_limit, MAX_TUNE_SECONDS), progress=progress)
+        waited = time.perf_counter() - t0
+        left = max(MIN_SEARCH_S, min(time_limit, MAX_TUNE_SECONDS) - waited)
+
+        def search(fn: Any) -> Any:
+            r = fn(left)
+            if waited < WAIT_SAID_S:
+                return r
+            return dataclasses.replace(r, elapsed=r.elapsed + waited, converged=r.converged and waited + r.elapsed <= time_limit,
+                                       message=f"{r.message} (after {waited:.1f} s waiting for the simulator: a first start "
+                                               f"compiles it, or other requests held every run slot)")  # fmt: skip
+
+        yield search
+
+
+MIN_SEARCH_S = 0.1  # s a search has at least after its wait: its first trial
+WAIT_SAID_S = 0.5  # s of waiting for a slot that a search's answer mentions
+
+
+def tune(sc: Scenario, *, max_saturation: float, time_limit: float, progress=None) -> TuneResult:
+    """The fastest safe design of a (budget-checked) scenario, holding one run slot throughout; the
+    wait for the slot counts against ``time_limit``. Blocking."""
+    check_budget(sc)
+    with _search_slot(sc, time_limit) as search:
+        return search(lambda left: fastest_safe(sc, max_saturation=max_saturation, time_limit=left, progress=progress))
 
 
 def tune_dict(r: TuneResult) -> dict[str, Any]:
@@ -115,9 +144,8 @@ def tune_dict(r: TuneResult) -> dict[str, Any]:
 def change_search(sc: Scenario, index: int, *, max_saturation: float, time_limit: float, progress=None) -> ChangeSearch:
     """The shortest safe duration of a (budget-checked) scenario's formation change, holding one run slot. Blocking."""
     check_budget(sc)
-    with _run_slot(sc):
-        return shortest_safe_change(sc, index, max_saturation=max_saturation, time_limit=min(time_limit, MAX_TUNE_SECONDS),
-                                    progress=progress)  # fmt: skip
+    with _search_slot(sc, time_limit) as search:
+        return search(lambda left: shortest_safe_change(sc, index, max_saturation=max_saturation, time_limit=left, progress=progress))
 
 
 def change_dict(r: ChangeSearch) -> dict[str, Any]:

@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError
-from .fields import BOOLEAN, CHOICE, CUSTOM, INTEGER, NUMBER, build, declare, dump, json_schema, set_path, validate
+from .fields import BOOLEAN, CHOICE, CUSTOM, INTEGER, NUMBER, build, declare, defaults, dump, json_schema, set_path, validate
 from .flight import Flight, run
 from .scenario import Leaf, Scenario, leaf_fields
 from .simulate import Workspace, flights_in_this_thread
@@ -150,7 +150,38 @@ def _parse_base(value: Any, where: str) -> Scenario:
 
 
 def _vary_schema() -> dict[str, Any]:
-    return {"type": "array", "items": json_schema(Vary), "minItems": 1, "maxItems": MAX_VARY}
+    """A vary entry's schema with the rules JSON Schema can say that a test generator can also
+    follow: by the kind of field the path names, values of its type (a number's values are
+    numbers, an integer's integers, a switch's true or false, a choice's strings), or for a number min and max (min > 0
+    on a log scale), not both; a switch or choice gives values. Each value's own range or choice,
+    min ≤ max and a track's own parameters are listed in the sweep's description (a branch per
+    path would say the ranges too, but more than ~30 branches are past what schemathesis's
+    generator takes)."""
+    item = json_schema(Vary)
+    unset = {"type": "null"}  # absent, or null
+    leaves = _leaves()
+
+    def named(kinds: tuple[str, ...]) -> dict[str, Any]:
+        paths = sorted(p for p, leaf in leaves.items() if leaf.spec.kind in kinds)
+        out: dict[str, Any] = {"required": ["path"], "properties": {"path": {"enum": paths}}}
+        return {"anyOf": [out, {"not": {"required": ["path"]}}]} if defaults(Vary)["path"] in paths else out
+
+    def values(item_schema: dict[str, Any]) -> dict[str, Any]:
+        return {"type": "array", "items": item_schema, "minItems": 1, "maxItems": MAX_FLIGHTS}
+
+    def numbers(kind: str) -> dict[str, Any]:
+        return {"anyOf": [{"required": ["values"], "properties": {"values": values({"type": kind}), "min": unset, "max": unset}},
+                          {"required": ["min", "max"], "properties": {"values": unset, "min": {"type": "number"}, "max": {"type": "number"}}}]}  # fmt: skip
+
+    item["allOf"] = [
+        {"if": named((NUMBER,)), "then": numbers(NUMBER)},
+        {"if": named((INTEGER,)), "then": numbers(INTEGER)},
+        {"if": named((BOOLEAN,)), "then": {"required": ["values"], "properties": {"values": values({"type": "boolean"}), "min": unset, "max": unset}}},
+        {"if": named((CHOICE,)), "then": {"required": ["values"], "properties": {"values": values({"type": "string"}), "min": unset, "max": unset}}},
+        {"if": {"required": ["scale"], "properties": {"scale": {"const": "log"}}},
+         "then": {"properties": {"min": {"anyOf": [{"type": "number", "exclusiveMinimum": 0}, unset]}}}},
+    ]  # fmt: skip
+    return {"type": "array", "items": item, "minItems": 1, "maxItems": MAX_VARY}
 
 
 @dataclass(frozen=True)
@@ -168,7 +199,8 @@ class Sweep:
 
     CROSS_RULES = (
         "vary[i].path names a number, choice or switch of a scenario (for a track parameter, one the base's track has); each once",
-        "each vary entry gives values, or for a number min and max (min ≤ max; min > 0 on a log scale), inside the field's range",
+        "each vary entry gives values, or for a number min and max (min ≤ max; min > 0 on a log scale), inside the field's range "
+        "or choices (GET /api/catalog → sweeps.paths: each path's type, range or choices)",
         f"at most {MAX_FLIGHTS:,} designs and {MAX_DRONE_SAMPLES:.0e} drone-samples (drones × samples) in all",
     )
 

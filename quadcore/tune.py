@@ -202,6 +202,10 @@ def fastest_safe(
             converged = False
             beyond = cache.get(min(hi, top))  # None: the scan stopped before it flew the top of the bracket
             break
+        if out_of_time():  # the 5 % check is a trial more, not flown past the limit: what broke at the bracket's top says it
+            converged = False
+            beyond = cache.get(min(hi, top))
+            break
         beyond = fly(lo * BEYOND)
         if not beyond.safe or out_of_time():
             break
@@ -377,7 +381,8 @@ def shortest_safe_change(
         else:
             lo = mid
     converged = lo is None or hi / lo <= 1.0 + tolerance
-    shorter = fly(hi * SHORTER) if hi * SHORTER >= MIN_CHANGE else None
+    checked = hi * SHORTER >= MIN_CHANGE
+    shorter = fly(hi * SHORTER) if checked and not out_of_time() else None  # (a trial more: not flown past the limit)
     best = with_duration(hi).with_(model=scenario.model)
     if shorter is not None and not shorter.safe:
         binding = shorter.broken
@@ -390,6 +395,8 @@ def shortest_safe_change(
             msg += "; 10 % shorter is safe too: the safe durations are not one interval"
     if not converged:
         msg += f" (the search stopped after {time_limit:g} s, bracketed within {100 * (hi / lo - 1):.0f} %)" if lo else ""
+    if checked and shorter is None:
+        msg += f" (the check 10 % shorter did not fit in the {time_limit:g} s)"
     return ChangeSearch(index, hi, best, binding, shorter, tuple(cache.values()), window, longest, converged,
                         _clock() - t0, msg)  # fmt: skip
 

@@ -216,7 +216,8 @@ def test_export_fits_a_room_and_names_bad_options():
     fit = json.loads(zipfile.ZipFile(io.BytesIO(r.content)).read("summary.json"))["fit"]
     assert fit["room"] == [4.0, 4.0, 2.0] and fit["scale"] < 1
     bad = [("format=px4", "format"), ("", "format"), ("format=skyc&room=4,4", "room"), ("format=skyc&room=4,a,2", "room"),
-           ("format=skyc&room=4,-1,2", "room"), ("format=skyc&room=4,0,2", "room[1]"), ("format=crazyflie&pieces=32", "pieces"),
+           ("format=skyc&room=4,-1,2", "room[1]"), ("format=skyc&room=4,0,2", "room[1]"),
+           ("format=skyc&room=4,10001,2", "room[1]"), ("format=skyc&room=1e2,4,2", "room"), ("format=crazyflie&pieces=32", "pieces"),
            ("format=skyc&max_speed=0", "max_speed")]
     for query, field in bad:
         r = client.post(f"/api/export?{query}", json=PLANNED)
@@ -283,3 +284,35 @@ def test_a_tune_at_the_smallest_time_limit_answers_with_what_it_found():
     assert r.status_code == 200, r.text
     got = r.json()
     assert got["message"] and (got["pole_scale"] is None or got["scenario"]["controller"]["pole_scale"] == got["pole_scale"])
+
+
+def test_a_search_counts_its_wait_for_the_compiler_and_keeps_its_time_limit(monkeypatch):
+    """On a first start a search waits for the warm-up's loop: the wait counts against time_limit,
+    the answer says so, and no search runs past its limit by more than a second."""
+    import threading
+    import time
+
+    from app import warmup
+
+    monkeypatch.setattr(warmup, "_thread", threading.current_thread())
+    monkeypatch.setattr(warmup, "_state", {"nonlinear loop": "preparing", "linear loop": "ready", "flight measures": "ready"})
+    monkeypatch.setattr(warmup, "_since", {"nonlinear loop": time.perf_counter()})
+    timer = threading.Timer(1.0, lambda: warmup._state.__setitem__("nonlinear loop", "ready"))
+    timer.start()
+    body = json.loads((SCENARIOS / "designer_default.json").read_text())
+    t0 = time.perf_counter()
+    r = client.post("/api/tune?time_limit=2", json=body)
+    took = time.perf_counter() - t0
+    timer.join()
+    assert r.status_code == 200, r.text
+    got = r.json()
+    assert "waiting for the simulator" in got["message"] and got["elapsed"] >= 1.0
+    assert took <= 2 + 1.0, took
+    # trials of about a third of a second each (500 drones, 30 s): the search stops within one of its limit
+    big = dict(body, n_drones=500, formation={"shape": "v", "spacing": 0.6, "lag": 0.05}, track={"kind": "line", "speed": 1.0, "height": 3})
+    for route in ("/api/tune?time_limit=1.5",):
+        t0 = time.perf_counter()
+        r = client.post(route, json=big)
+        took = time.perf_counter() - t0
+        assert r.status_code == 200, r.text
+        assert took <= 1.5 + 1.0 and len(r.json()["trials"]) >= 1, (took, len(r.json()["trials"]))

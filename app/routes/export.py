@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import enum
+import re
 from typing import Any
 
 from fastapi import APIRouter, Query, Request
@@ -20,16 +21,22 @@ router = APIRouter(prefix="/api", tags=["export"])
 ExportFormat = enum.Enum("ExportFormat", {name.replace("-", "_"): name for name in FORMATS}, type=str)  # type: ignore[misc]
 
 
-ROOM_PATTERN = r"^\d+(\.\d+)?,\d+(\.\d+)?,\d+(\.\d+)?$"
+_SIDE = r"(?:0\.[1-9]\d*|[1-9]\d{0,3}(?:\.\d+)?|10000(?:\.0+)?)"  # a side in [0.1, 10000] m, as the core's ROOM_SIDE
+ROOM_PATTERN = rf"^{_SIDE},{_SIDE},{_SIDE}$"
 
 
 def _room(text: str | None) -> list[float] | None:
+    """The room query 'x,y,z': refused exactly where ROOM_PATTERN (the schema's) refuses it, naming
+    the side out of its range (``room[1]``) where the rest is well formed."""
     if text is None or text == "":
         return None
-    try:
-        return [float(v) for v in text.split(",")]
-    except ValueError:
-        raise InputError("room", f"must be three sizes in m, 'x,y,z' (for example 4,4,2), got {text!r:.60}") from None
+    parts = text.split(",")
+    for i, part in enumerate(parts):
+        if len(parts) == 3 and not re.fullmatch(_SIDE, part) and re.fullmatch(r"-?\d+(\.\d+)?", part):
+            raise InputError(f"room[{i}]", f"must be in [0.1, 10000] m, got {part!r:.20}")
+    if not re.fullmatch(ROOM_PATTERN, text):
+        raise InputError("room", f"must be three sizes in m, 'x,y,z', each in [0.1, 10000] (for example 4,4,2), got {text!r:.60}")
+    return [float(v) for v in parts]
 
 
 @router.post(
@@ -46,7 +53,7 @@ async def export_route(
     pieces: int = Query(MAX_PIECES, ge=1, le=MAX_PIECES, description="polynomial pieces per drone (crazyflie)"),
     segment: float = Query(1.0, ge=0.05, le=60.0, description="s, longest Bézier segment (skyc)"),
     csv_rate: float = Query(25.0, ge=1.0, le=1000.0, description="Hz, rows per second (skybrush-csv)"),
-    room: str | None = Query(None, max_length=100, pattern=ROOM_PATTERN,
+    room: str | None = Query(None, max_length=100, json_schema_extra={"pattern": ROOM_PATTERN},  # (checked by _room, naming the side)
                              description="fit into a room: 'x,y,z' m, each in [0.1, 10000], a box centred on the origin, floor at z = 0"),
     max_speed: float | None = Query(None, ge=0.01, le=100.0, description="m/s, the fitted design's largest speed (time stretches)"),
     max_acceleration: float | None = Query(None, ge=0.01, le=100.0, description="m/s², the fitted design's largest acceleration"),
@@ -70,13 +77,20 @@ async def export_route(
              responses=ERRORS, openapi_extra={"requestBody": scenario_body(planned_example())})  # fmt: skip
 async def change_search(
     request: Request,
-    index: int = Query(0, ge=0, le=31, description="which of formation_changes (0-based): one the design has"),
+    index: int = Query(0, ge=0, le=31, description="which of formation_changes (0-based): one the design has, below "
+                                                   "len(formation_changes) (a rule between query and body: refused 422 naming index)"),
     max_saturation: float = Query(0.05, ge=0.0, le=1.0, description="largest share of the change (and the second after) a rotor saturates"),
     time_limit: float = Query(5.0, ge=0.1, le=runs.MAX_TUNE_SECONDS, description="s, wall time of the search"),
 ) -> dict[str, Any]:
     """The shortest duration of ``formation_changes[index]`` whose nonlinear flight, from the
     change's start to the next event's, does not diverge, keeps the safety distance and the tilt
-    limit and saturates its rotors at most ``max_saturation``; ``binding``: what breaks 10 % shorter."""
+    limit and saturates its rotors at most ``max_saturation``; ``binding``: what breaks 10 % shorter.
+
+    Rules JSON Schema cannot state, each refused with a 422 naming its field: ``index`` names
+    one of the body's ``formation_changes`` (0 … len − 1); the body keeps the scenario's own
+    rules between fields (listed in its schema's description); ``time_limit`` counts any wait
+    for a run slot or, on a first start, for the simulator's compile (the answer says so), and
+    no check is flown past it (``converged`` false: the answer says what it did not check)."""
     sc = await read_scenario(request)
     result = await run_in_threadpool(runs.change_search, sc, index, max_saturation=max_saturation, time_limit=time_limit)
     return runs.change_dict(result)

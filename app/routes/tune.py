@@ -24,7 +24,11 @@ async def tune(
     """Scale every pole together (``controller.pole_scale``; LQR weights scaled to match) and
     find the largest scale whose nonlinear flight does not diverge, stays within the tilt limit
     and the safety distance and saturates at most ``max_saturation`` of the time. ``binding``:
-    what breaks 5 % faster (``beyond``); ``scenario``: the design at the answer."""
+    what breaks 5 % faster (``beyond``); ``scenario``: the design at the answer.
+
+    ``time_limit`` counts any wait for a run slot or, on a first start, for the simulator's
+    compile (the answer says so); no trial starts past it (a search stopped early answers
+    ``converged`` false and says so)."""
     sc = await read_scenario(request)
     result = await run_in_threadpool(runs.tune, sc, max_saturation=max_saturation, time_limit=time_limit)
     return runs.tune_dict(result)
