@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import asyncio
+import ctypes
 import dataclasses
 import threading
 import time
@@ -74,6 +76,43 @@ def check_budget(sc: Scenario, opts: OutputOptions = OutputOptions(), budget: Bu
         )
 
 
+class _Gate:
+    """``async with``: one of MAX_CONCURRENT_RUNS places, waited for in the event loop. When the
+    last one inside leaves, the C heap's free pages go back to the system (glibc keeps the
+    flights' freed arrays otherwise: after 50 concurrent requests the server stayed 40 % larger)."""
+
+    def __init__(self) -> None:
+        self.places = asyncio.Semaphore(MAX_CONCURRENT_RUNS)
+        self.inside = 0
+
+    async def __aenter__(self) -> None:
+        await self.places.acquire()
+        self.inside += 1
+
+    async def __aexit__(self, *exc: object) -> None:
+        self.inside -= 1
+        self.places.release()
+        if self.inside == 0 and _TRIM is not None:
+            asyncio.get_running_loop().run_in_executor(None, _TRIM, 0)
+
+
+try:  # glibc's malloc_trim (Linux); elsewhere nothing is trimmed
+    _TRIM = ctypes.CDLL("libc.so.6").malloc_trim
+except (OSError, AttributeError):  # pragma: no cover - not glibc
+    _TRIM = None
+
+
+def api_gate(app: Any) -> _Gate:
+    """The API's own queue for run slots (MAX_CONCURRENT_RUNS), waited on in the event loop: a
+    request waiting for its turn holds no worker thread (the server's pool of them stays free for
+    /api/health and the rest) and no flight's memory. One per app and event loop."""
+    loop = asyncio.get_running_loop()
+    gates = app.state.__dict__.setdefault("_gates", {})
+    if id(loop) not in gates:
+        gates[id(loop)] = _Gate()
+    return gates[id(loop)]
+
+
 @contextmanager
 def _run_slot(sc: Scenario) -> Iterator[None]:
     """One of the MAX_CONCURRENT_RUNS slots, the warm-up told a flight is in progress. On a first
@@ -93,12 +132,12 @@ MAX_TUNE_SECONDS = 10.0  # a tune request's search time (the search returns its 
 
 
 @contextmanager
-def _search_slot(sc: Scenario, time_limit: float) -> Iterator[Callable[[Any], Any]]:
+def _search_slot(sc: Scenario, time_limit: float, since: float | None = None) -> Iterator[Callable[[Any], Any]]:
     """A run slot for a search of ``time_limit`` s (at most MAX_TUNE_SECONDS) that counts the wait
     for it (the warm-up's compile on a first start, other requests' runs): yields ``search``,
     which takes the time left (at least MIN_SEARCH_S: one trial) and returns the search's answer,
-    saying how long it waited."""
-    t0 = time.perf_counter()
+    saying how long it waited (from ``since``, a perf_counter reading: when the request came)."""
+    t0 = time.perf_counter() if since is None else since
     with _run_slot(sc):
         waited = time.perf_counter() - t0
         left = max(MIN_SEARCH_S, min(time_limit, MAX_TUNE_SECONDS) - waited)
@@ -118,11 +157,11 @@ MIN_SEARCH_S = 0.1  # s a search has at least after its wait: its first trial
 WAIT_SAID_S = 0.5  # s of waiting for a slot that a search's answer mentions
 
 
-def tune(sc: Scenario, *, max_saturation: float, time_limit: float, progress=None) -> TuneResult:
+def tune(sc: Scenario, *, max_saturation: float, time_limit: float, progress=None, since: float | None = None) -> TuneResult:
     """The fastest safe design of a (budget-checked) scenario, holding one run slot throughout; the
-    wait for the slot counts against ``time_limit``. Blocking."""
+    wait for the slot (from ``since``) counts against ``time_limit``. Blocking."""
     check_budget(sc)
-    with _search_slot(sc, time_limit) as search:
+    with _search_slot(sc, time_limit, since) as search:
         return search(lambda left: fastest_safe(sc, max_saturation=max_saturation, time_limit=left, progress=progress))
 
 
@@ -141,10 +180,11 @@ def tune_dict(r: TuneResult) -> dict[str, Any]:
     }
 
 
-def change_search(sc: Scenario, index: int, *, max_saturation: float, time_limit: float, progress=None) -> ChangeSearch:
+def change_search(sc: Scenario, index: int, *, max_saturation: float, time_limit: float, progress=None,
+                  since: float | None = None) -> ChangeSearch:  # fmt: skip
     """The shortest safe duration of a (budget-checked) scenario's formation change, holding one run slot. Blocking."""
     check_budget(sc)
-    with _search_slot(sc, time_limit) as search:
+    with _search_slot(sc, time_limit, since) as search:
         return search(lambda left: shortest_safe_change(sc, index, max_saturation=max_saturation, time_limit=left, progress=progress))
 
 

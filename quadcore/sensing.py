@@ -112,8 +112,9 @@ class Estimator:
     kind: str = declare("perfect", kind=CHOICE, choices=tuple(KINDS), label="Estimator", doc="; ".join(f"{k}: {v}" for k, v in KINDS.items()))
     poles: dict[str, tuple[complex, ...]] = declare(kind=CUSTOM, factory=lambda: _parse_observer_poles({}, "sensing.estimator.poles"),
                                                     unit="rad/s", doc="the observer's estimation-error poles per chain (continuous time; "
-                                                    "distinct, stable; x and y 4 each, z and yaw 2; a complex pole [re, im] with its conjugate [re, -im], and no two "
-                                                    "within 1e-9 of each other (relative), which a schema cannot say)",
+                                                    "distinct, stable; x and y 4 each, z and yaw 2; a complex pole [re, im] with its "
+                                                    "conjugate [re, -im], and no two within 1e-9 of each other (relative), which a "
+                                                    "schema cannot say)",
                                                     custom=(_parse_observer_poles, _dump_poles, POLES_SCHEMA))  # fmt: skip
     process_noise: float = declare(0.5, unit="m/s^2/sqrt(Hz)", min=1e-6, max=1000.0, label="Process noise", ui=(0.01, 10.0, 0.01),
                                    doc="the Kalman filter's white acceleration noise on the velocities")  # fmt: skip

@@ -170,14 +170,16 @@ def _vary_schema() -> dict[str, Any]:
         return {"type": "array", "items": item_schema, "minItems": 1, "maxItems": MAX_FLIGHTS}
 
     def numbers(kind: str) -> dict[str, Any]:
+        ends = {"values": unset, "min": {"type": "number"}, "max": {"type": "number"}}
         return {"anyOf": [{"required": ["values"], "properties": {"values": values({"type": kind}), "min": unset, "max": unset}},
-                          {"required": ["min", "max"], "properties": {"values": unset, "min": {"type": "number"}, "max": {"type": "number"}}}]}  # fmt: skip
+                          {"required": ["min", "max"], "properties": ends}]}  # fmt: skip
 
+    no_range = {"min": unset, "max": unset}
     item["allOf"] = [
         {"if": named((NUMBER,)), "then": numbers(NUMBER)},
         {"if": named((INTEGER,)), "then": numbers(INTEGER)},
-        {"if": named((BOOLEAN,)), "then": {"required": ["values"], "properties": {"values": values({"type": "boolean"}), "min": unset, "max": unset}}},
-        {"if": named((CHOICE,)), "then": {"required": ["values"], "properties": {"values": values({"type": "string"}), "min": unset, "max": unset}}},
+        {"if": named((BOOLEAN,)), "then": {"required": ["values"], "properties": {"values": values({"type": "boolean"}), **no_range}}},
+        {"if": named((CHOICE,)), "then": {"required": ["values"], "properties": {"values": values({"type": "string"}), **no_range}}},
         {"if": {"required": ["scale"], "properties": {"scale": {"const": "log"}}},
          "then": {"properties": {"min": {"anyOf": [{"type": "number", "exclusiveMinimum": 0}, unset]}}}},
     ]  # fmt: skip

@@ -179,3 +179,32 @@ def test_a_server_restarted_under_a_running_sweep_keeps_its_rows_and_resumes_it(
         proc.wait(30)
     assert final["status"] == "done" and final["done"] == n
     assert final["rows"] == run_sweep(Sweep.from_dict(spec)).records()  # the rows of a sweep never interrupted, none twice
+
+
+@pytest.mark.parametrize("vary", [
+    [{"path": "formation.spacing", "values": [True]}],  # a switch's value for a number: once accepted by the schema
+    [{"path": "formation.spacing", "values": [0.5, 0.7]}],
+    [{"path": "formation.spacing", "min": 0.2, "max": 1}],
+    [{"path": "formation.spacing", "min": 0.2}],
+    [{"path": "formation.spacing", "values": [0.5], "min": 0.2, "max": 1}],
+    [{"path": "controller.integral", "values": [True, False]}],
+    [{"path": "controller.integral", "values": [1]}],
+    [{"path": "controller.integral", "min": 0, "max": 1}],
+    [{"path": "n_drones", "values": [2.5]}],
+    [{"path": "n_drones", "values": [4, 6]}],
+    [{"min": 0.2, "max": 1}],
+    [{"path": "formation.spacing", "min": -1, "max": 1, "scale": "log"}],
+    [{"path": "formation.spacing", "min": 0.1, "max": 1, "scale": "log"}],
+])  # fmt: skip
+def test_the_sweep_schema_accepts_what_the_server_accepts(client, vary):
+    """For the rules the schema states (types by the kind of field, values or a range, log > 0)
+    the schema and the server agree, case by case."""
+    import jsonschema_rs
+
+    schema = client.get("/openapi.json").json()["paths"]["/api/sweeps"]["post"]["requestBody"]["content"]["application/json"]["schema"]
+    body = {"base": "fig09_circle_v3", "vary": vary}
+    valid = jsonschema_rs.validator_for(schema).is_valid(body)
+    r = client.post("/api/sweeps", json=body)
+    if r.status_code == 202:
+        client.delete(f"/api/sweeps/{r.json()['id']}")
+    assert valid == (r.status_code == 202), (valid, r.status_code, r.text[:300])

@@ -97,7 +97,7 @@ def get_catalog() -> dict[str, Any]:
 
 
 @router.get("/health", summary="Liveness, and whether the simulators are compiled yet", response_model=Health)
-def health() -> dict[str, Any]:
+async def health() -> dict[str, Any]:  # (in the event loop: answered while every worker thread is busy)
     return {"status": "ok", "compiled": warmup.all_ready()}
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import enum
 import re
+import time
 from typing import Any
 
 from fastapi import APIRouter, Query, Request
@@ -64,8 +65,9 @@ async def export_route(
     sc = await read_scenario(request)
     options = ExportOptions.from_dict({"format": format.value, "pieces": pieces, "segment": segment, "csv_rate": csv_rate,
                                        "room": _room(room), "max_speed": max_speed, "max_acceleration": max_acceleration})  # fmt: skip
-    exp = await run_in_threadpool(runs.export_design, sc, options)
-    body = await run_in_threadpool(exp.zip_bytes)
+    async with runs.api_gate(request.app):
+        exp = await run_in_threadpool(runs.export_design, sc, options)
+        body = await run_in_threadpool(exp.zip_bytes)
     name = "show.skyc" if options.format == "skyc" else f"formation-{options.format}.zip"
     return Response(body, media_type="application/zip", headers={
         "Content-Disposition": f"attachment; filename={name}",
@@ -92,5 +94,7 @@ async def change_search(
     for a run slot or, on a first start, for the simulator's compile (the answer says so), and
     no check is flown past it (``converged`` false: the answer says what it did not check)."""
     sc = await read_scenario(request)
-    result = await run_in_threadpool(runs.change_search, sc, index, max_saturation=max_saturation, time_limit=time_limit)
+    since = time.perf_counter()  # (the wait for a slot counts against the time limit)
+    async with runs.api_gate(request.app):
+        result = await run_in_threadpool(runs.change_search, sc, index, max_saturation=max_saturation, time_limit=time_limit, since=since)
     return runs.change_dict(result)

@@ -65,8 +65,10 @@ async def simulate(
     sc = await read_scenario(request)
     opts = OutputOptions.parse(include, stride=stride_for(sc, output_rate))
     runs.check_budget(sc, opts)
-    flight = await run_in_threadpool(runs.fly, sc, opts)
     fmt = FORMATS[_chosen_format(request, format)]
-    body = await run_in_threadpool(fmt.write, flight, opts)
+    async with runs.api_gate(request.app):  # the flight and its answer's bytes: at most MAX_CONCURRENT_RUNS at once
+        flight = await run_in_threadpool(runs.fly, sc, opts)
+        body = await run_in_threadpool(fmt.write, flight, opts)
+        del flight
     headers = {} if fmt.name == "json" else {"Content-Disposition": f"attachment; filename=flight{fmt.suffix}"}
     return Response(body, media_type=fmt.media_type, headers=headers)

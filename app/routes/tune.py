@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 from fastapi import APIRouter, Query, Request
@@ -30,5 +31,7 @@ async def tune(
     compile (the answer says so); no trial starts past it (a search stopped early answers
     ``converged`` false and says so)."""
     sc = await read_scenario(request)
-    result = await run_in_threadpool(runs.tune, sc, max_saturation=max_saturation, time_limit=time_limit)
+    since = time.perf_counter()  # (the wait for a slot counts against the time limit)
+    async with runs.api_gate(request.app):
+        result = await run_in_threadpool(runs.tune, sc, max_saturation=max_saturation, time_limit=time_limit, since=since)
     return runs.tune_dict(result)
