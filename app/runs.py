@@ -96,6 +96,7 @@ class _Gate:
             asyncio.get_running_loop().run_in_executor(None, _TRIM, 0)
 
 
+_TRIM: Callable[[int], int] | None
 try:  # glibc's malloc_trim (Linux); elsewhere nothing is trimmed
     _TRIM = ctypes.CDLL("libc.so.6").malloc_trim
 except (OSError, AttributeError):  # pragma: no cover - not glibc

@@ -631,7 +631,7 @@ class TableFile:
             self.rows.sort(key=lambda r: r["design"])
             self._write()
             return
-        target = self.path if self.csv else self.journal
+        target = self.path if self.journal is None else self.journal
         text = SweepTable(self.sweep.paths, rows).to_csv()
         fresh = not os.path.exists(target)
         with open(target, "a", encoding="utf-8", newline="") as f:
