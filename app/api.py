@@ -16,6 +16,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from swagger_ui_bundle import swagger_ui_path
 
 from quadcore import InputError
+from quadcore.errors import UnsafeExport
 from quadcore.sweep import Engine
 
 from . import __version__, sweeps
@@ -26,7 +27,8 @@ from .routes import sweeps as sweep_routes
 from .routes.body import BodyTooLarge
 from .schemas import Info
 
-QUERY_FIELDS = ("include", "output_rate", "format", "pieces", "segment", "csv_rate", "room", "max_speed", "max_acceleration",
+QUERY_FIELDS = ("include", "output_rate", "format", "pieces", "encoding", "drones_per_radio", "ground", "allow_unsafe",
+                "segment", "csv_rate", "room", "max_speed", "max_acceleration",
                 "index", "max_saturation", "time_limit")  # fmt: skip
 
 
@@ -77,6 +79,10 @@ def create_app(*, designer_url: str | None = None, engine: Engine | None = None,
     @app.exception_handler(InputError)
     async def _input_error(request: Request, exc: InputError) -> JSONResponse:
         return input_error_response(exc)
+
+    @app.exception_handler(UnsafeExport)
+    async def _unsafe(request: Request, exc: UnsafeExport) -> JSONResponse:
+        return JSONResponse(status_code=409, content={"detail": str(exc), "reasons": exc.reasons})
 
     @app.exception_handler(StarletteHTTPException)
     async def _http_error(request: Request, exc: StarletteHTTPException) -> Response:

@@ -116,24 +116,41 @@ def cmd_change_search(args: argparse.Namespace) -> int:
 
 
 def cmd_export(args: argparse.Namespace) -> int:
+    from quadcore.errors import UnsafeExport
     from quadcore.export import ExportOptions, export
 
-    options = ExportOptions.from_dict({"format": args.format, "pieces": args.pieces, "segment": args.segment, "csv_rate": args.csv_rate,
-                                       "room": args.room, "max_speed": args.max_speed, "max_acceleration": args.max_acceleration})  # fmt: skip
+    options = ExportOptions.from_dict({"format": args.format, "pieces": args.pieces, "encoding": args.encoding,
+                                       "drones_per_radio": args.drones_per_radio, "segment": args.segment, "csv_rate": args.csv_rate,
+                                       "room": args.room, "max_speed": args.max_speed, "max_acceleration": args.max_acceleration,
+                                       "ground": args.ground, "allow_unsafe": args.allow_unsafe})  # fmt: skip
     sc = _load(args.scenario, args.set)
-    exp = export(sc, options)
+    try:
+        exp = export(sc, options)
+    except UnsafeExport as exc:
+        print("error: not exported, the flight is not safe (--allow-unsafe exports it anyway, saying so):", file=sys.stderr)
+        for r in exc.reasons:
+            print(f"  {r['code']}: {r['message']}", file=sys.stderr)
+        return 4
     s = exp.summary
     fit = s["fit"]
-    rows = [("export", f"{s['format']}: {s['n_drones']} drones, {s['duration']:.2f} s, {s['pieces_per_drone']} "
+    rows = [("export", f"{s['format']}: {s['n_drones']} drones, {s['duration']:.3f} s, {s['pieces_per_drone']} "
                        f"{'rows' if s['format'] == 'skybrush-csv' else 'pieces'} per drone"),
             ("largest deviation", f"{1000 * s['max_deviation']:.3f} mm from the planned paths")]  # fmt: skip
+    if s["memory"] is not None:
+        mem = s["memory"]
+        rows.append(("Crazyflie memory", f"{mem['bytes']:,} of {mem['capacity']:,} bytes per drone at most ({mem['encoding']})"))
+    for name, (t0, t1) in s["ground"].items():
+        rows.append((f"added {name.replace('takeoff', 'take-off')}", f"{t0:g}-{t1:g} s (the design had none)"))
     if fit["room"] is not None:
         rows.append(("room fit", f"scale {fit['scale']:.4g}, time × {fit['time_scale']:.4g} into {fit['room']} m"))
     rows.append(("flight check", f"{s['flight']['model']}: {s['flight']['message']}"))
     rows += [("warning", w["message"]) for w in s["warnings"]]
     print(summary.plain(rows))
-    Path(args.out).write_bytes(exp.zip_bytes())
-    print(f"wrote {args.out}")
+    out = Path(args.out)
+    out.write_bytes(exp.zip_bytes())
+    beside = out.with_name(out.stem + ".summary.json")
+    beside.write_bytes(exp.summary_bytes())
+    print(f"wrote {out} and {beside}")
     return 0
 
 
@@ -263,7 +280,13 @@ def parser() -> argparse.ArgumentParser:
     e.add_argument("scenario")
     e.add_argument("--format", required=True, help="crazyflie | skyc | skybrush-csv")
     e.add_argument("--out", required=True, help="the zip to write (a .skyc for skyc)")
-    e.add_argument("--pieces", type=int, default=31, help="polynomial pieces per drone, crazyflie (default 31, the most)")
+    e.add_argument("--pieces", type=int, help="polynomial pieces per drone, crazyflie: 2 to 31 poly4d, to 90 compressed "
+                   "(default: the most the Crazyflie's 4,096-byte memory holds)")
+    e.add_argument("--encoding", default="poly4d", help="crazyflie: poly4d (Crazyswarm2's CSV) | compressed (the firmware's "
+                   "compressed format, for cflib; long shows fit)")
+    e.add_argument("--drones-per-radio", type=int, default=15, help="crazyflie: drones sharing one Crazyradio (default 15)")
+    e.add_argument("--ground", default="add", help="a design without take-off or landing: add (them, stated; default) | refuse")
+    e.add_argument("--allow-unsafe", action="store_true", help="export a design whose flight is not safe (refused otherwise: exit 4)")
     e.add_argument("--segment", type=float, default=1.0, help="s, longest Bézier segment, skyc (default 1)")
     e.add_argument("--csv-rate", type=float, default=25.0, help="Hz, rows per second, skybrush-csv (default 25)")
     e.add_argument("--room", type=float, nargs=3, metavar=("X", "Y", "Z"), help="fit into a room of this size, m (box centred on the origin)")

@@ -9,13 +9,24 @@ them, over a dense sampling, is reported as ``max_deviation``.
 - ``crazyflie``: per drone the piecewise polynomial of Crazyswarm2's ``uav_trajectory`` (CSV
   ``Duration,x^0,…,x^7,y^0,…,yaw^7``, ascending powers, time from 0 in each piece). Each piece
   is the degree-7 Hermite interpolant of the planned path's value and first three derivatives
-  at its two ends, so consecutive pieces agree to the 3rd derivative; at most 31 pieces (the
-  Crazyflie's 4 KB trajectory memory). The start positions in ``crazyflies.yaml`` form.
+  at its two ends, so consecutive pieces agree to the 3rd derivative; 2 to 31 pieces (the
+  Crazyflie's 4 KB trajectory memory, 132 bytes a piece; Crazyswarm2's loader cannot read one).
+  ``encoding`` "compressed" writes the same pieces in the firmware's compressed format instead
+  (``quadcore.crazyflie``: up to 90 pieces of whole milliseconds), per drone its bytes
+  (``cfN.bin``) and cflib's arguments (``cfN.json``). ``crazyflies.yaml``: Crazyswarm2's own
+  template's form, each drone its radio URI and its start on the ground.
 - ``skyc``: a Skybrush show (``show.json``, ``version: 1``): per drone its home and trajectory
   ``points`` ``[t, [x, y, z], [control points]]``, each segment the same degree-7 piece as a
-  Bézier curve (6 inner control points), and ``settings.validation`` from the limits.
+  Bézier curve (6 inner control points) on whole milliseconds, and ``settings.validation``
+  from the limits; the segments lengthen where a Crazyflie's memory would not hold the show as
+  Skybrush uploads it (compressed).
 - ``skybrush-csv``: per drone ``Time_msec,x,y,z,Red,Green,Blue`` sampled at ``csv_rate``
-  (linear interpolation between rows is what the deviation measures).
+  (linear interpolation between rows is what the deviation measures); the zip holds only the
+  drones' files (Skybrush Studio reads every member as one), the summary goes beside it.
+
+A show begins and ends on the ground: a design without take-off or landing gets them
+(``ground`` "add", the times in the summary's ``ground``) or is refused ("refuse"). A design
+whose flight is not safe (``UNSAFE`` warnings) raises ``UnsafeExport`` unless ``allow_unsafe``.
 
 ``room`` (``[x, y, z]`` m) fits the design into a box centred on the origin with its floor at
 z = 0: positions scale by one factor s ≤ 1 about the design's horizontal centre and the ground
@@ -32,15 +43,17 @@ import json
 import math
 import zipfile
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
+from . import crazyflie
 from .engine import separation
-from .errors import InputError
-from .fields import CHOICE, CUSTOM, INTEGER, Spec, build, declare, dump, validate
+from .errors import InputError, UnsafeExport
+from .fields import BOOLEAN, CHOICE, CUSTOM, INTEGER, Spec, build, declare, dump, validate
 from .flight import Flight, run
+from .plan import Landing, Takeoff
 from .scenario import Scenario, formation_terms, ground_positions, plan
 from .tracks import evaluate
 
@@ -51,7 +64,7 @@ FORMATS: dict[str, str] = {
 }
 """The registry of export formats → what they hold."""
 
-MAX_PIECES = 31  # what the Crazyflie's 4 KB trajectory memory holds (31 pieces of 4 × 8 floats)
+MAX_PIECES = crazyflie.COMPRESSED_MAX  # the most pieces a Crazyflie's 4 KB trajectory memory holds (compressed; poly4d: 31)
 DEGREE = 7
 FIT_RATE = 200  # Hz: the path's extent and peak speed for a room fit are read at this rate (the box holds to ~0.1 mm)
 CHECK_PER_PIECE = 64  # samples per piece at which the deviation is measured
@@ -80,13 +93,29 @@ ROOM = (_parse_room, lambda v: None if v is None else list(v),
         {"anyOf": [{"type": "array", "items": ROOM_SIDE.schema(), "minItems": 3, "maxItems": 3}, {"type": "null"}]})  # fmt: skip
 
 
+GROUND = {"add": "a design without take-off or landing gets them (a climb from the ground positions, a descent after the "
+                 "flight's end at most 0.5 m/s, at least 6 s; the summary states their times)",
+          "refuse": "a design without take-off or landing is refused, naming the one missing"}
+ENCODINGS = {"poly4d": "Crazyswarm2's uav_trajectory CSV (poly4d: 132 bytes a piece, 31 pieces in the 4,096-byte memory)",
+             "compressed": "the firmware's compressed format (Bézier pieces in mm and ms, what Skybrush uploads: up to 90 pieces), "
+                           "per drone its bytes (cfN.bin) and cflib's CompressedStart/CompressedSegment arguments (cfN.json)"}
+
+
 @dataclass(frozen=True)
 class ExportOptions:
-    """How to export: the format, the pieces, and an optional room to fit the design into."""
+    """How to export: the format, the pieces, an optional room to fit the design into, and what
+    to do about a design that does not start and end on the ground or is not safe."""
 
     format: str = declare("crazyflie", kind=CHOICE, choices=tuple(FORMATS), doc="; ".join(f"{k}: {v}" for k, v in FORMATS.items()))
-    pieces: int = declare(MAX_PIECES, kind=INTEGER, doc="polynomial pieces per drone (crazyflie)", min=1, max=MAX_PIECES)
-    segment: float = declare(1.0, unit="s", doc="longest Bézier segment (skyc)", min=0.05, max=60.0)
+    pieces: int | None = declare(None, kind=INTEGER, nullable=True, min=2, max=crazyflie.COMPRESSED_MAX,
+                                 doc="polynomial pieces per drone (crazyflie; none: the most the Crazyflie's memory holds, "
+                                     f"{crazyflie.POLY4D_MAX} poly4d or {crazyflie.COMPRESSED_MAX} compressed; at most "
+                                     f"{crazyflie.POLY4D_MAX} poly4d; 2 at least: Crazyswarm2 cannot load one)")  # fmt: skip
+    encoding: str = declare("poly4d", kind=CHOICE, choices=tuple(ENCODINGS), doc="crazyflie: " + "; ".join(f"{k}: {v}" for k, v in ENCODINGS.items()))
+    drones_per_radio: int = declare(15, kind=INTEGER, min=1, max=100, doc="crazyflie: drones sharing one Crazyradio "
+                                    "(each dongle on its own channel, each drone its own address)")  # fmt: skip
+    segment: float = declare(1.0, unit="s", doc="longest Bézier segment (skyc; longer where each Crazyflie's 4,096 bytes "
+                             "would not hold the show, stated)", min=0.05, max=60.0)  # fmt: skip
     csv_rate: float = declare(25.0, unit="Hz", doc="rows per second (skybrush-csv)", min=1.0, max=1000.0)
     room: tuple[float, float, float] | None = declare(None, kind=CUSTOM, nullable=True, unit="m", custom=ROOM,
                                                       doc="fit into a room: [x, y, z] size of a box centred on the origin, "
@@ -95,9 +124,16 @@ class ExportOptions:
                                       doc="the fitted design's largest speed (time stretches to keep it)")  # fmt: skip
     max_acceleration: float | None = declare(None, unit="m/s²", nullable=True, min=0.01, max=100.0,
                                              doc="the fitted design's largest acceleration (time stretches to keep it)")  # fmt: skip
+    ground: str = declare("add", kind=CHOICE, choices=tuple(GROUND), doc="; ".join(f"{k}: {v}" for k, v in GROUND.items()))
+    allow_unsafe: bool = declare(False, kind=BOOLEAN, doc="export a design whose flight diverges, comes too close or breaks a "
+                                 "limit (refused otherwise; the summary then says it is unsafe)")  # fmt: skip
 
     def __post_init__(self) -> None:
         validate(self, "")
+        if self.format == "crazyflie" and self.encoding == "poly4d" and self.pieces is not None and self.pieces > crazyflie.POLY4D_MAX:
+            raise InputError("pieces", f"at most {crazyflie.POLY4D_MAX} poly4d pieces fit the Crazyflie's {crazyflie.MEMORY:,}-byte "
+                             f"trajectory memory ({crazyflie.POLY4D_PIECE} bytes each), got {self.pieces}: encoding 'compressed' "
+                             f"holds up to {crazyflie.COMPRESSED_MAX}")  # fmt: skip
 
     def to_dict(self) -> dict[str, Any]:
         return dump(self)
@@ -128,6 +164,9 @@ class Export:
 
     files: dict[str, bytes]
     summary: dict[str, Any]
+
+    def summary_bytes(self) -> bytes:
+        return json.dumps(self.summary, indent=2).encode()
 
     def zip_bytes(self) -> bytes:
         buf = io.BytesIO()
@@ -211,10 +250,10 @@ def hermite_pieces(knots: np.ndarray, jets: np.ndarray) -> np.ndarray:
 
 
 def eval_pieces(knots: np.ndarray, coeffs: np.ndarray, t: np.ndarray) -> np.ndarray:
-    """Values of the pieces (m, c, 8) at times ``t``: (n_t, c)."""
+    """Values of the pieces (m, c, k) (ascending powers) at times ``t``: (n_t, c)."""
     p = np.clip(np.searchsorted(knots, t, side="right") - 1, 0, knots.shape[0] - 2)
     u = t - knots[p]
-    powers = u[:, None] ** np.arange(8)[None, :]
+    powers = u[:, None] ** np.arange(coeffs.shape[-1])[None, :]
     return np.einsum("tck,tk->tc", coeffs[p], powers)
 
 
@@ -251,11 +290,75 @@ def _fitted(path: Path, n: int, fit: Fit, t_out: np.ndarray, orders: int = 4) ->
     return out
 
 
+UNSAFE = ("diverged", "separation", "transition", "tilt", "saturation", "ground")
+"""The warning codes that make a flight unsafe to export (not_settled and the export's own notes do not)."""
+CLIMB_SPEED = 0.5  # m/s: the added take-off's and landing's average vertical speed (faster lands below the ground when flown)
+MIN_GROUND_SECONDS = 6.0
+
+
+def grounded(scenario: Scenario, ground: str = "add") -> tuple[Scenario, dict[str, list[float]]]:
+    """The scenario as a show flies it: from the ground and back. Without a take-off (landing) it
+    gets one (``ground`` "add": the times, s, returned) or is refused (``ground`` "refuse")."""
+    missing = [name for name in ("takeoff", "landing") if getattr(scenario, name) is None]
+    if not missing:
+        return scenario, {}
+    if ground == "refuse":
+        raise InputError(missing[0], f"the design has no {' and no '.join(missing)}: a show begins and ends on the ground; "
+                                     "add them to the design, or export with ground 'add'")  # fmt: skip
+    ref = path_of(scenario)(np.array([0.0, scenario.duration]))[:, :, 2, 0]  # (2, n) heights at the start and the end
+    added: dict[str, list[float]] = {}
+    changes: dict[str, Any] = {}
+    if scenario.takeoff is None:
+        d = max(MIN_GROUND_SECONDS, math.ceil(float(ref[0].max()) / CLIMB_SPEED))
+        changes["takeoff"] = Takeoff(duration=float(d))
+        added["takeoff"] = [0.0, float(d)]
+    if scenario.landing is None:
+        d = max(MIN_GROUND_SECONDS, math.ceil(float(ref[1].max()) / CLIMB_SPEED))
+        changes["landing"] = Landing(at=scenario.duration, duration=float(d))
+        changes["duration"] = scenario.duration + d
+        added["landing"] = [scenario.duration, scenario.duration + d]
+    try:
+        return replace(scenario, **changes), added
+    except InputError as exc:
+        raise InputError(exc.field, f"adding {' and '.join(missing)} to export the design: {exc.message}") from None
+
+
+def _safe_ms(d: int) -> bool:
+    """Whether a piece of d ms stays d ms through the tools' own conversions: skybrush-server's
+    ``floor(round(t1 - t0, 3) * 1000)`` and cflib's ``int(duration * 1000)`` (about 1 % of values lose 1 ms)."""
+    s = d / 1000
+    return math.floor(round(s, 3) * 1000) == d and int(s * 1000.0) == d
+
+
+def _ms_knots(duration: float, pieces: int) -> np.ndarray:
+    """Knots (s) on whole milliseconds that every piece keeps through the tools' conversions; the
+    last at most a few ms before ``duration``."""
+    k = np.round(np.linspace(0, int(math.floor(duration * 1000 + 1e-6)), pieces + 1)).astype(np.int64)
+    for i in range(1, pieces + 1):
+        while not _safe_ms(int(k[i] - k[i - 1])):
+            k[i] -= 1
+    return k / 1000.0
+
+
+def _unsafe(warnings: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    return [w for w in warnings if w["code"] in UNSAFE]
+
+
+def _warnings(flight: Flight) -> list[dict[str, Any]]:
+    return [{"code": w.code, "message": w.message, "drones": list(w.drones)} for w in flight.metrics.warnings]
+
+
 def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: Flight | None = None) -> Export:
     """Export ``scenario``'s planned paths in ``options.format`` (see the module's text), with the
-    flight's safety check (``flight``: one already flown, else the scenario is flown) in the summary."""
+    flight's safety check (``flight``: one already flown, else the scenario is flown) in the
+    summary. A design without take-off or landing gets them (``options.ground``); one whose flight
+    is not safe raises ``UnsafeExport`` unless ``options.allow_unsafe``."""
     options = options or ExportOptions()
-    flight = flight or run(scenario)
+    scenario, added = grounded(scenario, options.ground)
+    if added or flight is None or flight.scenario != scenario:
+        flight = run(scenario)
+    if not options.allow_unsafe and _unsafe(_warnings(flight)):
+        raise UnsafeExport(_unsafe(_warnings(flight)))  # (before the fitting's work)
     path = path_of(scenario)
     fit = fit_room(scenario, options, path)
     n = scenario.n_drones
@@ -267,6 +370,7 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
     deviation = np.zeros(n)
     pieces_used = 0
     notes: list[str] = []  # what the export's bounds changed
+    memory: dict[str, Any] | None = None
     segment, csv_rate = options.segment, options.csv_rate
     if options.format == "skyc" and n * duration / segment > MAX_SEGMENTS:
         segment = n * duration / MAX_SEGMENTS
@@ -277,27 +381,64 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
         notes.append(f"rows at {csv_rate:.3g} Hz instead of {options.csv_rate:g} Hz: {n} drones × {duration:g} s stay within "
                      f"{MAX_ROWS:,} rows")  # fmt: skip
     if options.format in ("crazyflie", "skyc"):
-        m = options.pieces if options.format == "crazyflie" else max(1, math.ceil(duration / segment - 1e-9))
-        knots = _knots(duration, m)
-        jets = _fitted(path, n, fit, knots)  # (m + 1, n, 3, 4)
+        compressed = options.format == "skyc" or options.encoding == "compressed"
+        if options.format == "crazyflie":
+            m = options.pieces or (crazyflie.COMPRESSED_MAX if compressed else crazyflie.POLY4D_MAX)
+            if compressed and duration * 1000 / m > crazyflie.MAX_PIECE_MS:
+                raise InputError("pieces", f"a compressed piece lasts at most {crazyflie.MAX_PIECE_MS / 1000:g} s: {duration:g} s "
+                                 f"need at least {math.ceil(duration * 1000 / crazyflie.MAX_PIECE_MS)} pieces")  # fmt: skip
+        else:
+            m = max(1, math.ceil(duration / segment - 1e-9))
+        while True:  # (skyc: fewer, longer segments until every drone's show fits its Crazyflie)
+            knots = _ms_knots(duration, m) if compressed else _knots(duration, m)
+            jets = _fitted(path, n, fit, knots)  # (m + 1, n, 3, 4)
+            every = hermite_pieces(knots, jets)  # (m, n, 3, 8)
+            cps = bezier_points(np.swapaxes(every, 0, 1), np.diff(knots)) if compressed else None  # (n, m, 8, 3)
+            blobs = []
+            if cps is not None:
+                ms = np.round(np.diff(knots) * 1000).astype(np.int64)
+                try:
+                    blobs = [crazyflie.compressed(jets[0, j, :, 0], ms, cps[j]) for j in range(n)]
+                except ValueError as exc:
+                    raise InputError("room" if options.room is None else "format", f"{exc}: fit the design into a room (room)") from None
+                worst = max(len(b) for b in blobs)
+                if options.format == "skyc" and worst > crazyflie.MEMORY and m > 1:
+                    m = min(m - 1, int(m * (crazyflie.MEMORY - 11) / (worst - 11)))
+                    continue
+            break
+        if options.format == "skyc" and m < math.ceil(duration / segment - 1e-9):
+            notes.append(f"segments of {duration / m:.3g} s instead of {segment:g} s: so that each Crazyflie's "
+                         f"{crazyflie.MEMORY:,}-byte trajectory memory holds its show (compressed, as Skybrush uploads it)")  # fmt: skip
+        duration = float(knots[-1])
         per_piece = max(8, min(CHECK_PER_PIECE, MAX_POINTS // (m * n)))
         t_check = np.linspace(0.0, duration, m * per_piece + 1)
-        want = _fitted(path, n, fit, t_check, 1)[..., 0]
+        want = _fitted(path, n, fit, t_check, 2)  # (…, 3, 2): position and velocity
+        h = duration / (t_check.shape[0] - 1)
         pieces_used = m
         drones = []
-        every = hermite_pieces(knots, jets)  # (m, n, 3, 8)
+        sizes = [len(b) for b in blobs] if blobs else [crazyflie.poly4d_bytes(m)] * n
+        memory = {"encoding": "compressed" if compressed else "poly4d", "capacity": crazyflie.MEMORY, "bytes": max(sizes),
+                  "bytes_per_drone": sizes, "fits": max(sizes) <= crazyflie.MEMORY}  # fmt: skip
         for j in range(n):
             coeffs = every[:, j]
             got = eval_pieces(knots, coeffs, t_check)
-            deviation[j] = float(np.linalg.norm(got - want[:, j], axis=1).max())
-            if options.format == "crazyflie":
+            slope = eval_pieces(knots, coeffs[..., 1:] * np.arange(1, 8), t_check)
+            # between samples h apart the distance grows at most by h/2 · its largest rate: a bound, not a sample
+            deviation[j] = float(np.linalg.norm(got - want[:, j, :, 0], axis=1).max()
+                                 + h / 2 * np.linalg.norm(slope - want[:, j, :, 1], axis=1).max())
+            if options.format == "crazyflie" and not compressed:
                 rows = ["Duration," + ",".join(f"{c}^{k}" for c in ("x", "y", "z", "yaw") for k in range(8))]
                 for p in range(m):
                     vals = [knots[p + 1] - knots[p], *coeffs[p].reshape(-1), *([0.0] * 8)]  # ψ_r = 0 on every track
                     rows.append(",".join(repr(float(v)) for v in vals))
                 files[f"{names[j]}.csv"] = ("\n".join(rows) + "\n").encode()
+            elif options.format == "crazyflie":  # (durations as ms / 1000: cflib truncates T · 1000)
+                assert cps is not None
+                files[f"{names[j]}.bin"] = blobs[j]
+                files[f"{names[j]}.json"] = json.dumps(_cflib_args(jets[0, j, :, 0], ms / 1000, cps[j])).encode()
             else:
-                cp = bezier_points(coeffs, np.diff(knots)).tolist()  # (m, 8, 3)
+                assert cps is not None
+                cp = cps[j].tolist()  # (m, 8, 3)
                 ends = knots[1:].tolist()
                 points: list[list[Any]] = [[0.0, jets[0, j, :, 0].tolist(), []]]
                 points += [[ends[p], cp[p][7], cp[p][1:7]] for p in range(m)]
@@ -305,13 +446,10 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
                     "name": names[j], "home": [float(v) for v in home[j]], "startYaw": 0.0,
                     "landAt": [float(v) for v in jets[-1, j, :, 0]],
                     "trajectory": {"version": 1, "points": points, "takeoffTime": 0.0, "landingTime": float(duration)}}})  # fmt: skip
+        if compressed:
+            deviation = deviation + 1e-3 * math.sqrt(3)  # the control points' truncation to whole mm
         if options.format == "crazyflie":
-            yaml = ["robots:"]
-            for j in range(n):
-                x, y, z = (float(v) for v in home[j])
-                yaml += [f"  {names[j]}:", "    enabled: true", f"    uri: radio://0/80/2M/E7E7E7E7{j + 1:02X}",
-                         f"    initial_position: [{x!r}, {y!r}, {z!r}]", "    type: cf21"]  # fmt: skip
-            files["crazyflies.yaml"] = ("\n".join(yaml) + "\n").encode()
+            files["crazyflies.yaml"] = crazyflies_yaml(names, home, options.drones_per_radio).encode()
         else:
             lim = scenario.limits
             altitude, speed_xy, speed_z, acc = _peaks(path, scenario, fit)
@@ -349,8 +487,55 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
         deviation = deviation + 0.5e-4 * math.sqrt(3)  # the rows' rounding to 0.1 mm
     summary = _summary(path, scenario, options, flight, fit, duration, deviation, pieces_used, names)
     summary["warnings"] += [{"code": "bounded", "message": note, "drones": []} for note in notes]
-    files["summary.json"] = json.dumps(summary, indent=2).encode()
+    summary["memory"] = memory
+    summary["ground"] = added
+    if options.format == "crazyflie":
+        summary["radio"] = {"drones_per_radio": options.drones_per_radio, "radios": math.ceil(n / options.drones_per_radio),
+                            "uris": [crazyflie.uri(j, options.drones_per_radio) for j in range(n)]}  # fmt: skip
+    if memory is not None and not memory["fits"]:
+        summary["warnings"].append({"code": "memory", "message": f"needs {memory['bytes']:,} bytes of the Crazyflie's "
+                                    f"{crazyflie.MEMORY:,}-byte trajectory memory", "drones": []})  # fmt: skip
+    unsafe = _unsafe(summary["warnings"])
+    if unsafe and not options.allow_unsafe:
+        raise UnsafeExport(unsafe)  # (the room fit's own separation check)
+    summary["safe"] = not unsafe
+    if unsafe:
+        summary["warnings"].insert(0, {"code": "unsafe", "message": "exported although its flight is not safe (allow_unsafe): "
+                                       + "; ".join(w["message"] for w in unsafe), "drones": []})  # fmt: skip
+    if options.format != "skybrush-csv":  # (Skybrush Studio reads every member of the zip as a drone's CSV: the summary goes beside it)
+        files["summary.json"] = json.dumps(summary, indent=2).encode()
     return Export(files=files, summary=summary)
+
+
+def _cflib_args(start: np.ndarray, durations: np.ndarray, points: np.ndarray) -> dict[str, Any]:
+    """cflib's ``CompressedStart(x, y, z, yaw)`` and per piece ``CompressedSegment(duration, x, y, z, yaw)``
+    arguments (m, s; an axis constant to the mm: []), which pack to ``cfN.bin`` without its 3-byte end."""
+    mm = np.trunc(points * 1000.0)
+    segments = []
+    for T, p, q in zip(durations.tolist(), points, mm, strict=True):
+        axes: list[list[float]] = [[] if np.all(q[:, a] == q[0, a]) else p[1:, a].tolist() for a in range(3)]
+        segments.append([T, *axes, []])
+    return {"start": [*start.tolist(), 0.0], "segments": segments}
+
+
+def crazyflies_yaml(names: list[str], home: np.ndarray, per_radio: int) -> str:
+    """Crazyswarm2's ``crazyflies.yaml`` in the form of its own template (fileversion 3): every
+    drone enabled, its URI, its start on the ground, of type cf21; the template's robot type and
+    settings for all (the high-level commander on, Kalman estimator, Mellinger controller)."""
+    lines = ["# written by formation-designer: Crazyswarm2's crazyflie/config/crazyflies.yaml (fileversion 3)", "fileversion: 3", "",
+             "robots:"]  # fmt: skip
+    for j, name in enumerate(names):
+        x, y, z = (float(v) for v in home[j])
+        lines += [f"  {name}:", "    enabled: true", f"    uri: {crazyflie.uri(j, per_radio)}",
+                  f"    initial_position: [{x!r}, {y!r}, {z!r}]", "    type: cf21"]  # fmt: skip
+    lines += ["", "robot_types:", "  cf21:", "    motion_capture:", '      tracking: "librigidbodytracker"',
+              "      marker: default_single_marker", "      dynamics: default", "    big_quad: false", "    battery:",
+              "      voltage_warning: 3.8", "      voltage_critical: 3.7", "", "all:", "  firmware_logging:", "    enabled: true",
+              "    default_topics:", "      pose:", "        frequency: 10", "      status:", "        frequency: 1",
+              "  firmware_params:", "    commander:", "      enHighLevel: 1", "    stabilizer:", "      estimator: 2",
+              "      controller: 2", "    locSrv:", "      extPosStdDev: 0.001", "      extQuatStdDev: 0.05",
+              '  reference_frame: "world"', "  broadcasts:", "    num_repeats: 15", "    delay_between_repeats_ms: 1"]  # fmt: skip
+    return "\n".join(lines) + "\n"
 
 
 def _peaks(path: Path, scenario: Scenario, fit: Fit) -> tuple[float, float, float, float]:

@@ -116,8 +116,12 @@ def _plan_rules_hold(body, n, dur) -> bool:
 
 
 def export_rules_hold(query) -> bool:
-    """The export's rule: a room is three sizes, each in [0.1, 10000] m."""
-    room = (query or {}).get("room")
+    """The export's rules: a room is three sizes, each in [0.1, 10000] m; at most 31 poly4d pieces."""
+    q = query or {}
+    if q.get("format") == "crazyflie" and q.get("encoding", "poly4d") == "poly4d" and q.get("pieces") not in (None, ""):
+        if int(q["pieces"]) > 31:
+            return False
+    room = q.get("room")
     if room in (None, ""):
         return True
     try:
@@ -240,8 +244,9 @@ def filter_case(ctx, case):
             return sweep_rules_hold(body)
         if not rules_between_fields_hold(body):
             return False
-        if case.operation.path == "/api/export":
-            return export_rules_hold(case.query)
+        if case.operation.path in ("/api/export", "/api/export/summary"):  # (ground refuse: the body must take off and land)
+            grounded = isinstance(body, dict) and body.get("takeoff") is not None and body.get("landing") is not None
+            return export_rules_hold(case.query) and ((case.query or {}).get("ground") != "refuse" or grounded)
         if case.operation.path == "/api/change-search" and isinstance(body, dict):  # the index names one of the changes
             return int((case.query or {}).get("index", 0)) < len(body.get("formation_changes") or [])
         return True
@@ -251,6 +256,11 @@ def filter_case(ctx, case):
 @schemathesis.check
 def every_4xx_names_its_field(ctx, response, case):
     """A refusal says which field is wrong and what is allowed ({detail: [{field, msg, …}]})."""
+    if response.status_code == 409 and case.operation.path.startswith("/api/export"):  # unsafe: the flight's reasons
+        body = response.json()
+        if not body.get("reasons") or not all(r.get("code") and r.get("message") for r in body["reasons"]):
+            raise AssertionError(f"409 without its reasons: {response.text[:200]}")
+        return None
     if 400 <= response.status_code < 500 and response.status_code != 405:
         body = response.json()
         details = body.get("detail") if isinstance(body, dict) else None

@@ -198,12 +198,16 @@ def test_simulate_reports_each_transition_as_the_core_does():
 def test_export_returns_a_zip_with_its_summary(fmt, member):
     import zipfile
 
-    r = client.post(f"/api/export?format={fmt}", json=PLANNED)
+    r = client.post(f"/api/export?format={fmt}&allow_unsafe=true", json=PLANNED)
     assert r.status_code == 200, r.text
     assert r.headers["content-type"] == "application/zip"
     z = zipfile.ZipFile(io.BytesIO(r.content))
     assert member in z.namelist()
-    summary = json.loads(z.read("summary.json"))
+    if fmt == "skybrush-csv":  # (Studio reads every member as a drone: the summary is asked for beside it)
+        assert "summary.json" not in z.namelist()
+        summary = client.post(f"/api/export/summary?format={fmt}&allow_unsafe=true", json=PLANNED).json()
+    else:
+        summary = json.loads(z.read("summary.json"))
     assert summary["format"] == fmt and summary["n_drones"] == 3 and summary["max_deviation"] <= 0.02
     assert summary["flight"]["status"] == "ok"
     assert float(r.headers["x-max-deviation"]) == pytest.approx(summary["max_deviation"], rel=1e-5)
@@ -212,19 +216,21 @@ def test_export_returns_a_zip_with_its_summary(fmt, member):
 def test_export_fits_a_room_and_names_bad_options():
     import zipfile
 
-    r = client.post("/api/export?format=crazyflie&room=4,4,2&max_speed=0.5", json=PLANNED)
+    r = client.post("/api/export?format=crazyflie&room=4,4,2&max_speed=0.5&allow_unsafe=true", json=PLANNED)
     fit = json.loads(zipfile.ZipFile(io.BytesIO(r.content)).read("summary.json"))["fit"]
     assert fit["room"] == [4.0, 4.0, 2.0] and fit["scale"] < 1
     bad = [("format=px4", "format"), ("", "format"), ("format=skyc&room=4,4", "room"), ("format=skyc&room=4,a,2", "room"),
            ("format=skyc&room=4,-1,2", "room[1]"), ("format=skyc&room=4,0,2", "room[1]"),
            ("format=skyc&room=4,10001,2", "room[1]"), ("format=skyc&room=1e2,4,2", "room"), ("format=crazyflie&pieces=32", "pieces"),
+           ("format=crazyflie&pieces=1", "pieces"), ("format=crazyflie&pieces=91", "pieces"),
+           ("format=crazyflie&encoding=bezier", "encoding"),
            ("format=skyc&max_speed=0", "max_speed")]
     for query, field in bad:
         r = client.post(f"/api/export?{query}", json=PLANNED)
         assert r.status_code == 422, (query, r.text)
         detail = r.json()["detail"][0]
         assert detail["field"] == field and detail["loc"][0] == "query", (query, detail)
-    r = client.post("/api/export?format=skyc", json=dict(PLANNED, landing={"at": 5.0, "duration": 1.0}))
+    r = client.post("/api/export?format=skyc&allow_unsafe=true", json=dict(PLANNED, landing={"at": 5.0, "duration": 1.0}))
     assert r.status_code == 422 and r.json()["detail"][0]["field"] == "landing.at"
 
 

@@ -97,15 +97,18 @@ def test_cli_exports_each_format_and_refuses_bad_options(tmp_path):
     sc.write_text(json.dumps(SHOW))
     for fmt, member in (("crazyflie", "cf4.csv"), ("skyc", "show.json"), ("skybrush-csv", "cf1.csv")):
         out = tmp_path / f"{fmt}.zip"
-        r = _cli("export", str(sc), "--format", fmt, "--out", str(out), "--room", "4", "4", "2", "--max-speed", "1")
+        r = _cli("export", str(sc), "--format", fmt, "--out", str(out), "--room", "4", "4", "2", "--max-speed", "1", "--allow-unsafe")
         assert r.returncode == 0, r.stderr
         assert "largest deviation" in r.stdout and "room fit" in r.stdout and f"wrote {out}" in r.stdout
         z = zipfile.ZipFile(out)
-        assert member in z.namelist() and json.loads(z.read("summary.json"))["format"] == fmt
+        assert member in z.namelist() and json.loads((tmp_path / f"{fmt}.summary.json").read_text())["format"] == fmt
+        assert ("summary.json" in z.namelist()) == (fmt != "skybrush-csv")
     r = _cli("export", str(sc), "--format", "px4", "--out", str(tmp_path / "x.zip"))
     assert r.returncode == 2 and "format" in r.stderr and "crazyflie" in r.stderr
-    r = _cli("export", str(sc), "--format", "skyc", "--out", str(tmp_path / "x.zip"), "--pieces", "40")
-    assert r.returncode == 2 and "pieces" in r.stderr and "[1, 31]" in r.stderr
+    r = _cli("export", str(sc), "--format", "skyc", "--out", str(tmp_path / "x.zip"), "--pieces", "91")
+    assert r.returncode == 2 and "pieces" in r.stderr and "[2, 90]" in r.stderr
+    r = _cli("export", str(sc), "--format", "crazyflie", "--out", str(tmp_path / "x.zip"), "--pieces", "32")
+    assert r.returncode == 2 and "pieces" in r.stderr and "compressed" in r.stderr
     bad = tmp_path / "bad.json"
     bad.write_text(json.dumps({**SHOW, "formation_changes": [{"at": 5.0, "duration": -1.0}]}))
     r = _cli("export", str(bad), "--format", "skyc", "--out", str(tmp_path / "x.zip"))
@@ -161,7 +164,7 @@ def test_real_uvicorn_exports_a_show(api_server):
     import io
     import zipfile
 
-    status, body = _get(api_server + "/api/export?format=skyc", json.dumps(SHOW).encode())
+    status, body = _get(api_server + "/api/export?format=skyc&allow_unsafe=true", json.dumps(SHOW).encode())
     assert status == 200
     show = json.loads(zipfile.ZipFile(io.BytesIO(body)).read("show.json"))
     assert show["version"] == 1 and len(show["swarm"]["drones"]) == 4

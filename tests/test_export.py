@@ -13,7 +13,7 @@ from scipy.interpolate import BPoly
 
 from conftest import SCENARIOS
 from quadcore import InputError, Scenario
-from quadcore.export import MAX_PIECES, ExportOptions, export, planned_path
+from quadcore.export import ExportOptions, export, grounded, planned_path
 
 THESIS = ["fig09_circle_v3", "fig12_viviani_v3", "fig14_viviani_v21", "fig16_viviani_line21", "fig17_viviani_heights21"]
 SHOW = {"n_drones": 5, "duration": 30.0, "start": {"kind": "below"}, "takeoff": {"duration": 4.0},
@@ -45,8 +45,8 @@ def eval_crazyflie(durations, coeffs, t, der=0):
 
 @pytest.mark.parametrize("name", THESIS)
 def test_crazyflie_pieces_follow_the_planned_paths_within_2_cm(name):
-    sc = Scenario.load(SCENARIOS / f"{name}.json")
-    exp = export(sc, ExportOptions(format="crazyflie"))
+    sc, _ = grounded(Scenario.load(SCENARIOS / f"{name}.json"))  # (as the export flies it: from the ground and back)
+    exp = export(sc, ExportOptions(format="crazyflie", allow_unsafe=True))
     files = unzip(exp)
     assert exp.summary["max_deviation"] <= 0.02
     t = np.linspace(0.0, sc.duration, 1501)
@@ -55,7 +55,7 @@ def test_crazyflie_pieces_follow_the_planned_paths_within_2_cm(name):
     assert len(robots) == sc.n_drones
     for j, name_j in enumerate(exp.summary["drones"]):
         durations, coeffs = read_crazyflie(files[f"{name_j}.csv"].decode())
-        assert 1 <= len(durations) <= MAX_PIECES and np.all(durations > 0)
+        assert 2 <= len(durations) <= 31 and np.all(durations > 0)
         assert np.sum(durations) == pytest.approx(sc.duration)
         got = eval_crazyflie(durations, coeffs, t)
         assert np.linalg.norm(got - want[:, j], axis=1).max() <= exp.summary["deviation_per_drone"][j] + 1e-12
@@ -64,7 +64,7 @@ def test_crazyflie_pieces_follow_the_planned_paths_within_2_cm(name):
 
 def test_crazyflie_pieces_join_continuously_to_the_3rd_derivative_and_the_show_lands():
     sc = Scenario.from_dict(SHOW)
-    exp = export(sc, ExportOptions(format="crazyflie", pieces=17))
+    exp = export(sc, ExportOptions(format="crazyflie", pieces=17, allow_unsafe=True))
     files = unzip(exp)
     durations, coeffs = read_crazyflie(files["cf3.csv"].decode())
     assert len(durations) == 17
@@ -83,7 +83,7 @@ def test_crazyflie_pieces_join_continuously_to_the_3rd_derivative_and_the_show_l
 
 def test_skyc_bezier_curves_follow_the_planned_paths():
     sc = Scenario.from_dict(SHOW)
-    exp = export(sc, ExportOptions(format="skyc", segment=0.5))
+    exp = export(sc, ExportOptions(format="skyc", segment=0.5, allow_unsafe=True))
     show = json.loads(unzip(exp)["show.json"])
     assert show["version"] == 1
     v = show["settings"]["validation"]
@@ -113,8 +113,8 @@ def test_skyc_bezier_curves_follow_the_planned_paths():
 
 
 def test_skybrush_csv_rows_follow_the_planned_paths():
-    sc = Scenario.load(SCENARIOS / "fig14_viviani_v21.json")
-    exp = export(sc, ExportOptions(format="skybrush-csv", csv_rate=10.0))
+    sc, _ = grounded(Scenario.load(SCENARIOS / "fig14_viviani_v21.json"))
+    exp = export(sc, ExportOptions(format="skybrush-csv", csv_rate=10.0, allow_unsafe=True))
     files = unzip(exp)
     t_dense = np.linspace(0.0, sc.duration, 6001)
     want = planned_path(sc, t_dense)[:, :, :3, 0]
@@ -122,7 +122,7 @@ def test_skybrush_csv_rows_follow_the_planned_paths():
         rows = list(csv.DictReader(io.StringIO(files[f"{name}.csv"].decode())))
         assert list(rows[0]) == ["Time_msec", "x", "y", "z", "Red", "Green", "Blue"]
         ms = np.array([float(r["Time_msec"]) for r in rows])
-        assert np.all(np.diff(ms) > 0) and ms[0] == 0 and ms[-1] == 30000
+        assert np.all(np.diff(ms) > 0) and ms[0] == 0 and ms[-1] == 1000 * sc.duration
         xyz = np.array([[float(r[c]) for c in "xyz"] for r in rows])
         got = np.column_stack([np.interp(t_dense, ms / 1000, xyz[:, c]) for c in range(3)])
         assert np.linalg.norm(got - want[:, j], axis=1).max() <= exp.summary["deviation_per_drone"][j] + 1e-12
@@ -132,7 +132,7 @@ def test_skybrush_csv_rows_follow_the_planned_paths():
 
 def test_fit_into_a_room_scales_the_design_and_time_within_the_limits():
     sc = Scenario.from_dict(SHOW)
-    opts = ExportOptions(format="crazyflie", room=(4.0, 4.0, 2.0), max_speed=0.5, max_acceleration=1.0)
+    opts = ExportOptions(format="crazyflie", room=(4.0, 4.0, 2.0), max_speed=0.5, max_acceleration=1.0, allow_unsafe=True)
     exp = export(sc, opts)
     fit = exp.summary["fit"]
     assert fit["scale"] < 1 and fit["time_scale"] > 1
@@ -152,15 +152,22 @@ def test_fit_into_a_room_scales_the_design_and_time_within_the_limits():
 
 def test_the_summary_carries_the_flights_warnings():
     sc = Scenario.load(SCENARIOS / "fig14_viviani_v21.json")
-    exp = export(sc, ExportOptions(format="skyc"))
+    exp = export(sc, ExportOptions(format="skyc", allow_unsafe=True))
     codes = [w["code"] for w in exp.summary["warnings"]]
-    assert "separation" in codes and "starts_in_the_air" in codes
+    assert codes[0] == "unsafe" and "separation" in codes and not exp.summary["safe"]
     assert exp.summary["flight"]["status"] == "ok"
+    top = planned_path(sc, np.array([0.0, sc.duration]))[:, :, 2, 0].max(axis=1)  # the highest drone at the start and the end
+    assert exp.summary["ground"] == {"takeoff": [0.0, np.ceil(top[0] / 0.5)], "landing": [30.0, 30.0 + np.ceil(top[1] / 0.5)]}
 
 
 @pytest.mark.parametrize("data, field", [
     ({"format": "px4"}, "format"),
     ({"pieces": 32}, "pieces"),
+    ({"pieces": 1}, "pieces"),
+    ({"pieces": 91, "encoding": "compressed"}, "pieces"),
+    ({"encoding": "bezier"}, "encoding"),
+    ({"ground": "air"}, "ground"),
+    ({"allow_unsafe": 1}, "allow_unsafe"),
     ({"room": [4, 4]}, "room"),
     ({"room": [4, 0, 2]}, "room[1]"),
     ({"max_speed": 0}, "max_speed"),

@@ -411,6 +411,8 @@ def test_plan_tab_search_loads_the_shortest_safe_duration(session):
 def test_export_panel_sends_a_zip_and_reports_the_deviation(session):
     panel = session.export_panel
     panel.format.value = "skyc"
+    assert panel.export() is None and panel.refused and "Not exported: the flight is not safe" in panel.result.content
+    panel.allow_unsafe.value = True
     body = panel.export()  # offered to every tab of the server (none here; the browser test clicks it)
     show = json.loads(zipfile.ZipFile(io.BytesIO(body)).read("show.json"))
     assert len(show["swarm"]["drones"]) == session.flight.result.n_drones

@@ -16,7 +16,8 @@ from collections.abc import Callable
 from typing import Any
 
 from quadcore import Flight, InputError, Scenario
-from quadcore.export import FORMATS, ExportOptions, export
+from quadcore.errors import UnsafeExport
+from quadcore.export import ENCODINGS, FORMATS, ExportOptions, export
 from quadcore.fields import CHOICE, Spec, defaults, specs
 from quadcore.formations import SHAPES, Formation
 from quadcore.plan import FormationChange, Landing, Takeoff
@@ -268,7 +269,9 @@ class PlanTab:
 
 
 class ExportPanel:
-    """The File tab's export: format, an optional room fit, the button and what it reported."""
+    """The File tab's export: format, an optional room fit, the button and what it reported. A
+    design whose flight is not safe is refused in a dialog naming why, unless "Export even if
+    unsafe" is ticked (the summary then says so)."""
 
     def __init__(self, gui: Any, target: Any, design: Callable[[], Scenario | None], flight: Callable[[], Flight | None]) -> None:
         self.target = target
@@ -277,39 +280,65 @@ class ExportPanel:
         gui.add_markdown("**Export for a real fleet** (the planned paths; the simulation is their safety check)")
         self.format = gui.add_dropdown("Export format", options=tuple(FORMATS), initial_value="crazyflie",
                                        hint="; ".join(f"{k}: {v}" for k, v in FORMATS.items()))  # fmt: skip
+        self.encoding = gui.add_dropdown("Crazyflie encoding", options=tuple(ENCODINGS), initial_value="poly4d",
+                                         hint="; ".join(f"{k}: {v}" for k, v in ENCODINGS.items()))  # fmt: skip
         self.fit = gui.add_checkbox("Fit into a room", initial_value=False, hint="scale the design into the box and stretch "
                                     "time so that speeds stay within the limit")  # fmt: skip
         self.room = gui.add_vector3("Room size x, y, z (m)", initial_value=(4.0, 4.0, 2.0), min=(0.1, 0.1, 0.1), step=0.1)
         self.max_speed = gui.add_number("Largest speed (m/s)", initial_value=1.0, min=0.05, max=100.0, step=0.05)
+        self.allow_unsafe = gui.add_checkbox("Export even if unsafe", initial_value=False,
+                                             hint="export a design whose flight diverges, comes too close or breaks a limit "
+                                                  "(refused otherwise); the summary says it is unsafe")  # fmt: skip
         self.button = gui.add_button("Export")
         self.result = gui.add_markdown("")
         self.last: dict[str, Any] | None = None
+        self.refused: list[dict[str, Any]] = []  # the reasons of the last refusal (none: it was not refused)
         self.button.on_click(lambda e: self.export(e))
 
     def export(self, event: Any = None) -> bytes | None:
         """Export the design shown; the zip goes to the tab, the summary to the panel."""
         sc = self.design()
+        self.refused = []
         if sc is None:
             self.result.content = "**Not exported**: the design is not valid (see the status line)."
             return None
         try:
-            opts = ExportOptions.from_dict({"format": self.format.value, "room": list(self.room.value) if self.fit.value else None,
-                                            "max_speed": float(self.max_speed.value) if self.fit.value else None})  # fmt: skip
+            opts = ExportOptions.from_dict({"format": self.format.value, "encoding": self.encoding.value,
+                                            "room": list(self.room.value) if self.fit.value else None,
+                                            "max_speed": float(self.max_speed.value) if self.fit.value else None,
+                                            "allow_unsafe": bool(self.allow_unsafe.value)})  # fmt: skip
             flight = self.flight()
             exp = export(sc, opts, flight=flight if flight is not None and flight.scenario == sc else None)
         except InputError as exc:
             self.result.content = f"**Not exported**: {exc}"
+            return None
+        except UnsafeExport as exc:
+            self.refused = exc.reasons
+            words = "\n".join(f"- **{r['code']}**: {r['message']}" for r in exc.reasons)
+            self.result.content = f"**Not exported: the flight is not safe.**\n{words}\n\nTick *Export even if unsafe* to export it anyway."
+            client = getattr(event, "client", None)
+            if client is not None:  # (a dialog on the tab that clicked)
+                with client.gui.add_modal("Not exported: the flight is not safe") as modal:
+                    client.gui.add_markdown(words + "\n\nChange the design, or tick *Export even if unsafe* in the File tab.")
+                    client.gui.add_button("Close").on_click(lambda _: modal.close())
             return None
         s = exp.summary
         self.last = s
         name = "show.skyc" if opts.format == "skyc" else f"formation-{opts.format}.zip"
         body = exp.zip_bytes()
         files.send(self.target, event, name, body)
+        if opts.format == "skybrush-csv":  # (the summary beside the zip: Studio reads every member as a drone)
+            files.send(self.target, event, "formation-skybrush-csv.summary.json", exp.summary_bytes())
         fit = s["fit"]
         lines = [f"**Exported** {name}: {s['n_drones']} drones, {s['duration']:.1f} s; largest deviation from the planned paths "
                  f"**{1000 * s['max_deviation']:.2f} mm**."]  # fmt: skip
+        if s["memory"] is not None:
+            lines.append(f"Crazyflie memory: {s['memory']['bytes']:,} of {s['memory']['capacity']:,} bytes ({s['memory']['encoding']}).")
+        for what, (t0, t1) in s["ground"].items():
+            lines.append(f"Added a {what.replace('takeoff', 'take-off')} {t0:g}-{t1:g} s (the design had none).")
         if fit["room"] is not None:
             lines.append(f"Fitted: scale {fit['scale']:.3g}, time × {fit['time_scale']:.3g}.")
         lines += [f"- {w['message']}" for w in s["warnings"]]
-        self.result.content = "\n\n".join(lines[:2]) + ("\n" + "\n".join(lines[2:]) if len(lines) > 2 else "")
+        head = [x for x in lines if not x.startswith("- ")]
+        self.result.content = "\n\n".join(head) + ("\n" + "\n".join(x for x in lines if x.startswith("- ")) if len(head) < len(lines) else "")
         return body

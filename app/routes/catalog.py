@@ -8,10 +8,10 @@ from typing import Any
 from fastapi import APIRouter
 from fastapi.responses import JSONResponse
 
-from quadcore import SHAPES, START_KINDS, Scenario
+from quadcore import SHAPES, START_KINDS, Scenario, crazyflie
 from quadcore.controller import CHAINS, DEFAULT_POLES, DEFAULT_Q, DEFAULT_Q_INTEGRAL, DESIGNS, FEEDFORWARDS, INTEGRAL_POLE, MAX_POLE, ControllerConfig
 from quadcore.downwash import B_DECAY, DEPTH, S_SPREAD, WIDTH
-from quadcore.export import FORMATS, MAX_PIECES, ExportOptions
+from quadcore.export import ENCODINGS, FORMATS, GROUND, MAX_PIECES, UNSAFE, ExportOptions
 from quadcore.fields import describe
 from quadcore.formations import Formation
 from quadcore.metrics import WARNING_CODES, Limits
@@ -73,7 +73,8 @@ def catalog() -> dict[str, Any]:
                    "limits": sweeps.limits(), "cross_rules": list(Sweep.CROSS_RULES)},  # fmt: skip
         "plan": {"formation_change": describe(FormationChange), "takeoff": describe(Takeoff), "landing": describe(Landing),
                  "assignments": ASSIGNMENTS, "max_changes": MAX_CHANGES},
-        "export": {"formats": FORMATS, "options": describe(ExportOptions), "max_pieces": MAX_PIECES},
+        "export": {"formats": FORMATS, "options": describe(ExportOptions), "max_pieces": MAX_PIECES, "encodings": ENCODINGS,
+                   "ground": GROUND, "unsafe_codes": list(UNSAFE), "crazyflie_memory": crazyflie.MEMORY},  # fmt: skip
         "air": {"environment": describe(Environment), "turbulence": describe(Turbulence), "drag": describe(QuadParams)["drag"],
                 "luukkonen_drag": LUUKKONEN_DRAG, "runs": top["runs"], "min_carrying_wind": MIN_CARRY,
                 "model": "Dryden (MIL-F-8785C), one frozen field carried by the mean wind; null σ and L: the low-altitude form",

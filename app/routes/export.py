@@ -7,12 +7,13 @@ import re
 import time
 from typing import Any
 
-from fastapi import APIRouter, Query, Request
+from fastapi import APIRouter, Depends, Query, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import Response
 
 from quadcore import InputError
-from quadcore.export import FORMATS, MAX_PIECES, ExportOptions
+from quadcore.export import ENCODINGS, FORMATS, GROUND, MAX_PIECES, Export, ExportOptions
+from quadcore.fields import specs
 
 from .. import runs
 from ..schemas import ERRORS, ChangeSearchOut, planned_example, scenario_body
@@ -20,6 +21,14 @@ from .body import read_scenario
 
 router = APIRouter(prefix="/api", tags=["export"])
 ExportFormat = enum.Enum("ExportFormat", {name.replace("-", "_"): name for name in FORMATS}, type=str)  # type: ignore[misc]
+ExportEncoding = enum.Enum("ExportEncoding", {name: name for name in ENCODINGS}, type=str)  # type: ignore[misc]
+ExportGround = enum.Enum("ExportGround", {name: name for name in GROUND}, type=str)  # type: ignore[misc]
+UNSAFE: dict[int | str, dict[str, Any]] = {409: {"description": "the design's flight is not safe: {detail, reasons: [{code, message, "
+                                                "drones}]}; allow_unsafe exports it anyway"}}  # fmt: skip
+
+
+def _doc(name: str) -> str:
+    return specs(ExportOptions)[name].doc
 
 
 _SIDE = r"(?:0\.[1-9]\d*|[1-9]\d{0,3}(?:\.\d+)?|10000(?:\.0+)?)"  # a side in [0.1, 10000] m, as the core's ROOM_SIDE
@@ -40,39 +49,74 @@ def _room(text: str | None) -> list[float] | None:
     return [float(v) for v in parts]
 
 
-@router.post(
-    "/export",
-    summary="Export the planned paths for a real fleet",
-    responses={200: {"description": "a zip: per drone its trajectory file, and summary.json (deviation, warnings)",
-                     "content": {"application/zip": {}}}, **ERRORS},  # fmt: skip
-    openapi_extra={"requestBody": scenario_body()},
-    response_class=Response,
-)
-async def export_route(
-    request: Request,
-    format: ExportFormat = Query(..., description="; ".join(f"{k}: {v}" for k, v in FORMATS.items())),
-    pieces: int = Query(MAX_PIECES, ge=1, le=MAX_PIECES, description="polynomial pieces per drone (crazyflie)"),
-    segment: float = Query(1.0, ge=0.05, le=60.0, description="s, longest Bézier segment (skyc)"),
+def export_options(
+    format: ExportFormat = Query(..., description=_doc("format")),
+    pieces: int | None = Query(None, ge=2, le=MAX_PIECES, description=_doc("pieces")),
+    encoding: ExportEncoding = Query(ExportEncoding("poly4d"), description=_doc("encoding")),
+    drones_per_radio: int = Query(15, ge=1, le=100, description=_doc("drones_per_radio")),
+    segment: float = Query(1.0, ge=0.05, le=60.0, description="s, " + _doc("segment")),
     csv_rate: float = Query(25.0, ge=1.0, le=1000.0, description="Hz, rows per second (skybrush-csv)"),
     room: str | None = Query(None, max_length=100, json_schema_extra={"pattern": ROOM_PATTERN},  # (checked by _room, naming the side)
                              description="fit into a room: 'x,y,z' m, each in [0.1, 10000], a box centred on the origin, floor at z = 0"),
     max_speed: float | None = Query(None, ge=0.01, le=100.0, description="m/s, the fitted design's largest speed (time stretches)"),
     max_acceleration: float | None = Query(None, ge=0.01, le=100.0, description="m/s², the fitted design's largest acceleration"),
-) -> Response:
+    ground: ExportGround = Query(ExportGround("add"), description=_doc("ground")),
+    allow_unsafe: bool = Query(False, description=_doc("allow_unsafe")),
+) -> ExportOptions:
+    return ExportOptions.from_dict({"format": format.value, "pieces": pieces, "encoding": encoding.value, "drones_per_radio": drones_per_radio,
+                                   "segment": segment, "csv_rate": csv_rate, "room": _room(room), "max_speed": max_speed,
+                                   "max_acceleration": max_acceleration, "ground": ground.value, "allow_unsafe": allow_unsafe})  # fmt: skip
+
+
+RULES = (" Rules JSON Schema cannot state, each refused with a 422 naming its field: at most 31 ``pieces`` with encoding "
+         "poly4d (the Crazyflie's 4,096-byte memory holds 31 of 132 bytes), each compressed piece at most 65.535 s; with ``ground`` "
+         "refuse the body has a takeoff and a landing; the body keeps the scenario's own rules. A design whose flight "
+         "diverges, comes too close or breaks a limit is refused "
+         "with a 409 listing the reasons, unless ``allow_unsafe``.")
+
+
+@router.post(
+    "/export",
+    summary="Export the planned paths for a real fleet",
+    responses={200: {"description": "a zip: per drone its trajectory file, and summary.json (deviation, memory, warnings; for "
+                                    "skybrush-csv not inside: POST /api/export/summary)", "content": {"application/zip": {}}},
+               **ERRORS, **UNSAFE},  # fmt: skip
+    openapi_extra={"requestBody": scenario_body()},
+    response_class=Response,
+)
+async def export_route(request: Request, options: ExportOptions = Depends(export_options)) -> Response:
     """Each drone's planned path (its reference, with take-off, formation changes and landing),
     fitted by the format's curves; ``summary.json`` reports the largest deviation of the exported
-    curves from the planned paths and the simulated flight's warnings (the path's safety check)."""
-    sc = await read_scenario(request)
-    options = ExportOptions.from_dict({"format": format.value, "pieces": pieces, "segment": segment, "csv_rate": csv_rate,
-                                       "room": _room(room), "max_speed": max_speed, "max_acceleration": max_acceleration})  # fmt: skip
-    async with runs.api_gate(request.app):
-        exp = await run_in_threadpool(runs.export_design, sc, options)
-        body = await run_in_threadpool(exp.zip_bytes)
+    curves from the planned paths, the Crazyflie memory each drone needs and the simulated
+    flight's warnings (the path's safety check)."""
+    exp = await _export(request, options)
+    body = await run_in_threadpool(exp.zip_bytes)
     name = "show.skyc" if options.format == "skyc" else f"formation-{options.format}.zip"
     return Response(body, media_type="application/zip", headers={
         "Content-Disposition": f"attachment; filename={name}",
         "X-Max-Deviation": f"{exp.summary['max_deviation']:.6g}",
+        "X-Safe": "true" if exp.summary["safe"] else "false",
     })  # fmt: skip
+
+
+export_route.__doc__ = (export_route.__doc__ or "") + RULES
+
+
+@router.post("/export/summary", summary="What an export would hold: its summary alone", response_model=dict[str, Any],
+             responses={**ERRORS, **UNSAFE}, openapi_extra={"requestBody": scenario_body()})  # fmt: skip
+async def export_summary(request: Request, options: ExportOptions = Depends(export_options)) -> dict[str, Any]:
+    """The summary.json of the same export (the one a skybrush-csv zip leaves out: Skybrush Studio
+    reads every member of that zip as a drone)."""
+    return (await _export(request, options)).summary
+
+
+export_summary.__doc__ = (export_summary.__doc__ or "") + RULES
+
+
+async def _export(request: Request, options: ExportOptions) -> Export:
+    sc = await read_scenario(request)
+    async with runs.api_gate(request.app):
+        return await run_in_threadpool(runs.export_design, sc, options)
 
 
 @router.post("/change-search", summary="Find the shortest safe formation change", response_model=ChangeSearchOut,
