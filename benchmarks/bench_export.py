@@ -12,6 +12,9 @@ Prints two tables (medians of 5 runs after a warm-up).
    convert to pieces (``PPoly.from_spline``) and write the CSV with ``csv``. Deviation: the largest
    distance from the planned path on a dense grid.
 2. A flight without and with a plan (the blends are evaluated in the compiled loops).
+3. A 300-drone, 4-minute show (take-off, a formation change, landing) in each format: time,
+   the largest deviation and the Crazyflie memory each drone needs (fig14's drones come too
+   close: these exports are asked for with allow_unsafe, as the summary then says).
 """
 
 from __future__ import annotations
@@ -79,12 +82,12 @@ def export_table() -> None:
     print(f"| by hand: scipy make_lsq_spline(k=7, 30 knots) on 100 Hz references + csv | {1e3 * th:.0f} ms | {1e3 * dev:.3f} mm | "
           f"{len(next(iter(files.values())).splitlines()) - 1} |")
     for fmt in ("crazyflie", "skyc", "skybrush-csv"):
-        te, exp = median_time(lambda f=fmt: export(PLANNED, ExportOptions(format=f)))
+        te, exp = median_time(lambda f=fmt: export(PLANNED, ExportOptions(format=f, allow_unsafe=True)))
         s = exp.summary
         print(f"| quadcore export {fmt} (flight included) | {1e3 * te:.0f} ms | {1e3 * s['max_deviation']:.4f} mm | {s['pieces_per_drone']} |")
-    te, exp = median_time(lambda: export(PLANNED, ExportOptions(format="crazyflie", room=(4, 4, 2), max_speed=1.0)))
+    te, exp = median_time(lambda: export(PLANNED, ExportOptions(format="crazyflie", room=(4, 4, 2), max_speed=1.0, allow_unsafe=True)))
     print(f"| quadcore export crazyflie into a 4 x 4 x 2 m room, 1 m/s | {1e3 * te:.0f} ms | {1e3 * exp.summary['max_deviation']:.4f} mm | 31 |")
-    print(f"(ratio by hand / quadcore crazyflie: {th / median_time(lambda: export(PLANNED, ExportOptions()))[0]:.1f}x)")
+    print(f"(ratio by hand / quadcore crazyflie: {th / median_time(lambda: export(PLANNED, ExportOptions(allow_unsafe=True)))[0]:.1f}x)")
 
 
 def flight_table() -> None:
@@ -97,6 +100,28 @@ def flight_table() -> None:
         print(f"| {name} | {1e3 * tn:.1f} ms | {1e3 * tl:.1f} ms |")
 
 
+BIG = Scenario.from_dict({"n_drones": 300, "duration": 240.0, "start": {"kind": "ground", "spacing": 1.0},
+                          "formation": {"shape": "line", "spacing": 0.5}, "track": {"kind": "circle", "radius": 10.0, "height": 10.0,
+                                                                                    "angular_speed": 0.05},
+                          "takeoff": {"duration": 20.0}, "landing": {"at": 220.0, "duration": 20.0},
+                          "formation_changes": [{"at": 100.0, "duration": 20.0, "formation": {"shape": "v", "spacing": 0.5}}]})  # fmt: skip
+"""(fitted into a 60 x 60 x 15 m room: the compressed format holds ±32.767 m)"""
+
+
+def big_table() -> None:
+    print()
+    print(f"| a {BIG.n_drones}-drone, {BIG.duration:g} s show | time (flight included) | largest deviation | Crazyflie memory per drone |")
+    print("|---|---|---|---|")
+    for label, opts in (("crazyflie poly4d (31 pieces)", {"format": "crazyflie"}),
+                        ("crazyflie compressed (90 pieces)", {"format": "crazyflie", "encoding": "compressed"}),
+                        ("skyc (1 s segments asked)", {"format": "skyc"}), ("skybrush-csv (25 Hz)", {"format": "skybrush-csv"})):  # fmt: skip
+        te, exp = median_time(lambda o=opts: export(BIG, ExportOptions.from_dict({**o, "allow_unsafe": True, "room": [60, 60, 15]})), repeats=3)
+        s = exp.summary
+        mem = "-" if s["memory"] is None else f"{s['memory']['bytes']:,} of 4,096 B ({s['pieces_per_drone']} pieces)"
+        print(f"| {label} | {te:.2f} s | {1e3 * s['max_deviation']:.2f} mm | {mem} |")
+
+
 if __name__ == "__main__":
     export_table()
     flight_table()
+    big_table()

@@ -292,6 +292,7 @@ def _fitted(path: Path, n: int, fit: Fit, t_out: np.ndarray, orders: int = 4) ->
 
 UNSAFE = ("diverged", "separation", "transition", "tilt", "saturation", "ground")
 """The warning codes that make a flight unsafe to export (not_settled and the export's own notes do not)."""
+DEVIATION_LIMIT = 0.02  # m: past it the summary warns that the curves do not fly the plan
 CLIMB_SPEED = 0.5  # m/s: the added take-off's and landing's average vertical speed (faster lands below the ground when flown)
 MIN_GROUND_SECONDS = 6.0
 
@@ -492,6 +493,10 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
     if options.format == "crazyflie":
         summary["radio"] = {"drones_per_radio": options.drones_per_radio, "radios": math.ceil(n / options.drones_per_radio),
                             "uris": [crazyflie.uri(j, options.drones_per_radio) for j in range(n)]}  # fmt: skip
+    if summary["max_deviation"] > DEVIATION_LIMIT:
+        summary["warnings"].append({"code": "deviation", "message": f"the exported curves stray up to {1000 * summary['max_deviation']:.1f} mm "
+                                    f"from the planned paths (more than {1000 * DEVIATION_LIMIT:g} mm): use more or shorter pieces"
+                                    + (" (encoding compressed holds 90)" if options.format == "crazyflie" else ""), "drones": []})  # fmt: skip
     if memory is not None and not memory["fits"]:
         summary["warnings"].append({"code": "memory", "message": f"needs {memory['bytes']:,} bytes of the Crazyflie's "
                                     f"{crazyflie.MEMORY:,}-byte trajectory memory", "drones": []})  # fmt: skip

@@ -255,13 +255,19 @@ def check_plan_timeline_and_export(page):
     page.screenshot(path=str(OUT / "plan.png"))
     page.get_by_role("tab", name="File").click()
     _choose(page, "Export format", "skyc")
-    with page.expect_download(timeout=60000) as dl:
+    page.get_by_role("button", name="Export", exact=True).click()  # the preset's drones come too close: refused, saying why
+    page.wait_for_function("() => document.body.innerText.includes('Not exported: the flight is not safe')", timeout=150000, polling=500)
+    page.screenshot(path=str(OUT / "export_refused.png"))
+    page.get_by_role("button", name="Close", exact=True).click()
+    unsafe = page.get_by_text("Export even if unsafe", exact=True).first.locator("xpath=ancestor::*[.//input[@type='checkbox']][1]")
+    unsafe.locator("input[type='checkbox']").first.click(force=True)
+    with page.expect_download(timeout=150000) as dl:
         page.get_by_role("button", name="Export", exact=True).click()
     z = zipfile.ZipFile(io.BytesIO(open(dl.value.path(), "rb").read()))
     show = _json.loads(z.read("show.json"))
     summary = _json.loads(z.read("summary.json"))
-    assert len(show["swarm"]["drones"]) == 3 and summary["max_deviation"] <= 0.02
-    assert [t["name"] for t in summary["transitions"]] == ["formation change 1"]
+    assert len(show["swarm"]["drones"]) == 3 and summary["max_deviation"] <= 0.02 and summary["safe"] is False
+    assert "formation change 1" in [t["name"] for t in summary["transitions"]] and set(summary["ground"]) == {"takeoff", "landing"}
     page.wait_for_function("() => document.body.innerText.includes('largest deviation from the planned paths')", timeout=60000, polling=500)
 
 
