@@ -82,7 +82,7 @@ def create_app(*, designer_url: str | None = None, engine: Engine | None = None,
 
     @app.exception_handler(UnsafeExport)
     async def _unsafe(request: Request, exc: UnsafeExport) -> JSONResponse:
-        return JSONResponse(status_code=409, content={"detail": str(exc), "reasons": exc.reasons})
+        return JSONResponse(status_code=409, content={"detail": str(exc), "reasons": exc.reasons, "ground": exc.added})
 
     @app.exception_handler(StarletteHTTPException)
     async def _http_error(request: Request, exc: StarletteHTTPException) -> Response:

@@ -17,7 +17,10 @@ class UnsafeExport(Exception):
     close, or it breaks a limit). ``reasons``: those warnings as ``{code, message, drones}``;
     ``allow_unsafe`` exports it anyway."""
 
-    def __init__(self, reasons: list[dict[str, object]]) -> None:
+    def __init__(self, reasons: list[dict[str, object]], added: dict[str, list[float]] | None = None) -> None:
         words = "; ".join(str(r["message"]) for r in reasons)
-        super().__init__(f"not exported, the flight is not safe: {words} (allow_unsafe exports it anyway, saying so)")
+        self.added = added or {}  # the take-off and landing the export added (s), flown in the check
+        self.with_added = "".join(f" (flown with the {k.replace('takeoff', 'take-off')} {v[0]:g}-{v[1]:g} s the export adds)"
+                                  for k, v in self.added.items())  # fmt: skip
+        super().__init__(f"not exported, the flight is not safe{self.with_added}: {words} (allow_unsafe exports it anyway, saying so)")
         self.reasons = reasons

@@ -359,7 +359,7 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
     if added or flight is None or flight.scenario != scenario:
         flight = run(scenario)
     if not options.allow_unsafe and _unsafe(_warnings(flight)):
-        raise UnsafeExport(_unsafe(_warnings(flight)))  # (before the fitting's work)
+        raise UnsafeExport(_unsafe(_warnings(flight)), added)  # (before the fitting's work)
     path = path_of(scenario)
     fit = fit_room(scenario, options, path)
     n = scenario.n_drones
@@ -502,7 +502,7 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
                                     f"{crazyflie.MEMORY:,}-byte trajectory memory", "drones": []})  # fmt: skip
     unsafe = _unsafe(summary["warnings"])
     if unsafe and not options.allow_unsafe:
-        raise UnsafeExport(unsafe)  # (the room fit's own separation check)
+        raise UnsafeExport(unsafe, added)  # (the room fit's own separation check)
     summary["safe"] = not unsafe
     if unsafe:
         summary["warnings"].insert(0, {"code": "unsafe", "message": "exported although its flight is not safe (allow_unsafe): "
