@@ -127,7 +127,7 @@ def cmd_export(args: argparse.Namespace) -> int:
     try:
         exp = export(sc, options)
     except UnsafeExport as exc:
-        print("error: not exported, the flight is not safe (--allow-unsafe exports it anyway, saying so):", file=sys.stderr)
+        print(f"error: not exported, the flight is not safe{exc.with_added} (--allow-unsafe exports it anyway, saying so):", file=sys.stderr)
         for r in exc.reasons:
             print(f"  {r['code']}: {r['message']}", file=sys.stderr)
         return 4

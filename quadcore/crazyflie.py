@@ -23,7 +23,6 @@ share a dongle, each dongle on its own channel, 2 MHz apart (the 2 Mbit/s rate's
 
 from __future__ import annotations
 
-import math
 import struct
 
 import numpy as np
@@ -71,6 +70,22 @@ def _mm(v: np.ndarray) -> np.ndarray:
     return np.trunc(np.asarray(v) * 1000.0).astype(np.int64)
 
 
+def _moving(piece_mm: np.ndarray) -> list[int]:
+    """The axes of a piece's (8, 3) mm control points that are not one value (the others: type 0, no bytes)."""
+    return [axis for axis in range(3) if np.any(piece_mm[:, axis] != piece_mm[0, axis])]
+
+
+def cflib_args(start: np.ndarray, durations_ms: np.ndarray, points: np.ndarray) -> dict[str, object]:
+    """cflib's ``CompressedStart(x, y, z, yaw)`` and per piece ``CompressedSegment(duration, x, y, z, yaw)``
+    arguments (m, s; a constant axis: []) for the pieces of ``compressed``, which they pack to
+    without its 3-byte end. Durations as ms / 1000 (cflib truncates T · 1000; the ms are chosen to survive it)."""
+    segments: list[list[object]] = []
+    for d, p, q in zip(durations_ms.tolist(), points, _mm(points), strict=True):
+        moving = _moving(q)
+        segments.append([d / 1000, *(p[1:, a].tolist() if a in moving else [] for a in range(3)), []])
+    return {"start": [*np.asarray(start).tolist(), 0.0], "segments": segments}
+
+
 def compressed(start: np.ndarray, durations_ms: np.ndarray, points: np.ndarray) -> bytes:
     """The compressed trajectory: ``start`` (3,) m, per piece its duration (ms, whole) and its 8
     degree-7 Bézier control points (m, 8, 3) m, the first equal to the piece before's last. An axis
@@ -83,40 +98,12 @@ def compressed(start: np.ndarray, durations_ms: np.ndarray, points: np.ndarray) 
         if not 0 < int(d) <= MAX_PIECE_MS:
             raise ValueError(f"a compressed piece lasts 1 … {MAX_PIECE_MS} ms, got {d}")
         header, body = 0, bytearray()
-        for axis in range(3):
-            col = piece[:, axis]
-            if np.all(col == col[0]):
-                continue  # constant: type 0
+        for axis in _moving(piece):
             header |= 3 << (2 * axis)
-            body += struct.pack("<7h", *col[1:])
+            body += struct.pack("<7h", *piece[1:, axis])
         out += struct.pack("<BH", header, int(d)) + body
     out += b"\x00\x00\x00"
     return bytes(out)
 
 
-def compressed_worst(pieces: int) -> int:
-    """Bytes of a compressed trajectory of ``pieces`` pieces, every axis moving in each."""
-    return COMPRESSED_START + COMPRESSED_PIECE * pieces + COMPRESSED_END
-
-
-def fits(nbytes: int) -> bool:
-    return nbytes <= MEMORY
-
-
-def pieces_for(duration: float, encoding: str) -> int:
-    """The most pieces the memory holds in ``encoding`` (fewer where a compressed piece would
-    pass 65.535 s: then none fit)."""
-    m = POLY4D_MAX if encoding == "poly4d" else COMPRESSED_MAX
-    if encoding == "compressed" and duration * 1000 / m > MAX_PIECE_MS:
-        return 0
-    return m
-
-
-def shortest_fitting_ms(duration: float, encoding: str) -> float:
-    """The shortest piece (s) with which a ``duration`` s show fits, for messages."""
-    m = POLY4D_MAX if encoding == "poly4d" else COMPRESSED_MAX
-    return math.ceil(duration * 1000 / m) / 1000
-
-
-__all__ = ["MEMORY", "POLY4D_MAX", "COMPRESSED_MAX", "uri", "poly4d_bytes", "pack_poly4d", "compressed", "compressed_worst",
-           "pieces_for"]  # fmt: skip
+__all__ = ["MEMORY", "POLY4D_MAX", "COMPRESSED_MAX", "uri", "poly4d_bytes", "pack_poly4d", "compressed", "cflib_args"]

@@ -358,8 +358,9 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
     scenario, added = grounded(scenario, options.ground)
     if added or flight is None or flight.scenario != scenario:
         flight = run(scenario)
-    if not options.allow_unsafe and _unsafe(_warnings(flight)):
-        raise UnsafeExport(_unsafe(_warnings(flight)), added)  # (before the fitting's work)
+    unsafe = _unsafe(_warnings(flight))
+    if unsafe and not options.allow_unsafe:
+        raise UnsafeExport(unsafe, added)  # (before the fitting's work)
     path = path_of(scenario)
     fit = fit_room(scenario, options, path)
     n = scenario.n_drones
@@ -404,7 +405,8 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
                     raise InputError("room" if options.room is None else "format", f"{exc}: fit the design into a room (room)") from None
                 worst = max(len(b) for b in blobs)
                 if options.format == "skyc" and worst > crazyflie.MEMORY and m > 1:
-                    m = min(m - 1, int(m * (crazyflie.MEMORY - 11) / (worst - 11)))
+                    fixed = crazyflie.COMPRESSED_START + crazyflie.COMPRESSED_END
+                    m = min(m - 1, int(m * (crazyflie.MEMORY - fixed) / (worst - fixed)))
                     continue
             break
         if options.format == "skyc" and m < math.ceil(duration / segment - 1e-9):
@@ -433,10 +435,10 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
                     vals = [knots[p + 1] - knots[p], *coeffs[p].reshape(-1), *([0.0] * 8)]  # ψ_r = 0 on every track
                     rows.append(",".join(repr(float(v)) for v in vals))
                 files[f"{names[j]}.csv"] = ("\n".join(rows) + "\n").encode()
-            elif options.format == "crazyflie":  # (durations as ms / 1000: cflib truncates T · 1000)
+            elif options.format == "crazyflie":
                 assert cps is not None
                 files[f"{names[j]}.bin"] = blobs[j]
-                files[f"{names[j]}.json"] = json.dumps(_cflib_args(jets[0, j, :, 0], ms / 1000, cps[j])).encode()
+                files[f"{names[j]}.json"] = json.dumps(crazyflie.cflib_args(jets[0, j, :, 0], ms, cps[j])).encode()
             else:
                 assert cps is not None
                 cp = cps[j].tolist()  # (m, 8, 3)
@@ -512,17 +514,6 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
     return Export(files=files, summary=summary)
 
 
-def _cflib_args(start: np.ndarray, durations: np.ndarray, points: np.ndarray) -> dict[str, Any]:
-    """cflib's ``CompressedStart(x, y, z, yaw)`` and per piece ``CompressedSegment(duration, x, y, z, yaw)``
-    arguments (m, s; an axis constant to the mm: []), which pack to ``cfN.bin`` without its 3-byte end."""
-    mm = np.trunc(points * 1000.0)
-    segments = []
-    for T, p, q in zip(durations.tolist(), points, mm, strict=True):
-        axes: list[list[float]] = [[] if np.all(q[:, a] == q[0, a]) else p[1:, a].tolist() for a in range(3)]
-        segments.append([T, *axes, []])
-    return {"start": [*start.tolist(), 0.0], "segments": segments}
-
-
 def crazyflies_yaml(names: list[str], home: np.ndarray, per_radio: int) -> str:
     """Crazyswarm2's ``crazyflies.yaml`` in the form of its own template (fileversion 3): every
     drone enabled, its URI, its start on the ground, of type cf21; the template's robot type and
@@ -559,7 +550,7 @@ def _summary(path: Path, scenario: Scenario, options: ExportOptions, flight: Fli
     pos = _fitted(path, scenario.n_drones, fit, t, 1)[..., 0]
     close = np.empty(scenario.n_drones, dtype=np.int64)
     d_min = float(separation.min_separation(np.ascontiguousarray(pos), pos.shape[0], scenario.limits.safety_distance, close)[0])
-    warnings = [{"code": w.code, "message": w.message, "drones": list(w.drones)} for w in m.warnings]
+    warnings = _warnings(flight)
     if fit.scale < 1.0 and d_min < scenario.limits.safety_distance:
         warnings.append({"code": "separation", "message": f"fitted into the room (scale {fit.scale:.3g}) the planned paths come within "
                          f"{d_min:.3f} m of each other, under the safety distance {scenario.limits.safety_distance:g} m", "drones": []})  # fmt: skip

@@ -307,8 +307,7 @@ class ExportPanel:
                                             "room": list(self.room.value) if self.fit.value else None,
                                             "max_speed": float(self.max_speed.value) if self.fit.value else None,
                                             "allow_unsafe": bool(self.allow_unsafe.value)})  # fmt: skip
-            flight = self.flight()
-            exp = export(sc, opts, flight=flight if flight is not None and flight.scenario == sc else None)
+            exp = export(sc, opts, flight=self.flight())  # (flown again unless it is this design's)
         except InputError as exc:
             self.result.content = f"**Not exported**: {exc}"
             return None
