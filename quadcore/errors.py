@@ -20,7 +20,7 @@ class UnsafeExport(Exception):
     def __init__(self, reasons: list[dict[str, object]], added: dict[str, list[float]] | None = None) -> None:
         words = "; ".join(str(r["message"]) for r in reasons)
         self.added = added or {}  # the take-off and landing the export added (s), flown in the check
-        self.with_added = "".join(f" (flown with the {k.replace('takeoff', 'take-off')} {v[0]:g}-{v[1]:g} s the export adds)"
-                                  for k, v in self.added.items())  # fmt: skip
+        self.added_words = " and the ".join(f"{k.replace('takeoff', 'take-off')} {v[0]:g}-{v[1]:g} s" for k, v in self.added.items())
+        self.with_added = f" (flown with the {self.added_words} the export adds)" if self.added else ""
         super().__init__(f"not exported, the flight is not safe{self.with_added}: {words} (allow_unsafe exports it anyway, saying so)")
         self.reasons = reasons

@@ -313,8 +313,7 @@ class ExportPanel:
             return None
         except UnsafeExport as exc:
             self.refused = exc.reasons
-            added = " and ".join(f"{k.replace('takeoff', 'take-off')} {v[0]:g}-{v[1]:g} s" for k, v in exc.added.items())
-            words = (f"Flown with the {added} the export adds (the design has none):\n" if added else "") + "\n".join(
+            words = (f"Flown with the {exc.added_words} the export adds (the design has none):\n" if exc.added else "") + "\n".join(
                 f"- **{r['code']}**: {r['message']}" for r in exc.reasons)
             self.result.content = f"**Not exported: the flight is not safe.**\n{words}\n\nTick *Export even if unsafe* to export it anyway."
             client = getattr(event, "client", None)
