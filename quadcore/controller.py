@@ -275,11 +275,12 @@ class ControllerDesign:
         """The largest pole magnitude, rad/s (it bounds the nonlinear integrator's step)."""
         return float(np.max(np.abs(self.poles.all())))
 
-    def in_cone(self, half_angle_deg: float) -> bool:
-        """Whether every pole lies in the left-half-plane cone |Im p| ≤ tan(α)·(−Re p) (Fig. 7);
-        α is ``controller.cone_angle``, checked where it is declared."""
+    def in_cone(self, half_angle_deg: float, chain: str | None = None) -> bool:
+        """Whether every pole (of ``chain``, else of all four) lies in the left-half-plane cone
+        |Im p| ≤ tan(α)·(−Re p) (Fig. 7); α is ``controller.cone_angle``, checked where it is declared."""
         t = math.tan(math.radians(half_angle_deg))
-        return bool(all(abs(p.imag) <= t * (-p.real) + 1e-12 for p in self.poles.all()))
+        poles = self.poles.all() if chain is None else getattr(self.poles, chain)
+        return bool(all(abs(p.imag) <= t * (-p.real) + 1e-12 for p in poles))
 
     def settling_times(self) -> dict[str, float]:
         """Per chain, the 2 % settling time (s) of its position (or yaw) error."""

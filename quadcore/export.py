@@ -53,6 +53,7 @@ from .engine import separation
 from .errors import InputError, UnsafeExport
 from .fields import BOOLEAN, CHOICE, CUSTOM, INTEGER, Spec, build, declare, dump, validate
 from .flight import Flight, run
+from .metrics import SAFETY_CODES
 from .plan import Landing, Takeoff
 from .scenario import Scenario, formation_terms, ground_positions, plan
 from .tracks import evaluate
@@ -290,8 +291,8 @@ def _fitted(path: Path, n: int, fit: Fit, t_out: np.ndarray, orders: int = 4) ->
     return out
 
 
-UNSAFE = ("diverged", "separation", "transition", "tilt", "saturation", "ground")
-"""The warning codes that make a flight unsafe to export (not_settled and the export's own notes do not)."""
+UNSAFE = SAFETY_CODES
+"""The warning codes that make a flight unsafe to export (``metrics.SAFETY_CODES``: not_settled and the export's own notes do not)."""
 DEVIATION_LIMIT = 0.02  # m: past it the summary warns that the curves do not fly the plan
 CLIMB_SPEED = 0.5  # m/s: the added take-off's and landing's average vertical speed (faster lands below the ground when flown)
 MIN_GROUND_SECONDS = 6.0

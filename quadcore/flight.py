@@ -139,7 +139,10 @@ def run(scenario: Scenario, *, record_states: bool = False, record_rotors: bool 
         seeds = tuple(scenario.seed + r for r in range(scenario.runs))
         builder = SpreadBuilder(scenario.n_samples, scenario.n_drones, scenario.runs, seeds, scenario.limits, scenario.sample_rate)
     result = fly_runs(scenario, flight, scenario.runs, record_states, record_rotors, workspace, builder)
-    metrics = explain(scenario, flight_metrics(result, scenario.limits, windows=flight.windows))
+    n_flown = result.references.shape[0]
+    planned = None if n_flown == scenario.n_samples else np.concatenate([result.references, flight.planned_positions(n_flown)])
+    metrics = explain(scenario, flight_metrics(result, scenario.limits, windows=flight.windows, planned=planned), flight.windows,
+                      flight.design)  # fmt: skip
     spread = None
     if builder is not None:
         spread = builder.finish()
@@ -151,10 +154,60 @@ VIVIANI_WHY = (" Why: on Viviani's curve the thesis's offsets (offset_mode 'radi
                "lateral offset passes through x = y = 0 where cos ωτ = 0; formation.offset_mode 'normal' keeps the distance.")  # fmt: skip
 
 
-def explain(scenario: Scenario, metrics: FlightMetrics) -> FlightMetrics:
-    """Warnings that the design itself explains get the reason: the thesis's Viviani V brings
-    drones with different lateral offsets together where cos ωτ = 0; a wind or downwash without drag
-    does nothing; the linear model has no ground effect."""
+def plan_remedies(scenario: Scenario, pair: tuple[int, int], time: float, windows: tuple = ()) -> tuple[str, str]:
+    """Where the planned paths of ``pair`` meet at ``time`` (s) — "during formation change 1" or
+    "in the first formation" — and what would part them, in words (the design's own fields)."""
+    f = scenario.formation
+    inside = [w for w in windows if w.start <= time <= w.end]
+    if inside:
+        w = inside[0]
+        where = f"during {w.name} ({w.start:g}-{w.end:g} s)"
+        if w.kind == "change":
+            change = scenario.formation_changes[w.index]
+            fixes = [f"a larger spacing of the formation changed to (formation_changes[{w.index}].formation.spacing, "
+                     f"now {change.formation.spacing:g} m)"]
+            if change.assignment == "keep":
+                fixes.insert(0, f"formation_changes[{w.index}].assignment 'optimal' (the drones keep their slot numbers now, so paths cross)")
+            return where, "; ".join(fixes)
+        ground = ("the ground grid (start.kind 'ground' with start.spacing ≥ the safety distance)" if scenario.start.kind != "ground"
+                  else f"a wider ground grid (start.spacing, now {scenario.start.spacing:g} m)")  # fmt: skip
+        return where, f"take off from and land on {ground}, or a larger formation.spacing (now {f.spacing:g} m)"
+    phase = sum(1 for c in scenario.formation_changes if c.at + c.duration <= time)
+    form = f if phase == 0 else scenario.formation_changes[phase - 1].formation
+    name = "formation.offset_mode" if phase == 0 else f"formation_changes[{phase - 1}].formation.offset_mode"
+    where = "in the first formation" if phase == 0 else f"in the formation of change {phase}"
+    if scenario.track.kind == "viviani" and form.offset_mode == "radius":  # no spacing parts them: every offset meets there
+        return where, f"{name} 'normal' (on Viviani's curve the thesis's radius offsets all meet where cos ωτ = 0, whatever their spacing)"
+    fixes = []
+    prefix = "formation" if phase == 0 else f"formation_changes[{phase - 1}].formation"
+    fixes.append(f"a larger {prefix}.spacing (now {form.spacing:g} m)")
+    if form.shape in ("v", "heights", "column"):
+        fixes.append(f"a longer {prefix}.lag (now {form.lag:g} s)")
+    if form.shape == "heights":
+        fixes.append(f"a larger {prefix}.height_step (now {form.height_step:g} m)")
+    return where, "; ".join(fixes)
+
+
+def explain(scenario: Scenario, metrics: FlightMetrics, windows: tuple = (), design: ControllerDesign | None = None) -> FlightMetrics:
+    """Warnings that the design itself explains get the reason: planned paths that meet (no
+    controller can part them: what would); the thesis's Viviani V brings drones with different
+    lateral offsets together where cos ωτ = 0; a wind or downwash without drag does nothing; the
+    linear model has no ground effect; a design (``design``) whose poles leave the cone is noted."""
+    cone = scenario.controller.cone_angle
+    if design is not None and not design.in_cone(cone):
+        outside = [c for c in ("x", "y", "z", "yaw") if not design.in_cone(cone, c)]
+        how = "the LQR design's poles lie" if scenario.controller.design == "lqr" else "the chosen poles lie"
+        metrics = replace(metrics, warnings=(*metrics.warnings, FlightWarning(
+            "cone", f"{how} outside the {cone:g}° cone in the {', '.join(outside)} chain{'s' if len(outside) > 1 else ''}: "
+                    "less damped than the design asks; move the poles (or the LQR weights) or widen controller.cone_angle")))  # fmt: skip
+    if metrics.plan_breaks and metrics.planned_separation_pair is not None and metrics.planned_separation_time is not None:
+        (a, b), when = metrics.planned_separation_pair, metrics.planned_separation_time
+        where, fixes = plan_remedies(scenario, (a, b), when, windows)
+        metrics = replace(metrics, warnings=(*metrics.warnings, FlightWarning(
+            "plan_separation",
+            f"the planned paths themselves bring #{a} and #{b} within {scenario.limits.words()} "
+            f"({metrics.planned_min_separation:.3f} m apart at t = {when:.2f} s, {where}): no controller can fix that; "
+            f"what would: {fixes}", (a, b), when)))  # fmt: skip
     if scenario.environment.speed > 0 and not any(scenario.params.drag):
         still = FlightWarning("still_air", "environment.wind is set but params.drag is [0, 0, 0]: the air exerts no force on this model; "
                                            "set params.drag (the thesis's source model, Luukkonen 2011, has 0.25 kg/s per axis)")  # fmt: skip

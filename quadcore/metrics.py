@@ -73,9 +73,11 @@ WARNING_CODES: dict[str, str] = {
     "ground": "a drone went below the ground",
     "not_settled": "a drone still misses its reference at the end",
     "transition": "two drones came within the safety distance during a take-off, formation change or landing",
+    "plan_separation": "the planned paths themselves bring two drones within the safety distance: no controller can fix that",
     "runs": "in some of the runs (turbulence and noise seeds) two drones came within the safety distance, or a run diverged",
     "still_air": "a wind or downwash is set but params.drag is zero: the air exerts no force on the thesis's model",
     "not_modelled": "an option the chosen model does not fly (ground effect on the linear model)",
+    "cone": "the controller's poles leave the cone of controller.cone_angle: less damped than the design asks (a note, not a limit)",
 }
 """The registry of warning codes → meaning (the GUI and the API read it)."""
 
@@ -87,6 +89,11 @@ class FlightWarning:
     code: str  # a key of WARNING_CODES
     message: str
     drones: tuple[int, ...] = ()
+    time: float | None = None  # s: the moment that shows it (the closest approach, the worst tilt, …); None: no one moment
+
+
+SAFETY_CODES = ("diverged", "separation", "transition", "tilt", "saturation", "ground", "plan_separation", "runs")
+"""The warnings that make a flight unsafe to fly (the others are notes: not settled, still air, not modelled)."""
 
 
 @dataclass(frozen=True)
@@ -132,6 +139,12 @@ class FlightMetrics:
     min_clearance: float | None = None
     clearance_pair: tuple[int, int] | None = None
     clearance_time: float | None = None
+    # the planned paths' closest approach over the whole plan (flown or not): m, pair, s, and whether it
+    # breaks the limits' check (the sphere or the ellipsoid); None for one drone
+    planned_min_separation: float | None = None
+    planned_separation_pair: tuple[int, int] | None = None
+    planned_separation_time: float | None = None
+    plan_breaks: bool = False
 
 
 def _count(n: int, noun: str = "drone") -> str:
@@ -181,10 +194,25 @@ def transition_checks(result: FlightResult, windows: tuple, limits: Limits) -> t
     return tuple(out)
 
 
-def flight_metrics(result: FlightResult, limits: Limits | None = None, *, windows: tuple = ()) -> FlightMetrics:
+def planned_separation(planned: np.ndarray, limits: Limits, sample_rate: float) -> tuple[float, tuple[int, int], float, bool] | None:
+    """The planned paths' closest approach, ``planned`` (n_t, n, 3) m the reference positions on the
+    sample grid: the pair's distance (m), the pair, the time (s) and whether it breaks the limits'
+    check (with the ellipsoid: the pair deepest inside it). None for one drone."""
+    if planned.shape[1] < 2:
+        return None
+    d, k, i, j, _close = limits.safety_check(planned)
+    dist = d if limits.safety_ellipsoid is None else float(np.linalg.norm(planned[k, i] - planned[k, j]))
+    return float(dist), (int(i), int(j)), k / sample_rate, bool(d < limits.bound)
+
+
+def flight_metrics(result: FlightResult, limits: Limits | None = None, *, windows: tuple = (),
+                   planned: np.ndarray | None = None) -> FlightMetrics:  # fmt: skip
     """Metrics and warnings of a flight (drone 0 is the leader); ``windows`` the blends of a
-    planned flight (``plan.Window``), each checked for the closest approach on the flown paths."""
+    planned flight (``plan.Window``), each checked for the closest approach on the flown paths;
+    ``planned`` (n_samples, n, 3) m the planned positions over the whole flight (None: the
+    references recorded, which end where a diverged flight does)."""
     limits = limits or Limits()
+    plan_sep = planned_separation(result.references if planned is None else planned, limits, result.sample_rate)
     t = result.t  # on the sample grid: k / sample_rate
     err = result.tracking_error()  # (n_t, n)
     n_t, n = err.shape
@@ -217,7 +245,7 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None, *, window
 
     warnings: list[FlightWarning] = []
     if result.status == "diverged":
-        warnings.append(FlightWarning("diverged", result.message, result.diverged_drones))
+        warnings.append(FlightWarning("diverged", result.message, result.diverged_drones, result.diverged_at))
     if too_close and ellipsoid:
         mid = 0.5 * (result.positions[ke, ie] + result.positions[ke, je])
         warnings.append(FlightWarning(
@@ -225,7 +253,7 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None, *, window
             f"{_count(len(too_close))} came inside {limits.words()} of another (deepest: #{ie} and #{je} at t = {t[ke]:.2f} s, "
             f"{de:.2f} of the way out: {above_words(result.positions[ke], ie, je)}): {_names(too_close)}; they met near "
             f"({mid[0]:.2f}, {mid[1]:.2f}, {mid[2]:.2f}) m.",
-            too_close,
+            too_close, float(t[ke]),
         ))  # fmt: skip
     elif too_close:
         warnings.append(
@@ -235,6 +263,7 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None, *, window
                 f"(closest: #{i} and #{j}, {d:.3f} m at t = {t[k]:.2f} s): {_names(too_close)}; "
                 f"they met near ({where[0]:.2f}, {where[1]:.2f}, {where[2]:.2f}) m.",
                 too_close,
+                float(t[k]),
             )
         )
     tilted = tuple(int(q) for q in np.flatnonzero(tilt_deg > limits.tilt_limit))
@@ -245,9 +274,16 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None, *, window
                 f"{_count(len(tilted))} tilted past {limits.tilt_limit:g}° (worst #{worst}: "
                 f"{tilt_deg[worst]:.1f}° at t = {result.max_tilt_time[worst]:.2f} s): {_names(tilted)}",
                 tilted,
+                float(result.max_tilt_time[worst]),
             )
         )
     if sat_drones:
+        saturated = result.saturated()
+        sat_time = None
+        if saturated is not None:  # the first sample the most saturated drone's rotors hit a limit
+            most = int(np.argmax(result.saturated_fraction))
+            hits = np.flatnonzero(saturated[:, most])
+            sat_time = float(t[hits[0]]) if hits.size else None
         verb = "saturated" if result.model.value == "nonlinear" else "would saturate (the linear model ignores the limit)"
         warnings.append(
             FlightWarning(
@@ -256,12 +292,15 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None, *, window
                 f"{result.max_rotor_speed.max():.0f} rad/s, limit {result.rotor_limit:.0f} rad/s, "
                 f"{100 * result.saturated_fraction.max():.1f} % of the time at worst: {_names(sat_drones)}",
                 sat_drones,
+                sat_time,
             )
         )
     low = result.positions[1:, :, 2].min(axis=0) < -0.01 if n_t > 1 else np.zeros(n, dtype=bool)
     ground = tuple(int(q) for q in np.flatnonzero(low))
     if ground:
-        warnings.append(FlightWarning("ground", f"{_count(len(ground))} went below the ground (z < 0): {_names(ground)}", ground))
+        k_low = int(np.argmin(result.positions[1:, :, 2].min(axis=1))) + 1
+        warnings.append(FlightWarning("ground", f"{_count(len(ground))} went below the ground (z < 0): {_names(ground)}", ground,
+                                      float(t[k_low])))  # fmt: skip
     transitions = transition_checks(result, windows, limits)
     for tc in transitions:
         if tc.flown and not tc.safe and tc.pair is not None:
@@ -272,7 +311,7 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None, *, window
                 "transition",
                 f"during {tc.name} ({tc.start:g}-{tc.end:g} s) #{tc.pair[0]} and #{tc.pair[1]} came within "
                 f"{limits.words()}: {tc.min_separation:.3f} m at t = {tc.time:.2f} s{how}",
-                tc.pair,
+                tc.pair, tc.time,
             ))  # fmt: skip
     unsettled = tuple(int(q) for q in np.flatnonzero(~np.isfinite(settling)))
     if result.success and unsettled:
@@ -282,6 +321,7 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None, *, window
                 f"{_count(len(unsettled))} still miss their reference by more than "
                 f"{limits.settle_tolerance:g} m at the end (worst {final:.3f} m): {_names(unsettled)}",
                 unsettled,
+                float(t[-1]),
             )
         )
 
@@ -307,6 +347,10 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None, *, window
         min_clearance=de if ellipsoid and has_pair else None,
         clearance_pair=(ie, je) if ellipsoid and has_pair else None,
         clearance_time=float(t[ke]) if ellipsoid and has_pair else None,
+        planned_min_separation=None if plan_sep is None else plan_sep[0],
+        planned_separation_pair=None if plan_sep is None else plan_sep[1],
+        planned_separation_time=None if plan_sep is None else plan_sep[2],
+        plan_breaks=plan_sep is not None and plan_sep[3],
     )
 
 

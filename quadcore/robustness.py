@@ -84,7 +84,8 @@ class Margins:
 
     ``gain_margin``: the factor on the loop gain at the phase crossover (None: no crossover,
     infinite); below 1 it is the factor by which the gain may *drop* (a chain of integrators is
-    conditionally stable). ``phase_margin`` deg at the gain crossover ``gain_crossover`` rad/s;
+    conditionally stable). ``upper_gain`` and ``lower_gain`` bound the stable factors from every
+    crossover, in dB as ``upper_db`` (> 0) and ``lower_db`` (< 0). ``phase_margin`` deg at the gain crossover ``gain_crossover`` rad/s;
     ``delay_margin`` s, the input delay that destabilises the loop (phase margin / crossover).
     """
 
@@ -93,10 +94,28 @@ class Margins:
     delay_margin: float | None  # s
     gain_crossover: float | None  # rad/s
     phase_crossover: float | None  # rad/s
+    # the interval of loop-gain factors k (k = 1: the design) that keep the loop stable, from every phase
+    # crossover: up to ``upper_gain`` (None: any), down to ``lower_gain`` (None: any, down to 0)
+    upper_gain: float | None = None
+    lower_gain: float | None = None
+
+    @property
+    def upper_db(self) -> float | None:
+        """The upper gain margin, dB (> 0; None: infinite)."""
+        return None if self.upper_gain is None else 20.0 * math.log10(self.upper_gain)
+
+    @property
+    def lower_db(self) -> float | None:
+        """The lower gain margin, dB (< 0; None: the gain may drop to zero, −∞ dB)."""
+        return None if self.lower_gain is None else 20.0 * math.log10(self.lower_gain)
 
     def to_dict(self) -> dict[str, float | None]:
         return {"gain_margin": self.gain_margin, "phase_margin": self.phase_margin, "delay_margin": self.delay_margin,
-                "gain_crossover": self.gain_crossover, "phase_crossover": self.phase_crossover}  # fmt: skip
+                "gain_crossover": self.gain_crossover, "phase_crossover": self.phase_crossover,
+                "upper_gain_margin_db": self.upper_db, "lower_gain_margin_db": self.lower_db}  # fmt: skip
+
+
+MAX_GAIN_FACTOR = 1e6  # a crossover past ±120 dB is numerical (|L| ≈ 0 far above every pole): the margin counts as infinite
 
 
 def _finite(v: float) -> float | None:
@@ -113,10 +132,14 @@ def margins(design: ControllerDesign, params: QuadParams, design_params: QuadPar
         warnings.simplefilter("ignore", RuntimeWarning)  # python-control compares NaN where a crossover is absent
         for name in CHAINS:
             A, B, K = flown_chain(design, name, params, design_params)
-            gm, pm, _sm, wpc, wgc, _wms = control.stability_margins(control.ss(A, B, K, 0))
+            loop = control.ss(A, B, K, 0)
+            gm, pm, _sm, wpc, wgc, _wms = control.stability_margins(loop)
+            every = [float(g) for g in np.atleast_1d(control.stability_margins(loop, returnall=True)[0])
+                     if math.isfinite(g) and 1.0 / MAX_GAIN_FACTOR < g < MAX_GAIN_FACTOR]  # fmt: skip
             pm_f, wgc_f = _finite(pm), _finite(wgc)
             delay = None if pm_f is None or not wgc_f else math.radians(pm_f) / wgc_f
-            out[name] = Margins(_finite(gm), pm_f, delay, wgc_f, _finite(wpc))
+            out[name] = Margins(_finite(gm), pm_f, delay, wgc_f, _finite(wpc), upper_gain=min((g for g in every if g > 1.0), default=None),
+                                lower_gain=max((g for g in every if g < 1.0), default=None))  # fmt: skip
     return out
 
 

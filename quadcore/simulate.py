@@ -424,14 +424,20 @@ class PreparedFlight:
         return linear.Steps(np.ascontiguousarray(phi), np.ascontiguousarray(gam), blocks, np.ascontiguousarray(jump),
                             np.ascontiguousarray(mgain))  # fmt: skip
 
+    def planned_positions(self, first: int = 0) -> np.ndarray:
+        """(n_samples − first, n, 3) m: every drone's planned reference position at samples
+        ``first`` … n_samples − 1 (the plan, whatever was flown)."""
+        t = np.arange(first, self.n_samples) / self.sample_rate
+        pos = np.empty((t.size, self.n, 3))
+        for k0 in range(0, t.size, 256):  # the references a few samples at a time (each holds 4 derivatives of 4 channels)
+            pos[k0 : k0 + 256] = planned_references(self.terms, self.lag, self.schedule, t[k0 : k0 + 256])[:, :, :3, 0]
+        return pos
+
     @functools.cached_property
     def linear_wakes(self) -> np.ndarray:
         """(n_samples, n, 3) m/s: the wakes each drone stands in at the reference positions, every
         drone at the hover thrust m g (the linear model's downwash)."""
-        t = np.arange(self.n_samples) / self.sample_rate
-        pos = np.empty((t.size, self.n, 3))
-        for k0 in range(0, t.size, 256):  # the references a few samples at a time (each holds 4 derivatives of 4 channels)
-            pos[k0 : k0 + 256] = planned_references(self.terms, self.lag, self.schedule, t[k0 : k0 + 256])[:, :, :3, 0]
+        pos = self.planned_positions()
         out = np.empty_like(pos)
         p = self.params
         wake.wake_field(pos, p.m * p.g, p.rotor_radius, self.air_density, self.n, out)

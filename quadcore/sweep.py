@@ -42,7 +42,7 @@ from .fields import BOOLEAN, CHOICE, CUSTOM, INTEGER, NUMBER, build, declare, de
 from .flight import Flight, run
 from .scenario import Leaf, Scenario, leaf_fields
 from .simulate import Workspace, flights_in_this_thread
-from .tune import judge
+from .tune import excess, judge
 
 MAX_FLIGHTS = 100_000  # designs in one sweep
 MAX_DRONE_SAMPLES = 5_000_000_000  # Σ drones × samples over a sweep's designs (≈ 6 min of 21-drone flights on 2 cores)
@@ -385,6 +385,10 @@ COLUMNS: dict[str, str] = {
     "min_separation_i": "the closer pair's first drone (-1: none)",
     "min_separation_j": "the closer pair's second drone (-1: none)",
     "min_separation_time": "s, when they were closest",
+    "planned_min_separation": "m, the closest the planned paths bring two drones (below the safety distance: no controller "
+                              "can fix it; NaN: one drone)",
+    "excess": "how far past its limits: the largest share by which the separation fell short, the tilt or the saturated share "
+              "went past its limit (0: every limit kept; inf: diverged; the least unsafe design has the smallest)",
     "max_tilt": "deg, the largest tilt of any drone",
     "saturated_fraction": "largest share of samples any drone's rotors spent saturated",
     "diverged_at": "s, when the flight diverged (NaN: it did not)",
@@ -442,6 +446,7 @@ def _fly_row(base: dict[str, Any], paths: Sequence[str], vals: Sequence[float], 
 def _empty_result(status: str, message: str) -> dict[str, Any]:
     return {"status": status, "safe": False, "broken": "", "settling_time": math.nan, "steady_error": math.nan,
             "min_separation": math.nan, "min_separation_i": -1, "min_separation_j": -1, "min_separation_time": math.nan,
+            "planned_min_separation": math.nan, "excess": math.nan,
             "max_tilt": math.nan, "saturated_fraction": math.nan, "diverged_at": math.nan, "message": message}  # fmt: skip
 
 
@@ -452,7 +457,8 @@ def result_row(flight: Flight, max_saturation: float) -> dict[str, Any]:
     i, j = m.min_separation_pair or (-1, -1)
     return {"status": r.status, "safe": not broken, "broken": ";".join(broken), "settling_time": _nan(m.settling_time),
             "steady_error": m.steady_error, "min_separation": _nan(m.min_separation), "min_separation_i": i,
-            "min_separation_j": j, "min_separation_time": _nan(m.min_separation_time), "max_tilt": m.max_tilt,
+            "min_separation_j": j, "min_separation_time": _nan(m.min_separation_time),
+            "planned_min_separation": _nan(m.planned_min_separation), "excess": excess(flight, max_saturation), "max_tilt": m.max_tilt,
             "saturated_fraction": m.saturated_fraction, "diverged_at": _nan(r.diverged_at),
             "message": "" if r.status == "ok" else r.message}  # fmt: skip
 
@@ -483,9 +489,17 @@ class SweepTable:
             return None
         return min(safe, key=lambda r: (r["settling_time"] if r["settling_time"] == r["settling_time"] else math.inf, r["steady_error"]))
 
+    def least_unsafe(self) -> dict[str, Any] | None:
+        """When no design is safe: the flown row least past its limits (smallest ``excess``), None if
+        every design diverged or was invalid, or some design is safe."""
+        if any(r["safe"] for r in self.rows):
+            return None
+        flown = [r for r in self.rows if r["excess"] == r["excess"] and not math.isinf(r["excess"])]
+        return min(flown, key=lambda r: r["excess"]) if flown else None
+
     def records(self) -> list[dict[str, Any]]:
-        """The rows as JSON-ready dicts (NaN as None)."""
-        return [{c: (None if isinstance(r[c], float) and math.isnan(r[c]) else r[c]) for c in self.columns} for r in self.rows]
+        """The rows as JSON-ready dicts (NaN and inf as None)."""
+        return [{c: (None if isinstance(r[c], float) and not math.isfinite(r[c]) else r[c]) for c in self.columns} for r in self.rows]
 
     def to_csv(self) -> str:
         buf = io.StringIO()

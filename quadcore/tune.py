@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, replace
 from typing import ClassVar
 
@@ -33,6 +33,8 @@ LIMITS: dict[str, str] = {
     "separation": "two drones came within limits.safety_distance (or inside limits.safety_ellipsoid)",
     "saturation": "a rotor saturated more than max_saturation of the time",
     "pole_limit": "the fastest pole reached 200 rad/s, the largest allowed",
+    "plan_separation": "the planned paths themselves bring two drones within the safety distance: no controller speed or "
+                       "change duration fixes it (the warning says what would)",
 }
 """The registry of limits a tuned design can meet → meaning."""
 
@@ -49,13 +51,15 @@ class _Judged:
     VALUE: ClassVar[str]
     broken: tuple[str, ...]
     details: tuple[str, ...]
+    excess: float  # how far past its limits (:func:`excess`): 0 when safe, inf when diverged
 
     @property
     def safe(self) -> bool:
         return not self.broken
 
     def to_dict(self) -> dict[str, object]:
-        return {self.VALUE: getattr(self, self.VALUE), "safe": self.safe, "broken": list(self.broken), "details": list(self.details)}
+        return {self.VALUE: getattr(self, self.VALUE), "safe": self.safe, "broken": list(self.broken), "details": list(self.details),
+                "excess": None if math.isinf(self.excess) else self.excess}  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -66,6 +70,7 @@ class Trial(_Judged):
     pole_scale: float
     broken: tuple[str, ...]
     details: tuple[str, ...]  # what was measured against which limit, in words
+    excess: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -117,7 +122,37 @@ def judge(flight: Flight, max_saturation: float) -> tuple[tuple[str, ...], tuple
     if m.saturated_fraction > max_saturation:
         broken.append("saturation")
         details.append(f"rotors saturated {100 * m.saturated_fraction:.1f} % of the time > {100 * max_saturation:g} %")
+    if m.plan_breaks:
+        broken.append("plan_separation")
+        details.append(next(w.message for w in m.warnings if w.code == "plan_separation"))
     return tuple(broken), tuple(details)
+
+
+def excess(flight: Flight, max_saturation: float) -> float:
+    """How far past its limits a flight went, as one number to rank unsafe designs by (the least
+    unsafe first): the largest of the shares by which the separation fell short (1 − d/bound,
+    by the ellipsoid's measure where it is set), the tilt went past its limit (tilt/limit − 1) and
+    the saturated share went past max_saturation; 0 when every limit is kept, inf when it diverged."""
+    m, lim = flight.metrics, flight.scenario.limits
+    if flight.result.status != "ok":
+        return math.inf
+    out = [0.0, m.max_tilt / lim.tilt_limit - 1.0, m.saturated_fraction - max_saturation]
+    if m.min_clearance is not None:
+        out.append(1.0 - m.min_clearance)
+    elif m.min_separation is not None and lim.safety_distance > 0:
+        out.append(1.0 - m.min_separation / lim.safety_distance)
+    return max(out)
+
+
+def least_unsafe_words(trials: Sequence[_Judged], unit: str = "") -> str:
+    """"the least unsafe: pole_scale 0.5 (separation 0.45 m < 0.5 m …), 10 % past its limits" of
+    unsafe trials; empty when none was flown or each diverged."""
+    flown = [t for t in trials if not math.isinf(t.excess)]
+    if not flown:
+        return ""
+    t = min(flown, key=lambda q: q.excess)
+    what = "; ".join(d for d, b in zip(t.details, t.broken, strict=True) if b != "plan_separation")
+    return f"the least unsafe: {t.VALUE} {getattr(t, t.VALUE):.4g}{unit} ({what}), {100 * t.excess:.0f} % past its limits"
 
 
 def fastest_safe(
@@ -153,7 +188,7 @@ def fastest_safe(
         trial_sc = base.with_(controller=replace(base.controller, pole_scale=scale))
         flight = run(trial_sc, prepared=prepared.with_design(trial_sc.controller.designed()))
         broken, details = judge(flight, max_saturation)
-        trial = Trial(scale, broken, details)
+        trial = Trial(scale, broken, details, excess(flight, max_saturation))
         cache[scale] = trial
         if progress is not None:
             progress(trial)
@@ -178,13 +213,18 @@ def fastest_safe(
     while s <= top * (1 + 1e-12) and diverged_in_a_row < 2 and not (scan and out_of_time()):  # (one trial at least: an answer)
         t = fly(s)
         scan.append(t)
+        if "plan_separation" in t.broken:  # the plan is the same at every speed: no speed is safe
+            return TuneResult(None, None, t.broken, t, tuple(cache.values()), True, _clock() - t0,
+                              f"no safe speed: {t.details[t.broken.index('plan_separation')]}")  # fmt: skip
         diverged_in_a_row = diverged_in_a_row + 1 if "diverged" in t.broken else 0
         s *= SCAN_STEP
     safe = [t for t in scan if t.safe]
     if not safe:
         slowest = scan[0]
+        least = least_unsafe_words(scan)
         return TuneResult(None, None, slowest.broken, slowest, tuple(cache.values()), not out_of_time(), _clock() - t0,
-                          f"no safe speed from pole_scale {slowest.pole_scale:.4g} up; at the slowest: {'; '.join(slowest.details)}")  # fmt: skip
+                          f"no safe speed from pole_scale {slowest.pole_scale:.4g} up; at the slowest: {'; '.join(slowest.details)}"
+                          + (f"; {least}" if least else ""))  # fmt: skip
     lo = safe[-1].pole_scale
     hi = next_unsafe(lo)
     converged = True
@@ -241,6 +281,7 @@ class ChangeTrial(_Judged):
     duration: float
     broken: tuple[str, ...]
     details: tuple[str, ...]
+    excess: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -266,18 +307,20 @@ AFTER_CHANGE = 1.0  # s: the rotors' saturation is counted over the change and t
 
 
 def judge_window(flight: Flight, start: float, end: float, max_saturation: float,
-                 saturation_end: float | None = None) -> tuple[tuple[str, ...], tuple[str, ...]]:  # fmt: skip
+                 saturation_end: float | None = None) -> tuple[tuple[str, ...], tuple[str, ...], float]:  # fmt: skip
     """The limits a flight breaks between ``start`` and ``end`` (s): divergence, separation, tilt,
-    and rotor saturation as a share of the samples from ``start`` to ``saturation_end`` (else
-    ``end``), in words too."""
+    rotor saturation as a share of the samples from ``start`` to ``saturation_end`` (else
+    ``end``), and planned paths that meet there; in words too; and how far past them
+    (:func:`excess`, over the window)."""
     r, lim = flight.result, flight.scenario.limits
-    broken, details = [], []
+    broken, details, past = [], [], [0.0]
     k0, k1 = r.window(start, end)
     if r.status != "ok" and r.diverged_at is not None and r.diverged_at <= end + 1e-9:
         broken.append("diverged")
         details.append(r.message)
+        past.append(math.inf)
     if k1 <= k0:
-        return tuple(broken), tuple(details)
+        return tuple(broken), tuple(details), max(past)
     n = r.n_drones
     if n > 1:
         d, k, i, j, _close = lim.safety_check(r.positions[k0:k1])
@@ -287,8 +330,11 @@ def judge_window(flight: Flight, start: float, end: float, max_saturation: float
             if lim.safety_ellipsoid is not None:
                 what = f"inside {lim.words()} ({d:.2f} of the way out)"
             details.append(f"{what} (#{i} and #{j} at t = {(k0 + k) / r.sample_rate:.2f} s)")
+        if lim.bound > 0:
+            past.append(1.0 - d / lim.bound)
     tilt = np.degrees(tilt_angles(r.attitudes[k0:k1]))
     kt, jt = np.unravel_index(int(np.argmax(tilt)), tilt.shape)
+    past.append(tilt[kt, jt] / lim.tilt_limit - 1.0)
     if tilt[kt, jt] > lim.tilt_limit:
         broken.append("tilt")
         details.append(f"tilt {tilt[kt, jt]:.1f}° > {lim.tilt_limit:g}° (drone #{jt} at t = {(k0 + kt) / r.sample_rate:.2f} s)")
@@ -296,11 +342,16 @@ def judge_window(flight: Flight, start: float, end: float, max_saturation: float
     if saturated is not None:
         ks = k1 if saturation_end is None else min(k1, max(k0 + 1, r.window(start, saturation_end)[1]))
         sat = saturated[k0:ks].mean(axis=0).max()
+        past.append(sat - max_saturation)
         if sat > max_saturation:
             broken.append("saturation")
             details.append(f"rotors saturated {100 * sat:.1f} % of the time from {start:g} to {ks / r.sample_rate:.3g} s "
                            f"> {100 * max_saturation:g} %")  # fmt: skip
-    return tuple(broken), tuple(details)
+    m = flight.metrics
+    if m.plan_breaks and m.planned_separation_time is not None and start <= m.planned_separation_time <= end:
+        broken.append("plan_separation")
+        details.append(next(w.message for w in m.warnings if w.code == "plan_separation"))
+    return tuple(broken), tuple(details), float(max(past))
 
 
 def shortest_safe_change(
@@ -343,8 +394,8 @@ def shortest_safe_change(
         if d in cache:
             return cache[d]
         flight = run(with_duration(d), record_rotors=True)
-        broken, details = judge_window(flight, change.at, window_end, max_saturation, change.at + d + AFTER_CHANGE)
-        trial = ChangeTrial(d, broken, details)
+        broken, details, past = judge_window(flight, change.at, window_end, max_saturation, change.at + d + AFTER_CHANGE)
+        trial = ChangeTrial(d, broken, details, past)
         cache[d] = trial
         if progress is not None:
             progress(trial)
@@ -369,9 +420,11 @@ def shortest_safe_change(
     if first_safe is None:
         worst = cache[max(cache)] if cache else None
         why = "; ".join(worst.details) if worst else "no trial flown"
+        least = least_unsafe_words(list(cache.values()), " s")
         return ChangeSearch(index, None, None, worst.broken if worst else (), worst, tuple(cache.values()), window, longest,
                             not out_of_time(), _clock() - t0,
-                            f"no safe duration up to {longest:.3g} s (the longest before the next event); at the longest: {why}")  # fmt: skip
+                            f"no safe duration up to {longest:.3g} s (the longest before the next event); at the longest: {why}"
+                            + (f"; {least}" if least else ""))  # fmt: skip
     hi = first_safe.duration
     lo = last_unsafe
     while lo is not None and hi / lo > 1.0 + tolerance and not out_of_time():
@@ -401,4 +454,4 @@ def shortest_safe_change(
                         _clock() - t0, msg)  # fmt: skip
 
 
-__all__ = ["LIMITS", "Trial", "TuneResult", "fastest_safe", "judge", "ChangeTrial", "ChangeSearch", "shortest_safe_change", "judge_window"]
+__all__ = ["LIMITS", "Trial", "TuneResult", "fastest_safe", "judge", "ChangeTrial", "ChangeSearch", "shortest_safe_change", "judge_window", "excess"]

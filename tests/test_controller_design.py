@@ -2,6 +2,7 @@
 robustness to a drone that differs from the design. Each against python-control, a closed form
 or the nonlinear model itself."""
 
+import itertools
 import math
 import subprocess
 import sys
@@ -178,6 +179,52 @@ def test_margins_equal_python_controls_on_the_loop_transfer_function():
             assert abs(np.polyval(k[::-1], jw) / jw**n) == pytest.approx(1.0, rel=1e-6)
 
 
+def _stable(A, B, K, k):
+    return bool(np.all(np.linalg.eigvals(A - k * B @ K).real < 0))
+
+
+def _boundary(A, B, K, lo, hi):
+    """The loop-gain factor in (lo, hi) where stability changes (bisection on the eigenvalues)."""
+    s_lo = _stable(A, B, K, lo)
+    for _ in range(200):
+        mid = math.sqrt(lo * hi)
+        if _stable(A, B, K, mid) == s_lo:
+            lo = mid
+        else:
+            hi = mid
+    return math.sqrt(lo * hi)
+
+
+@pytest.mark.parametrize("cfg", [ControllerConfig(), ControllerConfig(integral=True), _lqr_config()], ids=["poles", "integral", "lqr"])
+def test_upper_and_lower_gain_margins_bound_the_stable_loop_gains_found_from_the_eigenvalues(cfg):
+    """The dB margins from python-control's every phase crossover equal the loop-gain factors where
+    eig(A − k B K) crosses into the right half-plane, found by bisection on k."""
+    from quadcore.robustness import flown_chain
+
+    d = cfg.designed()
+    # (with or without the rotors' lag every chain's loop has relative degree 1 or 2: no gain destabilises
+    # it from above, so the upper margin is +∞ throughout; the lower one is finite for the x and y chains)
+    lagged = QuadParams(rotor_time_constant=0.05)
+    seen_lower = False
+    for params, name in itertools.product((QuadParams(), lagged), CHAINS):
+        m = margins(d, params)[name]
+        A, B, K = flown_chain(d, name, params, None)
+        assert _stable(A, B, K, 1.0)
+        seen_lower |= m.lower_gain is not None
+        if m.lower_gain is None:  # stable for every factor down to ~0 and up to far
+            assert _stable(A, B, K, 1e-4) and m.lower_db is None
+        else:
+            k_lo = _boundary(A, B, K, 1e-6, 1.0)
+            assert m.lower_gain == pytest.approx(k_lo, rel=1e-6) and m.lower_db == pytest.approx(20 * math.log10(k_lo), abs=1e-5)
+            assert m.lower_db < 0 and not _stable(A, B, K, 0.9 * k_lo) and _stable(A, B, K, 1.1 * k_lo)
+        if m.upper_gain is None:
+            assert _stable(A, B, K, 1e4) and m.upper_db is None
+        else:
+            k_hi = _boundary(A, B, K, 1.0, 1e6)
+            assert m.upper_gain == pytest.approx(k_hi, rel=1e-6) and m.upper_db > 0
+    assert seen_lower
+
+
 def test_flown_poles_are_the_nonlinear_closed_loops_jacobian_at_its_equilibrium():
     """A drone 20 % heavier, with other inertias and rotors than designed: the flown poles of
     the robustness analysis equal the eigenvalues of the numerically linearised nonlinear closed
@@ -255,9 +302,15 @@ def _judged(sc, scale, max_saturation=0.05):
     return judge(run(sc.with_(model="nonlinear", controller=replace(sc.controller, pole_scale=scale))), max_saturation)[0]
 
 
-@pytest.mark.parametrize("name, design", [("designer_default", "poles"), ("fig09_circle_v3", "lqr")])
-def test_a_tuned_design_keeps_every_limit_and_5_percent_faster_breaks_the_one_reported(name, design):
-    sc = Scenario.load(SCENARIOS / f"{name}.json")
+# the designer's first design until December 2026: a 21-drone V starting on the ground below its places
+# with no take-off, whose tilt and rotor limits bind (today's default is safe at every pole speed)
+BELOW = ROOT / "tests" / "data" / "v21_below_no_takeoff.json"
+
+
+@pytest.mark.parametrize("path, design", [(BELOW, "poles"), (SCENARIOS / "fig09_circle_v3.json", "lqr")])
+def test_a_tuned_design_keeps_every_limit_and_5_percent_faster_breaks_the_one_reported(path, design):
+    name = path.stem
+    sc = Scenario.load(path)
     sc = sc.with_(controller=replace(sc.controller, design=design))
     r = fastest_safe(sc, time_limit=20.0)
     print(f"{name} ({design}): {r.message}; {len(r.trials)} flights in {r.elapsed:.2f} s")
@@ -271,6 +324,24 @@ def test_a_tuned_design_keeps_every_limit_and_5_percent_faster_breaks_the_one_re
 def test_tune_reports_a_design_that_no_speed_makes_safe():
     r = fastest_safe(Scenario.load(SCENARIOS / "fig14_viviani_v21.json"), time_limit=20.0)
     assert r.pole_scale is None and r.scenario is None and "separation" in r.binding  # the thesis's Viviani meeting
+    # the planned paths themselves meet: one flight says so, and says what would part them
+    assert "plan_separation" in r.binding and len(r.trials) == 1 and r.converged
+    assert "no controller can fix that" in r.message and "offset_mode 'normal'" in r.message
+
+
+def test_tune_names_the_least_unsafe_speed_when_none_is_safe():
+    # a safety distance just past what the V flies at any speed, with a plan that keeps it: the
+    # answer is the trial least past its limits, by the share stated
+    from quadcore.tune import excess
+
+    sc = Scenario.load(BELOW)
+    sc = sc.with_(limits=replace(sc.limits, safety_distance=0.585))
+    r = fastest_safe(sc, time_limit=30.0)
+    assert r.pole_scale is None and "plan_separation" not in r.binding
+    least = min(r.trials, key=lambda t: t.excess)
+    assert f"the least unsafe: pole_scale {least.pole_scale:.4g}" in r.message and f"{100 * least.excess:.0f} % past" in r.message
+    flown = run(sc.with_(controller=replace(sc.controller, pole_scale=least.pole_scale)))
+    assert excess(flown, 0.05) == least.excess > 0  # flown again: the same share
 
 
 def _stopped_after(k):
@@ -290,7 +361,7 @@ def _stopped_after(k):
 def test_a_tune_stopped_by_its_time_limit_at_any_trial_answers(monkeypatch):
     # the search once failed (a KeyError, a 500 over the API) when the limit stopped its scan before it
     # had flown the top of the bracket; here the limit strikes after each trial in turn
-    sc = Scenario.load(SCENARIOS / "designer_default.json")
+    sc = Scenario.load(BELOW)
     full = fastest_safe(sc, time_limit=20.0)
     assert full.converged and full.pole_scale is not None
     import quadcore.tune as tune

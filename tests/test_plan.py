@@ -252,3 +252,50 @@ def test_the_readmes_show_flies_without_a_warning():
     assert f.result.status == "ok" and not f.metrics.warnings, [w.message for w in f.metrics.warnings]
     assert all(tc.safe for tc in f.metrics.transitions) and len(f.metrics.transitions) == 3
     np.testing.assert_allclose(f.result.positions[-1], plan(show).ground, atol=0.02)  # landed where it started
+
+
+# --- the plan's own verdict ---------------------------------------------------------------------
+def _abreast(spacing, **extra):
+    """Three drones abreast on a circle (radius 8 m): concentric circles at 8, 8 + s and 8 − s at one
+    angle, so the planned paths' closest pair is the leader and a wing man, exactly s apart."""
+    return Scenario.from_dict({"n_drones": 3, "duration": 10.0, "formation": {"shape": "line", "spacing": spacing},
+                               "track": {"kind": "circle", "radius": 8.0}, "start": {"kind": "reference"}, **extra})  # fmt: skip
+
+
+@pytest.mark.parametrize("model", ["nonlinear", "linear"])
+def test_the_planned_separation_is_the_closed_form_and_a_plan_too_close_warns_with_what_would_fix_it(model):
+    m = run(_abreast(0.3, model=model)).metrics
+    assert m.planned_min_separation == pytest.approx(0.3, abs=1e-12) and m.planned_separation_pair in {(0, 1), (0, 2)}
+    assert m.plan_breaks
+    w = [w for w in m.warnings if w.code == "plan_separation"]
+    assert len(w) == 1 and set(w[0].drones) == set(m.planned_separation_pair)
+    assert "no controller can fix that" in w[0].message and "formation.spacing (now 0.3 m)" in w[0].message
+    ok = run(_abreast(0.8, model=model)).metrics
+    assert ok.planned_min_separation == pytest.approx(0.8, abs=1e-12) and not ok.plan_breaks
+    assert "plan_separation" not in {w.code for w in ok.warnings}
+
+
+def test_a_diverged_flight_still_judges_its_whole_plan():
+    # the abreast drones meet only after the flight has diverged (a change at 8 s to 0.2 m): the
+    # plan's verdict covers the whole plan, not the samples flown
+    sc = _abreast(0.8, controller={"poles": {"x": [-60, -61, -62, -63]}}, formation_changes=[
+        {"at": 8.0, "duration": 1.0, "formation": {"shape": "line", "spacing": 0.2}, "assignment": "keep"}])  # fmt: skip
+    f = run(sc)
+    assert f.result.status == "diverged" and f.result.diverged_at < 8.0
+    assert f.metrics.plan_breaks and f.metrics.planned_min_separation == pytest.approx(0.2, abs=1e-9)
+    assert f.metrics.planned_separation_time >= 9.0
+    w = next(w for w in f.metrics.warnings if w.code == "plan_separation")
+    assert "in the formation of change 1" in w.message and "formation_changes[0].formation.spacing (now 0.2 m)" in w.message
+
+
+def test_a_change_whose_paths_cross_says_so_and_the_search_says_no_duration_fixes_the_plan():
+    # two drones swap sides through each other with assignment 'keep': every duration's plan meets
+    sc = Scenario.from_dict({"n_drones": 2, "duration": 12.0, "start": {"kind": "reference"}, "track": {"kind": "line", "speed": 0.5},
+                             "formation": {"shape": "custom", "offsets": [[0.0, 0.0, 0.0], [1.5, 0.0, 0.0]]},
+                             "formation_changes": [{"at": 2.0, "duration": 4.0, "assignment": "keep",
+                                                    "formation": {"shape": "custom", "offsets": [[1.5, 0.0, 0.0], [0.0, 0.0, 0.0]]}}]})  # fmt: skip
+    m = run(sc).metrics
+    w = next(w for w in m.warnings if w.code == "plan_separation")
+    assert "during formation change 1 (2-6 s)" in w.message and "assignment 'optimal'" in w.message
+    r = shortest_safe_change(sc, 0, time_limit=20.0)
+    assert r.duration is None and "plan_separation" in r.binding and "no controller can fix that" in r.message

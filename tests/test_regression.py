@@ -20,6 +20,7 @@ from conftest import ROOT, SCENARIOS
 from quadcore import Scenario, run
 
 DATA = ROOT / "tests" / "data"
+ADDED_SINCE_RECORDING = ("plan_separation", "cone")  # warning codes newer than thesis_flights.json
 RECORDED = json.loads((DATA / "thesis_flights.json").read_text())
 ARRAYS = np.load(DATA / "thesis_flights.npz")
 
@@ -43,8 +44,14 @@ def test_thesis_flight_is_as_recorded(key):
             assert got[k] == pytest.approx(v, abs=1e-9, rel=0), k  # m, s, rad/s, deg: to rounding
         else:
             assert got[k] == v, k
-    # the warnings say what they said, and now also where (and, for the thesis's Viviani V, why)
-    messages = [w.message for w in flight.metrics.warnings]
+    # the warnings say what they said, and now also where (and, for the thesis's Viviani V, why); the
+    # codes added since the recording (the plan's own verdict, the cone note) come on top, judged here
+    added = [w for w in flight.metrics.warnings if w.code in ADDED_SINCE_RECORDING]
+    meets = flight.metrics.plan_breaks
+    assert [w.code for w in added if w.code == "plan_separation"] == (["plan_separation"] if meets else [])
+    if meets:  # the thesis's Viviani V: its radius offsets meet on the plan itself
+        assert name != "fig09_circle_v3" and flight.metrics.planned_min_separation < 1e-3
+    messages = [w.message for w in flight.metrics.warnings if w.code not in ADDED_SINCE_RECORDING]
     assert len(messages) == len(want["warnings"])
     tie = want["metrics"].get("min_separation_pair") != got["min_separation_pair"]
     for got_m, want_m in zip(messages, want["warnings"], strict=True):

@@ -297,8 +297,12 @@ def test_no_metric_reports_a_time_after_the_data_end(model):
     for w in f.metrics.warnings:
         if w.code == "diverged":
             continue
+        if w.code == "plan_separation":  # the plan's verdict covers the whole plan, flown or not, and says so
+            assert w.time == f.metrics.planned_separation_time and "the planned paths" in w.message
+            continue
         for m in re.finditer(r"t = ([0-9.]+) s", w.message):
             assert float(m.group(1)) <= end + 0.005, w.message
+        assert w.time is None or w.time <= end + 0.005, (w.code, w.time)
     assert np.all(np.diff(f.result.t) > 0) and all(round(x, 9) == x for x in f.result.t[:50])  # on the sample grid
 
 

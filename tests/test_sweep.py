@@ -496,3 +496,23 @@ def test_a_parquet_tables_journal_holds_the_rows_between_its_writes(engine, tmp_
     again = TableFile(str(path), sweep, resume=True)  # the table and its journal, read back, the journal folded in
     assert [r["design"] for r in again.rows] == [0, 1, 2] and not (tmp_path / "t.parquet.rows.csv").exists()
     assert all(same(x[c], y[c]) for x, y in zip(read_rows(str(path), sweep), whole.rows[:3], strict=True) for c in whole.columns)
+
+
+def test_when_no_design_is_safe_the_least_unsafe_is_named_with_how_far_past_and_whether_its_plan_meets(engine):
+    from app.summary import sweep_rows
+
+    # fig14's radius offsets meet on Viviani's curve at every spacing: no design is safe, and the
+    # plan is why; the least unsafe row is the one with the smallest excess
+    sw = Sweep.from_dict({"base": {**FIG14, "duration": 12.0}, "vary": [{"path": "formation.spacing", "values": [0.4, 0.8, 1.2]}]})
+    table = run_sweep(sw, engine=engine)
+    assert not any(r["safe"] for r in table.rows)
+    least = table.least_unsafe()
+    assert least is not None and least["excess"] == min(r["excess"] for r in table.rows)
+    for r in table.rows:
+        assert "plan_separation" in r["broken"].split(";") and r["planned_min_separation"] < 0.5
+    words = dict(sweep_rows(table))
+    assert words["safe"] == "0 of 3" and f"design {least['design']}" in words["least unsafe"]
+    assert "its planned paths meet" in words["least unsafe"] and "plan_separation in 3" in words["limits broken"]
+    rows = [dict(r) for r in table.rows]
+    rows[0]["safe"] = True
+    assert SweepTable(table.paths, rows).least_unsafe() is None  # a safe design: nothing to fall back on
