@@ -54,8 +54,8 @@ def grid_search(sc: Scenario, n: int = 48) -> tuple[float | None, int]:
 def tune_table() -> None:
     print("| design (21 drones) | search: pole_scale | flights | time | hand grid: pole_scale | flights | time | speed-up |")
     print("|---|---|---|---|---|---|---|---|")
-    base = Scenario.load(ROOT / "scenarios" / "designer_default.json")
-    for label, ctl in (("designer default, poles", base.controller), ("designer default, LQR", replace(base.controller, design="lqr"))):
+    base = Scenario.load(ROOT / "tests" / "data" / "v21_below_no_takeoff.json")  # the first design until Dec 2026: its limits bind
+    for label, ctl in (("21-drone V from below, poles", base.controller), ("21-drone V from below, LQR", replace(base.controller, design="lqr"))):
         sc = base.with_(controller=ctl)
         ts, r = median_time(lambda s=sc: fastest_safe(s), repeats=3)
         tg, (g, ng) = median_time(lambda s=sc: grid_search(s), repeats=1)

@@ -12,6 +12,7 @@ import urllib.request
 import pytest
 
 from conftest import ROOT, SCENARIOS
+from quadcore import Scenario
 
 CLI = [sys.executable, "-m", "app.cli"]
 
@@ -25,11 +26,11 @@ def test_cli_simulates_thesis_scenarios(path, tmp_path):
     out = tmp_path / "flight.csv"
     r = _cli("simulate", str(path), "--model", "linear", "--out", str(out))
     assert r.returncode == 0, r.stderr
-    assert re.search(r"^status: +OK|^status: +WARNINGS", r.stdout, re.M) and "min separation" in r.stdout and "max tilt" in r.stdout
+    assert re.search(r"^status: +SAFE|^status: +UNSAFE", r.stdout, re.M) and "min separation" in r.stdout and "max tilt" in r.stdout
     lines = out.read_text().splitlines()
-    n = json.loads(path.read_text())["n_drones"]
+    sc = Scenario.load(path)
     assert lines[1].startswith("t,drone,x,y,z")
-    assert len(lines) - 2 == 3001 * n
+    assert len(lines) - 2 == sc.n_samples * sc.n_drones
 
 
 def test_cli_json_out_and_bad_input(tmp_path):
@@ -73,7 +74,7 @@ def test_cli_analyze_prints_the_design_its_margins_and_json(tmp_path):
     sc.write_text(json.dumps({"controller": {"design": "lqr", "integral": True, "design_params": {"m": 0.55}}}))
     r = _cli("analyze", str(sc))
     assert r.returncode == 0, r.stderr
-    assert "LQR, integral action; designed for other parameters" in r.stdout and "margins:" in r.stdout
+    assert "LQR, integral action; designed for other parameters" in r.stdout and "gain margin" in r.stdout and " dB" in r.stdout
     j = json.loads(_cli("analyze", str(sc), "--json").stdout)
     assert j["design"] == "lqr" and len(j["closed_loop_eigenvalues"]) == 16 and set(j["margins"]) == {"x", "y", "z", "yaw"}
     assert j["flown_closed_loop_eigenvalues"] != j["closed_loop_eigenvalues"] and "A" not in j

@@ -106,17 +106,27 @@ def test_normal_offsets_keep_the_thesis_v_apart():
     assert normal.min_separation > 0.25, normal.min_separation
 
 
-def test_the_designers_default_flies_without_a_separation_warning():
-    sc = Scenario.load(SCENARIOS / "designer_default.json")
-    assert sc.n_drones == 21 and sc.track.kind == "viviani" and sc.formation.offset_mode == "normal"
+@pytest.mark.parametrize("name, n", [("designer_default", 21), ("show40_viviani_heights", 40)])
+def test_the_designers_default_and_the_40_drone_show_fly_with_no_warning_on_both_models(name, n):
+    """The designer's first design and the 40-drone show keep every limit on both models (no tilt,
+    saturation, settling, separation or transition warning), and still show what the product is
+    for: a 3-D formation, a formation change, a take-off and a landing."""
+    sc = Scenario.load(SCENARIOS / f"{name}.json")
+    assert sc.n_drones == n and sc.track.kind == "viviani" and sc.formation.offset_mode == "normal"
+    assert sc.formation.shape == "heights" and sc.formation.height_step > 0  # 3-D: drones on different heights
+    assert sc.takeoff is not None and sc.landing is not None and sc.formation_changes
+    assert sc.landing.at + sc.landing.duration <= sc.duration  # landed inside the flight
     for model in (Model.NONLINEAR, Model.LINEAR):
         m = run(sc.with_(model=model)).metrics
-        assert "separation" not in {w.code for w in m.warnings}, [w.message for w in m.warnings]
-        assert m.min_separation > sc.limits.safety_distance
+        assert m.warnings == (), [w.message for w in m.warnings]
+        assert m.min_separation > sc.limits.safety_distance * 1.1  # with a margin, not by luck
+        assert m.max_tilt < sc.limits.tilt_limit * 0.9
+        assert m.saturated_fraction == 0.0
+        assert len(m.transitions) == 2 + len(sc.formation_changes) and all(t.safe for t in m.transitions)
 
 
 def test_below_start_puts_each_drone_under_its_reference():
     sc = Scenario.load(SCENARIOS / "designer_default.json")
-    f = run(sc.with_(duration=1.0))
+    f = run(sc.with_(duration=1.0, takeoff=None, landing=None, formation_changes=()))
     np.testing.assert_allclose(f.result.positions[0, :, :2], f.result.references[0, :, :2], atol=1e-12)
     np.testing.assert_allclose(f.result.positions[0, :, 2], 0.0)

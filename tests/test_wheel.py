@@ -97,7 +97,7 @@ def test_installed_serve_works_from_another_folder(installed):
         status, home = _get(urls["home"])
         assert status == 200 and b"formation-designer" in home
         names = json.loads(_get(urls["home"] + "api/scenarios")[1])
-        assert set(names) == THESIS | {"designer_default", "stacked_v_downwash"}
+        assert set(names) == THESIS | {"designer_default", "stacked_v_downwash", "show40_viviani_heights"}
         for name in names:
             assert json.loads(_get(urls["home"] + f"api/scenarios/{name}")[1])["n_drones"] >= 3
         status, page = _get(urls["designer"])
