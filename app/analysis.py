@@ -46,6 +46,7 @@ def _analysis(controller: ControllerConfig, params: QuadParams) -> dict[str, Any
         "nominal_margins": flown_margins if same_drone else {k: m.to_dict() for k, m in margins(ctl, controller.design_params or params).items()},
         "cone_angle": controller.cone_angle,
         "in_cone": ctl.in_cone(controller.cone_angle),
+        "chain_in_cone": {name: ctl.in_cone(controller.cone_angle, name) for name in CHAINS},
         "settling_times": ctl.settling_times(),
         "outputs": list(OUTPUT_NAMES),
         "units": {"poles": "rad/s", "settling_times": "s", "cone_angle": "deg", "phase_margin": "deg",

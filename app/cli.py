@@ -314,8 +314,8 @@ def parser() -> argparse.ArgumentParser:
     v.add_argument("--scenario", help="initial design (default: scenarios/designer_default.json, the thesis's 21-drone 3-D V with normal offsets)")
     v.add_argument("--no-gui", action="store_true", help="serve the REST API only")
     v.add_argument("--scheduler", help=f"run sweeps on this Dask cluster (tcp://HOST:8786; default: ${SCHEDULER_ENV}, else embedded)")
-    v.add_argument("--data-dir", help="where sweep jobs are kept across restarts (default: $FORMATION_DESIGNER_DATA, else "
-                   "~/.local/share/formation-designer)")  # fmt: skip
+    v.add_argument("--data-dir", help="where sweep jobs and the designer's designs (each browser's design in progress, shared "
+                   "links) are kept across restarts (default: $FORMATION_DESIGNER_DATA, else ~/.local/share/formation-designer)")  # fmt: skip
     v.add_argument("--sweep-seconds", type=float, default=MAX_JOB_SECONDS, help=f"s, wall time of one sweep job (default {MAX_JOB_SECONDS:g})")
     v.set_defaults(fn=cmd_serve)
     return ap

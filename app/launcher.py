@@ -27,7 +27,7 @@ def _bound_socket(host: str, port: int) -> socket.socket:
 def serve(*, host: str = DEFAULT_HOST, port: int = DEFAULT_API_PORT, gui_port: int = DEFAULT_GUI_PORT,
           scenario: str | None = None, open_gui: bool = True, scheduler: str | None = None,
           sweep_seconds: float = MAX_JOB_SECONDS, data_dir: str | None = None) -> None:  # fmt: skip
-    """``data_dir``: where sweep jobs are kept across restarts (None: ``sweeps.default_data_dir()``)."""
+    """``data_dir``: where sweep jobs and the designer's designs are kept across restarts (None: ``sweeps.default_data_dir()``)."""
     sock = _bound_socket(host, port)
     engine = Engine(scheduler=scheduler)  # sweeps from the API and the designer share it (made on the first sweep)
     from . import warmup
@@ -37,12 +37,12 @@ def serve(*, host: str = DEFAULT_HOST, port: int = DEFAULT_API_PORT, gui_port: i
     shown = f"[{host}]" if ":" in host else host
     designer_url = None
     designer = None
+    data = str(data_dir or default_data_dir())
     if open_gui:
         from .gui.designer import Designer  # viser only when the GUI is wanted
 
-        designer = Designer.start(host=host, port=gui_port, scenario_path=scenario, engine=engine)
+        designer = Designer.start(host=host, port=gui_port, scenario_path=scenario, engine=engine, data_dir=data)
         designer_url = f"http://{shown}:{designer.port}/"
-    data = str(data_dir or default_data_dir())
     app = create_app(designer_url=designer_url, engine=engine, sweep_seconds=sweep_seconds, data_dir=data)
     print(f"formation-designer home:     http://{shown}:{api_port}/", flush=True)
     if designer_url:

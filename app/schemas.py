@@ -8,27 +8,37 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from quadcore import Scenario
-from quadcore.metrics import WARNING_CODES
+from quadcore.metrics import SAFETY_CODES, WARNING_CODES
 
 from .outputs import EXTRAS, FORMATS
-from .resources import default_example
 
 Num = float | None  # a number, or null where it is not finite
 
 
+DOCS_EXAMPLE: dict[str, Any] = {
+    "description": "A small show for trying the API: 5 drones take off, change from a V to a line and land (no warning)",
+    "n_drones": 5, "duration": 30.0, "start": {"kind": "below"}, "controller": {"feedforward": "flat"}, "sample_rate": 20.0,
+    "takeoff": {"duration": 4.0},
+    "formation_changes": [{"at": 8.0, "duration": 4.0, "formation": {"shape": "line", "spacing": 1.2}, "assignment": "optimal"}],
+    "landing": {"at": 21.0, "duration": 6.0},
+}  # fmt: skip
+"""The operations' example body: small enough that Swagger's "Try it out" answers at once (5 drones,
+20 Hz: about 600 kB of JSON from /api/simulate; the designer's first design is 21 drones × 52 s)."""
+
+
 def scenario_body(example: dict[str, Any] | None = None) -> dict[str, Any]:
     """OpenAPI ``requestBody`` for a scenario: the JSON Schema read from the declarations, and
-    an example (default: the designer's first design)."""
+    an example (default: :data:`DOCS_EXAMPLE`)."""
     schema = Scenario.schema()
     return {
         "required": True,
-        "content": {"application/json": {"schema": schema, "example": example or default_example()}},
+        "content": {"application/json": {"schema": schema, "example": example or DOCS_EXAMPLE}},
     }
 
 
 def planned_example() -> dict[str, Any]:
-    """The designer's first design with a formation change (the change search's example)."""
-    return {**default_example(), "formation_changes": [{"at": 10.0, "duration": 4.0, "formation": {"shape": "line", "spacing": 0.8}}]}
+    """The example with a formation change (the change search's): :data:`DOCS_EXAMPLE` has one."""
+    return DOCS_EXAMPLE
 
 
 def without_tuples(schema: Any) -> Any:
@@ -65,9 +75,10 @@ ERRORS: dict[int | str, dict[str, Any]] = {
 
 
 class FlightWarningOut(BaseModel):
-    code: str = Field(description="one of: " + ", ".join(WARNING_CODES))
+    code: str = Field(description="one of: " + ", ".join(WARNING_CODES) + "; unsafe to fly: " + ", ".join(SAFETY_CODES))
     message: str
     drones: list[int]
+    time: Num = Field(None, description="s, the moment that shows it (the closest approach, the worst tilt, …); null: no one moment")
 
 
 class TransitionOut(BaseModel):
@@ -109,6 +120,12 @@ class MetricsOut(BaseModel):
                                                  "over the flight (below 1: too close); null with the sphere or one drone")
     clearance_pair: list[int] | None = Field(None, description="the pair of min_clearance")
     clearance_time: Num = Field(None, description="s, when min_clearance was reached")
+    planned_min_separation: Num = Field(None, description="m, the closest the planned paths bring two drones over the whole "
+                                                          "plan (flown or not); null for one drone")
+    planned_separation_pair: list[int] | None = Field(None, description="the pair of planned_min_separation")
+    planned_separation_time: Num = Field(None, description="s, when the planned paths are closest")
+    plan_breaks: bool = Field(False, description="the planned paths themselves break the safety check (warning "
+                                                 "plan_separation): no controller can fix that")
     limits: dict[str, float | list[float]]
     units: dict[str, str]
 
@@ -188,11 +205,14 @@ class AnalysisOut(BaseModel):
         description="the flown drone's hover linearisation under the design's gains, [re, im] pairs, rad/s")
     flown_stable: bool = Field(description="every flown closed-loop pole has a negative real part")
     margins: dict[str, dict[str, Num]] = Field(
-        description="per chain, of the flown drone's loop: gain_margin (factor), phase_margin (deg), delay_margin (s), "
-                    "gain_crossover and phase_crossover (rad/s); null: infinite or none")
+        description="per chain, of the flown drone's loop: gain_margin (factor at the first phase crossover), phase_margin (deg), "
+                    "delay_margin (s), gain_crossover and phase_crossover (rad/s), upper_gain_margin_db (> 0) and "
+                    "lower_gain_margin_db (< 0: a chain of integrators is unstable at too low a gain too), the stable interval of "
+                    "the loop gain from every crossover; null: infinite or none")
     nominal_margins: dict[str, dict[str, Num]] = Field(description="the same for the drone the controller was designed for")
     cone_angle: float = Field(description="deg")
     in_cone: bool
+    chain_in_cone: dict[str, bool] = Field(description="per chain, whether its poles lie in the cone")
     settling_times: dict[str, Num] = Field(description="per chain, 2 % settling, s; null: slower than any flight")
     outputs: list[str] = Field(description="the rows of C: the measured outputs")
     units: dict[str, str]
@@ -207,6 +227,8 @@ class TrialOut(BaseModel):
     safe: bool
     broken: list[str] = Field(description="limits broken: keys of limits")
     details: list[str] = Field(description="what was measured against which limit")
+    excess: float | None = Field(description="how far past its limits: the largest share by which the separation fell short, the tilt "
+                                             "or the saturated share went past its limit (0: safe; null: diverged)")
 
 
 class TuneOut(BaseModel):
@@ -230,6 +252,8 @@ class ChangeTrialOut(BaseModel):
     safe: bool
     broken: list[str] = Field(description="limits broken: keys of limits")
     details: list[str] = Field(description="what was measured against which limit")
+    excess: float | None = Field(description="how far past its limits: the largest share by which the separation fell short, the tilt "
+                                             "or the saturated share went past its limit (0: safe; null: diverged)")
 
 
 class ChangeSearchOut(BaseModel):

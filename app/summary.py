@@ -5,9 +5,13 @@ Each function returns ``(label, value)`` rows; :func:`plain` and :func:`markdown
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from quadcore import Flight, Model
+from quadcore.metrics import SAFETY_CODES
 
 Rows = list[tuple[str, str]]
 
@@ -20,11 +24,73 @@ def drones(n: int) -> str:
 
 
 def status_word(flight: Flight) -> str:
-    """OK, WARNINGS (n) or DIVERGED: one clear word for the flight."""
-    if flight.result.status != "ok":
-        return "DIVERGED"
-    n = len(flight.metrics.warnings)
-    return f"WARNINGS ({n})" if n else "OK"
+    """The verdict: SAFE (with its notes counted), UNSAFE (n problems), or UNSAFE — DIVERGED (n
+    problems): the safety warnings (``metrics.SAFETY_CODES``) are problems, the others notes."""
+    probs = problems(flight)
+    notes = len(flight.metrics.warnings) - len(probs)
+    if not probs:
+        return "SAFE" + (f" ({notes} note{'s' if notes > 1 else ''})" if notes else "")
+    count = f"{len(probs)} problem{'s' if len(probs) > 1 else ''}"
+    return f"UNSAFE — DIVERGED ({count})" if flight.result.status != "ok" else f"UNSAFE ({count})"
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One row of the verdict: what (a warning code), which drones, when (s; None: no one moment),
+    how far past its limit (words), the drones to look at (the closest pair, the worst drone) and
+    the warning's whole text."""
+
+    code: str
+    drones: tuple[int, ...]
+    time: float | None
+    past: str
+    focus: tuple[int, ...]
+    message: str
+
+    def row(self) -> str:
+        """"separation · #1 #2 +18 · 26.70 s · 0.004 < 0.5 m": short enough for a button (the
+        drones to look at first, then how many more)."""
+        when = "" if self.time is None else f" · {self.time:.2f} s"
+        return f"{self.code.replace('_', ' ')} · {_short(self.focus, self.drones)}{when} · {self.past}"
+
+
+def _short(focus: tuple[int, ...], drones: tuple[int, ...]) -> str:
+    shown = " ".join(f"#{d}" for d in focus[:3]) or "all"
+    more = len(set(drones) - set(focus[:3]))
+    return shown + (f" +{more}" if more else "")
+
+
+def problems(flight: Flight) -> list[Problem]:
+    """The flight's safety warnings as verdict rows, in the order the warnings come."""
+    m, lim, r = flight.metrics, flight.scenario.limits, flight.result
+    out = []
+    for w in m.warnings:
+        if w.code not in SAFETY_CODES:
+            continue
+        focus = w.drones
+        if w.code == "separation":
+            if m.min_clearance is not None and m.clearance_pair is not None:
+                past, focus = f"{m.min_clearance:.2f} × ellipsoid", m.clearance_pair
+            else:
+                past, focus = f"{m.min_separation:.3f} < {lim.safety_distance:g} m", m.min_separation_pair or w.drones
+        elif w.code == "tilt":
+            past, focus = f"{m.max_tilt:.1f}° > {lim.tilt_limit:g}°", (m.max_tilt_drone,)
+        elif w.code == "saturation":
+            past = f"{m.max_rotor_speed:.0f} > {m.rotor_limit:.0f} rad/s"
+            focus = (int(np.argmax(r.saturated_fraction)),)
+        elif w.code == "transition":
+            tc = next((tc for tc in m.transitions if tc.pair == w.drones and tc.time == w.time), None)
+            past = f"{tc.min_separation:.3f} m in {tc.name}" if tc and tc.min_separation is not None else "too close"
+        elif w.code == "plan_separation":
+            past = f"planned {m.planned_min_separation:.3f} m: no controller fixes it"
+        elif w.code == "ground":
+            past = f"z = {float(r.positions[:, :, 2].min()):.2f} m"
+        elif w.code == "diverged":
+            past = "tilt past 90°"
+        else:
+            past = w.message
+        out.append(Problem(w.code, w.drones, w.time, past, tuple(int(d) for d in focus), w.message))
+    return out
 
 
 def flight_rows(flight: Flight) -> Rows:
@@ -41,12 +107,24 @@ def flight_rows(flight: Flight) -> Rows:
         ("settling time", f"{settle} (error ≤ {lim.settle_tolerance:g} m)"),
         ("steady error", f"{m.steady_error:.3g} m (largest over the last 10 %), final {m.final_error:.3g} m"),
         ("min separation", sep),
+        *planned_rows(flight),
         *clearance_rows(flight),
         ("max tilt", f"{m.max_tilt:.1f}° (drone #{m.max_tilt_drone} at t = {m.max_tilt_time:.2f} s, limit {lim.tilt_limit:g}°)"),
         ("rotor speed", f"up to {m.max_rotor_speed:.0f} rad/s commanded, limit {m.rotor_limit:.0f} rad/s; "
                         f"saturated {100 * m.saturated_fraction:.1f} % of the time at worst"),  # fmt: skip
         *air_rows(flight),
     ]
+
+
+def planned_rows(flight: Flight) -> Rows:
+    """The planned paths' own closest approach (what no controller changes)."""
+    m = flight.metrics
+    if m.planned_min_separation is None or m.planned_separation_pair is None:
+        return []
+    a, b = m.planned_separation_pair
+    verdict = " — THE PLAN ITSELF IS TOO CLOSE: no controller can fix it" if m.plan_breaks else ""
+    return [("planned separation", f"{m.planned_min_separation:.3f} m between #{a} and #{b} at t = {m.planned_separation_time:.2f} s "
+                                   f"(the planned paths){verdict}")]  # fmt: skip
 
 
 def clearance_rows(flight: Flight) -> Rows:
@@ -125,23 +203,31 @@ def format_pole(p: complex, *, digits: int = 6, drop_imag_below: float = 0.0) ->
 
 
 def analysis_rows(a: dict[str, Any]) -> Rows:
+    """The controller analysis in the field's words: per chain its poles (and whether they keep to
+    the cone), gains, gain margins up and down in dB, phase and delay margins, settling."""
     eig = ", ".join(format_pole(complex(re, im), digits=4, drop_imag_below=1e-3) for re, im in a["closed_loop_eigenvalues"])
-    settle = ", ".join(f"{k} {'never' if v is None or v == float('inf') else f'{v:.2f} s'}" for k, v in a["settling_times"].items())
     design = {"poles": "placed poles", "lqr": "LQR"}[a["design"]]
     extras = [w for w, on in (("integral action", a["integral"]), (f"poles × {a['pole_scale']:g}", a["pole_scale"] != 1),
                               ("flat feedforward", a["feedforward"] == "flat")) if on]  # fmt: skip
+    outside = [k for k, ok in a["chain_in_cone"].items() if not ok]
     rows = [
         ("design", ", ".join([design, *extras]) + ("" if a["designed_for_flown_drone"] else "; designed for other parameters than the drone flown")),
         ("ranks", f"controllability {a['controllability_rank']}, observability {a['observability_rank']}"),
-        ("closed-loop poles", f"(eig of A′ − B′K, 4 digits): {eig}"),
-        (f"in the {a['cone_angle']:g}° cone", "yes" if a["in_cone"] else "NO"),
-        ("gains", "; ".join(f"{k}: [{', '.join(f'{g:.3g}' for g in v)}]" for k, v in a["gains"].items())),
-        ("settling (2 %)", settle),
     ]
+    for name, poles in a["poles"].items():
+        ps = ", ".join(format_pole(complex(*p) if isinstance(p, list) else complex(p), digits=4, drop_imag_below=1e-3) for p in poles)
+        cone = "in" if a["chain_in_cone"][name] else "OUTSIDE"
+        settle = a["settling_times"][name]
+        settle_words = "never" if settle is None or settle == float("inf") else f"{settle:.2f} s"
+        gains = ", ".join(f"{g:.3g}" for g in a["gains"][name])
+        rows.append((f"{name} chain", f"poles {ps} rad/s ({cone} the {a['cone_angle']:g}° cone); gains [{gains}]; "
+                                      f"{margin_words(a['margins'][name])}; settles (2 %) in {settle_words}"))  # fmt: skip
+    rows.append(("closed-loop poles", f"(eig of A′ − B′K, 4 digits): {eig}"))
+    rows.append((f"in the {a['cone_angle']:g}° cone", "yes" if a["in_cone"] else f"NO: the {', '.join(outside)} chain's poles leave it "
+                                                                                  "(less damped than the cone's half-angle allows)"))  # fmt: skip
     if not a["designed_for_flown_drone"]:
         flown = ", ".join(format_pole(complex(re, im), digits=4, drop_imag_below=1e-3) for re, im in a["flown_closed_loop_eigenvalues"])
         rows.append(("flown drone's poles", f"{flown}" + ("" if a["flown_stable"] else " — UNSTABLE")))
-    rows.append(("margins", margins_text(a["margins"])))
     est = a.get("estimator")
     if est and est["kind"] != "perfect":
         poles = "; ".join(f"{k}: " + ", ".join(format_pole(complex(re, im), digits=4, drop_imag_below=1e-6) for re, im in v)
@@ -153,17 +239,15 @@ def analysis_rows(a: dict[str, Any]) -> Rows:
     return rows
 
 
-def margins_text(margins: dict[str, dict[str, float | None]]) -> str:
-    """Gain, phase and delay margin per chain, in words."""
-
-    def one(m: dict[str, float | None]) -> str:
-        gm, pm, dm = m["gain_margin"], m["phase_margin"], m["delay_margin"]
-        gain = "gain ∞" if gm is None else f"gain × {gm:.3g}"
-        phase = "phase ∞" if pm is None else f"phase {pm:.1f}°"
-        delay = "" if dm is None else f", delay {1e3 * dm:.0f} ms"
-        return f"{gain}, {phase}{delay}"
-
-    return "; ".join(f"{k}: {one(m)}" for k, m in margins.items())
+def margin_words(m: dict[str, float | None]) -> str:
+    """One chain's margins: "gain margin +∞ / −14.1 dB, phase 68.7° at 7.66 rad/s, delay 156 ms"
+    (the loop gain may rise by the first and drop by the second before the loop goes unstable)."""
+    up, low = m.get("upper_gain_margin_db"), m.get("lower_gain_margin_db")
+    gain = f"gain margin {'+∞' if up is None else f'+{up:.1f}'} / {'−∞' if low is None else f'{low:.1f}'} dB"
+    pm, wgc, dm = m["phase_margin"], m["gain_crossover"], m["delay_margin"]
+    phase = "phase margin ∞" if pm is None else f"phase margin {pm:.1f}°" + ("" if wgc is None else f" at {wgc:.3g} rad/s")
+    delay = "" if dm is None else f", delay margin {1e3 * dm:.0f} ms"
+    return f"{gain}, {phase}{delay}"
 
 
 def plain(rows: Rows) -> str:
@@ -202,6 +286,15 @@ def sweep_rows(t: Any) -> Rows:
         st = "does not settle" if best["settling_time"] != best["settling_time"] else f"settles in {best['settling_time']:.2f} s"
         rows.append(("best safe", f"design {best['design']} ({values}): {st}, steady error {best['steady_error']:.3f} m, "
                                   f"closest pair {best['min_separation']:.3f} m, tilt {best['max_tilt']:.1f}°"))  # fmt: skip
+    least = t.least_unsafe()
+    if least is not None:
+        values = ", ".join(f"{p} = {least[p]:g}" if isinstance(least[p], float) else f"{p} = {least[p]}" for p in t.paths)
+        plan = ""
+        if least["planned_min_separation"] == least["planned_min_separation"] and "plan_separation" in least["broken"]:
+            plan = f"; its planned paths meet ({least['planned_min_separation']:.3f} m apart): no controller fixes that"
+        rows.append(("least unsafe", f"design {least['design']} ({values}): {100 * least['excess']:.0f} % past its limits "
+                                     f"({least['broken'].replace(';', ', ')}), closest pair {least['min_separation']:.3f} m, "
+                                     f"tilt {least['max_tilt']:.1f}°{plan}"))  # fmt: skip
     broken: dict[str, int] = {}
     for r in t.rows:
         for b in filter(None, r["broken"].split(";")):

@@ -285,7 +285,7 @@ def test_downwash_and_the_ellipsoid_reach_the_json():
 def test_a_tune_at_the_smallest_time_limit_answers_with_what_it_found():
     # once a 500 (a KeyError) when the limit stopped the scan before the top of its bracket;
     # tests/test_controller_design.py stops the search at every trial in turn
-    body = json.loads((SCENARIOS / "designer_default.json").read_text())
+    body = json.loads((SCENARIOS.parent / "tests" / "data" / "v21_below_no_takeoff.json").read_text())
     r = client.post("/api/tune?time_limit=0.1", json=body)
     assert r.status_code == 200, r.text
     got = r.json()
@@ -305,7 +305,7 @@ def test_a_search_counts_its_wait_for_the_compiler_and_keeps_its_time_limit(monk
     monkeypatch.setattr(warmup, "_since", {"nonlinear loop": time.perf_counter()})
     timer = threading.Timer(1.0, lambda: warmup._state.__setitem__("nonlinear loop", "ready"))
     timer.start()
-    body = json.loads((SCENARIOS / "designer_default.json").read_text())
+    body = json.loads((SCENARIOS.parent / "tests" / "data" / "v21_below_no_takeoff.json").read_text())
     t0 = time.perf_counter()
     r = client.post("/api/tune?time_limit=2", json=body)
     took = time.perf_counter() - t0
@@ -322,3 +322,28 @@ def test_a_search_counts_its_wait_for_the_compiler_and_keeps_its_time_limit(monk
         took = time.perf_counter() - t0
         assert r.status_code == 200, r.text
         assert took <= 1.5 + 1.0 and len(r.json()["trials"]) >= 1, (took, len(r.json()["trials"]))
+
+
+def test_simulate_on_fig14_names_the_plans_own_meeting_and_the_default_plan_keeps_apart():
+    body = json.loads((SCENARIOS / "fig14_viviani_v21.json").read_text())
+    r = client.post("/api/simulate?output_rate=10", json=body)
+    assert r.status_code == 200, r.text
+    got = r.json()
+    plan = [w for w in got["warnings"] if w["code"] == "plan_separation"]
+    m = got["metrics"]
+    assert len(plan) == 1 and m["plan_breaks"] and m["planned_min_separation"] < 0.5
+    assert sorted(plan[0]["drones"]) == sorted(m["planned_separation_pair"])
+    assert f"t = {m['planned_separation_time']:.2f} s" in plan[0]["message"] and "no controller can fix that" in plan[0]["message"]
+    default = client.post("/api/simulate?output_rate=10", json=json.loads((SCENARIOS / "designer_default.json").read_text())).json()
+    assert not default["metrics"]["plan_breaks"] and default["warnings"] == []
+    assert default["metrics"]["planned_min_separation"] > 0.5
+
+
+def test_the_docs_example_is_small_enough_to_try_and_flies_clean():
+    spec = client.get("/openapi.json").json()
+    body = spec["paths"]["/api/simulate"]["post"]["requestBody"]["content"]["application/json"]["example"]
+    r = client.post("/api/simulate", json=body)
+    assert r.status_code == 200 and len(r.content) < 1_000_000, len(r.content)  # (the designer's first design: 12.8 MB once)
+    assert r.json()["warnings"] == []
+    change = spec["paths"]["/api/change-search"]["post"]["requestBody"]["content"]["application/json"]["example"]
+    assert change["formation_changes"]

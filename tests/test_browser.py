@@ -52,7 +52,7 @@ VIEW_JS = """() => {
   }
   return out;
 }"""
-STATUS = ("Starting", "Computing", "Preparing", "WARNINGS", "OK —", "DIVERGED")
+STATUS = ("Starting", "Computing", "Preparing", "UNSAFE", "SAFE")
 STATUS_JS = " || ".join(f"document.body.innerText.includes({w!r})" for w in STATUS)
 # instance colours as the page holds them (sRGB hex), per drone
 COLORS_JS = """() => { const node = window.__viserMutable.nodeRefFromName["/drones"]; let mesh = null;
@@ -89,7 +89,8 @@ def test_designer_in_chromium(server):
     with sync_playwright() as pw:
         # launch() gives every run a fresh, temporary profile (it refuses --user-data-dir)
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
-        page = browser.new_page(viewport={"width": 1400, "height": 900})
+        context = browser.new_context(viewport={"width": 1400, "height": 900})  # one profile: its tabs share localStorage
+        page = context.new_page()
         page.set_default_timeout(150_000)  # clicks and typing wait for a page busy drawing
         page.goto(server["home"])
         assert "formation-designer" in page.content()
@@ -119,15 +120,18 @@ def test_designer_in_chromium(server):
         n_box.fill("23")
         n_box.press("Tab")
         page.wait_for_function(f"({COUNT_JS})() === 23", timeout=150000, polling=500)
-        # each tab has its own design: a second tab starts from the default, 21 drones
-        other = browser.new_page(viewport={"width": 1000, "height": 700})
+        # the tab row fits one line at 1,400 px: one tab per task
+        tops = page.evaluate("() => [...document.querySelectorAll('[role=tab]')].map(t => Math.round(t.getBoundingClientRect().top))")
+        assert len(tops) == 7 and len(set(tops)) == 1, tops
+        # a second tab of the same browser (its profile) opens the browser's design in progress (23 drones), as its own copy
+        other = context.new_page()
         other.set_default_timeout(150_000)
         other.goto(server["designer"])
-        other.wait_for_function(f"({COUNT_JS})() === 21", timeout=150000, polling=500)
+        other.wait_for_function(f"({COUNT_JS})() === 23", timeout=150000, polling=500)
         other.close()
         page.wait_for_function(f"({COUNT_JS})() === 23", timeout=150000, polling=500)
         # a pole change updates the analysis text
-        page.get_by_role("tab", name="Poles").click()
+        page.get_by_role("tab", name="Control").click()
         box = page.locator("input[value^='-1.6']").first
         box.fill("-3, -3.5, -4, -4.5")
         box.press("Enter")
@@ -177,7 +181,7 @@ def _all_in_view(page):
 
 def check_line_track_stays_in_view(page):
     """After a switch to the line track every drone is in view at the start, middle and end."""
-    page.get_by_role("tab", name="Track").click()
+    page.get_by_role("tab", name="Formation").click()
     _choose(page, "Track", "line")
     page.wait_for_function("() => document.body.innerText.includes('Line speed')", timeout=150000, polling=500)
     page.wait_for_function(f"({COUNT_JS})() === 23", timeout=150000, polling=500)
@@ -253,7 +257,7 @@ def check_plan_timeline_and_export(page):
     assert "formation change 1 8–12 s" in page.inner_text("body")
     page.locator(".fd-timeline").first.scroll_into_view_if_needed()
     page.screenshot(path=str(OUT / "plan.png"))
-    page.get_by_role("tab", name="File").click()
+    page.get_by_role("tab", name="Files").click()
     _choose(page, "Export format", "skyc")
     page.get_by_role("button", name="Export", exact=True).click()  # the preset's drones come too close: refused, saying why
     page.wait_for_function("() => document.body.innerText.includes('Not exported: the flight is not safe')", timeout=150000, polling=500)
@@ -274,7 +278,7 @@ def check_plan_timeline_and_export(page):
 def check_wind_arrow_and_runs_band(page):
     """The Wind & sensing tab: a mean wind with drag and turbulence shows as an arrow in the scene;
     five runs add the percentile band to the error plot and say how many came too close."""
-    page.get_by_role("tab", name="Wind & sensing").click()
+    page.get_by_role("tab", name="Air & sensing").click()
     for label, value in (("Drag A per axis (kg/s)", "0.25"), ("Wind speed (m/s)", "3"), ("Runs (seeds flown)", "5")):
         box = _row_input(page, label)
         box.fill(value)
@@ -285,7 +289,7 @@ def check_wind_arrow_and_runs_band(page):
     page.wait_for_function("() => document.body.innerText.includes('5 runs')", timeout=150000, polling=500)
     page.get_by_role("tab", name="Results").click()
     page.wait_for_function("() => document.body.innerText.includes('runs 95 %')", timeout=60000, polling=500)
-    page.get_by_role("tab", name="Wind & sensing").click()
+    page.get_by_role("tab", name="Air & sensing").click()
     page.screenshot(path=str(OUT / "wind.png"))
 
 
@@ -302,7 +306,7 @@ def check_playback_follows_the_tab(page):
 
 
 def check_one_click_download(page):
-    page.get_by_role("tab", name="File").click()
+    page.get_by_role("tab", name="Files").click()
     with page.expect_download(timeout=60000) as dl:
         page.get_by_text("Download scenario JSON", exact=True).click()
     path = dl.value.path()
@@ -315,3 +319,91 @@ def check_one_click_download(page):
 def check_choosing_a_preset_loads_it(page):
     _choose(page, "Thesis preset", "fig09_circle_v3")
     page.wait_for_function(f"({COUNT_JS})() === 3", timeout=150000, polling=500)
+
+
+TIME_JS = """() => { const rows = [...document.querySelectorAll('*')].filter(e => e.childElementCount === 0 && e.textContent === 'Time (s)');
+  for (const r of rows) { let p = r; for (let i = 0; i < 6 && p; i++) { p = p.parentElement;
+    const box = p && p.querySelector("input:not([type='hidden'])"); if (box) return parseFloat(box.value); } } return null; }"""
+
+
+def _fly(server, body):
+    import json as _json
+    import urllib.request
+
+    req = urllib.request.Request(server["home"] + "api/simulate?output_rate=10", data=_json.dumps(body).encode(),
+                                 headers={"content-type": "application/json"})  # fmt: skip
+    return _json.loads(urllib.request.urlopen(req, timeout=120).read())
+
+
+def test_the_verdict_takes_the_view_to_a_problem_and_no_design_is_lost(server):
+    """Issue 24 in a real Chromium: the default reads SAFE; fig14's separation row moves playback to
+    its time and frames both drones of the pair; pin + change shows the deltas; undo steps back;
+    a reload restores the design in progress; a shared link opens it in another browser."""
+    import json as _json
+    import urllib.request
+
+    OUT.mkdir(exist_ok=True)
+    fig14 = _json.loads(urllib.request.urlopen(server["home"] + "api/scenarios/fig14_viviani_v21", timeout=30).read())
+    want = _fly(server, fig14)["metrics"]
+    pair, when = want["min_separation_pair"], want["min_separation_time"]
+    with sync_playwright() as pw:
+        browser = pw.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        context = browser.new_context(viewport={"width": 1000, "height": 640})  # its own localStorage (a small view: software WebGL draws faster)
+        page = context.new_page()
+        page.set_default_timeout(150_000)
+        page.goto(server["designer"])
+        page.wait_for_function(f"({COUNT_JS})() === 21", timeout=150000, polling=500)
+        page.wait_for_function("() => document.body.innerText.includes('SAFE —')", timeout=150000, polling=500)
+        assert "UNSAFE" not in page.inner_text("body")
+        page.screenshot(path=str(OUT / "verdict_safe.png"))
+        page.get_by_role("tab", name="Files").click()
+        _choose(page, "Thesis preset", "fig14_viviani_v21")
+        page.wait_for_function("() => document.body.innerText.includes('UNSAFE (')", timeout=150000, polling=500)
+        row = page.get_by_role("button", name=re.compile(r"^separation · "))
+        row.click()
+        page.wait_for_function(f"() => {{ const t = ({TIME_JS})(); return t !== null && Math.abs(t - {when}) < 0.06; }}",
+                               timeout=60000, polling=500)  # fmt: skip
+        deadline = time.time() + 60
+        while time.time() < deadline:  # the camera's move arrives with the pose of that time
+            ndc = page.evaluate(VIEW_JS)
+            if all(abs(ndc[i][0]) < 1 and abs(ndc[i][1]) < 1 and ndc[i][2] > 0 for i in pair):
+                break
+            time.sleep(0.5)
+        assert all(abs(ndc[i][0]) < 1 and abs(ndc[i][1]) < 1 and ndc[i][2] > 0 for i in pair), (pair, [ndc[i] for i in pair])
+        page.get_by_role("tab", name="Results").click()  # the drone chosen: its own numbers
+        page.wait_for_function(f"() => document.body.innerText.includes('Drone #{pair[0]}')", timeout=60000, polling=500)
+        page.screenshot(path=str(OUT / "verdict_problem.png"))
+        # pin, change, compare; undo steps back
+        page.get_by_role("button", name="Pin", exact=True).click()
+        page.get_by_role("tab", name="Formation").click()
+        row = page.get_by_text("N drones", exact=True).first.locator("xpath=ancestor::*[.//input[not(@type='hidden')]][1]")
+        n_box = row.locator("input:not([type='hidden'])").first
+        n_box.fill("9")
+        n_box.press("Tab")
+        page.wait_for_function(f"({COUNT_JS})() === 9", timeout=150000, polling=500)
+        page.wait_for_function("() => document.body.innerText.includes('Against the pinned design') && "
+                               "/max tilt: [0-9.]+ ° \\(Δ -[1-9]/.test(document.body.innerText)", timeout=60000, polling=500)  # fmt: skip
+        text = page.inner_text("body")
+        assert "(Δ " in text and "max tilt" in text and "steady error" in text
+        page.screenshot(path=str(OUT / "verdict_compare.png"))
+        page.get_by_role("button", name="Undo", exact=True).click()
+        page.wait_for_function(f"({COUNT_JS})() === 21", timeout=150000, polling=500)
+        page.get_by_role("button", name="Redo", exact=True).click()
+        page.wait_for_function(f"({COUNT_JS})() === 9", timeout=150000, polling=500)
+        # a reload restores the design in progress (kept on the server)
+        time.sleep(2)
+        page.reload()
+        page.wait_for_function(f"({COUNT_JS})() === 9", timeout=150000, polling=500)
+        page.wait_for_function("() => document.body.innerText.includes('Your design in progress was opened again')", timeout=60000, polling=500)
+        # a shared link opens the same design in another browser (a fresh profile)
+        page.get_by_role("tab", name="Files").click()
+        page.get_by_role("button", name="Share this design as a link").click()
+        page.wait_for_function("() => /\\?design=[0-9a-f]{16}/.test(document.body.innerText)", timeout=60000, polling=500)
+        link = re.search(r"(http://\S+\?design=[0-9a-f]{16})", page.inner_text("body")).group(1)
+        fresh = browser.new_context(viewport={"width": 1000, "height": 640}).new_page()
+        fresh.set_default_timeout(150_000)
+        fresh.goto(link)
+        fresh.wait_for_function(f"({COUNT_JS})() === 9", timeout=150000, polling=500)
+        fresh.wait_for_function("() => document.body.innerText.includes('Opened the shared design')", timeout=60000, polling=500)
+        fresh.screenshot(path=str(OUT / "shared_link.png"))
+        browser.close()

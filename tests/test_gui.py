@@ -9,6 +9,7 @@ import pytest
 import viser
 
 from app.gui import poles as pole_patterns
+from app.gui.files import presets as files_presets
 from app.gui.session import Session
 from app.resources import default_example
 from conftest import SCENARIOS, wait_until
@@ -25,26 +26,42 @@ def session():
     srv.stop()
 
 
-def test_default_design_is_the_thesis_21_drone_3d_v(session):
+# the designer's first design until December 2026 (a 21-drone V starting below its places, no take-off):
+# it tilts past its limit and saturates its rotors, which the tests of red drones, tuning and refusals need
+BELOW = SCENARIOS.parent / "tests" / "data" / "v21_below_no_takeoff.json"
+
+
+@pytest.fixture()
+def below():
+    srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    s = Session(srv, json.loads(BELOW.read_text()))
+    assert wait_until(lambda: s.runs >= 1, 90), s.error
+    yield s
+    s.close()
+    srv.stop()
+
+
+def test_default_design_is_the_thesis_21_drone_3d_v_and_flies_clean(session):
     f = session.flight
-    assert f.result.n_drones == 21 and f.scenario.track.kind == "viviani" and f.scenario.formation.shape == "v"
+    assert f.result.n_drones == 21 and f.scenario.track.kind == "viviani" and f.scenario.formation.shape == "heights"
+    assert f.metrics.warnings == () and f.scenario.takeoff is not None and f.scenario.landing is not None
     assert session.drawer.drones is not None
     assert len(session.drawer.drones.batched_positions) == 21
     assert "Ranks**: controllability 12, observability 12" in session.analysis.content
     assert not session.control("track.speed").visible and session.control("track.radius").visible
 
 
-def test_changing_n_resimulates_and_rebuilds_the_batch(session):
-    runs = session.runs
-    session.n.value = 9
-    assert wait_until(lambda: session.flight.result.n_drones == 9 and session.runs > runs, 30)
-    assert len(session.drawer.drones.batched_positions) == 9
+def test_changing_n_resimulates_and_rebuilds_the_batch(below):
+    runs = below.runs
+    below.n.value = 9
+    assert wait_until(lambda: below.flight.result.n_drones == 9 and below.runs > runs, 30)
+    assert len(below.drawer.drones.batched_positions) == 9
     # a drone is red exactly while it breaks a limit at the shown time, orange if only at another time
-    session.playing.value = False
-    f = session.flight
+    below.playing.value = False
+    f = below.flight
     seen = set()
     for t in (0.0, 1.0, 15.0):
-        session.time.value = t
+        below.time.value = t
         k = int(round(t * f.result.sample_rate))
         pos = f.result.positions[k]
         att = f.result.attitudes[k]
@@ -56,9 +73,9 @@ def test_changing_n_resimulates_and_rebuilds_the_batch(session):
         now = tilt | sat | close
         ever = set(f.metrics.too_close) | set(f.metrics.saturated_drones) | {
             j for w_ in f.metrics.warnings if w_.code == "tilt" for j in w_.drones}
-        colors = np.asarray(session.drawer.drones.batched_colors)
+        colors = np.asarray(below.drawer.drones.batched_colors)
         for j in range(9):
-            want = (200, 0, 0) if now[j] else ((255, 140, 0) if j in ever else ((212, 160, 23) if j == 0 else (60, 130, 220)))
+            want = (200, 0, 0) if now[j] else ((225, 60, 200) if j in ever else ((212, 160, 23) if j == 0 else (25, 55, 150)))
             assert tuple(colors[j]) == want, (t, j, tuple(colors[j]), want)
             seen.add(want)
     assert (200, 0, 0) in seen and len(seen) >= 2  # the test saw drones breaking a limit now and drones that did not
@@ -83,12 +100,12 @@ def test_bad_poles_warn_and_keep_the_last_picture(session):
     assert session.flight is before
 
 
-def test_fast_poles_warn_of_saturation_in_the_nonlinear_model(session):
-    session.pole_speed.value = 8.0
-    assert wait_until(lambda: abs(abs(session.flight.scenario.poles.x[0]) - 8.0) < 1e-4, 60)
-    codes = {w.code for w in session.flight.metrics.warnings}
-    assert "saturation" in codes or session.flight.result.status == "diverged"
-    assert "saturat" in session.warnings.content or "diverged" in session.warnings.content
+def test_fast_poles_warn_of_saturation_in_the_nonlinear_model(below):
+    below.pole_speed.value = 8.0
+    assert wait_until(lambda: abs(abs(below.flight.scenario.poles.x[0]) - 8.0) < 1e-4, 60)
+    codes = {w.code for w in below.flight.metrics.warnings}
+    assert "saturation" in codes or below.flight.result.status == "diverged"
+    assert "saturat" in below.warnings.content or "diverged" in below.warnings.content
 
 
 def test_json_load_round_trip_and_bad_upload(session):
@@ -244,42 +261,42 @@ def test_bad_poles_name_every_problem_and_mark_their_box(session):
     assert "custom" in session.pole_source.content or "pattern" in session.pole_source.content
 
 
-def test_controller_tab_lqr_integral_flat_and_tune(session):
+def test_controller_tab_lqr_integral_flat_and_tune(below):
     """The controller section reaches the flight: LQR with its weights, integral action (one more
     pole per chain in the pole boxes), flat feedforward, a design mass error; the tune button
     loads the fastest safe pole scale the core finds for the same design."""
-    c = session.ctl_tab
-    runs = session.runs
+    c = below.ctl_tab
+    runs = below.runs
     c.design.value = "lqr"
     c.q["x"][0].value = 3.0  # Q x position = 1000
-    assert wait_until(lambda: session.runs > runs and session.flight.scenario.controller.design == "lqr", 30), session.error
-    sc = session.flight.scenario
+    assert wait_until(lambda: below.runs > runs and below.flight.scenario.controller.design == "lqr", 30), below.error
+    sc = below.flight.scenario
     assert sc.controller.lqr.q.x[0] == pytest.approx(1000.0)
-    assert "LQR" in session.analysis.content and "margins" in session.analysis.content.lower()
-    runs = session.runs
+    assert "LQR" in below.analysis.content and "gain margin" in below.analysis.content and " dB" in below.analysis.content
+    runs = below.runs
     c.design.value = "poles"
     c.integral.value = True
-    assert wait_until(lambda: session.runs > runs and session.flight.scenario.controller.integral, 30), session.error
-    assert len(session.flight.scenario.poles.x) == 5 and len(pole_patterns.parse_poles(session.pole_text["z"].value, "z")) == 3
-    runs = session.runs
+    assert wait_until(lambda: below.runs > runs and below.flight.scenario.controller.integral, 30), below.error
+    assert len(below.flight.scenario.poles.x) == 5 and len(pole_patterns.parse_poles(below.pole_text["z"].value, "z")) == 3
+    runs = below.runs
     c.feedforward.value = "flat"
     c.mass_error.value = 20.0
-    assert wait_until(lambda: session.runs > runs and session.flight.scenario.controller.design_params is not None, 30), session.error
-    sc = session.flight.scenario
+    assert wait_until(lambda: below.runs > runs and below.flight.scenario.controller.design_params is not None, 30), below.error
+    sc = below.flight.scenario
     assert sc.controller.feedforward == "flat" and sc.controller.design_params.m == pytest.approx(sc.params.m * 1.2)
-    assert "Flown drone's poles" in session.analysis.content
+    assert "Flown drone's poles" in below.analysis.content
     c.integral.value = False  # the extra poles go again
-    assert wait_until(lambda: len(pole_patterns.parse_poles(session.pole_text["x"].value, "x")) == 4, 10)
+    assert wait_until(lambda: len(pole_patterns.parse_poles(below.pole_text["x"].value, "x")) == 4, 10)
     c.mass_error.value = 0.0
     c.feedforward.value = "hover"
-    assert wait_until(lambda: session.flight.scenario.controller.design_params is None and not session.flight.scenario.controller.integral, 30)
+    assert wait_until(lambda: below.flight.scenario.controller.design_params is None and not below.flight.scenario.controller.integral, 30)
     from quadcore.tune import fastest_safe
 
-    want = fastest_safe(session.design(), time_limit=20.0).pole_scale
-    th = session.tune()
+    want = fastest_safe(below.design(), time_limit=20.0).pole_scale
+    th = below.tune()
     th.join(60)
     assert want is not None and c.last_tune.pole_scale == pytest.approx(want, rel=1e-12)
-    assert wait_until(lambda: session.flight.scenario.controller.pole_scale == pytest.approx(want, rel=1e-12), 30)
+    assert wait_until(lambda: below.flight.scenario.controller.pole_scale == pytest.approx(want, rel=1e-12), 30)
     assert "fastest safe pole_scale" in c.tune_md.content
 
 
@@ -335,6 +352,23 @@ def test_explore_tab_sweeps_one_and_two_fields_and_loads_a_picked_design(session
     assert not ex.b_min.visible
 
 
+def test_explore_with_nothing_safe_names_and_loads_the_least_unsafe_design(session):
+    ex = session.explore
+    fig14 = json.loads((SCENARIOS / "fig14_viviani_v21.json").read_text())
+    session.set_design({**fig14, "duration": 8.0, "n_drones": 7})
+    assert wait_until(lambda: session.flight.scenario.n_drones == 7 and session.flight.scenario.duration == 8.0, 30)
+    ex.a.value = "limits.safety_distance"  # a distance nothing keeps: 2 m and more between drones 0.3 m apart
+    ex.a_min.value, ex.a_max.value, ex.a_count.value = 2.0, 3.0, 3
+    ex.start().join(120)
+    assert ex.table is not None and not any(r["safe"] for r in ex.table.rows)
+    least = ex.table.least_unsafe()
+    assert least is not None and least["limits.safety_distance"] == 2.0  # the smallest distance is the least short of it
+    assert f"none safe: the least unsafe is design {least['design']}" in ex.status.content
+    assert ex.best_button.visible and ex.best_button.label == "Load the least unsafe design"
+    ex.load_best()
+    assert wait_until(lambda: session.flight.scenario.limits.safety_distance == 2.0, 30)
+
+
 def test_explore_tab_says_why_a_bad_range_is_not_flown(session):
     ex = session.explore
     ex.a.value = "formation.spacing"
@@ -364,36 +398,36 @@ def test_heat_map_orientation_colours_safe_frames_and_pick():
     assert tuple(img[(1 - 0) * px, 1 * px]) == (230, 30, 30)  # the picked cell's ring
 
 
-def test_plan_tab_adds_a_change_at_the_playback_time_and_the_timeline_shows_it(session):
-    session.playing.value = False
-    session.time.value = 12.0
-    runs = session.runs
-    pt = session.plan_tab
-    pt.add_change(session.time.value)
-    assert wait_until(lambda: session.runs > runs and session.flight.scenario.formation_changes, 60), session.error
-    (change,) = session.flight.scenario.formation_changes
+def test_plan_tab_adds_a_change_at_the_playback_time_and_the_timeline_shows_it(below):
+    below.playing.value = False
+    below.time.value = 12.0
+    runs = below.runs
+    pt = below.plan_tab
+    pt.add_change(below.time.value)
+    assert wait_until(lambda: below.runs > runs and below.flight.scenario.formation_changes, 60), below.error
+    (change,) = below.flight.scenario.formation_changes
     assert change.at == 12.0 and change.duration == 4.0 and change.formation.shape == "line"  # the default design is a V
-    (tc,) = session.flight.metrics.transitions
-    assert 'data-kind="change"' in session.timeline.content and f'data-safe="{str(tc.safe).lower()}"' in session.timeline.content
+    (tc,) = below.flight.metrics.transitions
+    assert 'data-kind="change"' in below.timeline.content and f'data-safe="{str(tc.safe).lower()}"' in below.timeline.content
     # editing the picked change re-flies it; an overlapping landing is refused with a visible warning, the flight stays
-    runs = session.runs
+    runs = below.runs
     pt.duration.value = 6.0
-    assert wait_until(lambda: session.runs > runs and session.flight.scenario.formation_changes[0].duration == 6.0, 60)
+    assert wait_until(lambda: below.runs > runs and below.flight.scenario.formation_changes[0].duration == 6.0, 60)
     pt.landing_at.value = 14.0
     pt.landing.value = True
-    assert wait_until(lambda: "NOT SIMULATED" in session.status.content and "landing.at" in session.status.content, 30)
-    assert session.flight.scenario.landing is None
+    assert wait_until(lambda: "NOT SIMULATED" in below.status.content and "landing.at" in below.status.content, 30)
+    assert below.flight.scenario.landing is None
     pt.landing_at.value = 25.0
-    runs = session.runs
+    runs = below.runs
     pt.landing_at.value = 24.0
-    assert wait_until(lambda: session.runs > runs and session.flight.scenario.landing is not None, 60), session.error
-    assert [t.kind for t in session.flight.metrics.transitions] == ["change", "landing"]
-    assert 'data-kind="landing"' in session.timeline.content
+    assert wait_until(lambda: below.runs > runs and below.flight.scenario.landing is not None, 60), below.error
+    assert [t.kind for t in below.flight.metrics.transitions] == ["change", "landing"]
+    assert 'data-kind="landing"' in below.timeline.content
     # the design round-trips through the scenario file, plan included
-    data = json.loads(session._scenario_bytes())
+    data = json.loads(below._scenario_bytes())
     assert data["formation_changes"][0]["duration"] == 6.0 and data["landing"]["at"] == 24.0
     pt.remove_change()
-    assert wait_until(lambda: not session.flight.scenario.formation_changes, 60)
+    assert wait_until(lambda: not below.flight.scenario.formation_changes, 60)
 
 
 def test_plan_tab_search_loads_the_shortest_safe_duration(session):
@@ -411,6 +445,9 @@ def test_plan_tab_search_loads_the_shortest_safe_duration(session):
 def test_export_panel_sends_a_zip_and_reports_the_deviation(session):
     panel = session.export_panel
     panel.format.value = "skyc"
+    assert panel.export() is not None and not panel.refused  # the first design is safe: it exports as it is
+    session.set_design(json.loads(BELOW.read_text()))
+    assert wait_until(lambda: session.flight.scenario.takeoff is None, 60)
     assert panel.export() is None and panel.refused and "Not exported: the flight is not safe" in panel.result.content
     panel.allow_unsafe.value = True
     body = panel.export()  # offered to every tab of the server (none here; the browser test clicks it)
@@ -493,3 +530,188 @@ def test_wind_tab_sensing_controls_fly_an_estimator_and_round_trip(session):
                                         "seed": 7, "rate": 25}}  # fmt: skip
     session.set_design(data)
     assert session.design().sensing == Scenario.from_dict(data).sensing
+
+
+# --- the verdict, problems you click, drones you find ------------------------------------------
+def test_the_default_reads_safe_and_fig14s_problems_take_the_view_to_their_moment(session):
+    assert session.status.content.startswith("**SAFE**") and session.verdict.problems == []
+    assert not session.verdict.folder.visible
+    session.load_preset("fig14_viviani_v21")
+    assert wait_until(lambda: session.status.content.startswith("**UNSAFE"), 60)
+    with session.lock:  # (the flight is set before its panels are drawn)
+        f = session.flight
+        probs = session.verdict.problems
+    assert f.scenario.formation.offset_mode == "radius"
+    assert session.status.content.startswith(f"**UNSAFE ({len(probs)} problems)**")
+    assert [p.code for p in probs] == [w.code for w in f.metrics.warnings if w.code in ("separation", "tilt", "saturation",
+                                                                                         "transition", "plan_separation")]  # fmt: skip
+    assert len(session.verdict.buttons) == len(probs) and all("·" in b.label for b in session.verdict.buttons)
+    i = [p.code for p in probs].index("separation")
+    p = session.verdict.focus(i)
+    assert p.time == f.metrics.min_separation_time and set(p.focus) == set(f.metrics.min_separation_pair)
+    assert session.playing.value is False and session.time.value == pytest.approx(p.time)
+    assert set(p.focus) <= set(session.drawer.labelled) and session.drone.value == f"#{p.focus[0]}"
+    assert f"**Drone #{p.focus[0]}**" in session.drone_md.content and "closest neighbour" in session.drone_md.content
+    # every problem's time is marked on the timeline
+    for q in probs:
+        if q.time is not None:
+            assert f'data-code="{q.code}" data-time="{q.time:.3f}"' in session.timeline.content
+
+
+def test_undo_and_redo_restore_each_design_exactly(session):
+    first = json.dumps(session.design().to_dict(), sort_keys=True)
+    session.n.value = 9
+    assert wait_until(lambda: session.flight.result.n_drones == 9, 60)
+    after_n = json.dumps(session.design().to_dict(), sort_keys=True)
+    session.control("formation.spacing").value = 1.1
+    assert wait_until(lambda: session.flight.scenario.formation.spacing == 1.1, 60)
+    after_spacing = json.dumps(session.design().to_dict(), sort_keys=True)
+    assert session.undo() and json.dumps(session.design().to_dict(), sort_keys=True) == after_n
+    assert wait_until(lambda: session.flight.scenario.formation.spacing == 0.8, 60)
+    assert session.undo() and json.dumps(session.design().to_dict(), sort_keys=True) == first
+    assert not session.undo()  # nothing before the first design
+    assert session.redo() and session.redo() and json.dumps(session.design().to_dict(), sort_keys=True) == after_spacing
+    assert not session.redo()
+    # 60 edits: the last 50 (and more) can be undone one by one
+    for k in range(60):
+        session.control("formation.lag").value = round(0.2 + 0.01 * k, 2)
+        session._last_edit = (None, 0.0)  # each its own edit (not one slider drag)
+    for k in range(59, 9, -1):
+        assert session.undo() and session.design().formation.lag == pytest.approx(round(0.2 + 0.01 * (k - 1), 2))
+
+
+def test_a_pinned_design_is_drawn_beside_and_the_verdict_shows_each_metrics_difference(session):
+    pinned = session.flight
+    session.pin()
+    assert session.pinned is pinned and session.drawer.pinned_key == id(pinned)
+    session.control("formation.spacing").value = 1.0
+    assert wait_until(lambda: session.flight.scenario.formation.spacing == 1.0 and session.verdict.compare.content.count("Δ +0.000 m") < 2, 60)
+    with session.lock:
+        text = session.verdict.compare.content
+        d = session.flight.metrics.min_separation - pinned.metrics.min_separation
+    assert session.verdict.compare.visible and f"(Δ {d:+.3f} m)" in text and "max tilt" in text and "steady error" in text
+    assert abs(d) > 0.05  # wider spacing, farther apart
+    session.unpin()
+    assert not session.verdict.compare.visible and session.drawer.pinned_key is None
+
+
+def test_a_design_in_progress_survives_a_new_session_and_a_shared_link_opens_it(tmp_path):
+    from app.gui.store import DesignStore
+
+    store = DesignStore(tmp_path)
+    browser = "0123456789abcdef0123456789abcdef"
+    said = json.dumps({"browser": browser, "search": "", "page": "http://127.0.0.1:8080/"})
+    srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    s = Session(srv, default_example(), store=store)
+    try:
+        assert wait_until(lambda: s.runs >= 1, 90), s.error
+        s.page_said(said)
+        s.n.value = 7
+        assert wait_until(lambda: store.load(browser) is not None and store.load(browser)["n_drones"] == 7, 60)
+        key = s.share_link()
+        assert key and f"http://127.0.0.1:8080/?design={key}" in s.share_md.content
+        kept = s.design().to_dict()
+    finally:
+        s.close()
+        srv.stop()
+    for search in ("", f"?design={key}"):  # a reload (same browser), and the link in another browser
+        srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+        s = Session(srv, default_example(), store=DesignStore(tmp_path))  # a new server on the same data folder
+        try:
+            other = browser if not search else "f" * 32
+            s.page_said(json.dumps({"browser": other, "search": search, "page": "http://127.0.0.1:8080/"}))
+            assert wait_until(lambda s=s: s.flight is not None and s.flight.scenario.n_drones == 7, 60)
+            assert s.design().to_dict() == kept
+            assert ("Opened the shared design" if search else "Your design in progress was opened again") in s.notice.content
+        finally:
+            s.close()
+            srv.stop()
+    assert store.load("../../etc/passwd") is None and store.shared("nope") is None  # ids off the pattern name no file
+
+
+def _move_every_control(s):
+    """Move every control of the designer away from where a preset puts it: the generated ones,
+    the pattern sliders, and every slider, checkbox and dropdown of the controller, plan and air tabs."""
+    from viser._gui_handles import GuiButtonHandle, GuiInputHandle
+
+    tabs = [h for tab in (s.ctl_tab, s.plan_tab, s.air_tab) for h in vars(tab).values()
+            if isinstance(h, GuiInputHandle) and not isinstance(h, GuiButtonHandle)]  # fmt: skip
+    for h in [*s.controls.handles.values(), *tabs]:
+        v = h.value
+        if isinstance(v, bool):
+            h.value = not v
+        elif isinstance(v, (int, float)) and hasattr(h, "max") and h.max is not None:
+            h.value = h.max if v != h.max else h.min
+        elif hasattr(h, "options"):
+            opts = [o for o in h.options if o != v]
+            if opts:
+                h.value = opts[-1]
+    s.pole_speed.value = 3.0
+    s.pole_angle.value = 20.0
+
+
+@pytest.mark.parametrize("name", sorted(files_presets()))
+def test_loading_a_preset_after_every_control_moved_flies_exactly_the_preset(session, name):
+    _move_every_control(session)
+    session.load_preset(name)
+    want = Scenario.from_dict(json.loads((SCENARIOS / f"{name}.json").read_text())).to_dict()
+    assert wait_until(lambda: session.flight is not None and session.flight.scenario.to_dict() == want, 120), (
+        session.error, session.flight.scenario.to_dict())
+    assert session.design().to_dict() == want
+
+
+def test_choosing_kalman_fills_working_noises_and_a_refusal_replaces_the_old_verdict(below):
+    at = below.air_tab
+    assert below.verdict.folder.visible  # the old default's tilt and saturation rows
+    at.kind.value = "kalman"
+    assert float(at.noise["position"].value) > 0 and float(at.noise["angles"].value) > 0
+    assert "filled working values" in at.filled_md.content
+    runs = below.runs
+    assert wait_until(lambda: below.runs > runs, 120), below.error  # flown on the first try, no refusal
+    assert below.flight.scenario.sensing.estimator.kind == "kalman" and below.error is None
+    below.pole_text["x"].value = "-1, -1"  # two poles for a chain of four: refused
+    assert wait_until(lambda: below.error is not None, 30)
+    assert below.status.content.startswith("**NOT SIMULATED**") and not below.verdict.folder.visible
+
+
+def test_drones_keep_a_screen_space_minimum_size_at_any_zoom(session):
+    from app.gui.scene import DRONE_SPAN, MIN_SCREEN_SHARE
+
+    d = session.drawer
+    session._show_time()
+    assert d.centre is not None
+    far, fov = d.centre + np.array([0.0, 0.0, 400.0]), 1.3
+    d.camera_moved(far, fov)
+    want = MIN_SCREEN_SHARE * 2 * 400.0 * np.tan(fov / 2) / DRONE_SPAN  # the drone's width: 1.5 % of the view's height
+    assert want > session.drone_size.value
+    np.testing.assert_allclose(d.drones.batched_scales, want, rtol=1e-6)
+    d.camera_moved(d.centre + np.array([0.0, 0.0, 5.0]), fov)  # close: the chosen size again
+    np.testing.assert_allclose(d.drones.batched_scales, session.drone_size.value)
+
+
+def test_explore_offers_only_the_tracks_own_fields_and_marks_diverged_cells(session):
+    from app.gui.explore_tab import cell_size, heat_map
+
+    ex = session.explore
+    assert session.flight.scenario.track.kind == "viviani"
+    assert "track.radius" in ex.a.options and "track.climb_rate" not in ex.a.options and "track.speed" not in ex.b.options
+    session.track.value = "helix"
+    assert wait_until(lambda: "track.climb_rate" in ex.a.options, 60)
+    # a diverged design: grey with a black cross, its value (a flight cut short) out of the colour scale
+    values = np.array([[100.0, 1.0], [2.0, 3.0]])
+    diverged = np.array([[True, False], [False, False]])
+    img = heat_map(values, np.zeros((2, 2), dtype=bool), None, diverged)
+    px = cell_size(2)
+    cell = img[px : 2 * px, 0:px]  # (a, b) = (0, 0): the bottom-left cell
+    assert (cell[px // 2, px // 2] == 0).all() and tuple(cell[1, px // 2]) == (128, 128, 128)
+    top = img[0:px, px : 2 * px]  # (1, 1) = 3.0: the largest value left, the top of the scale (yellow)
+    assert tuple(top[px // 2, px // 2 + 3]) == (253, 231, 37)  # (a pixel between the hatch stripes)
+
+
+def test_paths_can_be_thinned_and_hidden_per_kind(session):
+    full = np.asarray(session.drawer._lines["paths"].points).shape[0]
+    session.path_detail.value = 0.1
+    thin = np.asarray(session.drawer._lines["paths"].points).shape[0]
+    assert thin <= 0.15 * full and thin > 0
+    session.show_lines["references"].value = False
+    assert session.drawer._lines["references"].visible is False and session.drawer._lines["paths"].visible is True

@@ -47,6 +47,22 @@ def test_a_failing_job_does_not_kill_the_worker():
     w.close(timeout=2)
 
 
+def test_a_result_that_fails_to_draw_does_not_kill_the_worker():
+    out, errs = [], []
+
+    def deliver(job, result):
+        if job == "undrawable":
+            raise ValueError("cannot draw")
+        out.append(result)
+
+    w = LatestWins(lambda job: job, deliver, lambda j, e: errs.append(str(e)))
+    w.submit("undrawable")
+    assert wait_until(lambda: errs == ["cannot draw"], 5)
+    w.submit("good")
+    assert wait_until(lambda: out == ["good"], 5)
+    w.close(timeout=2)
+
+
 def test_playback_advances_loops_and_stops_when_the_view_is_gone():
     state = {"t": 0.0, "sets": 0}
 

@@ -38,6 +38,11 @@ def _slider(gui: Any, name: str, label: str, initial: float) -> Any:
     return gui.add_slider(label, min=lo, max=hi, step=step, initial_value=initial, hint=spec.describe_text())
 
 
+KALMAN_NOISE = {"position": 0.02, "velocity": 0.05, "angles": 0.01, "rates": 0.02}
+"""Working measurement noises (σ: m, m/s, rad, rad/s) a Kalman filter starts from when the design has none:
+motion capture to GPS-less indoor positioning, a MEMS IMU's angles and rates."""
+
+
 class AirTab:
     def __init__(self, gui: Any, on_change: Callable[[], None]) -> None:
         self.on_change = on_change
@@ -70,16 +75,38 @@ class AirTab:
                                             hint=specs(Estimator)["poles"].doc) for name in CHAIN_NAMES}  # fmt: skip
         self.process = _control(gui, Estimator, "process_noise", "Kalman process noise (m/s²/√Hz)")
         self.angular = _control(gui, Estimator, "angular_noise", "Kalman angular noise (rad/s²/√Hz)")
+        self.filled_md = gui.add_markdown("")
         self.runs = _control(gui, Scenario, "runs", "Runs (seeds flown)")
         self.spread_md = gui.add_markdown("")
         self._loaded: dict[str, Any] = {}
         self._shown: dict[str, Any] = {}
+        self.kind.on_update(lambda _e: self._fill_noise())  # (before _changed flies it: registered first)
+        self.outputs.on_update(lambda _e: self._fill_noise())
         for h in (self.speed, self.direction, self.vertical, self.drag, self.turbulence, self.auto, self.intensity, self.length,
                   self.seed, self.downwash, self.ground_effect, self.density, self.runs, self.kind, self.outputs, self.every,
                   self.process, self.angular,
                   *self.noise.values(), *self.observer.values()):  # fmt: skip
             h.on_update(lambda _e: self._changed())
         self._show_state()
+
+    def _fill_noise(self) -> None:
+        """A Kalman filter chosen by the user with a measured noise at 0 (which it cannot weigh): those
+        noises take working values (``KALMAN_NOISE``), said under the controls."""
+        if self.suspended or self.kind.value != "kalman":
+            return
+        measured = ("position", "angles") if self.outputs.value == "position" else tuple(self.noise)
+        filled = []
+        for name in measured:
+            h = self.noise[name]
+            if float(h.value) <= 0.0:
+                self.suspended = True  # one flight, after every value is in
+                try:
+                    h.value = KALMAN_NOISE[name]
+                finally:
+                    self.suspended = False
+                filled.append(f"{name} {KALMAN_NOISE[name]:g} {specs(Noise)[name].unit}")
+        self.filled_md.content = ("The Kalman filter weighs each measurement by its noise: filled working values, "
+                                  + ", ".join(filled) + " (change them to your sensors').") if filled else ""  # fmt: skip
 
     def _changed(self) -> None:
         self._show_state()

@@ -108,7 +108,7 @@ class Controls:
         with self.suspended():
             for path, h in self.handles.items():
                 spec = self.specs[path]
-                v = get_path(self.design, path)
+                v = get_path(design, path)  # (not self.design: a callback may read the controls meanwhile)
                 v = defaults.get(path) if v is None else v
                 if path in self.toggles:
                     self.toggles[path].value = v is not None
@@ -128,6 +128,11 @@ class Controls:
     # --- change handling -----------------------------------------------------------------
     def suspended(self) -> _Suspend:
         return _Suspend(self)
+
+    @property
+    def is_suspended(self) -> bool:
+        """Whether controls are being loaded (their callbacks must not act as the user's)."""
+        return self._suspended > 0
 
     def _changed(self, path: str) -> None:
         if not self._suspended:

@@ -14,12 +14,14 @@ from quadcore.sweep import Engine
 from ..resources import DEFAULT_SCENARIO, default_example
 from ..settings import DEFAULT_GUI_PORT, DEFAULT_HOST
 from .session import Session
+from .store import DesignStore
 
 
 class Designer:
     def __init__(self, server: viser.ViserServer, initial: dict[str, Any], preset: str | None = None,
-                 engine: Engine | None = None) -> None:  # fmt: skip
+                 engine: Engine | None = None, store: DesignStore | None = None) -> None:  # fmt: skip
         self.server = server
+        self.store = store  # each browser's design in progress and the shared designs (None: kept nowhere)
         self.engine = engine  # the sweeps' engine (shared with the API under serve)
         self.initial = initial
         self.preset = preset  # the shipped scenario the initial design is, if it is one
@@ -34,17 +36,19 @@ class Designer:
 
     @classmethod
     def start(cls, *, host: str = DEFAULT_HOST, port: int = DEFAULT_GUI_PORT, scenario_path: str | None = None,
-              engine: Engine | None = None) -> Designer:  # fmt: skip
+              engine: Engine | None = None, data_dir: str | Path | None = None) -> Designer:  # fmt: skip
+        """``data_dir``: where the designs in progress and the shared ones are kept (None: nowhere)."""
         initial = json.loads(Path(scenario_path).read_text()) if scenario_path else default_example()
         server = viser.ViserServer(host=host, port=port, label="formation-designer", verbose=False)
-        return cls(server, initial, preset=None if scenario_path else DEFAULT_SCENARIO, engine=engine)
+        store = None if data_dir is None else DesignStore(data_dir)
+        return cls(server, initial, preset=None if scenario_path else DEFAULT_SCENARIO, engine=engine, store=store)
 
     @property
     def port(self) -> int:
         return self.server.get_port()
 
     def _connect(self, client: viser.ClientHandle) -> None:
-        session = Session(client, self.initial, preset=self.preset, engine=self.engine)
+        session = Session(client, self.initial, preset=self.preset, engine=self.engine, store=self.store)
         with self._lock:
             self.sessions[client.client_id] = session
 

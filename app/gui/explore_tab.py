@@ -12,8 +12,9 @@ from typing import Any
 import numpy as np
 
 from quadcore import InputError, Scenario
-from quadcore.fields import get_path
+from quadcore.fields import get_path, specs
 from quadcore.sweep import Engine, Progress, Sweep, SweepTable, design_scenario, designs, run_sweep, sweepable
+from quadcore.tracks import TRACKS
 
 NONE = "(none)"
 METRICS: dict[str, str] = {
@@ -46,9 +47,13 @@ def cell_size(n_a: int) -> int:
     return max(8, min(32, HEAT_WIDTH // max(1, n_a)))
 
 
-def heat_map(values: np.ndarray, safe: np.ndarray, pick: tuple[int, int] | None = None) -> np.ndarray:
+def heat_map(values: np.ndarray, safe: np.ndarray, pick: tuple[int, int] | None = None,
+             diverged: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
     """An RGB image of ``values`` (n_a, n_b): field A across, field B up; unsafe cells hatched
-    dark, safe ones framed in white; the picked cell outlined in red."""
+    dark, safe ones framed in white; a diverged design (``diverged``, its metric not a
+    measure of it) grey with a black cross; the picked cell outlined in red."""
+    if diverged is not None:
+        values = np.where(diverged, np.nan, values)
     n_a, n_b = values.shape
     px = cell_size(n_a)
     finite = values[np.isfinite(values)]
@@ -64,6 +69,8 @@ def heat_map(values: np.ndarray, safe: np.ndarray, pick: tuple[int, int] | None 
             cell = img[r:r + px, c:c + px]
             if safe[a, b]:
                 cell[border] = (255, 255, 255)
+            elif diverged is not None and diverged[a, b]:
+                cell[(np.abs(xx - yy) <= 1) | (np.abs(xx + yy - (px - 1)) <= 1)] = (0, 0, 0)
             else:
                 cell[hatch] = (cell[hatch] * 0.35).astype(np.uint8)
     if pick is not None:
@@ -99,6 +106,7 @@ class ExploreTab:
         fields = {p: f for p, f in sweepable().items() if f["type"] in ("number", "integer")}  # a curve's axis is a number
         order = [*FIRST_FIELDS, *sorted(p for p in fields if p not in FIRST_FIELDS)]
         self.fields = fields
+        self.order = order
         gui.add_markdown("Fly the design shown over a range of one or two fields (on the Dask engine) and see where it is safe.")
         self.a = gui.add_dropdown("Field A", options=order, initial_value=FIRST_FIELDS[0], hint="varied across")
         self.a_min = gui.add_number("A from", initial_value=0.3)
@@ -204,7 +212,7 @@ class ExploreTab:
             stopped = "" if table.status == "done" else f" (stopped: {table.status})"
             n_safe = sum(r["safe"] for r in table.rows)
             self.status.content = (f"**Explored** {len(table.rows)} of {table.total} designs in {table.elapsed:.1f} s{stopped}: "
-                                   f"{n_safe} safe. {table.engine}.")  # fmt: skip
+                                   f"{n_safe} safe{least_words(table)}. {table.engine}.")  # fmt: skip
             self._setup_pick()
             self._draw()
         except Exception as exc:  # noqa: BLE001 - shown, the designer goes on
@@ -226,7 +234,10 @@ class ExploreTab:
         if two:
             self.pick_b.max, self.pick_b.value = max(1, len(axes[1]) - 1), 0
         self.load_button.visible = True
-        self.best_button.visible = self.table is not None and self.table.best_safe() is not None
+        best = None if self.table is None else self.table.best_safe()
+        least = None if self.table is None else self.table.least_unsafe()
+        self.best_button.label = "Load the best safe design" if best is not None else "Load the least unsafe design"
+        self.best_button.visible = best is not None or least is not None
 
     def grid(self, metric: str) -> tuple[np.ndarray, np.ndarray]:
         """The metric and the safe flags on the sweep's grid, (n_a,) or (n_a, n_b); NaN where a
@@ -239,6 +250,15 @@ class ExploreTab:
             values[r["design"]] = r[metric]
             safe[r["design"]] = r["safe"]
         return values.reshape(shape), safe.reshape(shape)
+
+    def diverged(self) -> np.ndarray:
+        """Which designs of the grid diverged (their metrics measure the flight up to the divergence)."""
+        assert self.sweep is not None and self.table is not None
+        shape = tuple(len(x) for x in self._axes())
+        out = np.zeros(math.prod(shape), dtype=bool)
+        for r in self.table.rows:
+            out[r["design"]] = r["status"] == "diverged"
+        return out.reshape(shape)
 
     def picked_cell(self) -> tuple[int, ...]:
         """The picked point's index along each field (the sliders, inside the grid)."""
@@ -278,13 +298,25 @@ class ExploreTab:
         else:
             self.plot.visible = False
             a_cell, b_cell = self.picked_cell()
-            self.image.image = heat_map(values, safe, (a_cell, b_cell))
+            self.image.image = heat_map(values, safe, (a_cell, b_cell), self.diverged())
             self.image.visible = True
             a, b = self.sweep.paths
             self.legend.content = (f"Across: **{a}** {axes[0][0]:g} … {axes[0][-1]:g}; up: **{b}** {axes[1][0]:g} … {axes[1][-1]:g}. "
-                                   f"Colour: {label}, dark blue {rng.replace(' … ', ' … yellow ')}. White frame: safe; "
-                                   "hatched: unsafe; grey: no value; red ring: the picked design.")  # fmt: skip
+                                   f"Colour: {label}, dark blue {rng.replace(' … ', ' … yellow ')} (diverged designs left out). "
+                                   "White frame: safe; hatched: unsafe; black cross: diverged; grey: no value; "
+                                   "red ring: the picked design.")  # fmt: skip
         self._show_picked()
+
+    def show_track(self, kind: str) -> None:
+        """Offer only the fields that apply to the design shown: its track kind's parameters."""
+        own = set(specs(TRACKS[kind]))
+        order = [p for p in self.order if not p.startswith("track.") or p.split(".", 1)[1] in own]
+        for h, extra in ((self.a, ()), (self.b, (NONE,))):
+            options = (*extra, *order)
+            if tuple(h.options) != options:
+                keep = h.value if h.value in options else options[0]
+                h.options = options
+                h.value = keep
 
     def _show_picked(self) -> None:
         assert self.table is not None and self.sweep is not None
@@ -295,12 +327,17 @@ class ExploreTab:
             self.picked.content = f"Picked: {values} (not flown)"
             return
         verdict = "safe" if row["safe"] else f"unsafe ({row['broken'].replace(';', ', ')})" if row["broken"] else row["status"]
+        if row["status"] == "diverged":
+            verdict += f": {row['message']}"
+        elif "plan_separation" in row["broken"]:
+            verdict += f" — its planned paths come {row['planned_min_separation']:.3f} m apart: no controller fixes that"
         sep = "—" if row["min_separation"] != row["min_separation"] else f"{row['min_separation']:.3f} m"
         self.picked.content = (f"Picked: {values}: **{verdict}**; closest pair {sep}, tilt {row['max_tilt']:.1f}°, "
                                f"steady error {row['steady_error']:.3f} m.")  # fmt: skip
 
     def load_best(self) -> None:
-        best = None if self.table is None or self.sweep is None else self.table.best_safe()
+        """The best safe design, or when none is safe the least unsafe one."""
+        best = None if self.table is None or self.sweep is None else (self.table.best_safe() or self.table.least_unsafe())
         if best is not None and self.sweep is not None:
             self.load(design_scenario(self.sweep, best["design"]).to_dict())
 
@@ -308,6 +345,16 @@ class ExploreTab:
         if self.sweep is None:
             return
         self.load(design_scenario(self.sweep, self.picked_index()).to_dict())
+
+
+def least_words(table: Any) -> str:
+    """"; none safe: the least unsafe is design 7 (separation, 12 % past its limits; its plan meets)"."""
+    least = table.least_unsafe()
+    if least is None:
+        return ""
+    plan = "; its planned paths meet: no controller fixes that" if "plan_separation" in least["broken"] else ""
+    return (f"; none safe: the least unsafe is design {least['design']} ({least['broken'].replace(';', ', ')}, "
+            f"{100 * least['excess']:.0f} % past its limits{plan})")
 
 
 def _design_values(sweep: Sweep, index: int) -> list[float]:

@@ -5,13 +5,17 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from quadcore import Flight
+from quadcore.simulate import tilt_angles
 
 from .. import summary
 
-LEGEND = ("<small>Drones: gold = leader · blue = follower · <b>red = breaks a limit now</b> (too close, tilted past "
-          "the limit, a rotor saturated) · orange = breaks one at another time. Lines: grey = references · "
-          "blue = flown paths · orange = the other model · thin grey = drop lines to the ground</small>")  # fmt: skip
+LEGEND = ("<small>Drones: gold = leader · navy = follower · <b>red = breaks a limit now</b> (too close, tilted past "
+          "the limit, a rotor saturated) · magenta = breaks one at another time · cyan = in another's wake. Lines: grey = "
+          "planned paths · light blue = flown paths · green = the other model · light grey = the pinned design · thin grey = "
+          "drop lines to the ground</small>")  # fmt: skip
 
 
 def status_text(flight: Flight) -> str:
@@ -25,6 +29,29 @@ def warnings_text(flight: Flight) -> str:
     if not ws:
         return "No warnings: separation, tilt and rotors within limits."
     return "\n".join(f"- **{w.code}**: {w.message}" for w in ws)
+
+
+def drone_text(flight: Flight, j: int) -> str:
+    """One drone's own flight: its tracking error, tilt, rotor speeds, settling, closest neighbour."""
+    r, m, lim = flight.result, flight.metrics, flight.scenario.limits
+    err = r.tracking_error()[:, j]
+    k = int(np.argmax(err))
+    tilt = np.degrees(tilt_angles(r.attitudes[:, j]))
+    kt = int(np.argmax(tilt))
+    d = np.linalg.norm(r.positions[:, j, None, :] - r.positions, axis=2)
+    d[:, j] = np.inf
+    kn, other = np.unravel_index(int(np.argmin(d)), d.shape) if r.n_drones > 1 else (0, j)
+    settle = m.settling_times[j]
+    rows = [
+        ("tracking error", f"up to {err[k]:.3f} m (t = {r.t[k]:.2f} s), at the end {err[-1]:.3f} m; "
+                           + ("never settles" if not np.isfinite(settle) else f"settled from {settle:.2f} s")),
+        ("tilt", f"up to {tilt[kt]:.1f}° (t = {r.t[kt]:.2f} s, limit {lim.tilt_limit:g}°)"),
+        ("rotor speeds", f"up to {r.max_rotor_speed[j]:.0f} rad/s commanded (limit {r.rotor_limit:.0f}), saturated "
+                         f"{100 * r.saturated_fraction[j]:.1f} % of the time"),
+    ]  # fmt: skip
+    if r.n_drones > 1:
+        rows.append(("closest neighbour", f"#{other}, {d[kn, other]:.3f} m at t = {r.t[kn]:.2f} s"))
+    return f"**Drone #{j}**" + (" (the leader)" if j == 0 else "") + "\n\n" + summary.markdown(rows)
 
 
 def metrics_text(flight: Flight) -> str:

@@ -23,6 +23,7 @@ from quadcore.formations import SHAPES, Formation
 from quadcore.plan import FormationChange, Landing, Takeoff
 from quadcore.tune import ChangeTrial, shortest_safe_change
 
+from .. import summary
 from . import files
 from .worker import one_at_a_time
 
@@ -30,6 +31,7 @@ SEARCH_SECONDS = 5.0
 SHAPE_CHOICES = tuple(s for s in SHAPES if s != "custom")  # (a custom formation needs its rows: load a file)
 NONE = "(no changes)"
 COLOURS = {"safe": "#2e7d32", "unsafe": "#c62828", "unflown": "#9e9e9e"}
+PROBLEM = "#b00020"  # a problem's mark on the timeline
 
 
 TAKEOFF_HINT = specs(Scenario)["takeoff"].doc + "."
@@ -49,30 +51,41 @@ def _control(gui: Any, cls: Any, name: str, label: str) -> Any:
 
 
 def timeline_html(flight: Flight | None, duration: float) -> str:
-    """The flight's time axis with a bar per take-off, change and landing (coloured by safety)."""
+    """The flight's time axis with a bar per take-off, change and landing (coloured by safety) and
+    a red mark at each problem's time (``summary.problems``: the verdict's rows)."""
     checks = flight.metrics.transitions if flight is not None else ()
     end = max(duration, 1e-9)
+    diverged = None if flight is None else flight.result.diverged_at
     bars, notes = [], []
     for tc in checks:
         state = "unflown" if not tc.flown else ("safe" if tc.safe else "unsafe")
-        if tc.pair is None:
+        if not tc.flown:
+            said = f"not flown to its end: the flight diverged at t = {diverged:.2f} s" if diverged is not None else "not flown"
+        elif tc.pair is None:
             said = "one drone"
         elif tc.safe:
             said = f"closest {tc.min_separation:.2f} m"
         else:
-            said = f"#{tc.pair[0]} and #{tc.pair[1]} {tc.min_separation:.2f} m apart at t = {tc.time:.2f} s"
+            said = f"#{tc.pair[0]} and #{tc.pair[1]} {tc.min_separation:.3f} m apart at t = {tc.time:.2f} s"
         title = html.escape(f"{tc.name}, {tc.start:g}–{tc.end:g} s: {said}")
         left, width = 100 * tc.start / end, max(0.8, 100 * (tc.end - tc.start) / end)
         bars.append(f'<div class="fd-window" data-kind="{tc.kind}" data-index="{tc.index}" data-safe="{str(tc.safe).lower()}" '
                     f'title="{title}" style="position:absolute;left:{left:.2f}%;width:{width:.2f}%;top:0;bottom:0;'
                     f'background:{COLOURS[state]};border-radius:2px"></div>')  # fmt: skip
-        mark = "✓" if tc.safe else "✗"
+        mark = "–" if not tc.flown else ("✓" if tc.safe else "✗")
         notes.append(f'<span style="color:{COLOURS[state]}">{mark} {html.escape(tc.name)} {tc.start:g}–{tc.end:g} s: {html.escape(said)}</span>')
+    marks = []
+    for p in summary.problems(flight) if flight is not None else []:
+        if p.time is None:
+            continue
+        marks.append(f'<div class="fd-problem" data-code="{p.code}" data-time="{p.time:.3f}" title="{html.escape(p.row())}" '
+                     f'style="position:absolute;left:calc({100 * min(p.time, end) / end:.2f}% - 1px);width:3px;top:-3px;bottom:-3px;'
+                     f'background:{PROBLEM}"></div>')  # fmt: skip
     ticks = "".join(f'<span style="position:absolute;left:{100 * t / end:.2f}%;transform:translateX({_shift(t / end)}%);'
                     f'font-size:9px;color:#666">{t:g}</span>' for t in _ticks(end))  # fmt: skip
     empty = "" if bars else '<div style="font-size:11px;color:#666">No take-off, formation change or landing: one formation throughout.</div>'
     return ('<div class="fd-timeline" style="margin:2px 0 4px 0">'
-            f'<div style="position:relative;height:14px;background:#e8e8e8;border-radius:3px">{"".join(bars)}</div>'
+            f'<div style="position:relative;height:14px;background:#e8e8e8;border-radius:3px">{"".join(bars)}{"".join(marks)}</div>'
             f'<div style="position:relative;height:11px">{ticks}</div>'
             f'<div style="font-size:11px;line-height:1.35">{"<br>".join(notes)}</div>{empty}</div>')  # fmt: skip
 
@@ -292,13 +305,21 @@ class ExportPanel:
         self.button = gui.add_button("Export")
         self.result = gui.add_markdown("")
         self.last: dict[str, Any] | None = None
+        self._exported: Scenario | None = None  # the design the result text is about
         self.refused: list[dict[str, Any]] = []  # the reasons of the last refusal (none: it was not refused)
         self.button.on_click(lambda e: self.export(e))
+
+    def flown(self, flight: Flight) -> None:
+        """A new flight on screen: the last export's text goes unless it is about this design (a text
+        is true of the flight shown, or not shown)."""
+        if self._exported is not None and flight.scenario != self._exported:
+            self.result.content, self._exported = "", None
 
     def export(self, event: Any = None) -> bytes | None:
         """Export the design shown; the zip goes to the tab, the summary to the panel."""
         sc = self.design()
         self.refused = []
+        self._exported = sc
         if sc is None:
             self.result.content = "**Not exported**: the design is not valid (see the status line)."
             return None
@@ -324,6 +345,7 @@ class ExportPanel:
             return None
         s = exp.summary
         self.last = s
+        self._exported = sc
         name = "show.skyc" if opts.format == "skyc" else f"formation-{opts.format}.zip"
         body = exp.zip_bytes()
         files.send(self.target, event, name, body)

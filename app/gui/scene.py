@@ -3,13 +3,14 @@
 Geometry is re-sent only when it changed (new flight); playback sends poses (and colours when
 they change). A drone is red while it breaks a limit at the time shown (closer than the safety
 distance to another, or inside its safety ellipsoid; tilted past the limit, a rotor saturated),
-violet while it flies in another's wake (downwash), orange if it breaks a limit at some other
-time of the flight. With a safety ellipsoid, the ellipsoid is drawn around each drone in
+cyan while it flies in another's wake (downwash), magenta if it breaks a limit at some other
+time of the flight; the leader gold, the others navy. With a safety ellipsoid, the ellipsoid is drawn around each drone in
 trouble at the time shown.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -22,15 +23,23 @@ from quadcore.simulate import tilt_angles
 
 from .geometry import quad_mesh
 
-LEADER = (212, 160, 23)
-FOLLOWER = (60, 130, 220)
+# one meaning per colour (the panel's legend says them): drones in strong colours, lines in light ones
+LEADER = (212, 160, 23)  # gold
+FOLLOWER = (25, 55, 150)  # navy: apart from the light blue of the flown paths
 NOW = (200, 0, 0)  # breaks a limit at the shown time (a deep red: light makes it paler)
-OTHER_TIME = (255, 140, 0)  # breaks a limit at some other time of the flight
-IN_WAKE = (150, 60, 210)  # in another drone's wake at the shown time
+OTHER_TIME = (225, 60, 200)  # magenta: breaks a limit at some other time of the flight (not the leader's gold)
+IN_WAKE = (0, 175, 215)  # cyan: in another drone's wake at the shown time
+PATHS = (120, 160, 235)  # the flown paths: light blue
+OTHER_MODEL = (60, 170, 80)  # the other model's paths: green
+PINNED = (175, 175, 190)  # the pinned design's paths: light grey
 WAKE_SHOWN = 0.2  # m/s: a wake that colours the drone in it
 MAX_ELLIPSOIDS = 60  # drones in trouble that get their safety ellipsoid drawn
 MAX_SEGMENTS = 24_000  # lines drawn per flight: enough for smooth paths, light for software WebGL
 MAX_DROP_LINES = 200  # drones that get a line down to the ground (depth cue)
+MAX_LABELS = 12  # drones whose number is shown at once
+FRAME_MARGIN = 3.0  # m added to what the camera frames (two drones close together: a few metres of context)
+MIN_SCREEN_SHARE = 0.015  # of the view's height: the least a drone is drawn wide at the formation's distance
+DRONE_SPAN = 0.45  # m: a drone's width at scale 1 (two arms of 0.225 m)
 PANEL_SHIFT = 0.22  # of the framed span: the look-at point moves right so the scene clears the panel
 
 
@@ -123,6 +132,16 @@ class SceneDrawer:
         self.wind_shown = False  # the mean wind's arrow is in the scene
         self.ellipsoids_at: tuple[int, ...] = ()  # the drones whose safety ellipsoid is drawn
         self._offset = np.array([1.2, -1.2, 0.9])  # camera position − look-at, set by framing
+        self.labelled: tuple[int, ...] = ()  # drones whose number is shown (a problem's, the selected one)
+        self._labels: dict[int, Any] = {}
+        self.shown = {"references": True, "paths": True, "pinned": True}  # which kinds of lines are drawn
+        self._lines: dict[str, Any] = {}  # kind → its line segments' handle
+        self.pinned_key: object = None  # the pinned flight whose ghost paths are drawn
+        self.centre: np.ndarray | None = None  # the formation's centre at the time shown (m)
+        self.detail = 1.0  # the share of MAX_SEGMENTS the paths are drawn with (thinner: fewer, coarser lines)
+        self.min_scale = 0.0  # the screen-space minimum of the drones' scale (camera_moved)
+        self._scale: float | None = None  # the scale drawn
+        self.drones_n = -1
 
     def draw_flight(self, flight: Flight, other: Flight | None = None) -> None:
         """Send a new flight: the batch (rebuilt only if N changed), paths, and the reference
@@ -137,21 +156,24 @@ class SceneDrawer:
         if self.drones is None or n != self.n:
             self.drones = self.scene.add_batched_meshes_simple(
                 "/drones", self.verts, self.faces, batched_wxyzs=wxyz0, batched_positions=pos0,
-                batched_colors=col, batched_scales=np.full(n, self.size, dtype=np.float32), lod="off",
+                batched_colors=col, batched_scales=np.full(n, max(self.size, self.min_scale), dtype=np.float32), lod="off",
             )  # fmt: skip
             self.n = n
+            self._scale, self.drones_n = max(self.size, self.min_scale), n
         else:
             self.drones.batched_colors = col
-        budget = MAX_SEGMENTS // (3 if other is not None else 2)
+        budget = max(200, int(self.detail * MAX_SEGMENTS) // (3 if other is not None else 2))
         sc = flight.scenario
         key = (sc.n_drones, sc.formation, sc.track, sc.duration, sc.sample_rate, len(r.t), other is not None)
         if key != self.reference_key:
-            self.scene.add_line_segments("/references", _segments(r.references, budget), colors=(150, 150, 150), thickness=0.02)
+            self._lines["references"] = self.scene.add_line_segments(
+                "/references", _segments(r.references, budget), colors=(150, 150, 150), thickness=0.02, visible=self.shown["references"])
             self.reference_key = key
-        self.scene.add_line_segments("/paths", _segments(r.positions, budget), colors=(40, 110, 230), thickness=0.03)
+        self._lines["paths"] = self.scene.add_line_segments("/paths", _segments(r.positions, budget), colors=PATHS,
+                                                            thickness=0.02, visible=self.shown["paths"])  # fmt: skip
         if other is not None:
             self.other_paths = self.scene.add_line_segments(
-                "/paths_other", _segments(other.result.positions, budget), colors=(240, 140, 20), thickness=0.03
+                "/paths_other", _segments(other.result.positions, budget), colors=OTHER_MODEL, thickness=0.02
             )
         elif self.other_paths is not None:
             self.other_paths.remove()
@@ -164,6 +186,44 @@ class SceneDrawer:
         if frame_key != self.frame_key:
             self.frame(np.concatenate([r.references.reshape(-1, 3), r.positions.reshape(-1, 3)]))
             self.frame_key = frame_key
+
+    def show_kind(self, kind: str, shown: bool) -> None:
+        """Draw or hide one kind of lines: "references" (planned), "paths" (flown), "pinned" (ghosts)."""
+        self.shown[kind] = bool(shown)
+        handle = self._lines.get(kind)
+        if handle is not None:
+            handle.visible = bool(shown)
+
+    def draw_pinned(self, pinned: Flight | None) -> None:
+        """The pinned design's flown paths as ghosts (light, thin); none when nothing is pinned."""
+        key = None if pinned is None else id(pinned)
+        if key == self.pinned_key:
+            return
+        self.pinned_key = key
+        if pinned is None:
+            if self._lines.pop("pinned", None) is not None:
+                self.scene.remove_by_name("/pinned_paths")
+            return
+        self._lines["pinned"] = self.scene.add_line_segments(
+            "/pinned_paths", _segments(pinned.result.positions, MAX_SEGMENTS // 3), colors=PINNED, thickness=0.015,
+            visible=self.shown["pinned"])  # fmt: skip
+
+    def set_labels(self, drones: tuple[int, ...], positions: np.ndarray) -> None:
+        """Show the numbers of ``drones`` (at most MAX_LABELS) beside them at ``positions`` (n, 3)."""
+        keep = tuple(sorted({int(d) for d in drones if 0 <= d < positions.shape[0]}))[:MAX_LABELS]
+        for j in [j for j in self._labels if j not in keep]:
+            self._labels.pop(j).remove()
+        for j in keep:
+            if j not in self._labels:
+                self._labels[j] = self.scene.add_label(f"/labels/drone_{j}", f"#{j}", position=tuple(positions[j].astype(float)),
+                                                       anchor="bottom-left", font_screen_scale=1.3)  # fmt: skip
+        self.labelled = keep
+        self._move_labels(positions)
+
+    def _move_labels(self, positions: np.ndarray) -> None:
+        for j, h in self._labels.items():
+            if j < positions.shape[0]:
+                h.position = tuple(positions[j].astype(float) + np.array([0.0, 0.0, 0.15]))
 
     def _wind(self, flight: Flight) -> None:
         """The mean wind as an arrow above the formation's start (1 m per m/s, 2 to 8 m), with its speed."""
@@ -188,10 +248,26 @@ class SceneDrawer:
         self.wind_shown = True
 
     def set_size(self, size: float) -> None:
-        """Draw every drone ``size`` times its true size (instance scales, not node scale)."""
+        """Draw every drone ``size`` times its true size (instance scales, not node scale), and at
+        least at its screen-space minimum (:meth:`camera_moved`)."""
         self.size = float(size)
-        if self.drones is not None:
-            self.drones.batched_scales = np.full(self.n, self.size, dtype=np.float32)
+        self._apply_scale()
+
+    def camera_moved(self, position: np.ndarray, fov: float) -> None:
+        """The view moved (``position`` m, vertical ``fov`` rad): a drone is drawn at least
+        MIN_SCREEN_SHARE of the view's height wide at the formation's distance, whatever the zoom."""
+        if self.drones is None or self.centre is None:
+            return
+        distance = float(np.linalg.norm(np.asarray(position, dtype=float) - self.centre))
+        view_height = 2.0 * distance * math.tan(0.5 * fov)  # m, at that distance
+        self.min_scale = MIN_SCREEN_SHARE * view_height / DRONE_SPAN
+        self._apply_scale()
+
+    def _apply_scale(self) -> None:
+        scale = max(self.size, self.min_scale)
+        if self.drones is not None and (self._scale is None or abs(scale - self._scale) > 0.1 * self._scale or self.drones_n != self.n):
+            self.drones.batched_scales = np.full(self.n, scale, dtype=np.float32)
+            self._scale, self.drones_n = scale, self.n
 
     def _cameras(self) -> list[Any]:
         clients = self.target.get_clients().values() if hasattr(self.target, "get_clients") else [self.target]
@@ -201,7 +277,7 @@ class SceneDrawer:
         """Point every camera at ``points`` (m, (P, 3)), the scene shifted left of the panel."""
         lo, hi = points.min(axis=0), points.max(axis=0)
         centre = (lo + hi) / 2
-        span = float((hi - lo).max()) + 2.0
+        span = float((hi - lo).max()) + FRAME_MARGIN
         self._offset = np.array([1.2, -1.2, 0.9]) * span
         right = np.cross(-self._offset, [0.0, 0.0, 1.0])
         right /= np.linalg.norm(right)
@@ -247,6 +323,7 @@ class SceneDrawer:
         r = flight.result
         k = int(np.clip(round(t * r.sample_rate), 0, len(r.t) - 1))
         pos = r.positions[k]
+        self.centre = pos.mean(axis=0)
         with self.target.atomic():
             self.drones.batched_positions = pos.astype(np.float32)
             self.drones.batched_wxyzs = euler_to_wxyz(r.attitudes[k]).astype(np.float32)
@@ -259,6 +336,7 @@ class SceneDrawer:
                     self.drones.batched_colors = colors(r.n_drones, now, self.violations.ever, wake)
                 self._ellipsoids(pos)
             self._drop_lines(pos)
+            self._move_labels(pos)
             if self.follow:
                 look = pos.mean(axis=0)
                 for c in self._cameras():

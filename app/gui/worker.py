@@ -73,7 +73,11 @@ class LatestWins(Generic[Job, Result]):
                 if self.newer_waiting():  # a newer design is waiting: this result is stale
                     self.dropped += 1
                     continue
-                self._deliver(job, result)
+                try:
+                    self._deliver(job, result)
+                except Exception as exc:  # nor one that fails to draw: it is said, the next one comes
+                    self._failed(job, exc)
+                    continue
                 self.delivered += 1
             finally:
                 with self._cv:

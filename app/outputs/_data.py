@@ -94,13 +94,17 @@ def metrics_dict(flight: Flight) -> dict[str, Any]:
         "min_clearance": number(m.min_clearance),
         "clearance_pair": list(m.clearance_pair) if m.clearance_pair else None,
         "clearance_time": number(m.clearance_time),
+        "planned_min_separation": number(m.planned_min_separation),
+        "planned_separation_pair": list(m.planned_separation_pair) if m.planned_separation_pair else None,
+        "planned_separation_time": number(m.planned_separation_time),
+        "plan_breaks": m.plan_breaks,
         "limits": flight.scenario.limits.to_dict(),
         "units": {"time": "s", "distance": "m", "angle": "deg", "rotor_speed": "rad/s"},
     }
 
 
 def warnings_list(flight: Flight) -> list[dict[str, Any]]:
-    return [{"code": w.code, "message": w.message, "drones": list(w.drones)} for w in flight.metrics.warnings]
+    return [{"code": w.code, "message": w.message, "drones": list(w.drones), "time": number(w.time)} for w in flight.metrics.warnings]
 
 
 def spread_dict(flight: Flight) -> dict[str, Any] | None:
