@@ -310,7 +310,7 @@ def test_explore_tab_sweeps_one_and_two_fields_and_loads_a_picked_design(session
     fig09 = json.loads((SCENARIOS / "fig09_circle_v3.json").read_text())
     session.set_design({**fig09, "duration": 8.0, "start": {"kind": "reference"}})  # drones start on their paths
     assert wait_until(lambda: session.flight.scenario.duration == 8.0, 30)
-    ex.a.value = "formation.spacing"
+    ex.choose(ex.a, "formation.spacing")
     ex.a_min.value, ex.a_max.value, ex.a_count.value = 0.05, 1.25, 5
     th = ex.start()
     assert th is not None
@@ -334,12 +334,14 @@ def test_explore_tab_sweeps_one_and_two_fields_and_loads_a_picked_design(session
     ex.load_best()
     assert wait_until(lambda: session.flight.scenario.formation.spacing == best["formation.spacing"], 30)
 
-    ex.b.value = "controller.pole_scale"
+    ex.choose(ex.b, "controller.pole_scale")
     assert ex.b_min.visible and ex.b_min.value < ex.b_max.value  # a default range around the design's value
     ex.b_min.value, ex.b_max.value, ex.b_count.value = 0.5, 2.0, 3
     ex.a_count.value = 4
     ex.start().join(120)
     assert len(ex.table.rows) == 12 and ex.image.visible and not ex.plot.visible
+    assert ex.bar.visible and "(left)" in ex.bar_ticks.content and "**controller.pole_scale** 0.5, 1.25, 2" in ex.legend.content
+    assert tuple(ex.bar.image[0, 0]) == (68, 1, 84) and tuple(ex.bar.image[0, -1]) == (253, 231, 37)  # low → high
     c = cell_size(4)
     assert ex.image.image.shape == (3 * c, 4 * c, 3)
     values, flags = ex.grid("min_separation")
@@ -357,7 +359,7 @@ def test_explore_with_nothing_safe_names_and_loads_the_least_unsafe_design(sessi
     fig14 = json.loads((SCENARIOS / "fig14_viviani_v21.json").read_text())
     session.set_design({**fig14, "duration": 8.0, "n_drones": 7})
     assert wait_until(lambda: session.flight.scenario.n_drones == 7 and session.flight.scenario.duration == 8.0, 30)
-    ex.a.value = "limits.safety_distance"  # a distance nothing keeps: 2 m and more between drones 0.3 m apart
+    ex.choose(ex.a, "limits.safety_distance")  # a distance nothing keeps: 2 m and more between drones 0.3 m apart
     ex.a_min.value, ex.a_max.value, ex.a_count.value = 2.0, 3.0, 3
     ex.start().join(120)
     assert ex.table is not None and not any(r["safe"] for r in ex.table.rows)
@@ -371,7 +373,7 @@ def test_explore_with_nothing_safe_names_and_loads_the_least_unsafe_design(sessi
 
 def test_explore_tab_says_why_a_bad_range_is_not_flown(session):
     ex = session.explore
-    ex.a.value = "formation.spacing"
+    ex.choose(ex.a, "formation.spacing")
     ex.a_min.value, ex.a_max.value = 1.0, 0.5
     assert ex.start() is None
     assert "Not explored" in ex.status.content and "vary[0].max" in ex.status.content
@@ -694,9 +696,11 @@ def test_explore_offers_only_the_tracks_own_fields_and_marks_diverged_cells(sess
 
     ex = session.explore
     assert session.flight.scenario.track.kind == "viviani"
-    assert "track.radius" in ex.a.options and "track.climb_rate" not in ex.a.options and "track.speed" not in ex.b.options
+    paths = lambda h: {ex.paths[o] for o in h.options if o != "(none)"}  # noqa: E731
+    assert "track.radius" in paths(ex.a) and "track.climb_rate" not in paths(ex.a) and "track.speed" not in paths(ex.b)
+    assert ex.labels["formation.spacing"] == "Δχ spacing (m) · formation.spacing"  # the declaration's words and unit
     session.track.value = "helix"
-    assert wait_until(lambda: "track.climb_rate" in ex.a.options, 60)
+    assert wait_until(lambda: "track.climb_rate" in paths(ex.a), 60)
     # a diverged design: grey with a black cross, its value (a flight cut short) out of the colour scale
     values = np.array([[100.0, 1.0], [2.0, 3.0]])
     diverged = np.array([[True, False], [False, False]])
@@ -715,3 +719,21 @@ def test_paths_can_be_thinned_and_hidden_per_kind(session):
     assert thin <= 0.15 * full and thin > 0
     session.show_lines["references"].value = False
     assert session.drawer._lines["references"].visible is False and session.drawer._lines["paths"].visible is True
+
+
+def test_explore_sweeps_a_choice_over_its_values_as_a_discrete_axis(session):
+    ex = session.explore
+    fig09 = json.loads((SCENARIOS / "fig09_circle_v3.json").read_text())
+    session.set_design({**fig09, "duration": 6.0})
+    assert wait_until(lambda: session.flight.scenario.duration == 6.0, 30)
+    ex.choose(ex.a, "controller.feedforward")
+    assert not ex.a_min.visible and not ex.a_count.visible  # a choice has no range: every value it takes
+    ex.start().join(120)
+    assert ex.table is not None and [r["controller.feedforward"] for r in ex.table.rows] == ["hover", "flat"]
+    x = ex.plot.data[0]
+    np.testing.assert_array_equal(x, [0.0, 1.0])
+    assert "Points along: 0 = hover, 1 = flat." in ex.legend.content
+    ex.pick_a.value = 1
+    assert "controller.feedforward = flat" in ex.picked.content
+    ex.choose(ex.a, "formation.spacing")
+    assert ex.a_min.visible

@@ -43,6 +43,11 @@ def colour(v: np.ndarray) -> np.ndarray:
     return out
 
 
+def colour_bar(width: int = HEAT_WIDTH, height: int = 12) -> np.ndarray:
+    """The heat map's colour scale, low (left) to high (right), as an RGB image."""
+    return np.ascontiguousarray(np.repeat(colour(np.linspace(0.0, 1.0, width))[None], height, axis=0))
+
+
 def cell_size(n_a: int) -> int:
     return max(8, min(32, HEAT_WIDTH // max(1, n_a)))
 
@@ -103,16 +108,23 @@ class ExploreTab:
         self.design = design
         self.load = load
         self.engine = engine
-        fields = {p: f for p, f in sweepable().items() if f["type"] in ("number", "integer")}  # a curve's axis is a number
+        # numbers and integers over a range; choices and switches (seeds are integers: their distinct values) over
+        # every value they take, as discrete axes
+        fields = {p: f for p, f in sweepable().items() if f["type"] in ("number", "integer", "choice", "boolean")}
         order = [*FIRST_FIELDS, *sorted(p for p in fields if p not in FIRST_FIELDS)]
         self.fields = fields
         self.order = order
+        # each field by its declaration's words and unit, then its path: "Δχ spacing (m) · formation.spacing"
+        self.labels = {p: field_label(p, fields[p]) for p in order}
+        self.paths = {v: k for k, v in self.labels.items()}
         gui.add_markdown("Fly the design shown over a range of one or two fields (on the Dask engine) and see where it is safe.")
-        self.a = gui.add_dropdown("Field A", options=order, initial_value=FIRST_FIELDS[0], hint="varied across")
+        self.a = gui.add_dropdown("Field A", options=[self.labels[p] for p in order], initial_value=self.labels[FIRST_FIELDS[0]],
+                                  hint="varied across")  # fmt: skip
         self.a_min = gui.add_number("A from", initial_value=0.3)
         self.a_max = gui.add_number("A to", initial_value=1.5)
         self.a_count = gui.add_slider("A points", min=2, max=MAX_POINTS, step=1, initial_value=12)
-        self.b = gui.add_dropdown("Field B", options=(NONE, *order), initial_value=NONE, hint="varied up (a heat map); (none): a curve")
+        self.b = gui.add_dropdown("Field B", options=(NONE, *(self.labels[p] for p in order)), initial_value=NONE,
+                                  hint="varied up (a heat map); (none): a curve")  # fmt: skip
         self.b_min = gui.add_number("B from", initial_value=0.5, visible=False)
         self.b_max = gui.add_number("B to", initial_value=2.0, visible=False)
         self.b_count = gui.add_slider("B points", min=2, max=MAX_POINTS, step=1, initial_value=8, visible=False)
@@ -126,6 +138,8 @@ class ExploreTab:
                                           {"label": "safe", "stroke": "#22aa44", "width": 3}),
                                   scales={"x": {"time": False}}, aspect=1.4, visible=False)  # fmt: skip
         self.image = gui.add_image(np.zeros((8, 8, 3), dtype=np.uint8), label="heat map", visible=False)
+        self.bar = gui.add_image(colour_bar(), label="colour bar", visible=False)
+        self.bar_ticks = gui.add_markdown("", visible=False)
         self.legend = gui.add_markdown("")
         self.pick_a = gui.add_slider("Pick: point along A", min=0, max=1, step=1, initial_value=0, visible=False)
         self.pick_b = gui.add_slider("Pick: point along B", min=0, max=1, step=1, initial_value=0, visible=False)
@@ -149,17 +163,37 @@ class ExploreTab:
         self.best_button.on_click(lambda _e: self.load_best())
 
     # --- controls ------------------------------------------------------------------------------
+    def path(self, field: Any) -> str:
+        """The dotted path a field dropdown (A or B) shows, or NONE."""
+        return NONE if field.value == NONE else self.paths[field.value]
+
+    def choose(self, field: Any, path: str) -> None:
+        """Show ``path`` in a field dropdown (A or B; NONE for none)."""
+        field.value = NONE if path == NONE else self.labels[path]
+
+    def discrete(self, path: str) -> tuple[Any, ...] | None:
+        """Every value a choice or switch field takes (its axis), None for a number."""
+        entry = self.fields[path]
+        if entry["type"] == "choice":
+            return tuple(entry["choices"])
+        return (False, True) if entry["type"] == "boolean" else None
+
     def _b_changed(self) -> None:
         on = self.b.value != NONE
+        ranged = on and self.discrete(self.path(self.b)) is None
         for h in (self.b_min, self.b_max, self.b_count):
-            h.visible = on
-        if on:
+            h.visible = ranged
+        if ranged:
             self._default_range(self.b, self.b_min, self.b_max)
 
     def _default_range(self, field: Any, lo: Any, hi: Any) -> None:
         """Half to twice the design's value, inside the field's range."""
-        path = field.value
-        if path == NONE:
+        path = self.path(field)
+        ranged = path == NONE or self.discrete(path) is None
+        if field is self.a:  # (B's range shows with B: _b_changed)
+            for h in (self.a_min, self.a_max, self.a_count):
+                h.visible = ranged
+        if path == NONE or not ranged:
             return
         entry = self.fields[path]
         sc = self.design()
@@ -177,10 +211,16 @@ class ExploreTab:
         sc = self.design()
         if sc is None:
             raise InputError("design", "the design shown is invalid: mend it before exploring")
-        vary = [{"path": self.a.value, "min": float(self.a_min.value), "max": float(self.a_max.value), "count": int(self.a_count.value)}]
+        vary = [self._vary(self.path(self.a), self.a_min, self.a_max, self.a_count)]
         if self.b.value != NONE:
-            vary.append({"path": self.b.value, "min": float(self.b_min.value), "max": float(self.b_max.value), "count": int(self.b_count.value)})
+            vary.append(self._vary(self.path(self.b), self.b_min, self.b_max, self.b_count))
         return {"base": sc.to_dict(), "vary": vary, "mode": "grid"}
+
+    def _vary(self, path: str, lo: Any, hi: Any, count: Any) -> dict[str, Any]:
+        values = self.discrete(path)
+        if values is not None:
+            return {"path": path, "values": list(values)}
+        return {"path": path, "min": float(lo.value), "max": float(hi.value), "count": int(count.value)}
 
     # --- running --------------------------------------------------------------------------------
     def start(self) -> threading.Thread | None:
@@ -279,7 +319,7 @@ class ExploreTab:
         finite = values[np.isfinite(values)]
         rng = f"{finite.min():.3g} … {finite.max():.3g}" if finite.size else "no values"
         if len(axes) == 1:
-            self.image.visible = False
+            self.image.visible = self.bar.visible = self.bar_ticks.visible = False
             y_range, all_, safe_only = curve(values, safe)
             gaps = bool(np.isnan(values).any())  # points alone where some designs have no value (no line into the gap)
             (pick,) = self.picked_cell()
@@ -291,26 +331,32 @@ class ExploreTab:
                                 {"label": "safe", "stroke": "#22aa44", "width": 0, "points": dot},
                                 {"label": "picked", "stroke": "#e61e1e", "width": 0, "points": {**dot, "size": 7, "fill": "#e61e1e"}})  # fmt: skip
             self.plot.scales = {"x": {"time": False}, "y": {"range": y_range}}
-            self.plot.data = (np.ascontiguousarray(axes[0], dtype=np.float64), all_, safe_only, picked)
+            self.plot.data = (_positions(axes[0]), all_, safe_only, picked)
             self.plot.title = f"{label} against {self.sweep.paths[0]}"
             self.plot.visible = True
-            self.legend.content = f"{label}: {rng}. Large green dots: the safe designs; red: the picked one."
+            self.legend.content = (f"{label}: {rng}. Large green dots: the safe designs; red: the picked one."
+                                   + _discrete_words(axes[0], "along"))  # fmt: skip
         else:
             self.plot.visible = False
             a_cell, b_cell = self.picked_cell()
-            self.image.image = heat_map(values, safe, (a_cell, b_cell), self.diverged())
-            self.image.visible = True
+            diverged = self.diverged()
+            self.image.image = heat_map(values, safe, (a_cell, b_cell), diverged)
+            self.image.visible = self.bar.visible = self.bar_ticks.visible = True
+            kept = values[np.isfinite(values) & ~diverged]  # the colour scale: the designs that flew to the end
+            lo, hi = (float(kept.min()), float(kept.max())) if kept.size else (math.nan, math.nan)
+            self.bar_ticks.content = (f"<small>{label}: {lo:.3g} (left) · {(lo + hi) / 2:.3g} · {hi:.3g} (right)</small>"
+                                      if kept.size else "<small>no values to colour</small>")  # fmt: skip
             a, b = self.sweep.paths
-            self.legend.content = (f"Across: **{a}** {axes[0][0]:g} … {axes[0][-1]:g}; up: **{b}** {axes[1][0]:g} … {axes[1][-1]:g}. "
-                                   f"Colour: {label}, dark blue {rng.replace(' … ', ' … yellow ')} (diverged designs left out). "
-                                   "White frame: safe; hatched: unsafe; black cross: diverged; grey: no value; "
+            self.legend.content = (f"Across, column by column: **{a}** {', '.join(_v(x) for x in axes[0])}; up, row by row from the "
+                                   f"bottom: **{b}** {', '.join(_v(x) for x in axes[1])}. Colour: {label} (the bar below; diverged "
+                                   "designs left out). White frame: safe; hatched: unsafe; black cross: diverged; grey: no value; "
                                    "red ring: the picked design.")  # fmt: skip
         self._show_picked()
 
     def show_track(self, kind: str) -> None:
         """Offer only the fields that apply to the design shown: its track kind's parameters."""
         own = set(specs(TRACKS[kind]))
-        order = [p for p in self.order if not p.startswith("track.") or p.split(".", 1)[1] in own]
+        order = [self.labels[p] for p in self.order if not p.startswith("track.") or p.split(".", 1)[1] in own]
         for h, extra in ((self.a, ()), (self.b, (NONE,))):
             options = (*extra, *order)
             if tuple(h.options) != options:
@@ -322,7 +368,7 @@ class ExploreTab:
         assert self.table is not None and self.sweep is not None
         i = self.picked_index()
         row = next((r for r in self.table.rows if r["design"] == i), None)
-        values = ", ".join(f"{p} = {x:g}" for p, x in zip(self.sweep.paths, _design_values(self.sweep, i), strict=True))
+        values = ", ".join(f"{p} = {_v(x)}" for p, x in zip(self.sweep.paths, _design_values(self.sweep, i), strict=True))
         if row is None:
             self.picked.content = f"Picked: {values} (not flown)"
             return
@@ -345,6 +391,31 @@ class ExploreTab:
         if self.sweep is None:
             return
         self.load(design_scenario(self.sweep, self.picked_index()).to_dict())
+
+
+def _v(x: Any) -> str:
+    """A grid value in words: numbers as %g, choices and switches as they are."""
+    return f"{x:g}" if isinstance(x, (int, float, np.floating)) and not isinstance(x, bool) else str(x)
+
+
+def _positions(axis: np.ndarray) -> np.ndarray:
+    """A curve's x: the values of a number field, the positions 0, 1, … of a choice's values."""
+    if axis.dtype == object:
+        return np.arange(len(axis), dtype=np.float64)
+    return np.ascontiguousarray(axis, dtype=np.float64)
+
+
+def _discrete_words(axis: np.ndarray, where: str) -> str:
+    """" Points along: 0 = hover, 1 = flat." for a choice's axis."""
+    if axis.dtype != object:
+        return ""
+    return f" Points {where}: " + ", ".join(f"{k} = {_v(x)}" for k, x in enumerate(axis)) + "."
+
+
+def field_label(path: str, entry: dict[str, Any]) -> str:
+    """A field as the dropdowns name it: its label and unit from the declaration, then its path."""
+    unit = f" ({entry['unit']})" if entry.get("unit") else ""
+    return f"{entry.get('label') or path}{unit} · {path}"
 
 
 def least_words(table: Any) -> str:
