@@ -26,7 +26,7 @@ from .engine.reference import STEP_TABLE
 from .errors import InputError
 from .fields import CHOICE, NESTED, build, declare, dump, json_schema, validate
 from .formations import Formation
-from .tracks import TrackTerms, evaluate
+from .tracks import TrackTerms, evaluate, positions
 
 MAX_CHANGES = 32
 ASSIGNMENTS: dict[str, str] = {
@@ -182,6 +182,37 @@ def planned_references(terms: TrackTerms, lag: np.ndarray, schedule: np.ndarray,
                         mixed[..., d] += binom[d][k] * s[k][:, None, None] * dq[..., d - k]
                 ref[blend] = mixed
         out[sel] = ref
+    return out
+
+
+def planned_positions(terms: TrackTerms, lag: np.ndarray, schedule: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """Every drone's planned position at times ``t`` (s), (n_t, n, 3) m: :func:`planned_references`'s
+    ``[..., :3, 0]`` to rounding, without the derivatives and yaw (``tracks.positions`` per phase,
+    (1 − s) r_a + s r_b inside a blend)."""
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    schedule = np.asarray(schedule, dtype=float).reshape(-1, 2)
+    n = terms.poly.shape[0] // (schedule.shape[0] + 1)
+    if schedule.shape[0] == 0:
+        return positions(terms, t, lag)
+
+    def phase(p: int, ts: np.ndarray) -> np.ndarray:
+        rows = slice(p * n, (p + 1) * n)
+        return positions(TrackTerms(terms.poly[rows], terms.cos_amp[rows], terms.sin_amp[rows], terms.freqs), ts, lag[rows])
+
+    out = np.empty((t.shape[0], n, 3))
+    ph = np.searchsorted(schedule[:, 0], t, side="right")
+    for p in np.unique(ph).tolist():
+        sel = ph == p
+        ts = t[sel]
+        pos = np.array(phase(p, ts))
+        if p > 0:
+            start, dur = schedule[p - 1]
+            blend = ts < start + dur
+            if blend.any():
+                ra = phase(p - 1, ts[blend])
+                s = smooth_step((ts[blend] - start) / dur, dur)[0]
+                pos[blend] = ra + s[:, None, None] * (pos[blend] - ra)
+        out[sel] = pos
     return out
 
 

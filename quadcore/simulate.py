@@ -31,7 +31,7 @@ from .engine.physics import Constants
 from .engine.reference import active, lane_terms
 from .errors import InputError
 from .params import QuadParams
-from .plan import planned_references
+from .plan import planned_positions, planned_references
 from .sensing import EstimatorDesign, augmented_step
 from .tracks import TrackTerms
 from .variant import WIND, Variant
@@ -426,18 +426,18 @@ class PreparedFlight:
 
     def planned_positions(self, first: int = 0) -> np.ndarray:
         """(n_samples − first, n, 3) m: every drone's planned reference position at samples
-        ``first`` … n_samples − 1 (the plan, whatever was flown)."""
+        ``first`` … n_samples − 1 (the plan, whatever was flown; ``plan.planned_positions``, positions only)."""
         t = np.arange(first, self.n_samples) / self.sample_rate
-        pos = np.empty((t.size, self.n, 3))
-        for k0 in range(0, t.size, 256):  # the references a few samples at a time (each holds 4 derivatives of 4 channels)
-            pos[k0 : k0 + 256] = planned_references(self.terms, self.lag, self.schedule, t[k0 : k0 + 256])[:, :, :3, 0]
-        return pos
+        return planned_positions(self.terms, self.lag, self.schedule, t)
 
     @functools.cached_property
     def linear_wakes(self) -> np.ndarray:
         """(n_samples, n, 3) m/s: the wakes each drone stands in at the reference positions, every
         drone at the hover thrust m g (the linear model's downwash)."""
-        pos = self.planned_positions()
+        t = np.arange(self.n_samples) / self.sample_rate
+        pos = np.empty((t.size, self.n, 3))
+        for k0 in range(0, t.size, 256):  # the references a few samples at a time (each holds 4 derivatives of 4 channels)
+            pos[k0 : k0 + 256] = planned_references(self.terms, self.lag, self.schedule, t[k0 : k0 + 256])[:, :, :3, 0]
         out = np.empty_like(pos)
         p = self.params
         wake.wake_field(pos, p.m * p.g, p.rotor_radius, self.air_density, self.n, out)

@@ -299,3 +299,15 @@ def test_a_change_whose_paths_cross_says_so_and_the_search_says_no_duration_fixe
     assert "during formation change 1 (2-6 s)" in w.message and "assignment 'optimal'" in w.message
     r = shortest_safe_change(sc, 0, time_limit=20.0)
     assert r.duration is None and "plan_separation" in r.binding and "no controller can fix that" in r.message
+
+
+def test_planned_positions_are_the_planned_references_without_their_derivatives():
+    from quadcore.flight import prepare
+    from quadcore.plan import planned_positions, planned_references
+
+    sc = Scenario.load(SCENARIOS / "designer_default.json")  # a take-off, two changes and a landing
+    p = prepare(sc)
+    t = np.arange(p.n_samples) / p.sample_rate
+    want = planned_references(p.terms, p.lag, p.schedule, t)[:, :, :3, 0]
+    np.testing.assert_allclose(planned_positions(p.terms, p.lag, p.schedule, t), want, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(p.planned_positions(100), want[100:], rtol=0, atol=1e-12)
