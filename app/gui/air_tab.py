@@ -1,4 +1,4 @@
-"""The designer's "Wind & sensing" tab: the mean wind, turbulence, drag, what the controller
+"""The designer's "Air & sensing" tab: the mean wind, turbulence, drag, what the controller
 measures and how it estimates the state, and the number of runs.
 
 The wind is shown as speed, direction (the way it blows, degrees from +x) and a vertical part;

@@ -282,7 +282,7 @@ class PlanTab:
 
 
 class ExportPanel:
-    """The File tab's export: format, an optional room fit, the button and what it reported. A
+    """The Files tab's export: format, an optional room fit, the button and what it reported. A
     design whose flight is not safe is refused in a dialog naming why, unless "Export even if
     unsafe" is ticked (the summary then says so)."""
 
@@ -340,7 +340,7 @@ class ExportPanel:
             client = getattr(event, "client", None)
             if client is not None:  # (a dialog on the tab that clicked)
                 with client.gui.add_modal("Not exported: the flight is not safe") as modal:
-                    client.gui.add_markdown(words + "\n\nChange the design, or tick *Export even if unsafe* in the File tab.")
+                    client.gui.add_markdown(words + "\n\nChange the design, or tick *Export even if unsafe* in the Files tab.")
                     client.gui.add_button("Close").on_click(lambda _: modal.close())
             return None
         s = exp.summary
