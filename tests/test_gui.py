@@ -155,11 +155,13 @@ def test_error_plot_summarises_large_formations(session):
     runs = session.runs
     session.n.value = 40
     assert wait_until(lambda: session.runs > runs and session.flight.result.n_drones == 40, 60)
-    labels = [s["label"] for s in session.plot.series]
+    with session.lock:  # the flight and its panels together
+        f, series, data = session.flight, session.plot.series, session.plot.data
+    labels = [s["label"] for s in series]
     assert labels == ["t (s)", "leader", "mean of all", "worst drone"]
-    err = session.flight.result.tracking_error()
-    worst = np.asarray(session.plot.data[3])
-    stride = max(1, len(session.flight.result.t) // 600)
+    err = f.result.tracking_error()
+    worst = np.asarray(data[3])
+    stride = max(1, len(f.result.t) // 600)
     np.testing.assert_allclose(worst, err[::stride].max(axis=1))
 
 
@@ -481,15 +483,17 @@ def test_wind_tab_sets_the_air_shows_the_arrow_and_the_runs_band(session):
         air.suspended = False
     session.changed()
     assert wait_until(lambda: session.runs > runs and session.flight.scenario.runs == 8, 90), session.error
-    f = session.flight
+    with session.lock:  # the flight is set before its panels are drawn (both under the lock)
+        f = session.flight
+        series, data, spread_text = session.plot.series, session.plot.data, air.spread_md.content
     assert f.scenario.environment.wind == pytest.approx((0.0, 4.0, 0.0), abs=1e-9)
     assert f.scenario.params.drag == (0.25, 0.25, 0.25) and f.scenario.environment.turbulence is not None
     assert session.drawer.wind_shown
-    labels = [s["label"] for s in session.plot.series]
+    labels = [s["label"] for s in series]
     assert labels[-3:] == ["runs 5 %", "runs median", "runs 95 %"]
     stride = max(1, len(f.result.t) // 600)
-    np.testing.assert_allclose(np.asarray(session.plot.data[-1]), f.spread.error_percentiles[:: stride, 2])
-    assert "**8 runs**" in air.spread_md.content
+    np.testing.assert_allclose(np.asarray(data[-1]), f.spread.error_percentiles[:: stride, 2])
+    assert "**8 runs**" in spread_text
     # a loaded file's air survives a round trip through the tab unchanged (an anisotropic drag too)
     data = {**f.scenario.to_dict(), "params": {"drag": [0.1, 0.2, 0.3]}, "environment": {"wind": [1.2345, -0.5, 0.1]}}
     session.set_design(data)
