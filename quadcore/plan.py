@@ -17,6 +17,7 @@ the start of the change: ``scipy.optimize.linear_sum_assignment``).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
@@ -147,73 +148,65 @@ def smooth_step(u: np.ndarray, T: float) -> np.ndarray:
     return out
 
 
+def _by_phase(terms: TrackTerms, lag: np.ndarray, schedule: np.ndarray, t: np.ndarray,
+              of: Callable[[TrackTerms, np.ndarray, np.ndarray], np.ndarray], tail: tuple[int, ...],
+              mix: Callable[[np.ndarray, np.ndarray, np.ndarray, float], np.ndarray]) -> np.ndarray:  # fmt: skip
+    """Stacked phases (rows p·n + j of ``terms`` and ``lag``) evaluated at times ``t`` (s) by ``of``
+    (n_t, n, *tail): each time's phase, and inside a blend ``mix(r_a, r_b, u, T)`` of the phase
+    before and the phase after at u = (t − t₀)/T of a blend lasting T s."""
+    t = np.atleast_1d(np.asarray(t, dtype=float))
+    schedule = np.asarray(schedule, dtype=float).reshape(-1, 2)
+    n = terms.poly.shape[0] // (schedule.shape[0] + 1)
+    if schedule.shape[0] == 0:
+        return of(terms, t, lag)
+
+    def phase(p: int, ts: np.ndarray) -> np.ndarray:
+        rows = slice(p * n, (p + 1) * n)
+        return of(TrackTerms(terms.poly[rows], terms.cos_amp[rows], terms.sin_amp[rows], terms.freqs), ts, lag[rows])
+
+    out = np.empty((t.shape[0], n, *tail))
+    ph = np.searchsorted(schedule[:, 0], t, side="right")  # the phase flown at each time
+    for p in np.unique(ph).tolist():
+        sel = np.flatnonzero(ph == p)
+        ts = t[sel]
+        out[sel] = phase(p, ts)
+        if p > 0:
+            start, dur = schedule[p - 1]
+            blend = ts < start + dur
+            if blend.any():
+                at = sel[blend]
+                out[at] = mix(phase(p - 1, ts[blend]), out[at], (ts[blend] - start) / dur, dur)
+    return out
+
+
+BINOMIAL = ((1,), (1, 1), (1, 2, 1), (1, 3, 3, 1), (1, 4, 6, 4, 1))
+
+
+def _mix_references(ra: np.ndarray, rb: np.ndarray, u: np.ndarray, dur: float) -> np.ndarray:
+    """(1 − s) r_a + s r_b with every derivative by Leibniz's rule (see :func:`planned_references`)."""
+    dq = rb - ra
+    s = smooth_step(u, dur)  # (5, m)
+    mixed = ra.copy()
+    for d in range(5):
+        for k in range(d + 1):
+            mixed[..., d] += BINOMIAL[d][k] * s[k][:, None, None] * dq[..., d - k]
+    return mixed
+
+
 def planned_references(terms: TrackTerms, lag: np.ndarray, schedule: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Every drone's reference at times ``t`` (s) of stacked phases (rows p·n + j of ``terms`` and
     ``lag``) and the blends ``schedule`` (P − 1, 2): (n_t, n, 4, 5), as the loops fly it — the
     phase's terms, or inside a blend (1 − s) r_a + s r_b with every derivative by Leibniz's rule,
     r⁽ᵈ⁾ = r_a⁽ᵈ⁾ + Σₖ C(d, k) s⁽ᵏ⁾ (r_b − r_a)⁽ᵈ⁻ᵏ⁾."""
-    t = np.atleast_1d(np.asarray(t, dtype=float))
-    schedule = np.asarray(schedule, dtype=float).reshape(-1, 2)
-    n = terms.poly.shape[0] // (schedule.shape[0] + 1)
-    if schedule.shape[0] == 0:
-        return evaluate(terms, t, lag)
-
-    def phase(p: int, ts: np.ndarray) -> np.ndarray:
-        rows = slice(p * n, (p + 1) * n)
-        return evaluate(TrackTerms(terms.poly[rows], terms.cos_amp[rows], terms.sin_amp[rows], terms.freqs), ts, lag[rows])
-
-    out = np.empty((t.shape[0], n, 4, 5))
-    ph = np.searchsorted(schedule[:, 0], t, side="right")  # the phase flown at each time
-    binom = ((1,), (1, 1), (1, 2, 1), (1, 3, 3, 1), (1, 4, 6, 4, 1))
-    for p in np.unique(ph).tolist():
-        sel = ph == p
-        ts = t[sel]
-        ref = phase(p, ts)
-        if p > 0:
-            start, dur = schedule[p - 1]
-            blend = ts < start + dur
-            if blend.any():
-                ra = phase(p - 1, ts[blend])
-                dq = ref[blend] - ra
-                s = smooth_step((ts[blend] - start) / dur, dur)  # (5, m)
-                mixed = ra.copy()
-                for d in range(5):
-                    for k in range(d + 1):
-                        mixed[..., d] += binom[d][k] * s[k][:, None, None] * dq[..., d - k]
-                ref[blend] = mixed
-        out[sel] = ref
-    return out
+    return _by_phase(terms, lag, schedule, t, evaluate, (4, 5), _mix_references)
 
 
 def planned_positions(terms: TrackTerms, lag: np.ndarray, schedule: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Every drone's planned position at times ``t`` (s), (n_t, n, 3) m: :func:`planned_references`'s
     ``[..., :3, 0]`` to rounding, without the derivatives and yaw (``tracks.positions`` per phase,
     (1 − s) r_a + s r_b inside a blend)."""
-    t = np.atleast_1d(np.asarray(t, dtype=float))
-    schedule = np.asarray(schedule, dtype=float).reshape(-1, 2)
-    n = terms.poly.shape[0] // (schedule.shape[0] + 1)
-    if schedule.shape[0] == 0:
-        return positions(terms, t, lag)
-
-    def phase(p: int, ts: np.ndarray) -> np.ndarray:
-        rows = slice(p * n, (p + 1) * n)
-        return positions(TrackTerms(terms.poly[rows], terms.cos_amp[rows], terms.sin_amp[rows], terms.freqs), ts, lag[rows])
-
-    out = np.empty((t.shape[0], n, 3))
-    ph = np.searchsorted(schedule[:, 0], t, side="right")
-    for p in np.unique(ph).tolist():
-        sel = ph == p
-        ts = t[sel]
-        pos = np.array(phase(p, ts))
-        if p > 0:
-            start, dur = schedule[p - 1]
-            blend = ts < start + dur
-            if blend.any():
-                ra = phase(p - 1, ts[blend])
-                s = smooth_step((ts[blend] - start) / dur, dur)[0]
-                pos[blend] = ra + s[:, None, None] * (pos[blend] - ra)
-        out[sel] = pos
-    return out
+    return _by_phase(terms, lag, schedule, t, positions, (3,),
+                     lambda ra, rb, u, dur: ra + smooth_step(u, dur)[0][:, None, None] * (rb - ra))  # fmt: skip
 
 
 def stack(phases: list[tuple[TrackTerms, np.ndarray]]) -> tuple[TrackTerms, np.ndarray]:
