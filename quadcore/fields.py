@@ -325,7 +325,40 @@ def vector(element: Spec, names: Sequence[str] = ("x", "y", "z"), *, nullable: b
         return tuple(element.check(v, f"{where}[{i}]") for i, v in enumerate(value))
 
     items: dict[str, Any] = {"type": "array", "items": element.schema(), "minItems": len(names), "maxItems": len(names)}
-    return parse, lambda v: None if v is None else list(v), ({"anyOf": [items, {"type": "null"}]} if nullable else items)
+    return Vector((parse, lambda v: None if v is None else list(v), ({"anyOf": [items, {"type": "null"}]} if nullable else items)),
+                  element, tuple(names))  # fmt: skip
+
+
+class Vector(tuple):
+    """A vector field's ``custom`` triple, which also says its element's declaration and its
+    components' names: each component is a number a sweep may vary (``environment.wind.x``)."""
+
+    element: Spec
+    names: tuple[str, ...]
+
+    def __new__(cls, triple: tuple[Any, Any, Any], element: Spec, names: tuple[str, ...]) -> Vector:
+        out = super().__new__(cls, triple)
+        out.element, out.names = element, names
+        return out
+
+    def components(self, spec: Spec, name: str, default: Sequence[float]) -> dict[str, tuple[Spec, float]]:
+        """Each component of field ``name`` (declared ``spec``) as a number: its declaration (the
+        element's range, the field's unit and words) and its default."""
+        words = spec.label or name.replace("_", " ").capitalize()
+        return {n: (dataclasses.replace(self.element, unit=spec.unit or self.element.unit, label=f"{words} {n}",
+                            doc=f"the {n} component of {name}: {spec.doc}"), float(d))
+                for n, d in zip(self.names, default, strict=True)}  # fmt: skip
+
+
+COMPONENTS = ("x", "y", "z")
+"""The names a dotted path may use for a vector's components (``environment.wind.z``)."""
+
+
+def _index(seq: Any, key: str) -> int | None:
+    """A key's place in a vector (a list of numbers), if it names a component."""
+    if isinstance(seq, (list, tuple)) and key in COMPONENTS[: len(seq)]:
+        return COMPONENTS.index(key)
+    return None
 
 
 def optional(cls: Any) -> tuple[Any, Any, dict[str, Any]]:
@@ -343,21 +376,35 @@ def get_path(data: Mapping[str, Any], path: str) -> Any:
     """The value at a dotted path of JSON data (``"formation.spacing"``); None where it is absent."""
     cur: Any = data
     for key in path.split("."):
-        if not isinstance(cur, Mapping) or key not in cur:
+        i = _index(cur, key)
+        if i is not None:
+            cur = cur[i]
+        elif not isinstance(cur, Mapping) or key not in cur:
             return None
-        cur = cur[key]
+        else:
+            cur = cur[key]
     return cur
 
 
 def set_path(data: dict[str, Any], path: str, value: Any) -> None:
-    """Set the value at a dotted path of JSON data, making the objects on the way."""
+    """Set the value at a dotted path of JSON data, making the objects on the way; a path that
+    ends in a vector's component (``environment.wind.x``) sets that component of the list there."""
     keys = path.split(".")
     cur = data
-    for key in keys[:-1]:
+    for key in keys[:-2]:
         nxt = cur.get(key)
         if not isinstance(nxt, dict):
             nxt = cur[key] = {}
         cur = nxt
+    if len(keys) > 1:
+        vec = cur.get(keys[-2])
+        i = _index(vec, keys[-1])
+        if i is not None and isinstance(vec, (list, tuple)):
+            cur[keys[-2]] = [value if k == i else v for k, v in enumerate(vec)]
+            return
+        if not isinstance(vec, dict):
+            vec = cur[keys[-2]] = {}
+        cur = vec
     cur[keys[-1]] = value
 
 
@@ -370,4 +417,5 @@ def loads(text: str, what: str) -> Any:
 
 
 __all__ = ["Spec", "declare", "get_path", "set_path", "loads", "specs", "defaults", "validate", "build", "dump", "plain", "json_schema", "describe",
-           "refuse_unknown", "vector", "optional", "NUMBER", "INTEGER", "BOOLEAN", "CHOICE", "TEXT", "ROWS", "NESTED", "CUSTOM"]  # fmt: skip
+           "refuse_unknown", "vector", "Vector", "COMPONENTS", "optional",
+           "NUMBER", "INTEGER", "BOOLEAN", "CHOICE", "TEXT", "ROWS", "NESTED", "CUSTOM"]  # fmt: skip

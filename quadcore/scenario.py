@@ -24,7 +24,25 @@ import numpy as np
 
 from .controller import ControllerConfig, InputWeights, Poles
 from .errors import InputError
-from .fields import CHOICE, CUSTOM, INTEGER, NESTED, TEXT, Spec, build, declare, defaults, dump, json_schema, loads, optional, plain, specs, validate
+from .fields import (
+    CHOICE,
+    CUSTOM,
+    INTEGER,
+    NESTED,
+    TEXT,
+    Spec,
+    Vector,
+    build,
+    declare,
+    defaults,
+    dump,
+    json_schema,
+    loads,
+    optional,
+    plain,
+    specs,
+    validate,
+)
 from .formations import MAX_DRONES, Formation
 from .metrics import Limits
 from .params import QuadParams
@@ -254,10 +272,7 @@ def leaf_fields() -> dict[str, Leaf]:
     """Every value-holding field of a scenario by dotted path (``formation.spacing``,
     ``track.radius``, …), read from the declarations: the one walk the catalog and the designer share."""
     out: dict[str, Leaf] = {}
-    for prefix, cls in (("", Scenario), ("formation.", Formation), ("start.", Start), ("controller.", ControllerConfig),
-                        ("controller.lqr.r.", InputWeights), ("params.", QuadParams), ("limits.", Limits),
-                        ("environment.", Environment), ("environment.turbulence.", Turbulence), ("sensing.", Sensing), ("sensing.noise.", Noise),
-                        ("sensing.estimator.", Estimator)):  # fmt: skip
+    for prefix, cls in _sections():
         dflt = defaults(cls)
         for name, spec in specs(cls).items():
             if spec.kind not in (NESTED, CUSTOM):
@@ -269,6 +284,27 @@ def leaf_fields() -> dict[str, Leaf]:
             path = f"track.{name}"
             leaf = out.get(path) or Leaf(spec, plain(dflt[name]))
             out[path] = leaf._replace(kinds=(*leaf.kinds, kind))
+    return out
+
+
+def _sections() -> tuple[tuple[str, Any], ...]:
+    """Each declared part of a scenario (tracks aside) with its path's prefix."""
+    return (("", Scenario), ("formation.", Formation), ("start.", Start), ("controller.", ControllerConfig),
+            ("controller.lqr.r.", InputWeights), ("params.", QuadParams), ("limits.", Limits),
+            ("environment.", Environment), ("environment.turbulence.", Turbulence), ("sensing.", Sensing), ("sensing.noise.", Noise),
+            ("sensing.estimator.", Estimator))  # fmt: skip
+
+
+def component_fields() -> dict[str, Leaf]:
+    """Each component of a vector field that always holds a vector (``environment.wind.x``,
+    ``params.drag.z``) as a number: what a sweep may vary besides ``leaf_fields``."""
+    out: dict[str, Leaf] = {}
+    for prefix, cls in _sections():
+        dflt = defaults(cls)
+        for name, spec in specs(cls).items():
+            if isinstance(spec.custom, Vector) and not spec.nullable:
+                for n, (element, d) in spec.custom.components(spec, name, dflt[name]).items():
+                    out[f"{prefix}{name}.{n}"] = Leaf(element, d)
     return out
 
 

@@ -38,9 +38,9 @@ from typing import Any
 import numpy as np
 
 from .errors import InputError
-from .fields import BOOLEAN, CHOICE, CUSTOM, INTEGER, NUMBER, build, declare, defaults, dump, json_schema, set_path, validate
+from .fields import BOOLEAN, CHOICE, CUSTOM, INTEGER, NUMBER, build, declare, defaults, dump, get_path, json_schema, set_path, validate
 from .flight import Flight, run
-from .scenario import Leaf, Scenario, leaf_fields
+from .scenario import Leaf, Scenario, component_fields, leaf_fields
 from .simulate import Workspace, flights_in_this_thread
 from .tune import excess, judge
 
@@ -62,7 +62,7 @@ NOT_SWEPT = ("track.kind",)  # a track's kind decides which parameters it has: s
 @functools.cache
 def _leaves() -> dict[str, Leaf]:
     """The fields a sweep may vary: numbers (a range or values), choices and switches (values)."""
-    return {path: leaf for path, leaf in leaf_fields().items()
+    return {path: leaf for path, leaf in {**leaf_fields(), **component_fields()}.items()
             if leaf.spec.kind in (*NUMERIC, CHOICE, BOOLEAN) and path not in NOT_SWEPT}  # fmt: skip
 
 
@@ -362,7 +362,12 @@ def _enumerate(sweep: Sweep) -> np.ndarray:
 def design_dict(base: dict[str, Any], paths: Sequence[str], values: Sequence[float]) -> dict[str, Any]:
     """The JSON of one design: ``base`` with each dotted path set (an integer field as an int)."""
     d = copy.deepcopy(base)
+    components = component_fields()
     for path, v in zip(paths, values, strict=True):
+        if path in components:  # a vector's component: the vector first, where the base leaves it at its default
+            vector = path.rsplit(".", 1)[0]
+            if get_path(d, vector) is None:
+                set_path(d, vector, [leaf.default for p, leaf in components.items() if p.rsplit(".", 1)[0] == vector])
         set_path(d, path, _plain(path, v))
     return d
 

@@ -239,6 +239,12 @@ def check_explore_draws_a_curve(page):
     title = page.locator(".u-title", has_text="closest pair (m) against formation.spacing")
     title.wait_for(state="visible", timeout=30000)  # the curve, drawn by uPlot
     page.get_by_text("Pick: point along A", exact=True).last.scroll_into_view_if_needed()
+    # scrolled down the panel, the verdict stays in sight: its badge is fixed over the 3-D view
+    badge = page.locator("#fd-verdict-badge")
+    box, view = badge.bounding_box(), page.viewport_size
+    assert box is not None and view is not None and badge.is_visible()
+    assert 0 <= box["y"] and box["y"] + box["height"] <= view["height"] and 0 <= box["x"] and box["x"] + box["width"] <= view["width"]
+    assert badge.inner_text().startswith(("SAFE", "UNSAFE"))
     page.screenshot(path=str(OUT / "explore.png"))
 
 

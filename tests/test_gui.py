@@ -226,10 +226,12 @@ def test_first_start_says_what_it_waits_for_then_shows_the_flight(monkeypatch):
         assert s.flight.result.model is Model.LINEAR and s.flight.scenario.model is Model.LINEAR
         assert s.design().model is Model.NONLINEAR  # the design itself is not changed
         assert "Linear model shown meanwhile" in s.status.content and "Preparing the nonlinear simulator" in s.status.content
+        assert 'data-state="busy"' in s.badge.content and "meanwhile" in s.badge.content
         assert "linear hover model" in s.status.content.split("\n\n")[1]  # the flight's own status names the model shown
         warmup._state["nonlinear loop"] = "ready"
         assert wait_until(lambda: s.runs >= 2, 60), s.error
         assert s.flight.result.model is Model.NONLINEAR and "Preparing" not in s.status.content and "meanwhile" not in s.status.content
+        assert "meanwhile" not in s.badge.content
     finally:
         s.close()
         srv.stop()
@@ -345,7 +347,9 @@ def test_explore_tab_sweeps_one_and_two_fields_and_loads_a_picked_design(session
     assert ex.bar.visible and "(left)" in ex.bar_ticks.content and "**controller.pole_scale** 0.5, 1.25, 2" in ex.legend.content
     assert tuple(ex.bar.image[0, 0]) == (68, 1, 84) and tuple(ex.bar.image[0, -1]) == (253, 231, 37)  # low → high
     c = cell_size(4)
-    assert ex.image.image.shape == (3 * c, 4 * c, 3)
+    h, w, _ = ex.image.image.shape
+    assert h > 3 * c and w > 4 * c  # the map (3 × 4 cells) in its frame of axes
+    assert tuple(ex.bar.image[-1, 0]) == (255, 255, 255)  # the bar's numbers under it
     values, flags = ex.grid("min_separation")
     assert values.shape == (4, 3) and values[1, 2] == ex.table.rows[1 * 3 + 2]["min_separation"]
     ex.pick_a.value, ex.pick_b.value = 3, 1
@@ -400,6 +404,41 @@ def test_heat_map_orientation_colours_safe_frames_and_pick():
     stripes = img[0:px, 0:px].reshape(-1, 3)
     assert len({tuple(c) for c in stripes}) == 2  # unsafe: hatched in two shades
     assert tuple(img[(1 - 0) * px, 1 * px]) == (230, 30, 30)  # the picked cell's ring
+
+
+def test_heat_maps_axes_tick_every_cells_centre_and_number_them():
+    from app.gui.explore_tab import FONT_PX, MAX_TICKS, TICK_PX, cell_size, heat_map, with_axes
+
+    n_a, n_b = 12, 3
+    values = np.arange(n_a * n_b, dtype=float).reshape(n_a, n_b)
+    hm = heat_map(values, np.zeros_like(values, dtype=bool))
+    a_ticks, b_ticks = [f"{0.1 * k:.3g}" for k in range(n_a)], ["linear", "nonlinear", "x"]
+    img = with_axes(hm, a_ticks, b_ticks, "formation.spacing", "model")
+    px = cell_size(n_a)
+    # the map is in the frame unchanged: find it by its first row
+    top = left = -1
+    found = False
+    for r in range(img.shape[0] - hm.shape[0] + 1):
+        cols = np.flatnonzero((img[r, :, :] == hm[0, 0]).all(axis=1))
+        for c in cols:
+            if c + hm.shape[1] <= img.shape[1] and np.array_equal(img[r:r + hm.shape[0], c:c + hm.shape[1]], hm):
+                top, left, found = r, c, True
+                break
+        if found:
+            break
+    assert found
+    white = np.array([255, 255, 255])
+    below = top + hm.shape[0]
+    for a in range(n_a):  # a tick under every column's centre, white between the ticks
+        x = left + a * px + px // 2
+        assert not np.array_equal(img[below + 1, x], white) and np.array_equal(img[below + 1, x + px // 2 - 1], white)
+    for b in range(n_b):  # and left of every row's centre
+        y = top + (n_b - 1 - b) * px + px // 2
+        assert not np.array_equal(img[y, left - 2], white)
+    step = -(-n_a // MAX_TICKS)  # the numbers: every second column of 12
+    ink = lambda x: (img[below + TICK_PX + 1:below + TICK_PX + FONT_PX + 2, x - 2:x + 3] != 255).any()  # noqa: E731
+    assert ink(left + px // 2) and ink(left + step * px + px // 2) and not ink(left + px + px // 2)
+    assert not (img[top + 2:below - 2, :left - TICK_PX - 1] == 255).all()  # B's values written left of the rows
 
 
 def test_plan_tab_adds_a_change_at_the_playback_time_and_the_timeline_shows_it(below):
@@ -542,6 +581,7 @@ def test_wind_tab_sensing_controls_fly_an_estimator_and_round_trip(session):
 def test_the_default_reads_safe_and_fig14s_problems_take_the_view_to_their_moment(session):
     assert session.status.content.startswith("**SAFE**") and session.verdict.problems == []
     assert not session.verdict.folder.visible
+    assert 'data-state="safe"' in session.badge.content and ">SAFE — 21 drones, nonlinear<" in session.badge.content
     session.load_preset("fig14_viviani_v21")
     assert wait_until(lambda: session.status.content.startswith("**UNSAFE"), 60)
     with session.lock:  # (the flight is set before its panels are drawn)
@@ -549,6 +589,7 @@ def test_the_default_reads_safe_and_fig14s_problems_take_the_view_to_their_momen
         probs = session.verdict.problems
     assert f.scenario.formation.offset_mode == "radius"
     assert session.status.content.startswith(f"**UNSAFE ({len(probs)} problems)**")
+    assert 'data-state="unsafe"' in session.badge.content and f">UNSAFE ({len(probs)} problems) — 21 drones" in session.badge.content
     assert [p.code for p in probs] == [w.code for w in f.metrics.warnings if w.code in ("separation", "tilt", "saturation",
                                                                                          "transition", "plan_separation")]  # fmt: skip
     assert len(session.verdict.buttons) == len(probs) and all("·" in b.label for b in session.verdict.buttons)
@@ -678,6 +719,7 @@ def test_choosing_kalman_fills_working_noises_and_a_refusal_replaces_the_old_ver
     below.pole_text["x"].value = "-1, -1"  # two poles for a chain of four: refused
     assert wait_until(lambda: below.error is not None, 30)
     assert below.status.content.startswith("**NOT SIMULATED**") and not below.verdict.folder.visible
+    assert 'data-state="refused"' in below.badge.content  # the badge in sight says so too
 
 
 def test_drones_keep_a_screen_space_minimum_size_at_any_zoom(session):
@@ -703,6 +745,10 @@ def test_explore_offers_only_the_tracks_own_fields_and_marks_diverged_cells(sess
     paths = lambda h: {ex.paths[o] for o in h.options if o != "(none)"}  # noqa: E731
     assert "track.radius" in paths(ex.a) and "track.climb_rate" not in paths(ex.a) and "track.speed" not in paths(ex.b)
     assert ex.labels["formation.spacing"] == "Δχ spacing (m) · formation.spacing"  # the declaration's words and unit
+    assert ex.labels["environment.wind.x"] == "Wind x (m/s) · environment.wind.x" and "environment.wind.z" in paths(ex.b)
+    ex.choose(ex.a, "environment.wind.y")  # a wind component: a range of numbers (the design's is 0: 0 … 1 m/s to start)
+    assert ex.a_min.visible and (ex.a_min.value, ex.a_max.value) == (0.0, 1.0)
+    assert ex.spec()["vary"][0] == {"path": "environment.wind.y", "min": 0.0, "max": 1.0, "count": int(ex.a_count.value)}
     session.track.value = "helix"
     assert wait_until(lambda: "track.climb_rate" in paths(ex.a), 60)
     # a diverged design: grey with a black cross, its value (a flight cut short) out of the colour scale

@@ -121,6 +121,21 @@ def test_every_number_choice_and_switch_is_sweepable_with_its_range():
     assert paths["formation.spacing"]["unit"] == "m" and paths["formation.spacing"]["max"] == 50.0
 
 
+def test_a_vectors_components_are_swept_one_by_one_from_its_default_or_the_bases_value():
+    paths = sweepable()
+    assert {"environment.wind.x", "environment.wind.y", "environment.wind.z", "params.drag.x"} <= set(paths)
+    assert paths["environment.wind.z"]["unit"] == "m/s" and (paths["environment.wind.z"]["min"], paths["environment.wind.z"]["max"]) == (-30, 30)
+    assert "limits.safety_ellipsoid.rx" not in paths  # (absent means the sphere: no component to vary)
+    sw = Sweep.from_dict({"base": SHORT, "vary": [{"path": "environment.wind.y", "values": [0.0, -4.0]}]})
+    assert [design_scenario(sw, i).environment.wind for i in range(2)] == [(0.0, 0.0, 0.0), (0.0, -4.0, 0.0)]
+    windy = {**SHORT, "environment": {"wind": [1.0, 2.0, 0.5]}}
+    sw = Sweep.from_dict({"base": windy, "vary": [{"path": "environment.wind.x", "values": [3.0]}]})
+    assert design_scenario(sw, 0).environment.wind == (3.0, 2.0, 0.5)  # the other components kept
+    with pytest.raises(InputError) as e:
+        Sweep.from_dict({"base": SHORT, "vary": [{"path": "environment.wind.x", "values": [31.0]}]})
+    assert e.value.field == "vary[0].values[0]" and "[-30, 30] m/s" in e.value.message
+
+
 # --- rows ---------------------------------------------------------------------------------------
 def test_a_sweeps_row_equals_a_single_run_of_that_design(engine):
     sw = Sweep.from_dict({"base": {**FIG14, "duration": 12.0}, "vary": [
@@ -142,6 +157,17 @@ def test_a_sweeps_row_equals_a_single_run_of_that_design(engine):
         assert row["steady_error"] == m.steady_error and row["saturated_fraction"] == m.saturated_fraction
         statuses.add(row["status"])
     assert statuses == {"ok", "diverged"}
+
+
+def test_a_wind_sweeps_rows_are_the_single_flights_in_that_wind(engine):
+    base = {**SHORT, "params": {"drag": [0.25, 0.25, 0.25]}}
+    sw = Sweep.from_dict({"base": base, "vary": [{"path": "environment.wind.x", "values": [0.0, 6.0]}]})
+    table = run_sweep(sw, engine=engine)
+    for row in table.rows:
+        alone = run(Scenario.from_dict({**base, "environment": {"wind": [row["environment.wind.x"], 0.0, 0.0]}}))
+        assert row["steady_error"] == alone.metrics.steady_error and row["max_tilt"] == alone.metrics.max_tilt
+    calm, windy = table.rows
+    assert windy["max_tilt"] > calm["max_tilt"]  # leaning into 6 m/s of wind
 
 
 def test_the_linear_model_and_an_invalid_design_in_one_sweep(engine):

@@ -6,10 +6,11 @@ from __future__ import annotations
 
 import math
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
+from PIL import Image, ImageDraw, ImageFont
 
 from quadcore import InputError, Scenario
 from quadcore.fields import get_path, specs
@@ -29,6 +30,9 @@ FIRST_FIELDS = ("formation.spacing", "controller.pole_scale", "formation.lag", "
 MAX_POINTS = 40  # per field: up to 40 × 40 = 1,600 designs from the designer
 SWEEP_SECONDS = 300.0
 HEAT_WIDTH = 320  # px: a heat map about the panel's width (cells of 8 to 32 px)
+MAX_TICKS = 8  # numbered ticks per axis (every tick is drawn)
+FONT_PX, TICK_PX = 11, 4
+AXIS_INK = (40, 40, 40)
 # a perceptually ordered map (viridis' anchors): low → high
 _MAP = np.array([[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]], dtype=float)
 
@@ -84,6 +88,60 @@ def heat_map(values: np.ndarray, safe: np.ndarray, pick: tuple[int, int] | None 
         ring = (xx <= 1) | (yy <= 1) | (xx >= px - 2) | (yy >= px - 2)
         img[r:r + px, c:c + px][ring] = (230, 30, 30)
     return img
+
+
+def with_axes(img: np.ndarray, a_values: Sequence[str], b_values: Sequence[str], a_name: str, b_name: str) -> np.ndarray:
+    """The heat map ``img`` (n_b cells high, n_a across) on a white frame with its axes: a tick
+    under each column and left of each row at the cell's centre, field A's values under the
+    columns and field B's left of the rows (at most MAX_TICKS of them numbered, evenly), each
+    field's name at its axis's end."""
+    n_a, n_b = len(a_values), len(b_values)
+    px = img.shape[1] // n_a
+    font = ImageFont.load_default(size=FONT_PX)
+    step_a, step_b = _tick_step(n_a), _tick_step(n_b)
+    width = max(_text_width(font, v) for v in b_values)
+    left, top, right, bottom = width + 10, FONT_PX + 8, max(_text_width(font, v) for v in a_values) // 2 + 4, 2 * FONT_PX + 14
+    a_title, b_title = f"{a_name} (across)", f"{b_name} (up)"
+    wide = max(left + img.shape[1] + right, _text_width(font, a_title) + 4, _text_width(font, b_title) + 4)
+    frame = Image.new("RGB", (wide, top + img.shape[0] + bottom), (255, 255, 255))
+    frame.paste(Image.fromarray(img), (left, top))
+    draw = ImageDraw.Draw(frame)
+    y0 = top + img.shape[0]
+    for a, v in enumerate(a_values):
+        x = left + a * px + px // 2
+        draw.line([(x, y0), (x, y0 + TICK_PX)], fill=AXIS_INK)
+        if a % step_a == 0:
+            draw.text((x, y0 + TICK_PX + 1), v, fill=AXIS_INK, font=font, anchor="ma")
+    for b, v in enumerate(b_values):
+        y = top + (n_b - 1 - b) * px + px // 2
+        draw.line([(left - TICK_PX, y), (left - 1, y)], fill=AXIS_INK)
+        if b % step_b == 0:
+            draw.text((left - TICK_PX - 2, y), v, fill=AXIS_INK, font=font, anchor="rm")
+    draw.text((max(left + img.shape[1], _text_width(font, a_title) + 2), frame.height - 2), a_title, fill=AXIS_INK, font=font, anchor="rd")
+    draw.text((2, 2), b_title, fill=AXIS_INK, font=font, anchor="la")
+    return np.asarray(frame).copy()
+
+
+def bar_with_ticks(lo: float, hi: float, width: int = HEAT_WIDTH) -> np.ndarray:
+    """The colour bar with its scale under it: the lowest value at the left, the middle, the highest at the right."""
+    bar = colour_bar(width)
+    font = ImageFont.load_default(size=FONT_PX)
+    frame = Image.new("RGB", (width, bar.shape[0] + TICK_PX + FONT_PX + 4), (255, 255, 255))
+    frame.paste(Image.fromarray(bar), (0, 0))
+    draw = ImageDraw.Draw(frame)
+    for x, v, anchor in ((0, lo, "la"), (width // 2, (lo + hi) / 2, "ma"), (width - 1, hi, "ra")):
+        draw.line([(x, bar.shape[0]), (x, bar.shape[0] + TICK_PX - 1)], fill=AXIS_INK)
+        draw.text((x, bar.shape[0] + TICK_PX), f"{v:.3g}", fill=AXIS_INK, font=font, anchor=anchor)
+    return np.asarray(frame).copy()
+
+
+def _tick_step(n: int) -> int:
+    return max(1, math.ceil(n / MAX_TICKS))
+
+
+def _text_width(font: Any, text: str) -> int:
+    box = font.getbbox(text)
+    return int(box[2] - box[0])
 
 
 def curve(values: np.ndarray, safe: np.ndarray) -> tuple[list[float], np.ndarray, np.ndarray]:
@@ -340,10 +398,12 @@ class ExploreTab:
             self.plot.visible = False
             a_cell, b_cell = self.picked_cell()
             diverged = self.diverged()
-            self.image.image = heat_map(values, safe, (a_cell, b_cell), diverged)
+            self.image.image = with_axes(heat_map(values, safe, (a_cell, b_cell), diverged), [_tick(x) for x in axes[0]],
+                                         [_tick(x) for x in axes[1]], *self.sweep.paths)  # fmt: skip
             self.image.visible = self.bar.visible = self.bar_ticks.visible = True
             kept = values[np.isfinite(values) & ~diverged]  # the colour scale: the designs that flew to the end
             lo, hi = (float(kept.min()), float(kept.max())) if kept.size else (math.nan, math.nan)
+            self.bar.image = bar_with_ticks(lo, hi) if kept.size else colour_bar()
             self.bar_ticks.content = (f"<small>{label}: {lo:.3g} (left) · {(lo + hi) / 2:.3g} · {hi:.3g} (right)</small>"
                                       if kept.size else "<small>no values to colour</small>")  # fmt: skip
             a, b = self.sweep.paths
@@ -398,6 +458,11 @@ def _v(x: Any) -> str:
     return f"{x:g}" if isinstance(x, (int, float, np.floating)) and not isinstance(x, bool) else str(x)
 
 
+def _tick(x: Any) -> str:
+    """A grid value on an axis: three significant digits (the legend lists them in full)."""
+    return f"{x:.3g}" if isinstance(x, (int, float, np.floating)) and not isinstance(x, bool) else str(x)
+
+
 def _positions(axis: np.ndarray) -> np.ndarray:
     """A curve's x: the values of a number field, the positions 0, 1, … of a choice's values."""
     if axis.dtype == object:
@@ -433,4 +498,4 @@ def _design_values(sweep: Sweep, index: int) -> list[float]:
 
 
 
-__all__ = ["ExploreTab", "METRICS", "cell_size", "curve", "heat_map"]
+__all__ = ["ExploreTab", "METRICS", "bar_with_ticks", "cell_size", "curve", "heat_map", "with_axes"]

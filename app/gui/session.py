@@ -152,6 +152,7 @@ class Session:
     def _build(self, sc: Scenario) -> None:
         g = self.gui
         self.status = g.add_markdown("**Starting…** the first flight is being computed.")
+        self.badge = g.add_html(panels.badge_html("busy", "Computing the first flight…"))  # the verdict, always in sight
         self.notice = g.add_markdown("", visible=False)  # a design opened again, or from a link
         self.verdict = VerdictPanel(g, self.focus)
         self.warnings = self.verdict.text
@@ -645,6 +646,7 @@ class Session:
                 if out.stand_in:  # said above the flight's own status: this is not yet the design's model
                     self.status.content = (f"**Linear model shown meanwhile** — the design flies the nonlinear model. {out.stand_in} "
                                            f"It replaces this flight when ready.\n\n{self.status.content}")  # fmt: skip
+                    self.badge.content = panels.badge_html("busy", "Linear model shown meanwhile: the nonlinear flight is computing")
                 self._show_time()
         t_end = time.perf_counter()
         self.timing = Timing(simulate_ms=1e3 * out.simulate_s, send_ms=1e3 * (t_end - tsend), total_ms=1e3 * (t_end - job.started))
@@ -657,6 +659,7 @@ class Session:
     def _update_panels(self, flight: Flight, analysis: dict[str, Any]) -> None:
         r = flight.result
         self.status.content = panels.status_text(flight)
+        self.badge.content = panels.flight_badge(flight)
         self.verdict.show(flight, self.pinned)
         self._pole_source_text(flight.scenario)  # (of the poles flown: a pattern applied since the load says so)
         self.export_panel.flown(flight)
@@ -745,6 +748,8 @@ class Session:
         (``stale``: not when the design shown is still the one flown, as after a file not loaded)."""
         self.error = text
         self.status.content = panels.error_text(text)
+        self.badge.content = panels.badge_html("refused", "NOT SIMULATED: see the panel" if stale else
+                                               "NOT LOADED: see the panel (the design shown is unchanged)")  # fmt: skip
         if stale:
             self.verdict.hide()
 
