@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "app.cli"]
 FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-background-networking",
          "--disable-component-update", "--disable-sync", "--no-first-run"]  # fmt: skip
-STATUS = ("Starting…", "Computing", "Preparing", "WARNINGS", "OK —", "DIVERGED")
+STATUS = ("Starting…", "Computing", "Preparing", "SAFE", "UNSAFE", "NOT SIMULATED")
 STATUS_JS = " || ".join(f"document.body.innerText.includes({w!r})" for w in STATUS)
 NONLINEAR = "nonlinear Newton–Euler model"  # the status of a nonlinear flight (app.summary.MODEL_WORDS)
 COUNT_JS = """() => { const m = window.__viserMutable; if (!m || !m.nodeRefFromName) return -1;

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -92,6 +93,7 @@ class FlightWarning:
     time: float | None = None  # s: the moment that shows it (the closest approach, the worst tilt, …); None: no one moment
 
 
+BESIDE_SAMPLES = 3_000_000  # coordinates (n_t × n × 3) from which the planned paths are checked in a thread beside the flown ones
 SAFETY_CODES = ("diverged", "separation", "transition", "tilt", "saturation", "ground", "plan_separation", "runs")
 """The warnings that make a flight unsafe to fly (the others are notes: not settled, still air, not modelled)."""
 
@@ -212,7 +214,13 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None, *, window
     ``planned`` (n_samples, n, 3) m the planned positions over the whole flight (None: the
     references recorded, which end where a diverged flight does)."""
     limits = limits or Limits()
-    plan_sep = planned_separation(result.references if planned is None else planned, limits, result.sample_rate)
+    plan = result.references if planned is None else planned
+    plan_out: list[tuple[float, tuple[int, int], float, bool] | None] = []  # beside the flown paths' check: a thread for a big flight
+    beside = threading.Thread(target=lambda: plan_out.append(planned_separation(plan, limits, result.sample_rate)), daemon=True)
+    if plan.size >= BESIDE_SAMPLES:
+        beside.start()
+    else:
+        beside.run()
     t = result.t  # on the sample grid: k / sample_rate
     err = result.tracking_error()  # (n_t, n)
     n_t, n = err.shape
@@ -236,6 +244,9 @@ def flight_metrics(result: FlightResult, limits: Limits | None = None, *, window
     if ellipsoid:  # the check in the ellipsoid's measure; the closest pair above stays the one in metres
         de, ke, ie, je, close = limits.safety_check(result.positions)
     too_close = tuple(int(q) for q in np.flatnonzero(close >= 0))
+    if beside.ident is not None:
+        beside.join()
+    (plan_sep,) = plan_out
     has_pair = n > 1 and math.isfinite(d)
     where = 0.5 * (result.positions[k, i] + result.positions[k, j]) if has_pair else np.zeros(3)
 

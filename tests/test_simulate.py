@@ -198,6 +198,38 @@ def test_reference_start_on_a_hover_point_stays_put_in_both_models():
         assert res.max_tilt.max() < 1e-9
 
 
+def test_min_separation_matches_brute_force_on_a_wall_of_drones_in_columns():
+    """A lattice wall (columns of drones at one x: the sweep's worst case) moving and jittering:
+    the closest pair and each drone's first sample too close are the brute-force ones."""
+    from quadcore.engine import separation
+
+    rng = np.random.default_rng(11)
+    cols, gap, n_t = 8, 1.0, 20
+    base = np.array([[(j % cols) * gap, 0.0, (j // cols) * gap] for j in range(cols * cols)])
+    pos = base[None] + np.linspace(0, 2, n_t)[:, None, None] * np.array([1.0, 0.3, 0.0]) + rng.normal(scale=0.2, size=(n_t, len(base), 3))
+    close = np.empty(len(base), dtype=np.int64)
+    d, k, i, j = separation.min_separation(np.ascontiguousarray(pos), n_t, 0.6, close)
+    dist = np.linalg.norm(pos[:, :, None, :] - pos[:, None, :, :], axis=3)
+    dist[:, np.arange(len(base)), np.arange(len(base))] = np.inf
+    kk, ii, jj = np.unravel_index(np.argmin(dist), dist.shape)
+    assert d == pytest.approx(dist.min(), rel=1e-12) and (k, i, j) == (kk, min(ii, jj), max(ii, jj))
+    near = (dist < 0.6).any(axis=2)
+    assert close.tolist() == np.where(near.any(axis=0), np.argmax(near, axis=0), -1).tolist()
+
+
+def test_a_big_flights_planned_paths_checked_in_a_thread_beside_give_the_same_metrics(monkeypatch):
+    import quadcore.metrics as qm
+
+    sc = Scenario.load(SCENARIOS / "fig14_viviani_v21.json").with_(duration=10.0)
+    alone = run(sc).metrics
+    monkeypatch.setattr(qm, "BESIDE_SAMPLES", 0)  # every flight: the planned paths in a thread of their own
+    beside = run(sc).metrics
+    for f in dataclasses.fields(alone):
+        a, b = getattr(alone, f.name), getattr(beside, f.name)
+        assert np.array_equal(a, b) if isinstance(a, np.ndarray) else a == b, f.name
+    assert alone.planned_min_separation is not None and alone.warnings  # (fig14's plan meets: a warning to compare)
+
+
 def test_min_separation_matches_brute_force():
     from quadcore.engine import separation
 

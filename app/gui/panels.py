@@ -29,19 +29,20 @@ BADGE_COLOURS = {"safe": "#2e7d32", "unsafe": "#c62828", "busy": "#546e7a", "ref
 """The badge's background for each state: green safe, red unsafe, grey computing, orange not flown."""
 
 
-def badge_html(state: str, words: str) -> str:
+def badge_html(state: str, words: str, run: int = 0) -> str:
     """The verdict's badge: fixed at the top of the window over the 3-D view, so that it stays in
-    sight however far the panel is scrolled (``state`` one of BADGE_COLOURS)."""
-    return (f'<div id="fd-verdict-badge" data-state="{state}" style="position:fixed;top:10px;left:50%;transform:translateX(-50%);'
+    sight however far the panel is scrolled (``state`` one of BADGE_COLOURS; ``run`` the number of
+    the flight it judges, for a page to tell one flight's verdict from the next)."""
+    return (f'<div id="fd-verdict-badge" data-state="{state}" data-run="{run}" style="position:fixed;top:10px;left:50%;transform:translateX(-50%);'
             f"z-index:1000;background:{BADGE_COLOURS[state]};color:#fff;padding:4px 12px;border-radius:4px;font:bold 14px sans-serif;"
             f'pointer-events:none;white-space:nowrap">{html.escape(words)}</div>')  # fmt: skip
 
 
-def flight_badge(flight: Flight) -> str:
+def flight_badge(flight: Flight, run: int = 0) -> str:
     """"SAFE — 21 drones, nonlinear" or "UNSAFE (3 problems) — 21 drones, nonlinear"."""
     word = summary.status_word(flight)
     state = "safe" if word.startswith("SAFE") else "unsafe"
-    return badge_html(state, f"{word} — {summary.drones(flight.result.n_drones)}, {flight.result.model.value}")
+    return badge_html(state, f"{word} — {summary.drones(flight.result.n_drones)}, {flight.result.model.value}", run)
 
 
 def warnings_text(flight: Flight) -> str:

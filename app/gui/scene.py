@@ -68,11 +68,18 @@ class Violations:
     @classmethod
     def of(cls, flight: Flight) -> Violations:
         r, lim = flight.result, flight.scenario.limits
-        tilt = np.degrees(tilt_angles(r.attitudes)) > lim.tilt_limit
-        saturated = r.saturated()
-        if saturated is None:
-            saturated = np.zeros(tilt.shape, dtype=bool)
-        ever = tilt.any(axis=0) | saturated.any(axis=0)
+        # only the drones whose own figures show a breach are looked at sample by sample (a big
+        # formation that keeps its limits costs nothing here)
+        tilt = np.zeros(r.positions.shape[:2], dtype=bool)
+        tilted = np.flatnonzero(np.degrees(r.max_tilt) > lim.tilt_limit)  # (the largest tilt over the samples kept)
+        if tilted.size:
+            tilt[:, tilted] = np.degrees(tilt_angles(r.attitudes[:, tilted])) > lim.tilt_limit
+        saturated = np.zeros_like(tilt)
+        clipped = np.flatnonzero((r.saturated_fraction > 0) | (r.max_rotor_speed >= np.sqrt(r.rotor_limit * r.rotor_limit)))
+        at_limit = r.saturated(clipped) if clipped.size else None
+        if at_limit is not None:
+            saturated[:, clipped] = at_limit
+        ever: np.ndarray = np.asarray(tilt.any(axis=0) | saturated.any(axis=0))
         ever[list(flight.metrics.too_close)] = True
         wake = None if r.wake_speeds is None else r.wake_speeds > WAKE_SHOWN
         return cls(tilt=tilt, saturated=saturated, ever=ever, limits=lim, wake=wake)

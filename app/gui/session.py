@@ -659,7 +659,7 @@ class Session:
     def _update_panels(self, flight: Flight, analysis: dict[str, Any]) -> None:
         r = flight.result
         self.status.content = panels.status_text(flight)
-        self.badge.content = panels.flight_badge(flight)
+        self.badge.content = panels.flight_badge(flight, self.runs + 1)  # (runs counts the flight once it is shown)
         self.verdict.show(flight, self.pinned)
         self._pole_source_text(flight.scenario)  # (of the poles flown: a pattern applied since the load says so)
         self.export_panel.flown(flight)

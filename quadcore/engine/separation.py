@@ -34,6 +34,7 @@ def min_separation(pos, n_valid, safety, close):
     """
     n = pos.shape[1]
     best = np.inf
+    best2 = np.inf
     bk, bi, bj = -1, -1, -1
     for i in range(n):
         close[i] = -1
@@ -54,6 +55,7 @@ def min_separation(pos, n_valid, safety, close):
     order = np.empty(n, dtype=np.int64)  # sorted by x at sample 0 by the insertion sort below (np.argsort costs 1.5 s
     for i in range(n):  # to compile, np.arange 0.2 s)
         order[i] = i
+    sx, sy, sz = np.empty(n), np.empty(n), np.empty(n)  # sample k's positions in that order (the sweeps read them in turn)
     for k in range(n_valid):
         for a in range(1, n):  # insertion sort by x at sample k
             v = order[a]
@@ -64,19 +66,23 @@ def min_separation(pos, n_valid, safety, close):
                 b -= 1
             order[b + 1] = v
         for a in range(n):
+            sx[a], sy[a], sz[a] = pos[k, order[a], 0], pos[k, order[a], 1], pos[k, order[a], 2]
+        sa_axis = sx if a0 == 0 else sy if a0 == 1 else sz
+        for a in range(n):
             ia = order[a]
-            xa, ya, za, sa = pos[k, ia, 0], pos[k, ia, 1], pos[k, ia, 2], pos[k, ia, a0]
+            xa, ya, za, sa = sx[a], sy[a], sz[a], sa_axis[a]
             for b in range(a + 1, n):
-                ib = order[b]
-                if pos[k, ib, a0] - sa >= best:
+                if sa_axis[b] - sa >= best:
                     break
-                dx = pos[k, ib, 0] - xa
-                dy = pos[k, ib, 1] - ya
-                dz = pos[k, ib, 2] - za
-                d = math.sqrt(dx * dx + dy * dy + dz * dz)
-                if d < best:
-                    best = d
+                dx = sx[b] - xa
+                dy = sy[b] - ya
+                dz = sz[b] - za
+                d2 = dx * dx + dy * dy + dz * dz
+                if d2 < best2:  # (squared: a square root only where the best improves)
+                    best2 = d2
+                    best = math.sqrt(d2)
                     bk = k
+                    ib = order[b]
                     bi = min(ia, ib)
                     bj = max(ia, ib)
             if close[ia] >= 0:
@@ -84,12 +90,11 @@ def min_separation(pos, n_valid, safety, close):
             for step in (1, -1):
                 b = a + step
                 while 0 <= b < n and close[ia] < 0:
-                    ib = order[b]
-                    if (pos[k, ib, a0] - sa) * step > safety:
+                    if (sa_axis[b] - sa) * step > safety:
                         break
-                    dx = pos[k, ib, 0] - xa
-                    dy = pos[k, ib, 1] - ya
-                    dz = pos[k, ib, 2] - za
+                    dx = sx[b] - xa
+                    dy = sy[b] - ya
+                    dz = sz[b] - za
                     if dx * dx + dy * dy + dz * dz < s2:
                         close[ia] = k
                     b += step
