@@ -27,10 +27,13 @@ def min_separation(pos, n_valid, safety, close):
 
     At each sample the drones are kept sorted along one axis, the one they spread most along at
     sample 0 (x of a V, y or z of a show's wall of drones; insertion sort from the previous order,
-    nearly linear), and swept: forward within the best distance so far for the minimum, and,
-    for drones not yet flagged, both ways within ``safety``. ``close`` (n,) gets the first
-    sample at which each drone came within ``safety`` m of another (−1 if never). A flagged
-    drone costs only the minimum's sweep, so dense formations stay near O(n) per sample.
+    nearly linear), and swept forward within the best distance so far for the minimum and, for
+    a drone not yet flagged, within ``safety`` too; a pair within ``safety`` flags both drones.
+    Only once the best distance is below ``safety`` (some pair has been too close) does an
+    unflagged drone also look back within ``safety``: a safe formation's pairs are each met once.
+    ``close`` (n,) gets the first sample at which each drone came within ``safety`` m of another
+    (−1 if never). A flagged drone costs only the minimum's sweep, so dense formations stay near
+    O(n) per sample.
     """
     n = pos.shape[1]
     best = np.inf
@@ -71,8 +74,11 @@ def min_separation(pos, n_valid, safety, close):
         for a in range(n):
             ia = order[a]
             xa, ya, za, sa = sx[a], sy[a], sz[a], sa_axis[a]
+            # forward: within the best distance so far (the minimum) and, while this drone is not
+            # flagged, within ``safety`` too (a pair met there flags both drones)
             for b in range(a + 1, n):
-                if sa_axis[b] - sa >= best:
+                gap = sa_axis[b] - sa
+                if gap >= best and (gap > safety or close[ia] >= 0):
                     break
                 dx = sx[b] - xa
                 dy = sy[b] - ya
@@ -85,17 +91,24 @@ def min_separation(pos, n_valid, safety, close):
                     ib = order[b]
                     bi = min(ia, ib)
                     bj = max(ia, ib)
-            if close[ia] >= 0:
-                continue
-            for step in (1, -1):
-                b = a + step
-                while 0 <= b < n and close[ia] < 0:
-                    if (sa_axis[b] - sa) * step > safety:
-                        break
-                    dx = sx[b] - xa
-                    dy = sy[b] - ya
-                    dz = sz[b] - za
-                    if dx * dx + dy * dy + dz * dz < s2:
+                if d2 < s2:
+                    ib = order[b]
+                    if close[ia] < 0:
                         close[ia] = k
-                    b += step
+                    if close[ib] < 0:
+                        close[ib] = k
+            # backward: a drone behind this one within ``safety`` met it in its own forward sweep,
+            # unless that one was flagged and the best distance had fallen below ``safety``
+            if close[ia] >= 0 or best >= safety:
+                continue
+            b = a - 1
+            while b >= 0 and close[ia] < 0:
+                if sa - sa_axis[b] > safety:
+                    break
+                dx = sx[b] - xa
+                dy = sy[b] - ya
+                dz = sz[b] - za
+                if dx * dx + dy * dy + dz * dz < s2:
+                    close[ia] = k
+                b -= 1
     return best, bk, bi, bj
