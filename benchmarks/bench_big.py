@@ -121,11 +121,11 @@ def case(chromium: str, n: int, model: str, repeats: int, painted: bool = True, 
                 m = re.search(r"Last update: (\d+) ms", body)
                 server_ms = float(m.group(1)) if m else float("nan")
                 # playback: the time slider's value while playing, read every 100 ms, and frames painted
-                slider = _input(page, "Time (s)")
+                slider = _input(page, "Time (s)").element_handle(timeout=120000)  # (found once: reading it then never waits)
                 seen, t_end = [], time.perf_counter() + 5.0
                 page.evaluate(f"() => {{ window.__fps = null; ({COUNT_FRAMES_JS})(5000).then(v => {{ window.__fps = v; }}); }}")
                 while time.perf_counter() < t_end:
-                    seen.append(slider.input_value())
+                    seen.append(slider.evaluate("e => e.value"))
                     time.sleep(0.1)
                 play_fps = _fps(page)
                 shown_per_s = (len(set(seen)) - 1) / 5.0
@@ -196,10 +196,14 @@ def main() -> None:
     print("-" * 150)
     for n in (int(x) for x in args.cases.split(",")):
         for model in ("linear", "nonlinear"):
-            own = alone(n, model, args.repeats)
-            r = case(chromium, n, model, args.repeats, painted=args.painted)
-            target = TARGETS.get((n, model))
             name = f"{n:,} drones {model}" + (" 20 Hz" if n > 1000 else "")
+            own = alone(n, model, args.repeats)
+            try:
+                r = case(chromium, n, model, args.repeats, painted=args.painted)
+            except Exception as exc:  # noqa: BLE001 - a row that says why, and the next case
+                print(f"{name:<27} | {own:>15.0f} | failed in the page: {type(exc).__name__}: {str(exc)[:120]}", flush=True)
+                continue
+            target = TARGETS.get((n, model))
             print(f"{name:<27} | {own:>15.0f} | {r['server_ms']:>12.0f} | {statistics.median(r['to_page']):>8.2f} (max {max(r['to_page']):>5.2f}) | "
                   f"{'' if target is None else f'{target:.1f}':>8} | {r['shown_per_s']:>17.1f} | {r['play_fps']:>11.1f} | {r['cam_fps']:>10.1f}",
                   flush=True)  # fmt: skip
