@@ -108,14 +108,19 @@ class FlightResult:
         k0 = min(n_t, int(math.ceil(start * self.sample_rate - 1e-9)))
         return k0, min(n_t, int(math.floor(end * self.sample_rate + 1e-9)) + 1)
 
+    @property
+    def rotor_ceiling(self) -> float:
+        """The highest rotor speed recorded (rad/s), as the loops clip: sqrt(min(ω², ω_max²))."""
+        return float(np.sqrt(self.rotor_limit * self.rotor_limit))
+
     def saturated(self, drones: np.ndarray | None = None) -> np.ndarray | None:
         """(n_t, n): a rotor at 0 or ω_max (the speeds are recorded clipped, so a command outside
         [0, ω_max] shows so); None without recorded rotor speeds. ``drones``: those columns only."""
         if self.rotor_speeds is None:
             return None
-        top = np.sqrt(self.rotor_limit * self.rotor_limit)  # as the loops clip: sqrt(min(ω², ω_max²))
+        top = self.rotor_ceiling
         speeds = self.rotor_speeds if drones is None else self.rotor_speeds[:, drones]
-        return ((speeds >= top) | (speeds <= 0.0)).any(axis=2)
+        return np.asarray(((speeds >= top) | (speeds <= 0.0)).any(axis=2))
 
     def tracking_error(self) -> np.ndarray:
         """Per-drone position error norm ‖r − p‖ over time, (n_t, n), m (computed once:

@@ -362,14 +362,22 @@ def _enumerate(sweep: Sweep) -> np.ndarray:
 def design_dict(base: dict[str, Any], paths: Sequence[str], values: Sequence[float]) -> dict[str, Any]:
     """The JSON of one design: ``base`` with each dotted path set (an integer field as an int)."""
     d = copy.deepcopy(base)
-    components = component_fields()
     for path, v in zip(paths, values, strict=True):
-        if path in components:  # a vector's component: the vector first, where the base leaves it at its default
-            vector = path.rsplit(".", 1)[0]
-            if get_path(d, vector) is None:
-                set_path(d, vector, [leaf.default for p, leaf in components.items() if p.rsplit(".", 1)[0] == vector])
+        vector = path.rsplit(".", 1)[0]
+        if vector in _vectors() and get_path(d, vector) is None:  # a vector's component: the vector first, at its default
+            set_path(d, vector, list(_vectors()[vector]))
         set_path(d, path, _plain(path, v))
     return d
+
+
+@functools.cache
+def _vectors() -> dict[str, tuple[Any, ...]]:
+    """Each vector field whose components a sweep may vary, by path: its default."""
+    out: dict[str, tuple[Any, ...]] = {}
+    for path, leaf in component_fields().items():
+        vector = path.rsplit(".", 1)[0]
+        out[vector] = (*out.get(vector, ()), leaf.default)
+    return out
 
 
 def design_scenario(sweep: Sweep, index: int) -> Scenario:

@@ -398,8 +398,8 @@ class ExploreTab:
             self.plot.visible = False
             a_cell, b_cell = self.picked_cell()
             diverged = self.diverged()
-            self.image.image = with_axes(heat_map(values, safe, (a_cell, b_cell), diverged), [_tick(x) for x in axes[0]],
-                                         [_tick(x) for x in axes[1]], *self.sweep.paths)  # fmt: skip
+            self.image.image = with_axes(heat_map(values, safe, (a_cell, b_cell), diverged), [_v(x, ".3g") for x in axes[0]],
+                                         [_v(x, ".3g") for x in axes[1]], *self.sweep.paths)  # fmt: skip
             self.image.visible = self.bar.visible = self.bar_ticks.visible = True
             kept = values[np.isfinite(values) & ~diverged]  # the colour scale: the designs that flew to the end
             lo, hi = (float(kept.min()), float(kept.max())) if kept.size else (math.nan, math.nan)
@@ -453,14 +453,10 @@ class ExploreTab:
         self.load(design_scenario(self.sweep, self.picked_index()).to_dict())
 
 
-def _v(x: Any) -> str:
-    """A grid value in words: numbers as %g, choices and switches as they are."""
-    return f"{x:g}" if isinstance(x, (int, float, np.floating)) and not isinstance(x, bool) else str(x)
-
-
-def _tick(x: Any) -> str:
-    """A grid value on an axis: three significant digits (the legend lists them in full)."""
-    return f"{x:.3g}" if isinstance(x, (int, float, np.floating)) and not isinstance(x, bool) else str(x)
+def _v(x: Any, digits: str = "g") -> str:
+    """A grid value in words: numbers as %g (``digits`` ".3g" on an axis: the legend lists them in full),
+    choices and switches as they are."""
+    return f"{x:{digits}}" if isinstance(x, (int, float, np.floating)) and not isinstance(x, bool) else str(x)
 
 
 def _positions(axis: np.ndarray) -> np.ndarray:

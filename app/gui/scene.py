@@ -75,7 +75,7 @@ class Violations:
         if tilted.size:
             tilt[:, tilted] = np.degrees(tilt_angles(r.attitudes[:, tilted])) > lim.tilt_limit
         saturated = np.zeros_like(tilt)
-        clipped = np.flatnonzero((r.saturated_fraction > 0) | (r.max_rotor_speed >= np.sqrt(r.rotor_limit * r.rotor_limit)))
+        clipped = np.flatnonzero((r.saturated_fraction > 0) | (r.max_rotor_speed >= r.rotor_ceiling))
         at_limit = r.saturated(clipped) if clipped.size else None
         if at_limit is not None:
             saturated[:, clipped] = at_limit
