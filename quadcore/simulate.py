@@ -266,12 +266,19 @@ def _chunks(n: int, unit: int = 1) -> list[tuple[int, int]]:
     return [(c * units // parts * unit, (c + 1) * units // parts * unit) for c in range(parts)]
 
 
-def _in_chunks(fly: Callable[[int, int], None], n: int, unit: int = 1) -> None:
+def _in_chunks(fly: Callable[[int, int], None], n: int, unit: int = 1, here: bool = False) -> None:
     """``fly(j0, j1)`` over chunks of the n drones (whole units of ``unit``) on the pool of threads,
-    one per core: the compiled loops release Python's lock, so the chunks run in parallel."""
+    one per core: the compiled loops release Python's lock, so the chunks run in parallel. ``here``:
+    the last chunk in the calling thread (one hand-over fewer: for a flight stepped one call a step)."""
     pool = _the_pool()
-    for job in [pool.submit(fly, j0, j1) for j0, j1 in _chunks(n, unit)]:
-        job.result()
+    chunks = _chunks(n, unit)
+    jobs = [pool.submit(fly, j0, j1) for j0, j1 in (chunks[:-1] if here else chunks)]
+    try:
+        if here:
+            fly(*chunks[-1])
+    finally:
+        for job in jobs:  # (each writes the flight's outputs: all end before the caller goes on)
+            job.result()
 
 
 def _check_run(duration: float, sample_rate: float) -> int:
@@ -500,6 +507,7 @@ def fly(flight: PreparedFlight, *, runs: int = 1, wind: np.ndarray | None = None
     variant = f.variant
     flags = (variant.flags & ~WIND) | (WIND if wind is not None else 0)  # the wind acts where it is given
     coupled = f.downwash and f.model is Model.NONLINEAR  # the drones step together, each step in the others' wakes
+    stepwise = coupled and n1 > IN_LOOP  # in the loop where a run fits in a block, else one step a call (``nonlinear.fly``)
     field_ = None
     if f.downwash and f.model is Model.LINEAR:  # the wakes at the references and hover thrust, as wind
         field_ = f.linear_wakes
@@ -545,16 +553,21 @@ def fly(flight: PreparedFlight, *, runs: int = 1, wind: np.ndarray | None = None
     else:
         start_err = float(np.max(np.linalg.norm(f.start_reference[:, :3, 0] - f.start_states[:, [0, 2, 4]], axis=1)))
         err_bound = max(1000.0, 10.0 * start_err)
-        keep = nonlinear.Keep(np.zeros((layout.N_STATE, n)), np.zeros((layout.N_STATE, n)), np.ones(n), np.zeros(n))
+        keep = nonlinear.Keep(np.zeros((layout.N_STATE, n)), np.zeros((layout.N_STATE, n)), np.ones(n), np.zeros(n),
+                              np.zeros((2, wake.AT_ROWS, n if stepwise else 1)))  # fmt: skip
         n_macro = (n_samples - 1 + integ.per_step - 1) // integ.per_step
         segs = np.array(variant.segments, dtype=np.int64)
-
-        # downwash couples a run's drones: in the loop where a run fits in a block, else step by step here
-        group = n1 if coupled and n1 <= IN_LOOP else 0
+        orders: dict[int, np.ndarray] = {}  # each chunk's drones by their cell (``wake.receive``): its own, kept from step to step
+        rotor_radius, drag_z = f.params.rotor_radius, float(f.params.drag_rates[2])
 
         def fly_steps(step0: int, step1: int) -> Callable[[int, int], None]:
             def fly_nonlinear(j0: int, j1: int) -> None:
-                nonlinear.fly(j0, j1, step0, step1, flags, segs, group, course, f.constants, s0, keep, dt, integ.per_step,
+                if stepwise and step1 > step0:  # the step's wakes at drones j0 … j1 − 1, from every drone at its start
+                    order = orders.get(j0)
+                    if order is None:
+                        order = orders[j0] = np.tile(np.arange(n1, dtype=np.int64), runs)
+                    wake.receive(keep.at[step0 % 2], n1, j0, j1, rotor_radius, f.air_density, order, course.wake, keep.F, drag_z)
+                nonlinear.fly(j0, j1, step0, step1, flags, segs, n1, stepwise, course, f.constants, s0, keep, dt, integ.per_step,
                               integ.n_sub, n_samples, every, err_bound, out)  # fmt: skip
 
             return fly_nonlinear
@@ -562,14 +575,10 @@ def fly(flight: PreparedFlight, *, runs: int = 1, wind: np.ndarray | None = None
         fly_blocks = fly_steps(0, n_macro)
         work = n * n_samples * 4 // integ.per_step * integ.n_sub
     parallel = _parallel_pays(work, Model(f.model), runs)
-    if coupled and group == 0:  # step by step: the wakes at the drones' states and thrusts, then a step of every drone in them
-        order = np.tile(np.arange(n1, dtype=np.int64), runs)
-        drag_z = float(f.params.drag_rates[2])
-        at = [fly_steps(0, 0)] + [fly_steps(step, step + 1) for step in range(n_macro)]
-        for step, fly_step in enumerate(at):
-            if step > 0:  # (step 1 starts the flight again, now in the start's wakes)
-                wake.wakes(keep.S, keep.T, keep.alive, f.params.rotor_radius, f.air_density, n1, order, course.wake, keep.F, drag_z)
-            _in_chunks(fly_step, n) if parallel else fly_step(0, n)
+    if stepwise:  # step by step, each in the wakes of the drones as they are
+        # (the start, then step 0 again from the start, now in the start's wakes)
+        for fly_step in [fly_steps(0, 0)] + [fly_steps(step, step + 1) for step in range(n_macro)]:
+            _in_chunks(fly_step, n, here=True) if parallel else fly_step(0, n)
     elif parallel:
         _in_chunks(fly_blocks, n, n1 if coupled else 1)
     else:

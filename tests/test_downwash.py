@@ -171,6 +171,35 @@ def test_a_run_too_large_for_a_block_steps_together_outside_the_loop_and_flies_t
     np.testing.assert_allclose(outside.wake_speeds, inside.wake_speeds, atol=1e-9, rtol=0)
 
 
+def test_a_stepwise_flight_split_over_threads_is_bit_for_bit_the_one_thread_flight(monkeypatch):
+    """Each thread sorts every drone of the run for itself and sums the wakes at its own: the
+    threads' halves of a run (here of columns of stacked drones) fly exactly as one thread flies
+    them all."""
+    import threading
+
+    monkeypatch.setattr(SIM, "IN_LOOP", 0)
+    monkeypatch.setattr(SIM, "PARALLEL", True)
+    monkeypatch.setitem(SIM.PARALLEL_MIN_WORK, "nonlinear", 0)
+    f = _hold([(0.25 * (j % 4), 0.1 * (j // 8), 3.0 + 0.6 * (j // 4)) for j in range(12)], duration=6.0)
+    threads: set[str] = set()
+    receive = wake.receive
+
+    def spy(*args):
+        threads.add(threading.current_thread().name)
+        return receive(*args)
+
+    monkeypatch.setattr(wake, "receive", spy)
+    split = simulate(f)
+    assert len(threads) == min(SIM.THREADS, 2)
+    threads.clear()
+    with SIM.flights_in_this_thread():
+        alone = simulate(f)
+    assert len(threads) == 1
+    assert split.wake_speeds.max() > 1.0
+    np.testing.assert_array_equal(split.positions, alone.positions)
+    np.testing.assert_array_equal(split.wake_speeds, alone.wake_speeds)
+
+
 @pytest.mark.parametrize("in_loop", [True, False])
 def test_each_run_of_a_coupled_flight_is_its_flight_alone(monkeypatch, in_loop):
     if not in_loop:

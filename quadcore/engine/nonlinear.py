@@ -101,12 +101,16 @@ class Out(NamedTuple):
 class Keep(NamedTuple):
     """Each drone's state S (N_STATE, n) and its rate F there (the next step's first stage), whether
     it still flies (``alive`` (n,) 1.0 or 0.0), and its rotors' thrust there (``T`` (n,) N, the
-    source of its wake), between calls of :func:`fly`."""
+    source of its wake), between calls of :func:`fly`; a stepwise coupled flight's sources ``at``
+    (2, ``wake.AT_ROWS``, n): each drone's position, thrust and liveness at the start of step s in
+    ``at[s % 2]`` (two, so that a call may read every drone's while another writes its own next
+    ones), else (2, ``wake.AT_ROWS``, 1)."""
 
     S: np.ndarray
     F: np.ndarray
     alive: np.ndarray
     T: np.ndarray
+    at: np.ndarray
 
 
 @nb.njit(**LEAF)
@@ -296,15 +300,16 @@ def lanes_copy(src, qs, dst, qd, rows):
 
 
 @nb.njit(**JIT)
-def fly(j0, j1, step0, step1, flags, segs, group, co, c, s0, keep, dt, per_step, n_sub, n_samples, every, err_bound, out):
+def fly(j0, j1, step0, step1, flags, segs, run, stepwise, co, c, s0, keep, dt, per_step, n_sub, n_samples, every, err_bound, out):
     """Macro steps step0 … step1 − 1 of drones j0 … j1 − 1, block by block (see the module's text),
     integrating the state rows ``segs`` ((start, stop) ranges, ``Variant.segments``). At step 0 the
     drones start from ``s0`` (n, 12); ``keep`` holds their state between calls.
 
-    Downwash (flag ``DOWNWASH``) couples the drones of a run: with ``group`` > 0 each block holds
-    whole runs of ``group`` drones and each step starts in the wakes of its lanes (``wake.lane_wakes``);
-    with ``group`` 0 the caller flies the steps one call each and gives their wakes in ``co.wake``
-    (and corrects ``keep.F`` for them as ``wake.lane_wakes`` does)."""
+    Downwash (flag ``DOWNWASH``) couples the drones of a run (``run`` drones, runs in turn): each
+    block holds whole runs and each step starts in the wakes of its lanes (``wake.lane_wakes``); or,
+    ``stepwise`` (a run too large for a block), the caller flies one step a call, each in the wakes
+    it gives in ``co.wake`` (made from every drone's ``keep.at`` by ``wake.receive``, which corrects
+    ``keep.F`` for them as ``wake.lane_wakes`` does)."""
     # the arrays the loop reads, taken out of their groups once (each use of a group's member counts
     # a reference to it: atomic operations on counts the other threads' flights share); the small
     # constants copied into this call's own memory
@@ -332,16 +337,16 @@ def fly(j0, j1, step0, step1, flags, segs, group, co, c, s0, keep, dt, per_step,
     H = dt * per_step
     h = H / n_sub
     n_macro = (n_samples - 1 + per_step - 1) // per_step
-    unit = max(group, 1)  # blocks of whole runs where the loop couples a run's drones
+    coupled = (flags & DOWNWASH) != 0 and not stepwise
+    unit = run if coupled else 1  # blocks of whole runs where the loop couples a run's drones
     units = (j1 - j0) // unit
     n_blocks = -(-units // (L // unit))
-    coupled = (flags & DOWNWASH) != 0 and group > 0
     for blk in range(n_blocks):  # blocks of at most L drones, as even as may be
         b0 = j0 + blk * units // n_blocks * unit
         w = j0 + (blk + 1) * units // n_blocks * unit - b0
         for q in range(w):
             ids[q] = b0 + q
-            if flags & DOWNWASH and group == 0:
+            if flags & DOWNWASH and stepwise:
                 for c in range(3):
                     WAKE[c * L + q] = co.wake[b0 + q, c]
         load_terms(TT, b0, w, TB)
@@ -362,19 +367,20 @@ def fly(j0, j1, step0, step1, flags, segs, group, co, c, s0, keep, dt, per_step,
                         S[(ROTORS + i) * L + q] = math.sqrt(min(max(W2[i * L + q], 0.0), wmax2))
             rates(w, flags, S, R1, P, CP, G, wk, F)
             if coupled:  # the first step's wakes, from the drones' start
-                lane_wakes(w, group, alive, S, P, wk, WAKE, F)
+                lane_wakes(w, run, alive, S, P, wk, WAKE, F)
             sample(np.int64(0), w, flags, S, R1, alive, ids, P, CP, G, wk, WAKE, out)
         else:
             for q in range(w):
                 alive[q] = keep.alive[b0 + q] != 0.0
-            for i in range(N_STATE):
-                for q in range(w):
-                    S[i * L + q] = keep.S[i, b0 + q]
-                    F[i * L + q] = keep.F[i, b0 + q]
+            for g in range(segs.shape[0]):  # (the other rows stay 0, as they are in a flight)
+                for i in range(segs[g, 0], segs[g, 1]):
+                    for q in range(w):
+                        S[i * L + q] = keep.S[i, b0 + q]
+                        F[i * L + q] = keep.F[i, b0 + q]
         for step in range(step0, step1):
             t0 = step * H
             if coupled and step > 0:  # the step in the wakes of the drones as they are
-                lane_wakes(w, group, alive, S, P, wk, WAKE, F)
+                lane_wakes(w, run, alive, S, P, wk, WAKE, F)
             k_end = (step + 1) * per_step  # the sample at the step's end (none after the last step: nothing flies on)
             m = k_end // every - 1 if flags & ESTIMATOR and step + 1 < n_macro and k_end % every == 0 else -1
             if per_step > 1:  # the Hermite interpolation's start
@@ -431,12 +437,16 @@ def fly(j0, j1, step0, step1, flags, segs, group, co, c, s0, keep, dt, per_step,
                 measure(w, S, noise, m, b0, Kest, idx, RES)
                 rates(w, flags, S, R1, P, CP, G, wk, F)
         kt = P[P_K]
-        for i in range(N_STATE):
-            for q in range(w):
-                keep.S[i, b0 + q] = S[i * L + q]
-                keep.F[i, b0 + q] = F[i * L + q]
+        for g in range(segs.shape[0]):  # the integrated rows (``segs``)
+            for i in range(segs[g, 0], segs[g, 1]):
+                for q in range(w):
+                    keep.S[i, b0 + q] = S[i * L + q]
+                    keep.F[i, b0 + q] = F[i * L + q]
         for q in range(w):
             j = b0 + q
             keep.alive[j] = 1.0 if alive[q] else 0.0
             # the thrust the rotors give at the end (the last right-hand side's ω², ground factor)
             keep.T[j] = kt * (wk[W_W * L + q] + wk[(W_W + 1) * L + q] + wk[(W_W + 2) * L + q] + wk[(W_W + 3) * L + q]) * wk[W_GE * L + q]
+            if flags & DOWNWASH and stepwise:  # the next step's sources
+                at = keep.at[step1 % 2]
+                at[0, j], at[1, j], at[2, j], at[3, j], at[4, j] = keep.S[X, j], keep.S[Y, j], keep.S[Z, j], keep.T[j], keep.alive[j]

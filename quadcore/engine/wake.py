@@ -6,11 +6,14 @@ searches here.
 
 - :func:`lane_wakes`: the drones of one block (at most ``layout.LANES``), all pairs, inside the
   nonlinear loop (``engine.nonlinear.fly``), for flights whose every run fits in a block.
-- :func:`wakes`: a whole flight of any size between two calls of the loop, by a neighbour search:
-  the drones sorted by their cell of a grid of cubes as wide as a wake reaches (insertion sort
-  from the last step's order: nearly linear, as they move little; a hash table finds a column's
-  run of cells), each source looking at the nine columns of cells around it, from its own cell
-  down to the deepest its wake reaches.
+- :func:`receive`: the wakes at some of a flight's drones (a thread's chunk) from all of them,
+  any size, before each step of a flight stepped one call a step, by a neighbour search: the
+  drones sorted by their cell of a grid of cubes as wide as a wake reaches (insertion sort from
+  the last step's order: nearly linear, as they move little; a hash table finds a column's run of
+  cells), each receiver looking at the nine columns of cells around its own, from its own cell up
+  to the highest whose wakes reach it. Each thread sorts all the drones for itself (~20 µs for
+  1,000) and sums the wakes at its own: the threads never wait for each other inside a step.
+  :func:`wakes` is it for every drone of a flight (tests, benchmarks).
 - :func:`wake_field`: the linear model's wakes, at the references on every sample.
 """
 
@@ -29,6 +32,7 @@ L = LANES
 LN2 = math.log(2.0)
 STOPPED = -(1 << 62)  # the key of a stopped drone: before every cell
 EMPTY = -(1 << 62)  # an empty slot of the columns' table
+AT_ROWS = 5  # the sources' rows of :func:`receive`: x, y, z, thrust, alive
 
 
 @nb.njit(**INLINE)
@@ -94,13 +98,27 @@ def wakes(S, T, alive, rotor_radius, air_density, group, order, out, F, drag_z):
     by cell (indices within the group), kept from call to call. The rates ``F`` (≥ 6, n) at ``S``
     are corrected for the change of ``out`` as :func:`lane_wakes` does (``drag_z`` = D_z/m, 1/s)."""
     n = S.shape[1]
+    at = np.empty((AT_ROWS, n))
     for j in range(n):
+        at[0, j], at[1, j], at[2, j], at[3, j], at[4, j] = S[X, j], S[Y, j], S[Z, j], T[j], alive[j]
+    receive(at, group, np.int64(0), n, rotor_radius, air_density, order, out, F, drag_z)  # (not the literal 0: a second compile)
+
+
+@nb.njit(**LEAF)
+def receive(at, group, j0, j1, rotor_radius, air_density, order, out, F, drag_z):
+    """``out[j]`` for the receivers j0 … j1 − 1: the air of the wakes each stands in, from the
+    sources ``at`` (``AT_ROWS``, n: x, y, z (m), thrust (N), alive (1.0 or 0.0)) of its own run of
+    ``group`` drones; ``order`` (n,) each run's drones by cell, kept from call to call by its one
+    caller. ``F`` (≥ 6, n) is corrected for the change of ``out`` (``drag_z`` = D_z/m, 1/s). Only
+    rows j0 … j1 − 1 of ``out``, ``F`` and the runs' ``order`` are written: threads flying other
+    drones of the same runs (with their own ``order``) may call it at once."""
+    for j in range(j0, j1):
         F[VZ, j] -= drag_z * out[j, 2]
-    out[:, :] = 0.0
-    for g0 in range(0, n, group):
-        _wakes(S[:, g0 : g0 + group], T[g0 : g0 + group], alive[g0 : g0 + group], rotor_radius, air_density,
-               order[g0 : g0 + group], out[g0 : g0 + group])  # fmt: skip
-    for j in range(n):
+        out[j, 0] = out[j, 1] = 0.0  # (the wakes are taken vertical)
+    for g0 in range(j0 // group * group, j1, group):  # the runs the receivers are in
+        g1 = g0 + group
+        _receive(at[:, g0:g1], max(j0, g0) - g0, min(j1, g1) - g0, rotor_radius, air_density, order[g0:g1], out[g0:g1])
+    for j in range(j0, j1):
         F[VZ, j] += drag_z * out[j, 2]
 
 
@@ -114,25 +132,29 @@ def _slot(table, col):
     return h
 
 
-@nb.njit(**JIT)
-def _wakes(S, T, alive, rotor_radius, air_density, order, out):
-    n = S.shape[1]
+@nb.njit(**INLINE)
+def _receive(at, q0, q1, rotor_radius, air_density, order, out):
+    """The wakes of one run at its receivers q0 … q1 − 1 (see :func:`receive`): the run's drones
+    sorted by their cell of a grid of cubes as wide as a wake reaches, and each receiver summing
+    the squares of the wakes of the drones in the nine columns around it, from its own cell up to
+    the highest cell whose wake reaches it."""
+    n = at.shape[1]
     bd, deepest, reach, exit_speed = geometry(rotor_radius, air_density)
     lo = np.full(3, np.inf)
     for j in range(n):
-        if alive[j] != 0.0:
+        if at[4, j] != 0.0:
             for c in range(3):
-                lo[c] = min(lo[c], S[X + 2 * c, j])
+                lo[c] = min(lo[c], at[c, j])
     cell = np.zeros((n, 3), dtype=np.int64)
     sy, sz = 2, 1
     for j in range(n):  # each drone's cell of a grid of cubes as wide as a wake reaches
-        if alive[j] != 0.0:
+        if at[4, j] != 0.0:
             for c in range(3):
-                cell[j, c] = int((S[X + 2 * c, j] - lo[c]) / reach)
+                cell[j, c] = int((at[c, j] - lo[c]) / reach)
             sy, sz = max(sy, cell[j, 1] + 2), max(sz, cell[j, 2] + 1)
     key = np.empty(n, dtype=np.int64)  # by column (x, then y), then height
     for j in range(n):
-        key[j] = (cell[j, 0] * sy + cell[j, 1]) * sz + cell[j, 2] if alive[j] != 0.0 else STOPPED  # a stopped drone neither gives nor meets a wake
+        key[j] = (cell[j, 0] * sy + cell[j, 1]) * sz + cell[j, 2] if at[4, j] != 0.0 else STOPPED  # a stopped drone neither gives nor meets a wake
     for a in range(1, n):  # insertion sort by key
         v = order[a]
         b = a - 1
@@ -140,43 +162,46 @@ def _wakes(S, T, alive, rotor_radius, air_density, order, out):
             order[b + 1] = order[b]
             b -= 1
         order[b + 1] = v
-    # the drones in sorted order (the scans read them in turn), and where each column's run starts and ends
-    cz, sx, sy_, sz_ = np.empty(n, dtype=np.int64), np.empty(n), np.empty(n), np.empty(n)
+    # the sources in sorted order (the scans read them in turn), and where each column's run starts and ends
+    cz, sx, sy_, sz_, su = np.empty(n, dtype=np.int64), np.empty(n), np.empty(n), np.empty(n), np.empty(n)
     size = 16
     while size < 2 * n:
         size *= 2
     table, start, end = np.full(size, EMPTY), np.zeros(size, dtype=np.int64), np.zeros(size, dtype=np.int64)
     for a in range(n):
         j = order[a]
-        cz[a], sx[a], sy_[a], sz_[a] = cell[j, 2], S[X, j], S[Y, j], S[Z, j]
+        cz[a], sx[a], sy_[a], sz_[a] = cell[j, 2], at[0, j], at[1, j], at[2, j]
+        su[a] = exit_speed * math.sqrt(at[3, j]) if at[3, j] > 0.0 else 0.0  # the jet's exit speed (none without thrust)
         if key[j] != STOPPED:
             h = _slot(table, key[j] // sz)
             if table[h] == EMPTY:
                 table[h], start[h] = key[j] // sz, a
             end[h] = a + 1
-    acc = np.zeros(n)  # the sum of squares, in sorted order
-    for i in range(n):  # the source
-        if alive[i] == 0.0 or T[i] <= 0.0:
+    for j in range(q0, q1):
+        out[j, 2] = -0.0  # (a stopped receiver: in no wake)
+    ranges = np.zeros((9, 2), dtype=np.int64)  # the nine columns around the receivers' column: where their drones start and end
+    last = EMPTY
+    for r in range(n):  # the receivers, in sorted order: a column's receivers share its neighbours
+        j = order[r]
+        if j < q0 or j >= q1 or key[j] == STOPPED:
             continue
-        uj = exit_speed * math.sqrt(T[i])
-        xi, yi, zi = S[X, i], S[Y, i], S[Z, i]
-        z_lo, z_hi = int((zi - deepest - lo[2]) / reach), cell[i, 2]  # the cells its wake reaches, from the lowest to its own
-        for cx in range(cell[i, 0] - 1, cell[i, 0] + 2):  # the nine columns around it
-            for cy in range(cell[i, 1] - 1, cell[i, 1] + 2):
-                h = _slot(table, cx * sy + cy)
-                if table[h] == EMPTY:
-                    continue
-                for a in range(start[h], end[h]):
-                    if cz[a] > z_hi:
-                        break
-                    if cz[a] >= z_lo:
-                        dx, dy = sx[a] - xi, sy_[a] - yi
-                        u = jet(uj, bd, zi - sz_[a], dx * dx + dy * dy)  # 0 for the source itself (depth 0)
-                        acc[a] += u * u
-    for a in range(n):
-        out[order[a], 2] = acc[a]
-    for j in range(n):  # the wakes' sum of squares (``downwash``)
-        out[j, 2] = -math.sqrt(out[j, 2])
+        if key[j] // sz != last:
+            last = key[j] // sz
+            for c in range(9):
+                h = _slot(table, (cell[j, 0] - 1 + c // 3) * sy + cell[j, 1] - 1 + c % 3)
+                ranges[c, 0], ranges[c, 1] = (start[h], end[h]) if table[h] != EMPTY else (0, 0)
+        xj, yj, zj = at[0, j], at[1, j], at[2, j]
+        z_lo, z_hi = cell[j, 2], int((zj + deepest - lo[2]) / reach)  # the cells whose wakes may reach it
+        acc = 0.0
+        for c in range(9):
+            for a in range(ranges[c, 0], ranges[c, 1]):
+                if cz[a] > z_hi:
+                    break
+                if cz[a] >= z_lo:
+                    dx, dy = xj - sx[a], yj - sy_[a]
+                    u = jet(su[a], bd, sz_[a] - zj, dx * dx + dy * dy)  # 0 for the receiver itself (depth 0)
+                    acc += u * u
+        out[j, 2] = -math.sqrt(acc)  # the wakes' sum of squares (``downwash``)
 
 
 @nb.njit(**JIT)
@@ -185,14 +210,13 @@ def wake_field(pos, thrust, rotor_radius, air_density, group, out):
     (n_t, n, 3), every drone giving the thrust ``thrust`` N (the linear model's: its references at
     the hover thrust)."""
     n = pos.shape[1]
-    S, F = np.zeros((VZ + 1, n)), np.zeros((VZ + 1, n))
-    T = np.full(n, thrust)
-    alive = np.ones(n)
+    at, F = np.empty((AT_ROWS, n)), np.zeros((VZ + 1, n))
+    at[3, :], at[4, :] = thrust, 1.0
     order = np.empty(n, dtype=np.int64)
     for g0 in range(0, n, group):
         for i in range(g0, min(g0 + group, n)):
             order[i] = i - g0
     for k in range(pos.shape[0]):
         for j in range(n):
-            S[X, j], S[Y, j], S[Z, j] = pos[k, j, 0], pos[k, j, 1], pos[k, j, 2]
-        wakes(S, T, alive, rotor_radius, air_density, group, order, out[k], F, 0.0)
+            at[0, j], at[1, j], at[2, j] = pos[k, j, 0], pos[k, j, 1], pos[k, j, 2]
+        receive(at, group, np.int64(0), n, rotor_radius, air_density, order, out[k], F, 0.0)
