@@ -3,9 +3,10 @@ the neighbour search against the all-pairs sum a user would otherwise write (num
 
 Rows (medians of interleaved runs in one process, the flight alone: ``simulate``):
 - 21 drones, the thesis's "different heights" V (Fig. 17: Δχ 0.3 m, Δh 0.3 m), nonlinear, 30 s;
-- 1,000 drones, the same V shape (spacing 0.6 m, lag 0.05 s, height step 0.3 m) on a line track;
-- 1,000 drones in a show's wall: 32 columns × 32 rows 1.5 m apart, stacked (every drone under
-  up to ten others' wakes);
+- 1,000 drones, the same V shape (spacing 0.6 m, lag 0.05 s, height step 0.3 m) on a line track
+  (no drone in another's wake: what the coupling itself costs);
+- 1,000 drones in a show's wall: 32 columns × 32 rows 1.5 m apart, stacked (each drone in 23
+  others' wakes on average, up to 30, within their cut-off);
 - the wakes of one step of the 1,000-drone wall: the engine's neighbour search (``engine.wake``)
   against ``quadcore.downwash.wakes_at`` (numpy over all pairs).
 Ratios are on / off (for the search: numpy / engine). Drag 0.25 kg/s per axis throughout.
