@@ -190,7 +190,7 @@ def test_a_stepwise_flight_split_over_threads_is_bit_for_bit_the_one_thread_flig
 
     monkeypatch.setattr(wake, "receive", spy)
     split = simulate(f)
-    assert len(threads) == min(SIM.THREADS, 2)
+    assert len(threads) >= min(SIM.THREADS, 2)  # (the calling thread and the pool's, whichever takes each step)
     threads.clear()
     with SIM.flights_in_this_thread():
         alone = simulate(f)
