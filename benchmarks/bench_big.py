@@ -39,10 +39,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+from _browser import FLAGS  # (benchmarks/, the script's folder, is on the path)
 
 ROOT = Path(__file__).resolve().parents[1]
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-background-networking",
-         "--disable-component-update", "--disable-sync", "--no-first-run"]  # fmt: skip
 RUN_JS = "() => { const b = document.getElementById('fd-verdict-badge'); return b ? Number(b.dataset.run) : -1; }"
 STATE_JS = "() => { const b = document.getElementById('fd-verdict-badge'); return b ? b.dataset.state : ''; }"
 FRAMES_JS = "() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(() => r(performance.now()))))"

@@ -23,10 +23,10 @@ import threading
 import time
 from pathlib import Path
 
+from _browser import FLAGS  # (benchmarks/, the script's folder, is on the path)
+
 ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "app.cli"]
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-background-networking",
-         "--disable-component-update", "--disable-sync", "--no-first-run"]  # fmt: skip
 STATUS = ("Starting…", "Computing", "Preparing", "SAFE", "UNSAFE", "NOT SIMULATED")
 STATUS_JS = " || ".join(f"document.body.innerText.includes({w!r})" for w in STATUS)
 NONLINEAR = "nonlinear Newton–Euler model"  # the status of a nonlinear flight (app.summary.MODEL_WORDS)

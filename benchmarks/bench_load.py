@@ -28,9 +28,9 @@ import urllib.request
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+from _browser import FLAGS  # (benchmarks/, the script's folder, is on the path)
+
 ROOT = Path(__file__).resolve().parents[1]
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader", "--disable-background-networking",
-         "--disable-component-update", "--disable-sync", "--no-first-run"]  # fmt: skip
 SIMULATE = json.loads((ROOT / "tests" / "data" / "v21_below_no_takeoff.json").read_text())  # 21 drones, 30 s, nonlinear: the old default
 SWEEP = {"base": "fig14_viviani_v21", "vary": [{"path": "formation.spacing", "min": 0.3, "max": 1.5, "count": 40},
                                                {"path": "controller.pole_scale", "min": 0.5, "max": 2.0, "count": 20}]}  # fmt: skip
