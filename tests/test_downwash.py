@@ -16,6 +16,7 @@ from quadcore import Scenario, downwash, run
 from quadcore.controller import ControllerConfig
 from quadcore.engine import wake
 from quadcore.errors import InputError
+from quadcore.flight import prepare
 from quadcore.layout import LANES, N_STATE, N_WORK, P_K, W_GE, W_W, X, Y, Z, pack_params
 from quadcore.metrics import Limits, flight_metrics
 from quadcore.params import QuadParams
@@ -169,6 +170,27 @@ def test_a_run_too_large_for_a_block_steps_together_outside_the_loop_and_flies_t
     assert inside.wake_speeds.max() > 1.0
     np.testing.assert_allclose(outside.positions, inside.positions, atol=1e-9, rtol=0)
     np.testing.assert_allclose(outside.wake_speeds, inside.wake_speeds, atol=1e-9, rtol=0)
+
+
+def test_a_stepwise_flight_with_rotor_lag_and_an_estimator_keeps_every_state_row_between_its_steps(monkeypatch):
+    """Between the calls of a stepped flight only the integrated state rows are kept (here two
+    ranges: the body and the rotors with the estimate, ``Variant.segments``): it flies exactly as
+    the loop flies the same run in one call."""
+    offsets = [[0.3 * (j % 3), 0.0, 0.6 * (j // 3)] for j in range(9)]
+    sc = Scenario.from_dict({"n_drones": 9, "model": "nonlinear", "formation": {"shape": "custom", "offsets": offsets},
+                             "track": {"kind": "circle", "radius": 3, "angular_speed": 0.3, "height": 3}, "start": {"kind": "reference"},
+                             "params": {"drag": list(DRAG), "rotor_time_constant": 0.03}, "environment": {"downwash": True},
+                             "sensing": {"estimator": {"kind": "kalman"}, "outputs": "position", "rate": 50,
+                                         "noise": {"position": 0.02, "angles": 0.01}},
+                             "duration": 6, "sample_rate": 100})  # fmt: skip
+    f = prepare(sc)
+    assert len(f.variant.segments) == 2
+    inside = simulate(f)
+    monkeypatch.setattr(SIM, "IN_LOOP", 0)
+    outside = simulate(f)
+    assert inside.wake_speeds.max() > 1.0
+    np.testing.assert_array_equal(outside.positions, inside.positions)
+    np.testing.assert_array_equal(outside.wake_speeds, inside.wake_speeds)
 
 
 def test_a_stepwise_flight_split_over_threads_is_bit_for_bit_the_one_thread_flight(monkeypatch):
