@@ -7,7 +7,7 @@ first start the linear model's, shown while the nonlinear loop compiles) and to 
 Each is run on an empty cache (``NUMBA_CACHE_DIR`` a fresh folder, as after ``pip install``) and
 again on the cache that run left. Needs Debian's ``chromium`` for the designer rows.
 
-    python benchmarks/bench_first_start.py [--repeats 1] [--no-browser]
+    python benchmarks/bench_first_start.py [--no-browser]
 """
 
 from __future__ import annotations
