@@ -553,7 +553,7 @@ def fly(flight: PreparedFlight, *, runs: int = 1, wind: np.ndarray | None = None
     else:
         start_err = float(np.max(np.linalg.norm(f.start_reference[:, :3, 0] - f.start_states[:, [0, 2, 4]], axis=1)))
         err_bound = max(1000.0, 10.0 * start_err)
-        keep = nonlinear.Keep(np.zeros((layout.N_STATE, n)), np.zeros((layout.N_STATE, n)), np.ones(n), np.zeros(n),
+        keep = nonlinear.Keep(np.zeros((layout.N_STATE, n)), np.zeros((layout.N_STATE, n)), np.ones(n),
                               np.zeros((2, wake.AT_ROWS, n if stepwise else 1)))  # fmt: skip
         n_macro = (n_samples - 1 + integ.per_step - 1) // integ.per_step
         segs = np.array(variant.segments, dtype=np.int64)

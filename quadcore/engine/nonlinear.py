@@ -99,17 +99,16 @@ class Out(NamedTuple):
 
 
 class Keep(NamedTuple):
-    """Each drone's state S (N_STATE, n) and its rate F there (the next step's first stage), whether
-    it still flies (``alive`` (n,) 1.0 or 0.0), and its rotors' thrust there (``T`` (n,) N, the
-    source of its wake), between calls of :func:`fly`; a stepwise coupled flight's sources ``at``
-    (2, ``wake.AT_ROWS``, n): each drone's position, thrust and liveness at the start of step s in
-    ``at[s % 2]`` (two, so that a call may read every drone's while another writes its own next
-    ones), else (2, ``wake.AT_ROWS``, 1)."""
+    """Each drone's state S (N_STATE, n) and its rate F there (the next step's first stage) and
+    whether it still flies (``alive`` (n,) 1.0 or 0.0), between calls of :func:`fly`; a stepwise
+    coupled flight's sources ``at`` (2, ``wake.AT_ROWS``, n): each drone's position, its rotors'
+    thrust (N, the source of its wake) and liveness at the start of step s in ``at[s % 2]`` (two,
+    so that a call may read every drone's while another writes its own next ones), else
+    (2, ``wake.AT_ROWS``, 1)."""
 
     S: np.ndarray
     F: np.ndarray
     alive: np.ndarray
-    T: np.ndarray
     at: np.ndarray
 
 
@@ -436,17 +435,18 @@ def fly(j0, j1, step0, step1, flags, segs, run, stepwise, co, c, s0, keep, dt, p
             if m >= 0:  # recorded with the estimate before it, then x̂ corrected
                 measure(w, S, noise, m, b0, Kest, idx, RES)
                 rates(w, flags, S, R1, P, CP, G, wk, F)
-        kt = P[P_K]
         for g in range(segs.shape[0]):  # the integrated rows (``segs``)
             for i in range(segs[g, 0], segs[g, 1]):
                 for q in range(w):
                     keep.S[i, b0 + q] = S[i * L + q]
                     keep.F[i, b0 + q] = F[i * L + q]
         for q in range(w):
-            j = b0 + q
-            keep.alive[j] = 1.0 if alive[q] else 0.0
-            # the thrust the rotors give at the end (the last right-hand side's ω², ground factor)
-            keep.T[j] = kt * (wk[W_W * L + q] + wk[(W_W + 1) * L + q] + wk[(W_W + 2) * L + q] + wk[(W_W + 3) * L + q]) * wk[W_GE * L + q]
-            if flags & DOWNWASH and stepwise:  # the next step's sources
-                at = keep.at[step1 % 2]
-                at[0, j], at[1, j], at[2, j], at[3, j], at[4, j] = keep.S[X, j], keep.S[Y, j], keep.S[Z, j], keep.T[j], keep.alive[j]
+            keep.alive[b0 + q] = 1.0 if alive[q] else 0.0
+        if flags & DOWNWASH and stepwise:  # the next step's sources
+            at, kt = keep.at[step1 % 2], P[P_K]
+            for q in range(w):
+                j = b0 + q
+                at[0, j], at[1, j], at[2, j] = S[X * L + q], S[Y * L + q], S[Z * L + q]
+                # the thrust the rotors give at the end (the last right-hand side's ω², ground factor)
+                at[3, j] = kt * (wk[W_W * L + q] + wk[(W_W + 1) * L + q] + wk[(W_W + 2) * L + q] + wk[(W_W + 3) * L + q]) * wk[W_GE * L + q]
+                at[4, j] = keep.alive[j]
