@@ -49,7 +49,6 @@ from ..layout import (
     THETA,
     W_GE,
     W_SAT,
-    W_W,
     W_W2,
     X,
     Y,
@@ -60,7 +59,7 @@ from .lanes import INLINE, JIT, LEAF
 from .law import control
 from .physics import rates
 from .reference import load_terms, references
-from .wake import lane_wakes
+from .wake import lane_wakes, thrust
 
 L = LANES
 REFINE = 8  # RK4 pieces a step is split into where a rotor saturates inside it
@@ -447,6 +446,5 @@ def fly(j0, j1, step0, step1, flags, segs, run, stepwise, co, c, s0, keep, dt, p
             for q in range(w):
                 j = b0 + q
                 at[0, j], at[1, j], at[2, j] = S[X * L + q], S[Y * L + q], S[Z * L + q]
-                # the thrust the rotors give at the end (the last right-hand side's ω², ground factor)
-                at[3, j] = kt * (wk[W_W * L + q] + wk[(W_W + 1) * L + q] + wk[(W_W + 2) * L + q] + wk[(W_W + 3) * L + q]) * wk[W_GE * L + q]
+                at[3, j] = thrust(kt, wk, q)  # (at the end: the last right-hand side's ω²)
                 at[4, j] = keep.alive[j]

@@ -58,6 +58,14 @@ def jet(uj, bd, depth, r2):
     return uj * bd / x * math.exp(-LN2 * r2 / (half * half))
 
 
+@nb.njit(**INLINE)
+def thrust(kt, WK, q):
+    """The thrust (N) lane q's rotors give, the source of its wake: k_T Σω² (``WK`` rows ``W_W``,
+    as the last right-hand side left them) times the ground's factor (row ``W_GE``)."""
+    W, GE = W_W * L, W_GE * L
+    return kt * (WK[W + q] + WK[W + L + q] + WK[W + 2 * L + q] + WK[W + 3 * L + q]) * WK[GE + q]
+
+
 @nb.njit(**LEAF)
 def lane_wakes(w, group, alive, S, P, WK, WAKE, F):
     """``WAKE`` (3 rows): the wakes each of lanes 0 … w − 1 stands in, from the lanes' state ``S``
@@ -68,13 +76,12 @@ def lane_wakes(w, group, alive, S, P, WK, WAKE, F):
     drag alone, so its vertical acceleration changes by (D_z/m) Δw_z (``physics.drag``)."""
     bd, _deepest, _reach, exit_speed = geometry(P[P_RADIUS], P[P_RHO])
     kt = P[P_K]
-    W, GE = W_W * L, W_GE * L
     for q in range(w):
         F[VZ * L + q] -= P[P_DRAG + 2] * WAKE[2 * L + q]
         WAKE[2 * L + q] = 0.0
     for r0 in range(0, w, group):  # the block's runs (whole runs of group drones: ``nonlinear.fly``)
         for i in range(r0, r0 + group):  # the source
-            T = kt * (WK[W + i] + WK[W + L + i] + WK[W + 2 * L + i] + WK[W + 3 * L + i]) * WK[GE + i]
+            T = thrust(kt, WK, i)
             if not alive[i] or T <= 0.0:
                 continue
             uj = exit_speed * math.sqrt(T)
