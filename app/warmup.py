@@ -1,12 +1,13 @@
 """Compile the flight engine when ``serve`` starts, not when the first browser tab asks for a flight.
 
-numba compiles each of the engine's loops (``quadcore.compile.ITEMS``: one per model, and the
-flight's measures) on its first use on a machine, then loads it from its cache in well under a
-second. :func:`start` has a child process (``python -m app.warmup``) compile them into numba's
-cache, the server loading each from the cache as the child reports it: on two cores or more two
-children, one compiling the nonlinear loop (the longest), the other the measures and then the
-linear loop, so that the measures and the linear model are ready long before the nonlinear loop
-(the designer shows the linear flight meanwhile). numba compiles with Python's lock held, so
+numba compiles each of the engine's loops (``quadcore.compile.ITEMS``: one per model, the
+flight's measures and downwash's wakes) on its first use on a machine, then loads it from its
+cache in well under a second. :func:`start` has a child process (``python -m app.warmup``)
+compile them into numba's cache, the server loading each from the cache as the child reports it:
+on two cores or more two children (:func:`shares`), one compiling the measures (every picture
+needs them), the other the nonlinear loop (itself in two processes), then the linear loop and
+the wakes. Should the linear loop be ready first, the designer shows the linear flight meanwhile.
+numba compiles with Python's lock held, so
 compiling in the server's own process would stall its requests; in a child it takes a core of
 its own. :func:`describe` says, while that runs, what is being prepared and about how long it
 takes, so that no wait is silent; :func:`all_ready` says when everything is. Should the child
@@ -27,7 +28,7 @@ from quadcore import Model
 from quadcore.compile import ITEMS, compile_all
 
 # seconds to compile on the 2-core development machine, empty cache (measured: benchmarks/bench_first_start.py)
-EXPECTED_S = {"nonlinear loop": 15.0, "linear loop": 4.0, "flight measures": 3.0}
+EXPECTED_S = {"nonlinear loop": 12.0, "linear loop": 5.0, "flight measures": 3.0, "wakes": 4.0}
 LOOP_OF = {Model.NONLINEAR: "nonlinear loop", Model.LINEAR: "linear loop"}
 
 _lock = threading.Lock()
@@ -70,10 +71,14 @@ def child() -> None:
 
 
 def shares() -> list[tuple[str, ...]]:
-    """What each child compiles, in order: the nonlinear loop alone and the rest beside it where
-    there are two cores, else everything in one."""
+    """What each child compiles, in order: where there are two cores, the measures (every picture
+    needs them: 2-3 s) in one and everything else in the other, the nonlinear loop first (it
+    compiles in two processes itself, ``quadcore.engine.leaves``: a third compiling process all
+    along made it twice as slow); else everything in one."""
     names = tuple(name for name, _go in ITEMS)
-    return [names[:1], names[1:]] if (os.cpu_count() or 1) >= 2 else [names]
+    if (os.cpu_count() or 1) < 2:
+        return [names]
+    return [tuple(name for name in names if name != "flight measures"), ("flight measures",)]
 
 
 class _Child:

@@ -1,9 +1,10 @@
 """Compile every loop the product can fly, once per machine (into numba's cache, or
 ``NUMBA_CACHE_DIR``): what ``formation-designer compile`` runs and ``serve``'s warm-up compiles.
 
-One compiled loop per model (``variant.LOOPS``: every option is a run-time switch inside it)
-and the flight's measures (with the wakes of large coupled runs); each is compiled by flying or measuring a tiny flight through the
-same code a user's flight takes, so that nothing a user flies compiles again.
+One compiled loop per model (``variant.LOOPS``: every option is a run-time switch inside it),
+the flight's measures, and downwash's wakes between the steps of large coupled runs; each is
+compiled by flying or measuring a tiny flight through the same code a user's flight takes, so
+that nothing a user flies compiles again.
 """
 
 from __future__ import annotations
@@ -28,21 +29,28 @@ def _fly(model: str) -> Callable[[], None]:
 
 
 def _measures() -> None:
-    from .engine import separation, wake
-    from .layout import N_STATE
+    from .engine import separation
 
     pos = np.zeros((2, 2, 3))
     separation.min_separation(pos, 2, 0.5, np.empty(2, dtype=np.int64))
     separation.error_norms(pos, pos, np.empty((2, 2)))
-    # the wakes between the steps of a run too large for the loop, and the linear model's
+
+
+def _wakes() -> None:
+    """The wakes between the steps of a run too large for the loop, and the linear model's."""
+    from .engine import wake
+    from .layout import N_STATE
+
+    pos = np.zeros((2, 2, 3))
     wake.wakes(np.zeros((N_STATE, 2)), np.ones(2), np.ones(2), 0.1, 1.225, 2, np.arange(2), np.zeros((2, 3)), np.zeros((N_STATE, 2)), 0.0)
     wake.wake_field(pos, 1.0, 0.1, 1.225, 2, np.zeros((2, 2, 3)))
 
 
 ITEMS: tuple[tuple[str, Callable[[], None]], ...] = (
     ("nonlinear loop", _fly("nonlinear")),  # the designer's first picture: the nonlinear loop and the measures
-    ("flight measures", _measures),
+    ("flight measures", _measures),  # every flight's
     *((f"{model} loop", _fly(model)) for model in LOOPS if model != "nonlinear"),
+    ("wakes", _wakes),  # downwash's: a run too large for a block, the linear model's
 )
 """What is compiled, in order: (name, what compiles it)."""
 

@@ -28,7 +28,7 @@ from . import layout
 from .controller import FEEDFORWARDS, ControllerDesign
 from .engine import linear, nonlinear, separation, wake
 from .engine.physics import Constants
-from .engine.reference import active, lane_terms
+from .engine.reference import REFERENCES, active, lane_terms
 from .errors import InputError
 from .params import QuadParams
 from .plan import planned_positions, planned_references
@@ -545,7 +545,7 @@ def fly(flight: PreparedFlight, *, runs: int = 1, wind: np.ndarray | None = None
         steps = f.linear_steps
 
         def fly_linear(j0: int, j1: int) -> None:
-            linear.fly(j0, j1, flags, course, f.constants, steps, e0, dt, n_samples, every, out)
+            linear.fly(j0, j1, flags, course, f.constants, steps, e0, dt, n_samples, every, out, REFERENCES)
 
         fly_blocks: Callable[[int, int], None] = fly_linear
 
@@ -559,6 +559,7 @@ def fly(flight: PreparedFlight, *, runs: int = 1, wind: np.ndarray | None = None
         segs = np.array(variant.segments, dtype=np.int64)
         orders: dict[int, np.ndarray] = {}  # each chunk's drones by their cell (``wake.receive``): its own, kept from step to step
         rotor_radius, drag_z = f.params.rotor_radius, float(f.params.drag_rates[2])
+        lv = nonlinear.leaves()
 
         def fly_steps(step0: int, step1: int) -> Callable[[int, int], None]:
             def fly_nonlinear(j0: int, j1: int) -> None:
@@ -568,7 +569,7 @@ def fly(flight: PreparedFlight, *, runs: int = 1, wind: np.ndarray | None = None
                         order = orders[j0] = np.tile(np.arange(n1, dtype=np.int64), runs)
                     wake.receive(keep.at[step0 % 2], n1, j0, j1, rotor_radius, f.air_density, order, course.wake, keep.F, drag_z)
                 nonlinear.fly(j0, j1, step0, step1, flags, segs, n1, stepwise, course, f.constants, s0, keep, dt, integ.per_step,
-                              integ.n_sub, n_samples, every, err_bound, out)  # fmt: skip
+                              integ.n_sub, n_samples, every, err_bound, out, lv)  # fmt: skip
 
             return fly_nonlinear
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numba as nb
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -24,6 +25,7 @@ from quadcore import QuadParams, Scenario
 from quadcore.compile import ITEMS
 from quadcore.controller import ControllerConfig
 from quadcore.engine.lanes import sincos
+from quadcore.engine.leaves import LeafType
 from quadcore.flight import prepare, run
 from quadcore.plan import planned_references
 from quadcore.robustness import flown_eigenvalues
@@ -246,7 +248,7 @@ def test_one_variant_per_flight_names_every_option_it_has():
 
 
 def test_the_product_compiles_one_loop_per_model_and_the_measures():
-    assert [name for name, _ in ITEMS] == ["nonlinear loop", "flight measures", "linear loop"]
+    assert [name for name, _ in ITEMS] == ["nonlinear loop", "flight measures", "linear loop", "wakes"]
     assert len(ITEMS) <= 4
 
 
@@ -259,3 +261,100 @@ def test_a_prepared_flight_flies_again_with_other_gains_keeping_its_terms():
     b = simulate(prepare(Scenario.from_dict({"n_drones": 4, "duration": 3.0, "takeoff": {"duration": 1.0},
                                             "controller": {"pole_scale": 1.5}}))).positions  # fmt: skip
     np.testing.assert_array_equal(a, b)
+
+
+def test_the_loops_call_their_large_leaves_by_address_and_each_loop_compiles_once():
+    """The large leaves are handed to the loops as first-class functions (a call by name would link
+    a copy into the loop's machine code, compiled again): no loop names one, each loop was compiled
+    for the leaves' function types, and flights with options reuse each loop's one version."""
+    import dis
+
+    from quadcore.engine import linear, nonlinear
+
+    for sc in (Scenario.from_dict({"n_drones": 3, "duration": 1.0, "model": m, **extra})
+               for m in ("nonlinear", "linear") for extra in ({}, {"sensing": KALMAN}, WINDY)):  # fmt: skip
+        simulate(prepare(sc))
+    names = {leaf.dispatcher.__name__ for leaf in nonlinear.LEAVES}
+    for fn in (nonlinear.fly, nonlinear.rk_step, linear.fly):
+        assert not names & {i.argval for i in dis.get_instructions(fn.py_func) if i.opname == "LOAD_GLOBAL"}, fn
+    assert nonlinear.fly.signatures == [nonlinear.fly.signatures[0][:-1] + (nb.typeof(nonlinear.LEAVES),)]
+    assert linear.fly.signatures == [linear.fly.signatures[0][:-1] + (nonlinear.REFERENCES.type,)]
+    assert all(isinstance(t, LeafType) for t in nb.typeof(nonlinear.LEAVES))
+    assert [leaf.dispatcher.signatures for leaf in nonlinear.LEAVES] == [[leaf.sig.args] for leaf in nonlinear.LEAVES]
+
+
+TOY = '''
+import numba as nb
+from numba.core import types
+from quadcore.engine.lanes import F1, I
+from quadcore.engine.leaves import Leaf
+
+@nb.njit(cache=True)
+def add(w, x):
+    x[0] += w
+
+@nb.njit(cache=True)
+def times(w, x):
+    x[0] *= w
+
+ADD, TIMES = Leaf(add, types.void(I, F1)), Leaf(times, types.void(I, F1))
+
+@nb.njit(cache=True)
+def loop(f, g, x):
+    f(2, x)
+    g(3, x)
+'''
+TOY_RUN = '''
+import numpy as np, toy_leaves as t
+from quadcore.engine.leaves import compile_beside
+compile_beside(t.ADD, here=(), helper=(t.TIMES,))
+helper = t.TIMES.helper is not None
+x = np.ones(1)
+t.loop(t.ADD, t.TIMES, x)
+print(helper, x[0], sum(t.times.stats.cache_hits.values()), sum(t.times.stats.cache_misses.values()))
+'''
+
+
+def test_a_first_start_compiles_leaves_in_a_helper_and_a_warm_one_loads_them(tmp_path):
+    """On an empty cache (a toy module's: the engine's own cold start is the browser test's) the
+    first leaf misses the cache, so a helper process compiles the others, which this process then
+    loads from the cache; on the warm cache no helper starts. Calls through the leaves are right."""
+    import os
+    import subprocess
+    import sys
+
+    (tmp_path / "toy_leaves.py").write_text(TOY)
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"),
+               PYTHONPATH=os.pathsep.join([str(tmp_path), os.path.dirname(os.path.dirname(os.path.abspath(__file__)))]))  # fmt: skip
+
+    def run_toy() -> list[str]:
+        return subprocess.run([sys.executable, "-c", TOY_RUN], env=env, cwd=tmp_path, capture_output=True, text=True, check=True).stdout.split()
+
+    assert run_toy() == ["True", "9.0", "1", "0"]  # (1 + 2) × 3; times loaded from the helper's cache entry
+    assert run_toy() == ["False", "9.0", "1", "0"]
+
+
+def test_a_leaf_whose_helper_failed_is_compiled_here():
+    import subprocess
+
+    import numba as nb
+    from numba.core import types
+
+    from quadcore.engine.lanes import F1, I
+    from quadcore.engine.leaves import Leaf
+
+    @nb.njit
+    def double(w, x):
+        for q in range(w):
+            x[q] *= 2.0
+
+    @nb.njit
+    def loop(f, x):
+        f(x.shape[0], x)
+
+    leaf = Leaf(double, types.void(I, F1))
+    leaf.helper = subprocess.Popen(["false"])
+    x = np.arange(3.0)
+    loop(leaf, x)
+    np.testing.assert_array_equal(x, [0.0, 2.0, 4.0])
+    assert leaf.helper.returncode == 1

@@ -5,7 +5,8 @@ How it fits together (read in this order)::
 
     layout.py (quadcore)   named rows of the state, references, parameters and gains
     variant.py (quadcore)  the options, as run-time flags; which loop flies a flight
-    lanes.py               numba's options, sin/cos over lanes
+    lanes.py               numba's options and argument types, sin/cos over lanes
+    leaves.py              leaves as first-class functions: compiled apart from the loops, two at a time
     reference.py           a block's references at a time: track terms, a plan's blends, the air
     law.py                 the control law: errors, feedback, hover or flat feedforward, rotor command
     physics.py             the right-hand side, one function a term: actuators, ground, rigid body, air
@@ -19,11 +20,14 @@ lane q at ``r * LANES + q``), so that each step's arithmetic runs over the block
 SIMD lanes, and call the same control law.
 
 The call graph is one level deep: a loop (``nonlinear.fly``, ``linear.fly``) calls compiled
-leaves (``physics.rates``, ``reference.references``, ``nonlinear.sample``, the RK sums,
-``wake.lane_wakes``), and what those call is inlined into them (``lanes.INLINE``). numba finalises a
-function with everything it calls linked in, so each extra level compiles the pieces below it
-again (a first flight took 36 s when the graph was three deep). An option is a flag tested once
-per block and step, outside the loops over lanes: a flight without it takes none of its code.
+leaves, and what those call is inlined into them (``lanes.INLINE``). numba finalises a function
+with everything it calls linked in, so each extra level compiles the pieces below it again (a
+first flight took 36 s when the graph was three deep). So the large leaves (``physics.RATES``,
+``reference.REFERENCES``, ``nonlinear.SAMPLE`` and ``MEASURE``, ``wake.LANE_WAKES``) are handed to
+the loops as first-class functions (``leaves.Leaf``): each compiles once, apart from the loops,
+and on a first start in a helper process beside them; only the small ones (the RK sums, a
+divergence's test) are linked in. An option is a flag tested once per block and step, outside the
+loops over lanes: a flight without it takes none of its code.
 """
 
 import hashlib

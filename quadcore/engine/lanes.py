@@ -1,4 +1,5 @@
-"""What every compiled piece of the engine shares: numba's options and sin/cos over lanes.
+"""What every compiled piece of the engine shares: numba's options, the types of its arguments
+and sin/cos over lanes.
 
 :func:`sincos` computes sin and cos as Cephes does (S. L. Moshier's ``sin.c``: the octant by
 x·4/π, the argument reduced by π/4 in three parts, polynomials of degree 13 and 14 on
@@ -14,6 +15,10 @@ from typing import Any
 
 import numba as nb
 import numpy as np
+
+# the types of a compiled piece's arguments, for the signatures of leaves (``leaves.Leaf``)
+I, F = nb.int64, nb.float64
+F1, F2, F3, I1, B1 = nb.float64[::1], nb.float64[:, ::1], nb.float64[:, :, ::1], nb.int64[::1], nb.boolean[::1]
 
 JIT: dict[str, Any] = dict(cache=True, nogil=True, fastmath=False, error_model="numpy", boundscheck=False)
 # The engine's call graph is one level deep: each loop (an entry) calls "leaf" functions (``JIT``:

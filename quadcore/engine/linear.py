@@ -40,7 +40,7 @@ from ..layout import (
 from ..variant import DRAG, ESTIMATOR, FLAT, WIND
 from .lanes import JIT, LEAF
 from .law import inputs, rotor_command
-from .reference import load_terms, references, term_rows
+from .reference import load_terms, term_rows
 
 L = LANES
 EST_STATE = (0, 1, -1, -1, 2, 3, -1, -1, 4, 5, 10, 11)  # error row → the state it is the error of (−1: an angle, scaled by g)
@@ -59,8 +59,9 @@ class Steps(NamedTuple):
 
 
 @nb.njit(**JIT)
-def fly(j0, j1, flags, co, c, st, e0, dt, n_samples, every, out):
-    """The linear flight of drones j0 … j1 − 1 from their start errors ``e0`` (n, ne)."""
+def fly(j0, j1, flags, co, c, st, e0, dt, n_samples, every, out, references):
+    """The linear flight of drones j0 … j1 − 1 from their start errors ``e0`` (n, ne); ``references``
+    is ``reference.REFERENCES`` (a first-class function: compiled once for both loops)."""
     K = co.freqs.shape[0]
     P = co.TT.shape[0]
     ne = e0.shape[1]

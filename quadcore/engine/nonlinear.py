@@ -15,17 +15,22 @@ Drones are independent unless the air couples them (downwash): :func:`fly` takes
 liveness in ``Keep``, so that a caller may fly every step at once or one step at a time with the
 wakes made between them.
 
-The loop calls compiled pieces ("leaves": the right-hand side, the references, a sample's
-record, …) and nothing else compiled; numba compiles each leaf once and links it in.
+The loop calls compiled pieces ("leaves") and nothing else compiled: the large ones (the
+right-hand side, the references, a sample's record, the estimator's correction, the wakes in a
+block) are handed to it as first-class functions (``LEAVES``, see ``leaves``), each compiled apart
+from it; the small ones (the RK sums, the Hermite samples, a divergence's test) are linked in.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
 import numba as nb
 import numpy as np
+from numba.core import types
+from numba.extending import typeof_impl
 
 from ..layout import (
     ACC_SATURATED,
@@ -55,11 +60,12 @@ from ..layout import (
     Z,
 )
 from ..variant import DOWNWASH, ESTIMATOR, RK3, ROTOR_LAG
-from .lanes import INLINE, JIT, LEAF
+from .lanes import B1, F1, F2, F3, I1, INLINE, JIT, LEAF, I
 from .law import control
-from .physics import rates
-from .reference import load_terms, references
-from .wake import lane_wakes, thrust
+from .leaves import Leaf, compile_beside
+from .physics import RATES
+from .reference import REFERENCES, load_terms
+from .wake import LANE_WAKES, thrust
 
 L = LANES
 REFINE = 8  # RK4 pieces a step is split into where a rotor saturates inside it
@@ -172,21 +178,21 @@ def hermite(w, segs, th, H, SA, FA, S, F, OUT):
 
 
 @nb.njit(**INLINE)
-def rk_step(w, segs, flags, h, S, F, RM, R1, P, CP, G, wk, K2, K3, K4, TMP, SN):
+def rk_step(lv, w, segs, flags, h, S, F, RM, R1, P, CP, G, wk, K2, K3, K4, TMP, SN):
     """One step of h s from the state ``S`` with first stage ``F`` into ``SN``, the references at its
     middle and end in ``RM`` and ``R1``: RK4, or with the RK3 flag Kutta's third-order step (k2 at
     the middle from S + h/2 k1, k3 at the end from S + h (2 k2 − k1), S + h/6 (k1 + 4 k2 + k3))."""
     step_input(w, segs, 0.5 * h, S, F, TMP)
-    rates(w, flags, TMP, RM, P, CP, G, wk, K2)
+    lv.rates(w, flags, TMP, RM, P, CP, G, wk, K2)
     if flags & RK3:
         kutta_stage(w, segs, h, S, F, K2, TMP)
-        rates(w, flags, TMP, R1, P, CP, G, wk, K3)
+        lv.rates(w, flags, TMP, R1, P, CP, G, wk, K3)
         kutta_step(w, segs, h, S, F, K2, K3, SN)
     else:
         step_input(w, segs, 0.5 * h, S, K2, TMP)
-        rates(w, flags, TMP, RM, P, CP, G, wk, K3)
+        lv.rates(w, flags, TMP, RM, P, CP, G, wk, K3)
         step_input(w, segs, h, S, K3, TMP)
-        rates(w, flags, TMP, R1, P, CP, G, wk, K4)
+        lv.rates(w, flags, TMP, R1, P, CP, G, wk, K4)
         rk4_step(w, segs, h, S, F, K2, K3, K4, SN)
 
 
@@ -298,9 +304,10 @@ def lanes_copy(src, qs, dst, qd, rows):
 
 
 @nb.njit(**JIT)
-def fly(j0, j1, step0, step1, flags, segs, run, stepwise, co, c, s0, keep, dt, per_step, n_sub, n_samples, every, err_bound, out):
+def fly(j0, j1, step0, step1, flags, segs, run, stepwise, co, c, s0, keep, dt, per_step, n_sub, n_samples, every, err_bound, out, lv):
     """Macro steps step0 … step1 − 1 of drones j0 … j1 − 1, block by block (see the module's text),
-    integrating the state rows ``segs`` ((start, stop) ranges, ``Variant.segments``). At step 0 the
+    integrating the state rows ``segs`` ((start, stop) ranges, ``Variant.segments``), calling the
+    leaves ``lv`` (:func:`leaves`). At step 0 the
     drones start from ``s0`` (n, 12); ``keep`` holds their state between calls.
 
     Downwash (flag ``DOWNWASH``) couples the drones of a run (``run`` drones, runs in turn): each
@@ -356,17 +363,17 @@ def fly(j0, j1, step0, step1, flags, segs, run, stepwise, co, c, s0, keep, dt, p
                 if flags & ESTIMATOR:
                     for i in range(12):
                         S[(ESTIMATE + i) * L + q] = S[i * L + q]
-            references(0.0, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, R1)
-            rates(w, flags, S, R1, P, CP, G, wk, F)  # (its command sets the rotors' start)
+            lv.references(0.0, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, R1)
+            lv.rates(w, flags, S, R1, P, CP, G, wk, F)  # (its command sets the rotors' start)
             if flags & ROTOR_LAG:
                 wmax2 = P[P_WMAX] * P[P_WMAX]
                 for i in range(4):
                     for q in range(w):
                         S[(ROTORS + i) * L + q] = math.sqrt(min(max(W2[i * L + q], 0.0), wmax2))
-            rates(w, flags, S, R1, P, CP, G, wk, F)
+            lv.rates(w, flags, S, R1, P, CP, G, wk, F)
             if coupled:  # the first step's wakes, from the drones' start
-                lane_wakes(w, run, alive, S, P, wk, WAKE, F)
-            sample(np.int64(0), w, flags, S, R1, alive, ids, P, CP, G, wk, WAKE, out)
+                lv.lane_wakes(w, run, alive, S, P, wk, WAKE, F)
+            lv.sample(np.int64(0), w, flags, S, R1, alive, ids, P, CP, G, wk, WAKE, out)
         else:
             for q in range(w):
                 alive[q] = keep.alive[b0 + q] != 0.0
@@ -378,7 +385,7 @@ def fly(j0, j1, step0, step1, flags, segs, run, stepwise, co, c, s0, keep, dt, p
         for step in range(step0, step1):
             t0 = step * H
             if coupled and step > 0:  # the step in the wakes of the drones as they are
-                lane_wakes(w, run, alive, S, P, wk, WAKE, F)
+                lv.lane_wakes(w, run, alive, S, P, wk, WAKE, F)
             k_end = (step + 1) * per_step  # the sample at the step's end (none after the last step: nothing flies on)
             m = k_end // every - 1 if flags & ESTIMATOR and step + 1 < n_macro and k_end % every == 0 else -1
             if per_step > 1:  # the Hermite interpolation's start
@@ -386,11 +393,11 @@ def fly(j0, j1, step0, step1, flags, segs, run, stepwise, co, c, s0, keep, dt, p
                 hermite(w, segs, 0.0, H, F, F, F, F, FA)
             for sq in range(n_sub):
                 ts = t0 + sq * h
-                references(ts + 0.5 * h, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, RM)
-                references(ts + h, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, R1)
+                lv.references(ts + 0.5 * h, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, RM)
+                lv.references(ts + h, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, R1)
                 for q in range(w):
                     SAT[q] = 0.0
-                rk_step(w, segs, flags, h, S, F, RM, R1, P, CP, G, wk, K2, K3, K4, TMP, SN)
+                rk_step(lv, w, segs, flags, h, S, F, RM, R1, P, CP, G, wk, K2, K3, K4, TMP, SN)
                 # the lanes whose rotors saturated inside the step (the right-hand side has a kink
                 # there) again in REFINE pieces of h/REFINE, each from its own first stage
                 m_b = np.int64(0)  # (not the literal 0: numba would compile the calls given it for that constant)
@@ -406,11 +413,11 @@ def fly(j0, j1, step0, step1, flags, segs, run, stepwise, co, c, s0, keep, dt, p
                     hr = h / REFINE
                     for piece in range(REFINE):
                         tr = ts + piece * hr
-                        references(tr, m_b, ids_b, TB_b, freqs, sched, act, wind, rate, WAKE_b, RB, R1_b)
-                        rates(m_b, flags, S_b, R1_b, P, CP, G, wk, F_b)
-                        references(tr + 0.5 * hr, m_b, ids_b, TB_b, freqs, sched, act, wind, rate, WAKE_b, RB, RM_b)
-                        references(tr + hr, m_b, ids_b, TB_b, freqs, sched, act, wind, rate, WAKE_b, RB, R1_b)
-                        rk_step(m_b, segs, flags, hr, S_b, F_b, RM_b, R1_b, P, CP, G, wk, K2, K3, K4, TMP, SN_b)
+                        lv.references(tr, m_b, ids_b, TB_b, freqs, sched, act, wind, rate, WAKE_b, RB, R1_b)
+                        lv.rates(m_b, flags, S_b, R1_b, P, CP, G, wk, F_b)
+                        lv.references(tr + 0.5 * hr, m_b, ids_b, TB_b, freqs, sched, act, wind, rate, WAKE_b, RB, RM_b)
+                        lv.references(tr + hr, m_b, ids_b, TB_b, freqs, sched, act, wind, rate, WAKE_b, RB, R1_b)
+                        rk_step(lv, m_b, segs, flags, hr, S_b, F_b, RM_b, R1_b, P, CP, G, wk, K2, K3, K4, TMP, SN_b)
                         S_b, SN_b = SN_b, S_b
                     m_b = np.int64(0)
                     for q in range(w):  # the refined lanes' ends
@@ -420,20 +427,20 @@ def fly(j0, j1, step0, step1, flags, segs, run, stepwise, co, c, s0, keep, dt, p
                 diverged(w, segs, step * per_step + 1, alive, ids, R1, s0, err_bound, SN, FIN, acc)
                 S, SN = SN, S
                 if sq < n_sub - 1 or per_step > 1 or m < 0:
-                    rates(w, flags, S, R1, P, CP, G, wk, F)
+                    lv.rates(w, flags, S, R1, P, CP, G, wk, F)
             for qq in range(1, per_step + 1):
                 k = step * per_step + qq
                 if k >= n_samples:
                     break
                 if qq == per_step:  # the step's end: its state and reference as they are
-                    sample(k, w, flags, S, R1, alive, ids, P, CP, G, wk, WAKE, out)
+                    lv.sample(k, w, flags, S, R1, alive, ids, P, CP, G, wk, WAKE, out)
                 else:
                     hermite(w, segs, qq / per_step, H, SA, FA, S, F, SI)
-                    references(k * dt, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, RQ)
-                    sample(k, w, flags, SI, RQ, alive, ids, P, CP, G, wk, WAKE, out)
+                    lv.references(k * dt, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, RQ)
+                    lv.sample(k, w, flags, SI, RQ, alive, ids, P, CP, G, wk, WAKE, out)
             if m >= 0:  # recorded with the estimate before it, then x̂ corrected
-                measure(w, S, noise, m, b0, Kest, idx, RES)
-                rates(w, flags, S, R1, P, CP, G, wk, F)
+                lv.measure(w, S, noise, m, b0, Kest, idx, RES)
+                lv.rates(w, flags, S, R1, P, CP, G, wk, F)
         for g in range(segs.shape[0]):  # the integrated rows (``segs``)
             for i in range(segs[g, 0], segs[g, 1]):
                 for q in range(w):
@@ -448,3 +455,38 @@ def fly(j0, j1, step0, step1, flags, segs, run, stepwise, co, c, s0, keep, dt, p
                 at[0, j], at[1, j], at[2, j] = S[X * L + q], S[Y * L + q], S[Z * L + q]
                 at[3, j] = thrust(kt, wk, q)  # (at the end: the last right-hand side's ω²)
                 at[4, j] = keep.alive[j]
+
+
+
+
+SAMPLE = Leaf(sample, types.void(I, I, I, F1, F1, B1, I1, F1, F1, F1, F1, F1, types.NamedTuple([F3] * 6 + [F2, F2], Out)))
+MEASURE = Leaf(measure, types.void(I, F1, F3, I, I, F2, I1, F1))
+
+
+class Leaves(NamedTuple):
+    """The loop's large compiled pieces, handed to :func:`fly` as first-class functions
+    (``leaves.Leaf``): each compiled on its own, not linked into the loop."""
+
+    rates: Leaf
+    references: Leaf
+    sample: Leaf
+    measure: Leaf
+    lane_wakes: Leaf
+
+
+LEAVES = Leaves(RATES, REFERENCES, SAMPLE, MEASURE, LANE_WAKES)
+_LEAVES_TYPE = types.NamedTuple([leaf.type for leaf in LEAVES], Leaves)
+
+
+@typeof_impl.register(Leaves)
+def _typeof_leaves(val: Leaves, c: object) -> types.NamedTuple:
+    return _LEAVES_TYPE  # (numba's typeof of a tuple builds its type anew at every call of the loop)
+
+
+@functools.cache
+def leaves() -> Leaves:
+    """``LEAVES``, for :func:`fly`. On a first start (``lane_wakes``, the smallest, not in the cache) a
+    helper process compiles the right-hand side, a sample's record and the estimator's correction
+    while this one compiles the references and then the loop."""
+    compile_beside(LANE_WAKES, here=(REFERENCES,), helper=(RATES, SAMPLE, MEASURE))
+    return LEAVES

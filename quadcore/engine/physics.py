@@ -20,6 +20,7 @@ from typing import NamedTuple
 
 import numba as nb
 import numpy as np
+from numba.core import types
 
 from ..layout import (
     AIR,
@@ -60,8 +61,9 @@ from ..layout import (
     Z,
 )
 from ..variant import DRAG, ESTIMATOR, GROUND_EFFECT, INTEGRAL, ROTOR_LAG
-from .lanes import INLINE, LEAF, sincos
+from .lanes import F1, INLINE, LEAF, I, sincos
 from .law import control
+from .leaves import Leaf
 
 L = LANES
 
@@ -239,3 +241,7 @@ def rates(w, flags, S, R, P, CP, G, WK, D):
         integral_rates(w, WK, D)
     if flags & ESTIMATOR:
         estimator_rates(w, S, CP, WK, D)
+
+
+RATES = Leaf(rates, types.void(I, I, F1, F1, F1, F1, F1, F1, F1))
+""":func:`rates` as the nonlinear loop calls it (``leaves``)."""

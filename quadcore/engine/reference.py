@@ -18,9 +18,11 @@ import math
 
 import numba as nb
 import numpy as np
+from numba.core import types
 
 from ..layout import AIR, LANES, N_DERIV, N_REF
-from .lanes import INLINE, JIT, LEAF
+from .lanes import F1, F2, F3, I1, INLINE, JIT, LEAF, F, I
+from .leaves import Leaf
 
 L = LANES
 T_LAG, T_A0, T_A1, T_HARM = 0, 1, 5, 9  # rows of a phase's terms: lag, a₀ (4), a₁ (4), then the harmonics
@@ -216,5 +218,8 @@ def air(t, w, ids, wind, rate, WAKE, R):
             if last > 0:
                 R[o + q] += wind[k, j, c] + f * (wind[k + 1, j, c] - wind[k, j, c])
 
+
+REFERENCES = Leaf(references, types.void(F, I, I1, F1, F1, F2, F1, F3, F, F1, F1, F1))
+""":func:`references` as both loops call it (``leaves``)."""
 
 assert N_REF == AIR + 3 and N_DERIV == 5

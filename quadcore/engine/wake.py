@@ -23,10 +23,12 @@ import math
 
 import numba as nb
 import numpy as np
+from numba.core import types
 
 from ..downwash import B_DECAY, DEPTH, S_SPREAD, WIDTH
 from ..layout import LANES, P_DRAG, P_K, P_RADIUS, P_RHO, VZ, W_GE, W_W, X, Y, Z
-from .lanes import INLINE, JIT, LEAF
+from .lanes import B1, F1, INLINE, JIT, LEAF, I
+from .leaves import Leaf
 
 L = LANES
 LN2 = math.log(2.0)
@@ -94,6 +96,10 @@ def lane_wakes(w, group, alive, S, P, WK, WAKE, F):
     for q in range(w):  # the wakes' sum of squares (``downwash``)
         WAKE[2 * L + q] = -math.sqrt(WAKE[2 * L + q])
         F[VZ * L + q] += P[P_DRAG + 2] * WAKE[2 * L + q]
+
+
+LANE_WAKES = Leaf(lane_wakes, types.void(I, I, B1, F1, F1, F1, F1, F1))
+""":func:`lane_wakes` as the nonlinear loop calls it (``leaves``)."""
 
 
 @nb.njit(**JIT)

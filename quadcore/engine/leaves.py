@@ -1,0 +1,129 @@
+"""Leaves handed to a loop as first-class functions: compiled once each, apart from the loops,
+and on a first start two at a time.
+
+A loop that calls a compiled function by name links that function's code into its own, and LLVM
+optimises and compiles the whole again: the nonlinear loop's module held a second copy of every
+leaf (28,464 lines of LLVM IR, 5,666 of them the loop's own), and optimising and compiling it
+was about a quarter of a first flight's compile. A :class:`Leaf` is instead a function *value*
+(numba's first-class function type, ``types.FunctionType``): the loop is compiled against the
+leaf's signature alone and calls it through its address, so the loop and each leaf compile
+independently of one another, each cached on its own.
+
+Being independent, they can compile at the same time: :func:`compile_beside` has a helper
+process compile some leaves (into numba's cache, which the two processes share) while this
+process compiles the loop and the others. It starts the helper only when a first leaf was not in
+the cache (a first start); on a warm cache everything loads here.
+
+A leaf's call is an indirect call, once per block and stage: next to nothing beside the
+arithmetic over a block's lanes. Handing the leaves to the loop costs ~2 µs a leaf at each call
+of the loop (:class:`LeafType`'s unboxing), which matters only to a flight stepped one call a
+step (``simulate``'s large coupled flights).
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import subprocess
+import sys
+import threading
+from typing import Any
+
+from numba.core import cgutils, types
+from numba.core.types.function_type import CompileResultWAP
+from numba.experimental.function_type import FunctionModel
+from numba.extending import NativeValue, register_model, typeof_impl, unbox
+
+_DECLARED: dict[str, Leaf] = {}  # every leaf, by its name (``module:function``)
+
+
+class LeafType(types.FunctionType):
+    """numba's type of a :class:`Leaf`: a first-class function (``types.FunctionType``), unboxed
+    from the leaf's compiled address in one attribute read (numba's own unboxing of a function
+    value asks Python twice for it: ~5 µs a leaf, at every call of the loop)."""
+
+
+register_model(LeafType)(FunctionModel)
+
+
+class Leaf:
+    """A compiled function (an ``njit`` dispatcher) as a first-class function of signature ``sig``.
+    Compiled, or loaded from the cache, the first time its address is asked for (when a loop is
+    first called with it); where :func:`compile_beside` started a helper that compiles it, after
+    that helper has ended."""
+
+    def __init__(self, dispatcher: Any, sig: Any) -> None:
+        self.dispatcher, self.sig = dispatcher, sig
+        self.name = f"{dispatcher.py_func.__module__}:{dispatcher.py_func.__name__}"
+        _DECLARED[self.name] = self
+        self.type = LeafType(sig)
+        self.helper: subprocess.Popen[bytes] | None = None
+        self._address: int | None = None
+        self._lock = threading.Lock()
+
+    def compile(self) -> bool:
+        """Compile it here (or load it from the cache); True if it was compiled (not in the cache)."""
+        with self._lock:
+            if self._address is not None:
+                return False
+            if self.helper is not None:
+                self.helper.wait()  # (if the helper failed, it is compiled here)
+            d, args = self.dispatcher, self.sig.args
+            d.compile(args)
+            self._address = CompileResultWAP(d.overloads[args]).__wrapper_address__()  # its C-callable wrapper
+            return d.stats.cache_misses[args] > 0
+
+    @property
+    def address(self) -> int:
+        """The address of its compiled C-callable wrapper (what the loop calls)."""
+        if self._address is None:
+            self.compile()
+        assert self._address is not None
+        return self._address
+
+
+@typeof_impl.register(Leaf)
+def _typeof_leaf(val: Leaf, c: Any) -> LeafType:
+    return val.type
+
+
+@unbox(LeafType)
+def _unbox_leaf(typ: LeafType, obj: Any, c: Any) -> NativeValue:
+    fn = cgutils.create_struct_proxy(typ)(c.context, c.builder)
+    addr = c.pyapi.object_getattr_string(obj, "address")
+    with cgutils.if_unlikely(c.builder, cgutils.is_null(c.builder, addr)):  # (it failed to compile: the error is raised)
+        c.builder.ret(c.pyapi.get_null_object())
+    fn.c_addr = c.pyapi.long_as_voidptr(addr)
+    c.pyapi.decref(addr)
+    voidptr = c.context.get_value_type(types.voidptr)
+    fn.py_addr = c.builder.ptrtoint(obj, voidptr)
+    fn.jit_addr = cgutils.get_null_value(voidptr)  # (called through the C wrapper)
+    return NativeValue(fn._getvalue(), is_error=c.pyapi.c_api_error())
+
+
+def compile_beside(first: Leaf, here: tuple[Leaf, ...], helper: tuple[Leaf, ...]) -> None:
+    """Compile ``first`` here; if it was not in the cache (a first start) and there are two cores,
+    start a helper process that compiles the ``helper`` leaves meanwhile; then compile the ``here``
+    leaves here. (Those the
+    helper compiles are loaded from the cache when a loop first asks for them, after it ended.)"""
+    if first.compile() and helper and (os.cpu_count() or 1) >= 2:
+        names = [leaf.name for leaf in helper]
+        root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # where ``quadcore`` is importable from
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p))
+        try:  # (what it fails to compile is compiled here: its errors show here)
+            proc = subprocess.Popen([sys.executable, "-c", f"from {__name__} import compile_named; compile_named({names!r})"],
+                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)  # fmt: skip
+        except OSError:
+            proc = None
+        for leaf in helper:
+            leaf.helper = proc
+    for leaf in here:
+        leaf.compile()
+
+
+def compile_named(names: list[str]) -> None:
+    """The helper's work: compile the leaves ``names`` (``module:function``, :attr:`Leaf.name`)."""
+    for name in names:
+        module, _, fn = name.partition(":")
+        importlib.import_module(module)  # (declares its leaves)
+        _DECLARED[name].compile()
