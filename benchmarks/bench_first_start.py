@@ -1,10 +1,14 @@
 """A new user's first minute: cold (empty numba cache) against warm, side by side.
 
-Rows: the CLI's ``simulate scenarios/fig09_circle_v3.json`` (nonlinear, then linear), and
-``serve`` with a real headless Chromium opening the designer: seconds from the printed URLs to
-the panel's first words, to the first picture (the default design's 21 drones in the scene: on a
-first start the linear model's, shown while the nonlinear loop compiles) and to the nonlinear one.
-Each is run on an empty cache (``NUMBA_CACHE_DIR`` a fresh folder, as after ``pip install``) and
+Rows: the CLI's ``simulate scenarios/fig09_circle_v3.json`` (nonlinear, then linear); ``serve``
+answering its first nonlinear flight (the designer's default design through the API, no browser:
+the warm-up's own time); and ``serve`` with a real headless Chromium opening the designer:
+seconds from the printed URLs to the panel's first words, to the first picture (the default
+design's 21 drones in the scene: on a first start possibly the linear model's, shown while the
+nonlinear loop compiles) and to the nonlinear one.
+Headless Chromium renders WebGL in software here (about a core of the two while the page is
+open), so the designer rows count that too; the API row is the same start without it. Each is
+run on an empty cache (``NUMBA_CACHE_DIR`` a fresh folder, as after ``pip install``) and
 again on the cache that run left. Needs Debian's ``chromium`` for the designer rows.
 
     python benchmarks/bench_first_start.py [--no-browser]
@@ -41,6 +45,37 @@ def cli(cache: str, *args: str) -> float:
     subprocess.run([*CLI, "simulate", "scenarios/fig09_circle_v3.json", *args], cwd=ROOT, check=True,
                    capture_output=True, env=dict(os.environ, NUMBA_CACHE_DIR=cache))  # fmt: skip
     return time.perf_counter() - t0
+
+
+def api_first_flight(cache: str) -> float:
+    """Seconds from the printed URLs to the answer of the first nonlinear flight asked of the API
+    (the designer's default design, ``POST /api/simulate``: it waits for the warm-up's loop), with
+    no browser on the machine."""
+    import json
+    import urllib.request
+
+    from app.resources import default_example
+
+    proc = subprocess.Popen([*CLI, "serve", "--port", "0", "--gui-port", "0", "--no-gui"], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env=dict(os.environ, NUMBA_CACHE_DIR=cache))  # fmt: skip
+    try:
+        url = None
+        while url is None:
+            line = proc.stdout.readline() if proc.stdout else ""
+            if not line:
+                raise RuntimeError("serve exited")
+            m = re.search(r"home:\s+(\S+)", line)
+            url = m.group(1) if m else None
+        t0 = time.perf_counter()
+        threading.Thread(target=proc.stdout.read, daemon=True).start()  # type: ignore[union-attr]
+        body = json.dumps({**default_example(), "model": "nonlinear"}).encode()
+        req = urllib.request.Request(url + "api/simulate", data=body, headers={"Content-Type": "application/json"})
+        with urllib.request.urlopen(req, timeout=300) as r:
+            r.read()
+        return time.perf_counter() - t0
+    finally:
+        proc.terminate()
+        proc.wait(10)
 
 
 def designer(cache: str, chromium: str) -> tuple[float, float, float, str]:
@@ -94,6 +129,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as cache:
         cold = cli(cache, "--model", "linear")
         print(f"{'CLI simulate fig09 --model linear':<44} | {cold:>20.1f} | {cli(cache, '--model', 'linear'):>7.2f}", flush=True)
+    with tempfile.TemporaryDirectory() as cache:
+        cold = api_first_flight(cache)
+        print(f"{'serve (API): URLs -> first nonlinear flight':<44} | {cold:>20.1f} | {api_first_flight(cache):>7.2f}", flush=True)
     if chromium and not args.no_browser:
         with tempfile.TemporaryDirectory() as cache:
             w0, p0, n0, words = designer(cache, chromium)
