@@ -317,8 +317,9 @@ print(helper, x[0], sum(t.times.stats.cache_hits.values()), sum(t.times.stats.ca
 
 def test_a_first_start_compiles_leaves_in_a_helper_and_a_warm_one_loads_them(tmp_path):
     """On an empty cache (a toy module's: the engine's own cold start is the browser test's) the
-    first leaf misses the cache, so a helper process compiles the others, which this process then
-    loads from the cache; on the warm cache no helper starts. Calls through the leaves are right."""
+    first leaf misses the cache, so (with two cores) a helper process compiles the others, which
+    this process then loads from the cache (a cache hit here); on the warm cache no helper starts.
+    Calls through the leaves are right."""
     import os
     import subprocess
     import sys
@@ -330,8 +331,9 @@ def test_a_first_start_compiles_leaves_in_a_helper_and_a_warm_one_loads_them(tmp
     def run_toy() -> list[str]:
         return subprocess.run([sys.executable, "-c", TOY_RUN], env=env, cwd=tmp_path, capture_output=True, text=True, check=True).stdout.split()
 
-    assert run_toy() == ["True", "9.0", "1", "0"]  # (1 + 2) × 3; times loaded from the helper's cache entry
-    assert run_toy() == ["False", "9.0", "1", "0"]
+    two_cores = str((os.cpu_count() or 1) >= 2)  # (on one core everything compiles here)
+    assert run_toy() == [two_cores, "9.0", "1" if two_cores == "True" else "0", "0" if two_cores == "True" else "1"]  # (1 + 2) × 3
+    assert run_toy() == ["False", "9.0", "1", "0"]  # warm: no helper, loaded from the cache
 
 
 def test_a_leaf_whose_helper_failed_is_compiled_here():
