@@ -360,3 +360,27 @@ def test_a_leaf_whose_helper_failed_is_compiled_here():
     loop(leaf, x)
     np.testing.assert_array_equal(x, [0.0, 2.0, 4.0])
     assert leaf.helper.returncode == 1
+
+
+def test_a_leaf_whose_helper_hangs_is_compiled_here_after_the_timeout(monkeypatch):
+    import subprocess
+
+    import numba as nb
+    from numba.core import types
+
+    from quadcore.engine import leaves
+    from quadcore.engine.lanes import F1, I
+
+    @nb.njit
+    def halve(w, x):
+        for q in range(w):
+            x[q] *= 0.5
+
+    monkeypatch.setattr(leaves, "HELPER_TIMEOUT_S", 0.5)
+    leaf = leaves.Leaf(halve, types.void(I, F1))
+    leaf.helper = subprocess.Popen(["sleep", "60"])
+    leaf.compile()
+    assert leaf.helper.poll() is not None  # killed
+    x = np.ones(2)
+    leaf.dispatcher(2, x)
+    np.testing.assert_array_equal(x, [0.5, 0.5])

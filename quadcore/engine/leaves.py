@@ -34,6 +34,7 @@ from numba.core.types.function_type import CompileResultWAP
 from numba.experimental.function_type import FunctionModel
 from numba.extending import NativeValue, register_model, typeof_impl, unbox
 
+HELPER_TIMEOUT_S = 300.0  # s a leaf waits for the helper compiling it (~10 s on two cores) before it compiles it itself
 _DECLARED: dict[str, Leaf] = {}  # every leaf, by its name (``module:function``)
 
 
@@ -66,8 +67,12 @@ class Leaf:
         with self._lock:
             if self._address is not None:
                 return False
-            if self.helper is not None:
-                self.helper.wait()  # (if the helper failed, it is compiled here)
+            if self.helper is not None:  # (should it fail or hang, it is compiled here)
+                try:
+                    self.helper.wait(HELPER_TIMEOUT_S)
+                except subprocess.TimeoutExpired:
+                    self.helper.kill()
+                    self.helper.wait()
             d, args = self.dispatcher, self.sig.args
             d.compile(args)
             self._address = CompileResultWAP(d.overloads[args]).__wrapper_address__()  # its C-callable wrapper
