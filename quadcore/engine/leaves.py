@@ -109,8 +109,8 @@ def _unbox_leaf(typ: LeafType, obj: Any, c: Any) -> NativeValue:
 def compile_beside(first: Leaf, here: tuple[Leaf, ...], helper: tuple[Leaf, ...]) -> None:
     """Compile ``first`` here; if it was not in the cache (a first start) and there are two cores,
     start a helper process that compiles the ``helper`` leaves meanwhile; then compile the ``here``
-    leaves here. (Those the
-    helper compiles are loaded from the cache when a loop first asks for them, after it ended.)"""
+    leaves here. (Those the helper compiles are loaded from the cache when a loop first asks for
+    them, after it has ended.)"""
     if first.compile() and helper and (os.cpu_count() or 1) >= 2:
         names = [leaf.name for leaf in helper]
         root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # where ``quadcore`` is importable from
@@ -129,6 +129,5 @@ def compile_beside(first: Leaf, here: tuple[Leaf, ...], helper: tuple[Leaf, ...]
 def compile_named(names: list[str]) -> None:
     """The helper's work: compile the leaves ``names`` (``module:function``, :attr:`Leaf.name`)."""
     for name in names:
-        module, _, fn = name.partition(":")
-        importlib.import_module(module)  # (declares its leaves)
+        importlib.import_module(name.partition(":")[0])  # (declares its leaves)
         _DECLARED[name].compile()
