@@ -47,6 +47,22 @@ def cli(cache: str, *args: str) -> float:
     return time.perf_counter() - t0
 
 
+def serve(cache: str, which: str, *args: str) -> tuple[subprocess.Popen[str], str]:
+    """``serve`` started on the cache, once it has printed its URLs: the process and its ``which``
+    URL ("home" or "designer"); its further output is read (and dropped) on a thread."""
+    proc = subprocess.Popen([*CLI, "serve", "--port", "0", "--gui-port", "0", *args], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, env=dict(os.environ, NUMBA_CACHE_DIR=cache))  # fmt: skip
+    url = None
+    while url is None:
+        line = proc.stdout.readline() if proc.stdout else ""
+        if not line:
+            raise RuntimeError("serve exited")
+        m = re.search(rf"{which}:\s+(\S+)", line)
+        url = m.group(1) if m else None
+    threading.Thread(target=proc.stdout.read, daemon=True).start()  # type: ignore[union-attr]
+    return proc, url
+
+
 def api_first_flight(cache: str) -> float:
     """Seconds from the printed URLs to the answer of the first nonlinear flight asked of the API
     (the designer's default design, ``POST /api/simulate``: it waits for the warm-up's loop), with
@@ -56,18 +72,9 @@ def api_first_flight(cache: str) -> float:
 
     from app.resources import default_example
 
-    proc = subprocess.Popen([*CLI, "serve", "--port", "0", "--gui-port", "0", "--no-gui"], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, env=dict(os.environ, NUMBA_CACHE_DIR=cache))  # fmt: skip
+    proc, url = serve(cache, "home", "--no-gui")
     try:
-        url = None
-        while url is None:
-            line = proc.stdout.readline() if proc.stdout else ""
-            if not line:
-                raise RuntimeError("serve exited")
-            m = re.search(r"home:\s+(\S+)", line)
-            url = m.group(1) if m else None
         t0 = time.perf_counter()
-        threading.Thread(target=proc.stdout.read, daemon=True).start()  # type: ignore[union-attr]
         body = json.dumps({**default_example(), "model": "nonlinear"}).encode()
         req = urllib.request.Request(url + "api/simulate", data=body, headers={"Content-Type": "application/json"})
         with urllib.request.urlopen(req, timeout=300) as r:
@@ -83,18 +90,9 @@ def designer(cache: str, chromium: str) -> tuple[float, float, float, str]:
     model's, shown meanwhile on a first start) and to the first picture of the nonlinear flight."""
     from playwright.sync_api import sync_playwright
 
-    proc = subprocess.Popen([*CLI, "serve", "--port", "0", "--gui-port", "0"], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, env=dict(os.environ, NUMBA_CACHE_DIR=cache))  # fmt: skip
+    proc, url = serve(cache, "designer")
     try:
-        url = None
-        while url is None:
-            line = proc.stdout.readline() if proc.stdout else ""
-            if not line:
-                raise RuntimeError("serve exited")
-            m = re.search(r"designer:\s+(\S+)", line)
-            url = m.group(1) if m else None
         t0 = time.perf_counter()
-        threading.Thread(target=proc.stdout.read, daemon=True).start()  # type: ignore[union-attr]
         with sync_playwright() as pw:
             browser = pw.chromium.launch(executable_path=chromium, args=FLAGS)
             page = browser.new_page(viewport={"width": 1400, "height": 900})
