@@ -14,6 +14,12 @@ process compile some leaves (into numba's cache, which the two processes share) 
 process compiles the loop and the others. It starts the helper only when a first leaf was not in
 the cache (a first start); on a warm cache everything loads here.
 
+Of numba this uses what it documents, first-class function types and its extension API
+(``typeof_impl``, ``register_model``, ``unbox``), and two classes of its own that its reference
+does not list: the data model of a function value (``FunctionModel``) and the C wrapper's address
+of a compile result (``CompileResultWAP``). Every flight goes through them, so a numba that
+changed them would fail every engine test at once, not one flight quietly.
+
 A leaf's call is an indirect call, once per block and stage: next to nothing beside the
 arithmetic over a block's lanes. Handing the leaves to the loop costs ~2 µs a leaf at each call
 of the loop (:class:`LeafType`'s unboxing), which matters only to a flight stepped one call a
