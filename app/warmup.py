@@ -7,9 +7,8 @@ compile them into numba's cache, the server loading each from the cache as the c
 on two cores or more two children (:func:`shares`), one compiling the measures (every picture
 needs them), the other the nonlinear loop (itself in two processes), then the linear loop and
 the wakes. Should the linear loop be ready first, the designer shows the linear flight meanwhile.
-numba compiles with Python's lock held, so
-compiling in the server's own process would stall its requests; in a child it takes a core of
-its own. :func:`describe` says, while that runs, what is being prepared and about how long it
+numba compiles with Python's lock held, so compiling in the server's own process would stall its
+requests; in a child it takes a core of its own. :func:`describe` says, while that runs, what is being prepared and about how long it
 takes, so that no wait is silent; :func:`all_ready` says when everything is. Should the child
 fail, the server compiles what is left itself.
 """

@@ -307,8 +307,8 @@ def lanes_copy(src, qs, dst, qd, rows):
 def fly(j0, j1, step0, step1, flags, segs, run, stepwise, co, c, s0, keep, dt, per_step, n_sub, n_samples, every, err_bound, out, lv):
     """Macro steps step0 … step1 − 1 of drones j0 … j1 − 1, block by block (see the module's text),
     integrating the state rows ``segs`` ((start, stop) ranges, ``Variant.segments``), calling the
-    leaves ``lv`` (:func:`leaves`). At step 0 the
-    drones start from ``s0`` (n, 12); ``keep`` holds their state between calls.
+    leaves ``lv`` (:func:`leaves`). At step 0 the drones start from ``s0`` (n, 12); ``keep`` holds
+    their state between calls.
 
     Downwash (flag ``DOWNWASH``) couples the drones of a run (``run`` drones, runs in turn): each
     block holds whole runs and each step starts in the wakes of its lanes (``wake.lane_wakes``); or,
@@ -455,8 +455,6 @@ def fly(j0, j1, step0, step1, flags, segs, run, stepwise, co, c, s0, keep, dt, p
                 at[0, j], at[1, j], at[2, j] = S[X * L + q], S[Y * L + q], S[Z * L + q]
                 at[3, j] = thrust(kt, wk, q)  # (at the end: the last right-hand side's ω²)
                 at[4, j] = keep.alive[j]
-
-
 
 
 SAMPLE = Leaf(sample, types.void(I, I, I, F1, F1, B1, I1, F1, F1, F1, F1, F1, types.NamedTuple([F3] * 6 + [F2, F2], Out)))
