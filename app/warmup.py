@@ -3,10 +3,10 @@
 numba compiles each of the engine's loops (``quadcore.compile.ITEMS``: one per model, the
 flight's measures and downwash's wakes) on its first use on a machine, then loads it from its
 cache in well under a second. :func:`start` has a child process (``python -m app.warmup``)
-compile them into numba's cache, the server loading each from the cache as the child reports it:
-on two cores or more two children (:func:`shares`), one compiling the measures (every picture
-needs them), the other the nonlinear loop (itself in two processes), then the linear loop and
-the wakes. Should the linear loop be ready first, the designer shows the linear flight meanwhile.
+compile them into numba's cache in that order, the server loading each from the cache as the
+child reports it: the nonlinear loop first (on two cores in two processes, the measures too,
+``quadcore.engine.leaves``), then the linear loop and the wakes. Should the linear loop be ready
+first, the designer shows the linear flight meanwhile.
 numba compiles with Python's lock held, so compiling in the server's own process would stall its
 requests; in a child it takes a core of its own. :func:`describe` says, while that runs, what is being prepared and about how long it
 takes, so that no wait is silent; :func:`all_ready` says when everything is. Should the child
@@ -27,7 +27,7 @@ from quadcore import Model
 from quadcore.compile import ITEMS, compile_all
 
 # seconds to compile on the 2-core development machine, empty cache (measured: benchmarks/bench_first_start.py)
-EXPECTED_S = {"nonlinear loop": 12.0, "linear loop": 5.0, "flight measures": 3.0, "wakes": 4.0}
+EXPECTED_S = {"nonlinear loop": 10.0, "linear loop": 5.0, "flight measures": 1.0, "wakes": 4.0}
 LOOP_OF = {Model.NONLINEAR: "nonlinear loop", Model.LINEAR: "linear loop"}
 
 _lock = threading.Lock()
@@ -69,17 +69,6 @@ def child() -> None:
         print(f"{name}\t{seconds:.2f}", flush=True)
 
 
-def shares() -> list[tuple[str, ...]]:
-    """What each child compiles, in order: where there are two cores, the measures (every picture
-    needs them: 2-3 s) in one and everything else in the other, the nonlinear loop first (it
-    compiles in two processes itself, ``quadcore.engine.leaves``: a third compiling process all
-    along made it twice as slow); else everything in one."""
-    names = tuple(name for name, _go in ITEMS)
-    if (os.cpu_count() or 1) < 2:
-        return [names]
-    return [tuple(name for name in names if name != "flight measures"), ("flight measures",)]
-
-
 class _Child:
     """A compiling child (of the items ``names``) and what it has reported done; ``proc`` None where
     it could not start."""
@@ -117,7 +106,8 @@ PRELOADS = ("control",)  # imported while the child compiles: python-control (th
 
 
 def _prepare() -> None:
-    kids = [(names, _Child(names)) for names in shares()]
+    names = tuple(name for name, _go in ITEMS)
+    kid = _Child(names)
     for module in PRELOADS:  # the server has nothing else to do meanwhile
         try:
             importlib.import_module(module)
@@ -125,30 +115,18 @@ def _prepare() -> None:
             pass
     go_by_name = dict(ITEMS)
 
-    def load(names: tuple[str, ...], kid: _Child) -> None:
-        try:
-            for name in names:
-                with _lock:
-                    _state[name], _since[name] = "preparing", time.perf_counter()
-                kid.wait_for(name)
-                try:
-                    go_by_name[name]()  # loads the compiled loop from the cache (or, without the child, compiles it)
-                finally:  # should it fail, the sessions stop waiting: their own flight then reports the error
-                    with _lock:
-                        _state[name] = "ready"
-        finally:
-            kid.stop()
-
     try:
-        others = [threading.Thread(target=load, args=share, daemon=True, name="warmup-load") for share in kids[1:]]
-        for t in others:
-            t.start()
-        load(*kids[0])
-        for t in others:
-            t.join()
+        for name in names:
+            with _lock:
+                _state[name], _since[name] = "preparing", time.perf_counter()
+            kid.wait_for(name)
+            try:
+                go_by_name[name]()  # loads the compiled loop from the cache (or, without the child, compiles it)
+            finally:  # should it fail, the sessions stop waiting: their own flight then reports the error
+                with _lock:
+                    _state[name] = "ready"
     finally:
-        for _names, kid in kids:
-            kid.stop()
+        kid.stop()
         with _lock:  # nothing more is prepared: no one waits for it
             for name in _state:
                 _state[name] = "ready"

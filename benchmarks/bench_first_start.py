@@ -1,6 +1,7 @@
 """A new user's first minute: cold (empty numba cache) against warm, side by side.
 
-Rows: the CLI's ``simulate scenarios/fig09_circle_v3.json`` (nonlinear, then linear); ``serve``
+Rows: the CLI's ``simulate scenarios/fig09_circle_v3.json`` (nonlinear, then linear; with
+``--variants`` also with each option that takes its own path through the loop); ``serve``
 answering its first nonlinear flight (the designer's default design through the API, no browser:
 the warm-up's own time); and ``serve`` with a real headless Chromium opening the designer:
 seconds from the printed URLs to the panel's first words, to the first picture (the default
@@ -11,7 +12,7 @@ open), so the designer rows count that too; the API row is the same start withou
 run on an empty cache (``NUMBA_CACHE_DIR`` a fresh folder, as after ``pip install``) and
 again on the cache that run left. Needs Debian's ``chromium`` for the designer rows.
 
-    python benchmarks/bench_first_start.py [--no-browser]
+    python benchmarks/bench_first_start.py [--no-browser] [--variants]
 """
 
 from __future__ import annotations
@@ -40,9 +41,21 @@ COUNT_JS = """() => { const m = window.__viserMutable; if (!m || !m.nodeRefFromN
   return c; }"""
 
 
+VARIANTS = {  # each option that takes its own code path in the loop, on fig09 (the designer's default: a plan)
+    "a Kalman filter": ["--set", "sensing.estimator.kind=kalman", "--set", "sensing.noise.position=0.02", "--set", "sensing.noise.angles=0.01"],
+    "integral action": ["--set", "controller.integral=true"],
+    "flat feedforward": ["--set", "controller.feedforward=flat"],
+    "rotor lag": ["--set", "params.rotor_time_constant=0.03"],
+    "downwash": ["--set", "environment.downwash=true"],
+    "the designer's default (a plan)": ["scenarios/designer_default.json"],
+}
+
+
 def cli(cache: str, *args: str) -> float:
+    """Seconds of ``simulate`` on fig09 with ``args`` (or of the scenario file they start with)."""
+    scenario = [] if args and args[0].endswith(".json") else ["scenarios/fig09_circle_v3.json"]
     t0 = time.perf_counter()
-    subprocess.run([*CLI, "simulate", "scenarios/fig09_circle_v3.json", *args], cwd=ROOT, check=True,
+    subprocess.run([*CLI, "simulate", *scenario, *args], cwd=ROOT, check=True,
                    capture_output=True, env=dict(os.environ, NUMBA_CACHE_DIR=cache))  # fmt: skip
     return time.perf_counter() - t0
 
@@ -117,6 +130,7 @@ def designer(cache: str, chromium: str) -> tuple[float, float, float, str]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--no-browser", action="store_true")
+    ap.add_argument("--variants", action="store_true", help="also each option's first flight (CLI)")
     args = ap.parse_args()
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     print(f"{'what':<44} | {'cold (empty cache) s':>20} | {'warm s':>7}")
@@ -127,6 +141,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as cache:
         cold = cli(cache, "--model", "linear")
         print(f"{'CLI simulate fig09 --model linear':<44} | {cold:>20.1f} | {cli(cache, '--model', 'linear'):>7.2f}", flush=True)
+    for name, extra in VARIANTS.items() if args.variants else ():
+        with tempfile.TemporaryDirectory() as cache:
+            cold = cli(cache, *extra)
+            print(f"{'CLI simulate fig09 with ' + name:<44} | {cold:>20.1f} | {cli(cache, *extra):>7.2f}", flush=True)
     with tempfile.TemporaryDirectory() as cache:
         cold = api_first_flight(cache)
         print(f"{'serve (API): URLs -> first nonlinear flight':<44} | {cold:>20.1f} | {api_first_flight(cache):>7.2f}", flush=True)

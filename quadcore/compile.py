@@ -31,9 +31,7 @@ def _fly(model: str) -> Callable[[], None]:
 def _measures() -> None:
     from .engine import separation
 
-    pos = np.zeros((2, 2, 3))
-    separation.min_separation(pos, 2, 0.5, np.empty(2, dtype=np.int64))
-    separation.error_norms(pos, pos, np.empty((2, 2)))
+    separation.compile_measures()
 
 
 def _wakes() -> None:

@@ -299,9 +299,32 @@ _DESIGNS: dict[tuple[str, QuadParams, float], EstimatorDesign] = {}
 _LOCK = threading.Lock()
 
 
-def _design(sensing: Sensing, params: QuadParams, sample_rate: float) -> EstimatorDesign:
-    import control
+def _observability(A: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """[C; C A; …; C Aⁿ⁻¹], as python-control's ``obsv`` builds it."""
+    n, p = A.shape[0], C.shape[0]
+    O = np.zeros((n * p, n))
+    O[:p] = C
+    for k in range(1, n):
+        O[k * p : (k + 1) * p] = O[(k - 1) * p : k * p] @ A
+    return O
+
+
+def _dlqe(Phi: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The steady Kalman predictor of x' = Φ x + w, y = C x + v (E{ww'} = Q, E{vv'} = R): its gain
+    L = Φ P Cᵀ (C P Cᵀ + R)⁻¹ and P, the prior covariance, solving the discrete Riccati equation.
+    The very operations of python-control's ``dlqe`` (0.10.2, its scipy method: the same bits),
+    without importing python-control (1.3 s of a Kalman filter's first flight)."""
     import scipy.linalg
+
+    A, B, QN, RN = np.array(Phi.T, ndmin=2), np.array(C.T, ndmin=2), np.array(Q, ndmin=2), np.array(R, ndmin=2)
+    P = scipy.linalg.solve_discrete_are(A, B, QN, RN)
+    G = scipy.linalg.solve(B.T @ P @ B + RN, B.T @ P @ A)
+    return G.T, P
+
+
+def _design(sensing: Sensing, params: QuadParams, sample_rate: float) -> EstimatorDesign:
+    import scipy.linalg
+
 
     every = sensing.every(sample_rate)
     T = every / sample_rate
@@ -318,9 +341,11 @@ def _design(sensing: Sensing, params: QuadParams, sample_rate: float) -> Estimat
             C = np.eye(n)[measured]
             outputs += [states[i] for i in measured]
             Phi = scipy.linalg.expm(A * T)
-            rank = int(np.linalg.matrix_rank(control.obsv(A, C)))
+            rank = int(np.linalg.matrix_rank(_observability(A, C)))
             P = Pu = Q = R = None
             if est.kind == "observer":
+                import control
+
                 z = np.exp(np.array(est.poles[name]) * T)
                 try:
                     Lp = np.asarray(control.place(Phi.T, C.T, z)).T
@@ -337,8 +362,7 @@ def _design(sensing: Sensing, params: QuadParams, sample_rate: float) -> Estimat
                 Q = _van_loan(A, G @ G.T, T)
                 Q = 0.5 * (Q + Q.T)
                 R = np.diag([getattr(sensing.noise, NOISE_OF_STATE[states[i]]) ** 2 for i in measured])
-                Lp, P, _E = control.dlqe(Phi, np.eye(n), C, Q, R)
-                Lp, P = np.asarray(Lp), np.asarray(P)
+                Lp, P = _dlqe(Phi, C, np.eye(n) @ Q @ np.eye(n).T, R)
             K = np.linalg.solve(Phi, Lp)  # the measurement update's gain: L = Φ K (the predictor's)
             if P is not None:
                 Pu = (np.eye(n) - K @ C) @ P

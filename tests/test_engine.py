@@ -306,20 +306,20 @@ def loop(f, g, x):
 '''
 TOY_RUN = '''
 import numpy as np, toy_leaves as t
-from quadcore.engine.leaves import compile_beside
-compile_beside(t.ADD, here=(), helper=(t.TIMES,))
-helper = t.TIMES.helper is not None
+from quadcore.engine import leaves
+leaves.compile_beside(here=(t.ADD,), helper=(t.TIMES,), meanwhile=lambda: None)
+helper, meanwhile = t.TIMES.helper is not None, len(leaves._meanwhile)
 x = np.ones(1)
 t.loop(t.ADD, t.TIMES, x)
-print(helper, x[0], sum(t.times.stats.cache_hits.values()), sum(t.times.stats.cache_misses.values()))
+print(helper, meanwhile, x[0], sum(t.times.stats.cache_hits.values()), sum(t.times.stats.cache_misses.values()))
 '''
 
 
 def test_a_first_start_compiles_leaves_in_a_helper_and_a_warm_one_loads_them(tmp_path):
     """On an empty cache (a toy module's: the engine's own cold start is the browser test's) the
-    first leaf misses the cache, so (with two cores) a helper process compiles the others, which
-    this process then loads from the cache (a cache hit here); on the warm cache no helper starts.
-    Calls through the leaves are right."""
+    probe misses the cache, so (with two cores) a helper process compiles the helper's leaves,
+    which this process then loads from the cache (a cache hit here), the work for meanwhile
+    waiting its turn; on the warm cache no helper starts. Calls through the leaves are right."""
     import os
     import subprocess
     import sys
@@ -332,8 +332,38 @@ def test_a_first_start_compiles_leaves_in_a_helper_and_a_warm_one_loads_them(tmp
         return subprocess.run([sys.executable, "-c", TOY_RUN], env=env, cwd=tmp_path, capture_output=True, text=True, check=True).stdout.split()
 
     two_cores = str((os.cpu_count() or 1) >= 2)  # (on one core everything compiles here)
-    assert run_toy() == [two_cores, "9.0", "1" if two_cores == "True" else "0", "0" if two_cores == "True" else "1"]  # (1 + 2) × 3
-    assert run_toy() == ["False", "9.0", "1", "0"]  # warm: no helper, loaded from the cache
+    cold = [two_cores, "1" if two_cores == "True" else "0", "9.0", "1" if two_cores == "True" else "0", "0" if two_cores == "True" else "1"]
+    assert run_toy() == cold  # (1 + 2) × 3
+    assert run_toy() == ["False", "0", "9.0", "1", "0"]  # warm: no helper, loaded from the cache
+
+
+def test_while_a_leaf_waits_for_its_helper_it_does_the_work_for_meanwhile():
+    import subprocess
+
+    import numba as nb
+    from numba.core import types
+
+    from quadcore.engine import leaves
+    from quadcore.engine.lanes import F1, I
+
+    @nb.njit
+    def triple(w, x):
+        for q in range(w):
+            x[q] *= 3.0
+
+    done = []
+    leaf = leaves.Leaf(triple, types.void(I, F1))
+    leaf.helper = subprocess.Popen(["sleep", "1"])
+    leaves._meanwhile.extend([lambda: done.append(leaf.helper.poll()), lambda: done.append("second")])
+    leaf.compile()
+    assert done == [None, "second"]  # both, while the helper still ran
+    assert leaf.helper.returncode == 0 and not leaves._meanwhile
+    leaf2 = leaves.Leaf(triple, types.void(I, F1))  # a helper that has ended: nothing is done meanwhile, and nothing is left to do
+    leaf2.helper = subprocess.Popen(["true"])
+    leaf2.helper.wait()
+    leaves._meanwhile.append(lambda: done.append("late"))
+    leaf2.compile()
+    assert done == [None, "second"] and not leaves._meanwhile
 
 
 def test_a_leaf_whose_helper_failed_is_compiled_here():

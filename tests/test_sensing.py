@@ -70,6 +70,25 @@ def test_kalman_filter_error_covariance_is_python_controls_prediction():
         np.testing.assert_allclose(ch.P, P, rtol=1e-9)
 
 
+@pytest.mark.parametrize("rate", [100.0, 30.0])
+def test_the_kalman_gain_and_observability_are_python_controls_to_the_bit(rate):
+    """The design solves the Riccati equation without python-control (``sensing._dlqe``): its gain and
+    covariance are ``control.dlqe``'s exactly, its observability matrix ``control.obsv``'s."""
+    import control
+
+    from quadcore.sensing import _dlqe, _observability
+
+    est = design_estimator(parse_sensing(KALMAN, "sensing"), QuadParams(), rate)
+    for name, ch in est.chains.items():
+        n = ch.A.shape[0]
+        L, P, _E = control.dlqe(ch.Phi, np.eye(n), ch.C, ch.Q, ch.R)
+        L2, P2 = _dlqe(ch.Phi, ch.C, ch.Q, ch.R)
+        np.testing.assert_array_equal(L2, np.asarray(L), err_msg=name)
+        np.testing.assert_array_equal(P2, np.asarray(P), err_msg=name)
+        np.testing.assert_array_equal(ch.P, P2, err_msg=name)
+        np.testing.assert_array_equal(_observability(ch.A, ch.C), control.obsv(ch.A, ch.C), err_msg=name)
+
+
 def _hover(model: str, sensing: dict, T: float = 300.0, seed: int = 1, rate: float = 100.0):
     p = QuadParams()
     design = ControllerConfig().designed()

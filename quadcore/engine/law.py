@@ -118,7 +118,7 @@ def rotor_command(w, CP, WK):
             WK[W2 + i * L + q] = CP[mi + 4 * i] * t + CP[mi + 4 * i + 1] * u1 + CP[mi + 4 * i + 2] * u2 + CP[mi + 4 * i + 3] * u3
 
 
-@nb.njit(**INLINE)
+@nb.njit(**LEAF)
 def control(w, flags, S, R, CP, G, WK):
     """The controller of lanes 0 … w − 1: errors of the state (or, with an estimator, of the
     estimate) against the references, the input and the commanded ω², into the scratch ``WK``'s

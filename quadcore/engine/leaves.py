@@ -11,8 +11,9 @@ independently of one another, each cached on its own.
 
 Being independent, they can compile at the same time: :func:`compile_beside` has a helper
 process compile some leaves (into numba's cache, which the two processes share) while this
-process compiles the loop and the others. It starts the helper only when a first leaf was not in
-the cache (a first start); on a warm cache everything loads here.
+process compiles the loop and the others, and, should it then wait for the helper, work it would
+do after the loop anyway (a flight's measures). It starts the helper only when a tiny function
+(``PROBE``) was not in the cache (a first start); on a warm cache everything loads here.
 
 Of numba this uses what it documents, first-class function types and its extension API
 (``typeof_impl``, ``register_model``, ``unbox``), and two classes of its own that its reference
@@ -33,8 +34,10 @@ import os
 import subprocess
 import sys
 import threading
+from collections.abc import Callable
 from typing import Any
 
+import numba as nb
 from numba.core import cgutils, types
 from numba.core.types.function_type import CompileResultWAP
 from numba.experimental.function_type import FunctionModel
@@ -42,6 +45,7 @@ from numba.extending import NativeValue, register_model, typeof_impl, unbox
 
 HELPER_TIMEOUT_S = 300.0  # s a leaf waits for the helper compiling it (~10 s on two cores) before it compiles it itself
 _DECLARED: dict[str, Leaf] = {}  # every leaf, by its name (``module:function``)
+_meanwhile: list[Callable[[], object]] = []  # work for this process while it waits for the helper (:func:`compile_beside`)
 
 
 class LeafType(types.FunctionType):
@@ -74,11 +78,14 @@ class Leaf:
             if self._address is not None:
                 return False
             if self.helper is not None:  # (should it fail or hang, it is compiled here)
+                while _meanwhile and self.helper.poll() is None:
+                    _meanwhile.pop(0)()
                 try:
                     self.helper.wait(HELPER_TIMEOUT_S)
                 except subprocess.TimeoutExpired:
                     self.helper.kill()
                     self.helper.wait()
+                _meanwhile.clear()  # (what is left is done when it is first needed)
             d, args = self.dispatcher, self.sig.args
             d.compile(args)
             self._address = CompileResultWAP(d.overloads[args]).__wrapper_address__()  # its C-callable wrapper
@@ -112,22 +119,36 @@ def _unbox_leaf(typ: LeafType, obj: Any, c: Any) -> NativeValue:
     return NativeValue(fn._getvalue(), is_error=c.pyapi.c_api_error())
 
 
-def compile_beside(first: Leaf, here: tuple[Leaf, ...], helper: tuple[Leaf, ...]) -> None:
-    """Compile ``first`` here; if it was not in the cache (a first start) and there are two cores,
-    start a helper process that compiles the ``helper`` leaves meanwhile; then compile the ``here``
-    leaves here. (Those the helper compiles are loaded from the cache when a loop first asks for
-    them, after it has ended.)"""
-    if first.compile() and helper and (os.cpu_count() or 1) >= 2:
+@nb.njit(cache=True)
+def _probe(x):
+    return x
+
+
+PROBE = Leaf(_probe, types.int64(types.int64))
+"""Compiled first by :func:`compile_beside`, in well under a second: not in the cache, a first start."""
+
+
+def compile_beside(here: tuple[Leaf, ...], helper: tuple[Leaf, ...], meanwhile: Callable[[], object] | None = None) -> None:
+    """Where ``PROBE`` was not in the cache (a first start) and there are two cores, start a helper
+    process that compiles the ``helper`` leaves; compile the ``here`` leaves here. (Those the helper
+    compiles are loaded from the cache when a loop first asks for them, after it has ended; should
+    this process then still wait for it, it first runs ``meanwhile``.)"""
+    if PROBE.compile() and helper and (os.cpu_count() or 1) >= 2:
         names = [leaf.name for leaf in helper]
-        root = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))  # where ``quadcore`` is importable from
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in (root, os.environ.get("PYTHONPATH")) if p))
+        package = __name__.split(".")[0]
+        folder = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # the package's
+        # the package's folder as a bare package, without its ``__init__`` (which imports the whole
+        # core: scipy, python-control, 0.4 s); the engine needs none of it
+        code = (f"import sys, types; p = types.ModuleType({package!r}); p.__path__ = [{folder!r}]; sys.modules[{package!r}] = p; "
+                f"from {__name__} import compile_named; compile_named({names!r})")  # fmt: skip
         try:  # (what it fails to compile is compiled here: its errors show here)
-            proc = subprocess.Popen([sys.executable, "-c", f"from {__name__} import compile_named; compile_named({names!r})"],
-                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)  # fmt: skip
+            proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         except OSError:
             proc = None
         for leaf in helper:
             leaf.helper = proc
+        if proc is not None and meanwhile is not None:
+            _meanwhile.append(meanwhile)
     for leaf in here:
         leaf.compile()
 

@@ -65,6 +65,7 @@ from .law import control
 from .leaves import Leaf, compile_beside
 from .physics import RATES
 from .reference import REFERENCES, load_terms
+from .separation import compile_measures
 from .wake import LANE_WAKES, thrust
 
 L = LANES
@@ -483,8 +484,8 @@ def _typeof_leaves(val: Leaves, c: object) -> types.NamedTuple:
 
 @functools.cache
 def leaves() -> Leaves:
-    """``LEAVES``, for :func:`fly`. On a first start (``lane_wakes``, the smallest, not in the cache) a
-    helper process compiles the right-hand side, a sample's record and the estimator's correction
-    while this one compiles the references and then the loop."""
-    compile_beside(LANE_WAKES, here=(REFERENCES,), helper=(RATES, SAMPLE, MEASURE))
+    """``LEAVES``, for :func:`fly`. On a first start a helper process compiles the right-hand side, the
+    references and a sample's record while this one compiles the estimator's correction, the wakes
+    in a block, the loop and then (as it would after the flight) the flight's measures."""
+    compile_beside(here=(MEASURE, LANE_WAKES), helper=(RATES, REFERENCES, SAMPLE), meanwhile=compile_measures)
     return LEAVES

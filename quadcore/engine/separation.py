@@ -112,3 +112,10 @@ def min_separation(pos, n_valid, safety, close):
                     close[ia] = k
                 b -= 1
     return best, bk, bi, bj
+
+
+def compile_measures() -> None:
+    """Compile (or load from the cache) both measures for the arrays a flight gives them."""
+    pos = np.zeros((2, 2, 3))
+    min_separation(pos, 2, 0.5, np.empty(2, dtype=np.int64))
+    error_norms(pos, pos, np.empty((2, 2)))
