@@ -19,9 +19,10 @@ Both loops hold a block of up to ``layout.LANES`` drones as structure of arrays 
 lane q at ``r * LANES + q``), so that each step's arithmetic runs over the block's drones in
 SIMD lanes, and call the same control law.
 
-The call graph is one level deep: a loop (``nonlinear.fly``, ``linear.fly``) calls compiled
-leaves, and what those call is inlined into them (``lanes.INLINE``). numba finalises a function
-with everything it calls linked in, so each extra level compiles the pieces below it again (a
+The call graph is shallow: a loop (``nonlinear.fly``, ``linear.fly``) calls compiled leaves, and
+what those call is inlined into them (``lanes.INLINE``), but for the control law, which two leaves
+call (``law.control``: compiled once, linked into both). numba finalises a function with
+everything it calls by name linked in, so each extra level compiles the pieces below it again (a
 first flight took 36 s when the graph was three deep). So the large leaves (``physics.RATES``,
 ``reference.REFERENCES``, ``nonlinear.SAMPLE`` and ``MEASURE``, ``wake.LANE_WAKES``) are handed to
 the loops as first-class functions (``leaves.Leaf``): each compiles once, apart from the loops,

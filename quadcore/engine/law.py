@@ -122,8 +122,9 @@ def rotor_command(w, CP, WK):
 def control(w, flags, S, R, CP, G, WK):
     """The controller of lanes 0 … w − 1: errors of the state (or, with an estimator, of the
     estimate) against the references, the input and the commanded ω², into the scratch ``WK``'s
-    rows ``W_E``, ``W_FF``, ``W_U`` and ``W_W2`` (``layout``). Inlined where it is called: the
-    right-hand side (``physics.rates``) and a sample's record (``nonlinear.sample``)."""
+    rows ``W_E``, ``W_FF``, ``W_U`` and ``W_W2`` (``layout``). Called by the right-hand side
+    (``physics.rates``) and a sample's record (``nonlinear.sample``), and compiled once for both
+    (inlined, it was typed twice: 1.2 s of a first start)."""
     o = ESTIMATE if flags & ESTIMATOR else 0
     if flags & FLAT:
         flat_errors(w, S, o, R, CP, WK)
