@@ -226,8 +226,9 @@ def cmd_compile(args: argparse.Namespace) -> int:
 def cmd_serve(args: argparse.Namespace) -> int:
     if args.scenario:
         _load(args.scenario)  # a bad initial design is refused before anything starts
-    from . import warmup
+    from . import memory, warmup
 
+    memory.configure()  # (before any of the server's threads starts: the warm-up's is the first)
     warmup.start()  # compiling starts before the servers' imports (serve's own call is then a no-op)
     from .launcher import serve
 

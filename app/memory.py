@@ -8,11 +8,15 @@ reuse: after
 three rounds of 50 concurrent requests, a sweep and three designer tabs the server held
 160-260 MB of free heap (``benchmarks/bench_load.py``; its resident size grew 40-60 %).
 
-So ``serve`` keeps the heaps few (:func:`configure`: two, set before its threads start) and
-every piece of work holds :func:`working` while it runs (a closed designer tab counts as work
-ended: :func:`released`); a second after the last one leaves, one thread collects Python's
-cycles (a closed tab's session is one; ~0.15 s) and gives the heaps' free pages back to the
-system (``malloc_trim``). Elsewhere than glibc only the collection is done.
+So ``serve`` keeps one heap (:func:`configure`, set before its first thread starts) and every
+piece of work holds :func:`working` while it runs (a closed designer tab counts as work ended:
+:func:`released`); a second after the last one leaves, one thread collects Python's cycles (a
+closed tab's session is one; ~0.15 s) and gives the heap's free pages back to the system
+(``malloc_trim``). One heap: with a second one the server held 9-15 % more after the load than
+at its start (4-5 % without designer tabs), with one 6 % (2 %), its answers as fast
+(``bench_load``, same minutes). (What ``malloc_trim`` left of the second heap is measured, not
+understood: in a small test it hands a thread's heap back too.)
+Elsewhere than glibc only the collection is done.
 """
 
 from __future__ import annotations
@@ -24,7 +28,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import AbstractContextManager, contextmanager
 
-ARENAS = 2  # C heaps for the process's threads (glibc's default: 8 per core)
+ARENAS = 1  # C heaps for the process's threads (glibc's default: 8 per core): the main one alone
 IDLE_S = 1.0  # s without work before the heaps are trimmed
 _M_ARENA_MAX = -8  # mallopt's parameter number (malloc.h)
 

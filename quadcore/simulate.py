@@ -195,8 +195,6 @@ class Workspace:
 # vectorise over drones: 21 drones x 3,001 samples took 8.5 ms in 4 chunks against 6.1 ms in one),
 # the nonlinear loop's RK4 stages x drone-samples (21 x 3,001 at 4 samples a step: 15.0 ms against 20.7;
 # 11 drones 10.0 against 11.3; with a Kalman filter at every sample 42.7 against 63.0; same minutes)
-# below these, waking threads costs more than it saves (drone-samples of the linear loop, RK
-# stages x drone-samples of the nonlinear one)
 PARALLEL_MIN_WORK = {"linear": 400_000, "nonlinear": 30_000}
 THREADS = os.cpu_count() or 1
 PARALLEL = os.environ.get("QUADCORE_PARALLEL", "1") != "0" and THREADS > 1

@@ -423,12 +423,12 @@ def _nan(v: float | None) -> float:
 def fly_rows(base: dict[str, Any], paths: Sequence[str], values: Sequence[Sequence[float]], first: int,
              max_saturation: float, nice: int = 0) -> list[dict[str, Any]]:  # fmt: skip
     """Fly designs ``first``, ``first + 1``, … (``values``: one row of field values each) and
-    return their result rows: the task a cluster's worker runs. The thread keeps its output
-    memory from one flight to the next (:class:`~quadcore.simulate.Workspace`); ``nice`` > 0
-    lowers the worker thread's CPU priority (Linux), so that a server's requests come first."""
-    ws = getattr(_local, "workspace", None)
-    if ws is None:
-        ws = _local.workspace = Workspace()
+    return their result rows: the task a cluster's worker runs. The task keeps its output memory
+    from one flight to the next (:class:`~quadcore.simulate.Workspace`) and lets it go when it
+    ends (kept by the thread, it stayed after the sweep: the size of its largest flight's outputs,
+    per worker thread); ``nice`` > 0 lowers the worker thread's CPU priority (Linux), so that a
+    server's requests come first."""
+    ws = Workspace()
     if nice > 0 and getattr(_local, "nice", 0) < nice and hasattr(os, "setpriority"):
         try:
             os.setpriority(os.PRIO_PROCESS, threading.get_native_id(), nice)  # this thread only (Linux)
@@ -702,6 +702,13 @@ class Progress:
     elapsed: float  # s
 
 
+EMBEDDED_LOGS = {"distributed.admin.low-level-log-length": 10, "distributed.admin.system-monitor.log-length": 120}
+"""The embedded cluster's own logs kept short (Dask's defaults: 1,000 and 7,200 entries): an entry
+of its worker's log of events holds a task and so its block of designs (a long-running server
+held more megabytes at each sweep, up to tens), and its system monitors keep a sample every
+0.5 s (an hour of them, by default)."""
+
+
 def _cores() -> int:
     """The cores this process may run on (its affinity, which a container may narrow)."""
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
@@ -728,7 +735,8 @@ class Engine:
     def client(self) -> Any:
         with self._lock:
             if self._client is None:
-                from distributed import Client, LocalCluster  # noqa: PLC0415 - Dask only when a sweep runs
+                import dask  # noqa: PLC0415 - Dask only when a sweep runs
+                from distributed import Client, LocalCluster  # noqa: PLC0415
 
                 if self.address:
                     try:
@@ -741,9 +749,10 @@ class Engine:
                     # our own cluster's bookkeeping (a cancelled block's "ended with CancelledError") is not the user's news
                     logging.getLogger("distributed").setLevel(logging.ERROR)
                     # in-process (inproc:// transport); the scheduler's and the worker's HTTP servers on loopback, any free port
-                    self._cluster = LocalCluster(processes=False, n_workers=1, threads_per_worker=self.threads or _cores(),
-                                                 dashboard_address="127.0.0.1:0", worker_dashboard_address="127.0.0.1:0")  # fmt: skip
-                    self._client = Client(self._cluster, set_as_default=False)
+                    with dask.config.set(EMBEDDED_LOGS):
+                        self._cluster = LocalCluster(processes=False, n_workers=1, threads_per_worker=self.threads or _cores(),
+                                                     dashboard_address="127.0.0.1:0", worker_dashboard_address="127.0.0.1:0")  # fmt: skip
+                        self._client = Client(self._cluster, set_as_default=False)
             return self._client
 
     def _workers(self) -> tuple[int, int]:

@@ -542,3 +542,43 @@ def test_when_no_design_is_safe_the_least_unsafe_is_named_with_how_far_past_and_
     rows = [dict(r) for r in table.rows]
     rows[0]["safe"] = True
     assert SweepTable(table.paths, rows).least_unsafe() is None  # a safe design: nothing to fall back on
+
+
+def test_a_sweeps_task_lets_its_output_memory_go_when_it_ends(monkeypatch):
+    """A task reuses one workspace from flight to flight and holds none after it: a worker thread
+    that kept it held its largest flight's outputs after the sweep (151 MB after a 300-drone sweep)."""
+    import gc
+    import weakref
+
+    from quadcore import sweep as sweep_module
+    from quadcore.simulate import Workspace
+
+    made: list[weakref.ref] = []
+
+    class Watched(Workspace):
+        def __init__(self) -> None:
+            super().__init__()
+            made.append(weakref.ref(self))
+
+    monkeypatch.setattr(sweep_module, "Workspace", Watched)
+    base = {"n_drones": 3, "duration": 2}
+    rows = sweep_module.fly_rows(base, ["formation.spacing"], [[0.5], [1.0]], 0, 0.05)
+    assert [r["status"] for r in rows] == ["ok", "ok"] and len(made) == 1  # one workspace for the task's flights
+    gc.collect()
+    assert made[0]() is None  # let go
+
+
+def test_the_embedded_cluster_keeps_short_logs_of_its_tasks():
+    """Dask's developer logs kept a thousand of the worker's events, each holding a task and its
+    designs (megabytes more at each sweep of a long-running server): ours keep ten."""
+    from quadcore.sweep import EMBEDDED_LOGS
+
+    engine = Engine(threads=2)
+    try:
+        sw = Sweep.from_dict({"base": {"n_drones": 3, "duration": 1}, "vary": [{"path": "formation.spacing", "min": 0.4, "max": 1.2, "count": 40}]})
+        run_sweep(sw, engine=engine)
+        (worker,) = engine._cluster.workers.values()
+        n = EMBEDDED_LOGS["distributed.admin.low-level-log-length"]
+        assert n == 10 and len(worker.state.stimulus_log) == n and len(worker.state.log) == n  # (full: more than ten events were logged)
+    finally:
+        engine.close()
