@@ -28,7 +28,7 @@ from . import layout
 from .controller import FEEDFORWARDS, ControllerDesign
 from .engine import linear, nonlinear, separation, wake
 from .engine.physics import Constants
-from .engine.reference import REFERENCES, active, lane_terms
+from .engine.reference import active, lane_terms
 from .errors import InputError
 from .params import QuadParams
 from .plan import planned_positions, planned_references
@@ -541,9 +541,10 @@ def fly(flight: PreparedFlight, *, runs: int = 1, wind: np.ndarray | None = None
         ref0 = f.start_reference if runs == 1 else np.tile(f.start_reference, (runs, 1, 1))
         _start_errors(s0, ref0, f.params.g, e0)
         steps = f.linear_steps
+        references = linear.leaves()
 
         def fly_linear(j0: int, j1: int) -> None:
-            linear.fly(j0, j1, flags, course, f.constants, steps, e0, dt, n_samples, every, out, REFERENCES)
+            linear.fly(j0, j1, flags, course, f.constants, steps, e0, dt, n_samples, every, out, references)
 
         fly_blocks: Callable[[int, int], None] = fly_linear
 

@@ -12,6 +12,7 @@ speeds, is the controller's own (``law.inputs``) on the errors it sees.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -40,7 +41,9 @@ from ..layout import (
 from ..variant import DRAG, ESTIMATOR, FLAT, WIND
 from .lanes import JIT, LEAF
 from .law import inputs, rotor_command
-from .reference import load_terms, term_rows
+from .leaves import Leaf, compile_beside
+from .reference import REFERENCES, load_terms, term_rows
+from .separation import MEASURES
 
 L = LANES
 EST_STATE = (0, 1, -1, -1, 2, 3, -1, -1, 4, 5, 10, 11)  # error row → the state it is the error of (−1: an angle, scaled by g)
@@ -215,3 +218,11 @@ def _measure_errors(w, E, ne0, J, MK, noise, m, ids, tmp):
     for r in range(12):
         for q in range(w):
             E[(ne0 + r) * L + q] = tmp[r * L + q]
+
+
+@functools.cache
+def leaves() -> Leaf:
+    """``REFERENCES``, for :func:`fly`. On a first start a helper process compiles them and the
+    flight's measures while this one compiles the loop."""
+    compile_beside(here=(), helper=(REFERENCES, *MEASURES))
+    return REFERENCES

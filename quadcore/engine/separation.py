@@ -6,8 +6,10 @@ import math
 
 import numba as nb
 import numpy as np
+from numba.core import types
 
-from .lanes import JIT
+from .lanes import F2, F3, I1, JIT, F, I
+from .leaves import Leaf
 
 
 @nb.njit(**JIT)
@@ -114,8 +116,12 @@ def min_separation(pos, n_valid, safety, close):
     return best, bk, bi, bj
 
 
+MEASURES = (Leaf(min_separation, types.Tuple((F, I, I, I))(F3, I, F, I1)), Leaf(error_norms, types.void(F3, F3, F2)))
+"""Both measures for the arrays a flight gives them (called from Python, compiled like the loops'
+leaves: on a first start possibly in the helper, ``leaves.compile_beside``)."""
+
+
 def compile_measures() -> None:
-    """Compile (or load from the cache) both measures for the arrays a flight gives them."""
-    pos = np.zeros((2, 2, 3))
-    min_separation(pos, 2, 0.5, np.empty(2, dtype=np.int64))
-    error_norms(pos, pos, np.empty((2, 2)))
+    """Compile (or load from the cache) both measures."""
+    for leaf in MEASURES:
+        leaf.compile()
