@@ -6,9 +6,9 @@ cache in well under a second. :func:`start` has a child process (``python -m app
 compile them into numba's cache in that order, the server loading each from the cache as the
 child reports it: the nonlinear loop first (on two cores in two processes, the measures too,
 ``quadcore.engine.leaves``), then the linear loop and the wakes. Should the linear loop be ready
-first, the designer shows the linear flight meanwhile.
-numba compiles with Python's lock held, so compiling in the server's own process would stall its
-requests; in a child it takes a core of its own. :func:`describe` says, while that runs, what is being prepared and about how long it
+first, the designer shows the linear flight meanwhile. numba compiles with Python's lock held, so
+compiling in the server's own process would stall its requests; in a child it takes a core of
+its own. :func:`describe` says, while that runs, what is being prepared and about how long it
 takes, so that no wait is silent; :func:`all_ready` says when everything is. Should the child
 fail, the server compiles what is left itself.
 """

@@ -325,7 +325,6 @@ def _dlqe(Phi: np.ndarray, C: np.ndarray, Q: np.ndarray, R: np.ndarray) -> tuple
 def _design(sensing: Sensing, params: QuadParams, sample_rate: float) -> EstimatorDesign:
     import scipy.linalg
 
-
     every = sensing.every(sample_rate)
     T = every / sample_rate
     full = sensing.outputs == "full"
@@ -362,7 +361,7 @@ def _design(sensing: Sensing, params: QuadParams, sample_rate: float) -> Estimat
                 Q = _van_loan(A, G @ G.T, T)
                 Q = 0.5 * (Q + Q.T)
                 R = np.diag([getattr(sensing.noise, NOISE_OF_STATE[states[i]]) ** 2 for i in measured])
-                Lp, P = _dlqe(Phi, C, np.eye(n) @ Q @ np.eye(n).T, R)
+                Lp, P = _dlqe(Phi, C, Q, R)
             K = np.linalg.solve(Phi, Lp)  # the measurement update's gain: L = Φ K (the predictor's)
             if P is not None:
                 Pu = (np.eye(n) - K @ C) @ P

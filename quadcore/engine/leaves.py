@@ -22,7 +22,7 @@ of a compile result (``CompileResultWAP``). Every flight goes through them, so a
 changed them would fail every engine test at once, not one flight quietly.
 
 A leaf's call is an indirect call, once per block and stage: next to nothing beside the
-arithmetic over a block's lanes. Handing the leaves to the loop costs ~2 µs a leaf at each call
+arithmetic over a block's lanes. Handing the leaves to the loop costs 1-2 µs a leaf at each call
 of the loop (:class:`LeafType`'s unboxing), which matters only to a flight stepped one call a
 step (``simulate``'s large coupled flights).
 """
