@@ -42,6 +42,7 @@ def _wakes() -> None:
     pos = np.zeros((2, 2, 3))
     wake.wakes(np.zeros((N_STATE, 2)), np.ones(2), np.ones(2), 0.1, 1.225, 2, np.arange(2), np.zeros((2, 3)), np.zeros((N_STATE, 2)), 0.0)
     wake.wake_field(pos, 1.0, 0.1, 1.225, 2, np.zeros((2, 2, 3)))
+    wake.RECEIVE.compile()  # (as the nonlinear loop calls it: the same machine code as above)
 
 
 ITEMS: tuple[tuple[str, Callable[[], None]], ...] = (

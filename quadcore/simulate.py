@@ -17,7 +17,7 @@ import math
 import os
 import threading
 from collections.abc import Callable, Iterator
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor, wait
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 from typing import Any
@@ -27,6 +27,7 @@ import numpy as np
 from . import layout
 from .controller import FEEDFORWARDS, ControllerDesign
 from .engine import linear, nonlinear, separation, wake
+from .engine.leaves import BARRIER_WAIT, Barrier
 from .engine.physics import Constants
 from .engine.reference import active, lane_terms
 from .errors import InputError
@@ -47,6 +48,7 @@ IN_LOOP = layout.LANES  # the most drones a run may have for the loop itself to 
 NO_PLAN = np.zeros((0, 2))
 CALM = np.zeros((1, 1, 3))  # no wind samples: still air
 NO_NOISE = np.zeros((1, 1, 1))
+NO_ORDER = np.zeros(1, dtype=np.int64)  # ``nonlinear.fly``'s order of the drones by cell where it is not stepwise
 LINEAR_WAKES = " (downwash: the linear model takes each wake at the drones' reference positions and the hover thrust m g)"
 
 
@@ -264,19 +266,40 @@ def _chunks(n: int, unit: int = 1) -> list[tuple[int, int]]:
     return [(c * units // parts * unit, (c + 1) * units // parts * unit) for c in range(parts)]
 
 
-def _in_chunks(fly: Callable[[int, int], None], n: int, unit: int = 1, here: bool = False) -> None:
+def _in_chunks(fly: Callable[[int, int], None], n: int, unit: int = 1) -> None:
     """``fly(j0, j1)`` over chunks of the n drones (whole units of ``unit``) on the pool of threads,
-    one per core: the compiled loops release Python's lock, so the chunks run in parallel. ``here``:
-    the last chunk in the calling thread (one hand-over fewer: for a flight stepped one call a step)."""
+    one per core: the compiled loops release Python's lock, so the chunks run in parallel."""
     pool = _the_pool()
-    chunks = _chunks(n, unit)
-    jobs = [pool.submit(fly, j0, j1) for j0, j1 in (chunks[:-1] if here else chunks)]
-    try:
-        if here:
-            fly(*chunks[-1])
-    finally:
-        for job in jobs:  # (each writes the flight's outputs: all end before the caller goes on)
-            job.result()
+    jobs = [pool.submit(fly, j0, j1) for j0, j1 in _chunks(n, unit)]
+    wait(jobs)  # (each writes the flight's outputs: all end before the caller goes on)
+    for job in jobs:
+        job.result()
+
+
+def _fly_stepwise(fly: Callable[..., None], n: int, n1: int, runs: int, parallel: bool) -> None:
+    """A flight stepped together (``nonlinear.fly``'s ``stepwise``): each thread flies its chunk of
+    drones in one call, with its own order of every drone by cell (``wake.receive``), the threads
+    meeting at a barrier after each step; in one call where parallel flight does not pay or the C
+    library has no barriers."""
+    chunks = _chunks(n) if parallel and BARRIER_WAIT is not None else [(0, n)]
+
+    def order() -> np.ndarray:
+        return np.tile(np.arange(n1, dtype=np.int64), runs)
+
+    if len(chunks) == 1:
+        fly(0, n, order())
+        return
+    orders = [order() for _ in chunks]
+    with Barrier(len(chunks)) as barrier:
+        # (every thread must reach the barrier after each step: nothing but the loop itself runs on
+        # the pool, each thread's arrays and the leaves made before)
+        pool = _the_pool()
+        jobs = [pool.submit(fly, j0, j1, o, barrier.address) for (j0, j1), o in zip(chunks[:-1], orders[:-1], strict=True)]
+        try:
+            fly(*chunks[-1], orders[-1], barrier.address)
+        finally:
+            for job in jobs:
+                job.result()
 
 
 def _check_run(duration: float, sample_rate: float) -> int:
@@ -505,7 +528,7 @@ def fly(flight: PreparedFlight, *, runs: int = 1, wind: np.ndarray | None = None
     variant = f.variant
     flags = (variant.flags & ~WIND) | (WIND if wind is not None else 0)  # the wind acts where it is given
     coupled = f.downwash and f.model is Model.NONLINEAR  # the drones step together, each step in the others' wakes
-    stepwise = coupled and n1 > IN_LOOP  # in the loop where a run fits in a block, else one step a call (``nonlinear.fly``)
+    stepwise = coupled and n1 > IN_LOOP  # in the loop where a run fits in a block, else stepwise (``nonlinear.fly``)
     field_ = None
     if f.downwash and f.model is Model.LINEAR:  # the wakes at the references and hover thrust, as wind
         field_ = f.linear_wakes
@@ -546,7 +569,7 @@ def fly(flight: PreparedFlight, *, runs: int = 1, wind: np.ndarray | None = None
         def fly_linear(j0: int, j1: int) -> None:
             linear.fly(j0, j1, flags, course, f.constants, steps, e0, dt, n_samples, every, out, references)
 
-        fly_blocks: Callable[[int, int], None] = fly_linear
+        fly_blocks: Callable[..., None] = fly_linear
 
         work = n * n_samples
     else:
@@ -556,29 +579,17 @@ def fly(flight: PreparedFlight, *, runs: int = 1, wind: np.ndarray | None = None
                               np.zeros((2, wake.AT_ROWS, n if stepwise else 1)))  # fmt: skip
         n_macro = (n_samples - 1 + integ.per_step - 1) // integ.per_step
         segs = np.array(variant.segments, dtype=np.int64)
-        orders: dict[int, np.ndarray] = {}  # each chunk's drones by their cell (``wake.receive``): its own, kept from step to step
-        rotor_radius, drag_z = f.params.rotor_radius, float(f.params.drag_rates[2])
-        lv = nonlinear.leaves()
+        lv = nonlinear.stepwise_leaves() if stepwise else nonlinear.leaves()
 
-        def fly_steps(step0: int, step1: int) -> Callable[[int, int], None]:
-            def fly_nonlinear(j0: int, j1: int) -> None:
-                if stepwise and step1 > step0:  # the step's wakes at drones j0 … j1 − 1, from every drone at its start
-                    order = orders.get(j0)
-                    if order is None:
-                        order = orders[j0] = np.tile(np.arange(n1, dtype=np.int64), runs)
-                    wake.receive(keep.at[step0 % 2], n1, j0, j1, rotor_radius, f.air_density, order, course.wake, keep.F, drag_z)
-                nonlinear.fly(j0, j1, step0, step1, flags, segs, n1, stepwise, course, f.constants, s0, keep, dt, integ.per_step,
-                              integ.n_sub, n_samples, every, err_bound, out, lv)  # fmt: skip
+        def fly_nonlinear(j0: int, j1: int, order: np.ndarray = NO_ORDER, barrier: int = 0) -> None:
+            nonlinear.fly(j0, j1, 0, n_macro, flags, segs, n1, stepwise, course, f.constants, s0, keep, dt, integ.per_step,
+                          integ.n_sub, n_samples, every, err_bound, out, order, barrier, lv)  # fmt: skip
 
-            return fly_nonlinear
-
-        fly_blocks = fly_steps(0, n_macro)
+        fly_blocks = fly_nonlinear
         work = n * n_samples * 4 // integ.per_step * integ.n_sub
     parallel = _parallel_pays(work, Model(f.model), runs)
-    if stepwise:  # step by step, each in the wakes of the drones as they are
-        # (the start, then step 0 again from the start, now in the start's wakes)
-        for fly_step in [fly_steps(0, 0)] + [fly_steps(step, step + 1) for step in range(n_macro)]:
-            _in_chunks(fly_step, n, here=True) if parallel else fly_step(0, n)
+    if stepwise:  # the drones step together, each step in the wakes of the drones as they are
+        _fly_stepwise(fly_blocks, n, n1, runs, parallel)
     elif parallel:
         _in_chunks(fly_blocks, n, n1 if coupled else 1)
     else:

@@ -204,15 +204,15 @@ def test_a_stepwise_flight_split_over_threads_is_bit_for_bit_the_one_thread_flig
     monkeypatch.setitem(SIM.PARALLEL_MIN_WORK, "nonlinear", 0)
     f = _hold([(0.25 * (j % 4), 0.1 * (j // 8), 3.0 + 0.6 * (j // 4)) for j in range(12)], duration=6.0)
     threads: set[str] = set()
-    receive = wake.receive
+    loop = SIM.nonlinear.fly
 
     def spy(*args):
         threads.add(threading.current_thread().name)
-        return receive(*args)
+        return loop(*args)
 
-    monkeypatch.setattr(wake, "receive", spy)
+    monkeypatch.setattr(SIM.nonlinear, "fly", spy)
     split = simulate(f)
-    assert len(threads) >= min(SIM.THREADS, 2)  # (the calling thread and the pool's, whichever takes each step)
+    assert len(threads) == min(SIM.THREADS, 2)  # (the calling thread and one of the pool's, each its half in one call)
     threads.clear()
     with SIM.flights_in_this_thread():
         alone = simulate(f)

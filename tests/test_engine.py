@@ -24,8 +24,9 @@ import thesis_model as tm
 from quadcore import QuadParams, Scenario
 from quadcore.compile import ITEMS
 from quadcore.controller import ControllerConfig
+from quadcore.engine import wake
 from quadcore.engine.lanes import sincos
-from quadcore.engine.leaves import LeafType
+from quadcore.engine.leaves import BARRIER_WAIT, Barrier, Leaf, LeafType
 from quadcore.flight import prepare, run
 from quadcore.plan import planned_references
 from quadcore.robustness import flown_eigenvalues
@@ -274,13 +275,52 @@ def test_the_loops_call_their_large_leaves_by_address_and_each_loop_compiles_onc
     for sc in (Scenario.from_dict({"n_drones": 3, "duration": 1.0, "model": m, **extra})
                for m in ("nonlinear", "linear") for extra in ({}, {"sensing": KALMAN}, WINDY)):  # fmt: skip
         simulate(prepare(sc))
-    names = {leaf.dispatcher.__name__ for leaf in nonlinear.LEAVES}
+    compiled = [leaf for leaf in nonlinear.LEAVES if isinstance(leaf, Leaf)]  # (the C library's barrier is not compiled)
+    names = {leaf.dispatcher.__name__ for leaf in compiled} | {wake.RECEIVE.dispatcher.__name__}
     for fn in (nonlinear.fly, nonlinear.rk_step, linear.fly):
         assert not names & {i.argval for i in dis.get_instructions(fn.py_func) if i.opname == "LOAD_GLOBAL"}, fn
     assert nonlinear.fly.signatures == [nonlinear.fly.signatures[0][:-1] + (nb.typeof(nonlinear.LEAVES),)]
     assert linear.fly.signatures == [linear.fly.signatures[0][:-1] + (nonlinear.REFERENCES.type,)]
     assert all(isinstance(t, LeafType) for t in nb.typeof(nonlinear.LEAVES))
-    assert [leaf.dispatcher.signatures for leaf in nonlinear.LEAVES] == [[leaf.sig.args] for leaf in nonlinear.LEAVES]
+    assert [leaf.dispatcher.signatures for leaf in compiled] == [[leaf.sig.args] for leaf in compiled]
+
+
+@nb.njit(nogil=True)
+def _count_at_a_barrier(wait, address, me, steps, counters, seen):
+    """Thread ``me`` (0 or 1) writes its step into ``counters[me]``, waits at the barrier, then reads
+    the other's: thread 0 does far more work a step, so without the barrier thread 1 runs ahead."""
+    x = 0.0
+    for s in range(steps):
+        for k in range(200000 if me == 0 else 1):
+            x += math.sqrt(k + s)
+        counters[me] = s
+        if address != 0:
+            wait(address)
+        seen[me, s] = counters[1 - me]
+    counters[2 + me] = x
+
+
+@pytest.mark.skipif(BARRIER_WAIT is None, reason="this C library has no POSIX barriers")
+def test_threads_meet_at_the_barrier_inside_compiled_code_and_drift_apart_without_it():
+    """Each thread, past the barrier after its step s, sees the other at step s or s + 1 (it may
+    have gone on to write its next step), never behind: the loop's threads of a stepwise flight
+    read every drone's sources only after all of them wrote theirs."""
+    import threading
+
+    steps = 300
+    for use in (True, False):
+        counters, seen = np.full(4, -1.0), np.zeros((2, steps))
+        with Barrier(2) as barrier:
+            address = barrier.address if use else 0
+            other = threading.Thread(target=_count_at_a_barrier, args=(BARRIER_WAIT, address, 1, steps, counters, seen))
+            other.start()
+            _count_at_a_barrier(BARRIER_WAIT, address, 0, steps, counters, seen)
+            other.join()
+        lag = seen - np.arange(steps)
+        if use:
+            assert lag.min() == 0.0 and lag.max() <= 1.0
+        else:
+            assert lag[1].min() < 0.0  # (thread 1 finished long before thread 0: it saw it behind)
 
 
 TOY = '''

@@ -23,12 +23,18 @@ changed them would fail every engine test at once, not one flight quietly.
 
 A leaf's call is an indirect call, once per block and stage: next to nothing beside the
 arithmetic over a block's lanes. Handing the leaves to the loop costs 1-2 µs a leaf at each call
-of the loop (:class:`LeafType`'s unboxing), which matters only to a flight stepped one call a
-step (``simulate``'s large coupled flights).
+of the loop (:class:`LeafType`'s unboxing).
+
+:class:`External` hands a loop a function of the C library the same way, and :class:`Barrier`
+is POSIX's barrier for the threads of one flight inside compiled code: a stepwise coupled flight
+(``simulate``'s runs too large for a block) flies each thread's drones in one call of the loop,
+the threads meeting after each step (about 8 µs a step on two cores, against 100-140 µs for a
+call of the loop a step and thread from Python).
 """
 
 from __future__ import annotations
 
+import ctypes
 import importlib
 import os
 import subprocess
@@ -38,6 +44,7 @@ from collections.abc import Callable
 from typing import Any
 
 import numba as nb
+import numpy as np
 from numba.core import cgutils, types
 from numba.core.types.function_type import CompileResultWAP
 from numba.experimental.function_type import FunctionModel
@@ -117,6 +124,51 @@ def _unbox_leaf(typ: LeafType, obj: Any, c: Any) -> NativeValue:
     fn.py_addr = c.builder.ptrtoint(obj, voidptr)
     fn.jit_addr = cgutils.get_null_value(voidptr)  # (called through the C wrapper)
     return NativeValue(fn._getvalue(), is_error=c.pyapi.c_api_error())
+
+
+class External:
+    """A C function of this process (the C library's), called by a loop as a leaf of signature
+    ``sig`` (the same :class:`LeafType`): nothing to compile."""
+
+    def __init__(self, address: int, sig: Any) -> None:
+        self.address, self.sig, self.type = address, sig, LeafType(sig)
+
+
+@typeof_impl.register(External)
+def _typeof_external(val: External, c: Any) -> LeafType:
+    return val.type
+
+
+try:
+    _libc: Any = ctypes.CDLL(None)  # (this process's C library: POSIX threads where it has them)
+    _barrier_wait = ctypes.cast(_libc.pthread_barrier_wait, ctypes.c_void_p).value
+except (AttributeError, OSError, TypeError):  # (no POSIX barriers: macOS, Windows)
+    _barrier_wait = None
+
+BARRIER_WAIT = None if _barrier_wait is None else External(_barrier_wait, types.int32(types.intp))
+"""POSIX's ``pthread_barrier_wait(pthread_barrier_t *)``, the barrier's address as an integer; None
+where the C library has no barriers (a flight that needs one then flies in one thread)."""
+
+
+class Barrier:
+    """A barrier for ``count`` threads inside compiled code: a ``pthread_barrier_t`` in memory this
+    object holds, at :attr:`address`; a loop's thread waits at it by calling ``BARRIER_WAIT`` with
+    the address (every thread must, the same number of times). A context manager: destroyed on exit."""
+
+    def __init__(self, count: int) -> None:
+        if BARRIER_WAIT is None:
+            raise OSError("this C library has no POSIX barriers")
+        self._memory = np.zeros(16, dtype=np.int64)  # (128 bytes: glibc's barrier takes 32)
+        self.address = int(self._memory.ctypes.data)
+        rc = _libc.pthread_barrier_init(ctypes.c_void_p(self.address), None, ctypes.c_uint(count))
+        if rc != 0:
+            raise OSError(rc, f"pthread_barrier_init failed for {count} threads")
+
+    def __enter__(self) -> Barrier:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        _libc.pthread_barrier_destroy(ctypes.c_void_p(self.address))
 
 
 @nb.njit(cache=True)

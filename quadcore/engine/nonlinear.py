@@ -11,9 +11,10 @@ singularity at 1.45 rad, or a position error over ``err_bound`` m) stops there: 
 harmlessly from its start, unrecorded.
 
 Drones are independent unless the air couples them (downwash): :func:`fly` takes macro steps
-``step0`` … ``step1`` − 1 of drones j0 … j1 − 1 and keeps each drone's state, first stage and
-liveness in ``Keep``, so that a caller may fly every step at once or one step at a time with the
-wakes made between them.
+``step0`` … ``step1`` − 1 of drones j0 … j1 − 1 block by block, or, for a run too large for a
+block (``stepwise``), step by step over all its blocks, each step in the wakes of every drone as
+the step before left them; it keeps each drone's state, first stage and liveness in ``Keep``
+between the steps and calls.
 
 The loop calls compiled pieces ("leaves") and nothing else compiled: the large ones (the
 right-hand side, the references, a sample's record, the estimator's correction, the wakes in a
@@ -43,7 +44,10 @@ from ..layout import (
     N_REF,
     N_STATE,
     N_WORK,
+    P_DRAG,
     P_K,
+    P_RADIUS,
+    P_RHO,
     P_WMAX,
     PHI,
     PSI,
@@ -62,11 +66,11 @@ from ..layout import (
 from ..variant import DOWNWASH, ESTIMATOR, RK3, ROTOR_LAG
 from .lanes import B1, F1, F2, F3, I1, INLINE, JIT, LEAF, I
 from .law import control
-from .leaves import Leaf, compile_beside
+from .leaves import BARRIER_WAIT, External, Leaf, compile_beside
 from .physics import RATES
 from .reference import REFERENCES, load_terms
 from .separation import compile_measures
-from .wake import LANE_WAKES, thrust
+from .wake import LANE_WAKES, RECEIVE, thrust
 
 L = LANES
 REFINE = 8  # RK4 pieces a step is split into where a rotor saturates inside it
@@ -305,7 +309,8 @@ def lanes_copy(src, qs, dst, qd, rows):
 
 
 @nb.njit(**JIT)
-def fly(j0, j1, step0, step1, flags, segs, run, stepwise, co, c, s0, keep, dt, per_step, n_sub, n_samples, every, err_bound, out, lv):
+def fly(j0, j1, step0, step1, flags, segs, run, stepwise, co, c, s0, keep, dt, per_step, n_sub, n_samples, every, err_bound, out,
+        order, barrier, lv):
     """Macro steps step0 … step1 − 1 of drones j0 … j1 − 1, block by block (see the module's text),
     integrating the state rows ``segs`` ((start, stop) ranges, ``Variant.segments``), calling the
     leaves ``lv`` (:func:`leaves`). At step 0 the drones start from ``s0`` (n, 12); ``keep`` holds
@@ -313,9 +318,12 @@ def fly(j0, j1, step0, step1, flags, segs, run, stepwise, co, c, s0, keep, dt, p
 
     Downwash (flag ``DOWNWASH``) couples the drones of a run (``run`` drones, runs in turn): each
     block holds whole runs and each step starts in the wakes of its lanes (``wake.lane_wakes``); or,
-    ``stepwise`` (a run too large for a block), the caller flies one step a call, each in the wakes
-    it gives in ``co.wake`` (made from every drone's ``keep.at`` by ``wake.receive``, which corrects
-    ``keep.F`` for them as ``wake.lane_wakes`` does)."""
+    ``stepwise`` (a run too large for a block), all of this call's drones take each step before any
+    takes the next, each step in the wakes ``lv.receive`` (``wake.receive``) makes in ``co.wake``
+    from every drone's sources ``keep.at`` (correcting ``keep.F`` for them as ``wake.lane_wakes``
+    does; ``order``: this call's drones by cell, kept from step to step). Threads flying the other
+    drones of the same runs at once meet after each step at ``barrier`` (``leaves.Barrier``'s
+    address, called through ``lv.sync``; 0: this call flies every drone)."""
     # the arrays the loop reads, taken out of their groups once (each use of a group's member counts
     # a reference to it: atomic operations on counts the other threads' flights share); the small
     # constants copied into this call's own memory
@@ -347,133 +355,160 @@ def fly(j0, j1, step0, step1, flags, segs, run, stepwise, co, c, s0, keep, dt, p
     unit = run if coupled else 1  # blocks of whole runs where the loop couples a run's drones
     units = (j1 - j0) // unit
     n_blocks = -(-units // (L // unit))
-    for blk in range(n_blocks):  # blocks of at most L drones, as even as may be
-        b0 = j0 + blk * units // n_blocks * unit
-        w = j0 + (blk + 1) * units // n_blocks * unit - b0
-        for q in range(w):
-            ids[q] = b0 + q
-            if flags & DOWNWASH and stepwise:
-                for c in range(3):
-                    WAKE[c * L + q] = co.wake[b0 + q, c]
-        load_terms(TT, b0, w, TB)
-        if step0 == 0:  # sample 0: the integrals zero, the estimate the true state, the rotors at their first command
+    # stepwise: the sources at the start (step0, step0), then each step (s, s + 1) in the wakes of
+    # every drone as the step before left them, the threads meeting at ``barrier`` after each
+    phases = step1 - step0 + 1 if stepwise else 1
+    for ph in range(phases):
+        a0, a1 = (max(step0, step0 + ph - 1), step0 + ph) if stepwise else (step0, step1)
+        if stepwise and ph > 0:  # the wakes at drones j0 … j1 − 1, from every drone at the step's start
+            lv.receive(keep.at[a0 % 2], run, j0, j1, P[P_RADIUS], P[P_RHO], order, co.wake, keep.F, P[P_DRAG + 2])
+        for blk in range(n_blocks):  # blocks of at most L drones, as even as may be
+            b0 = j0 + blk * units // n_blocks * unit
+            w = j0 + (blk + 1) * units // n_blocks * unit - b0
             for q in range(w):
-                alive[q] = True
-                for i in range(N_STATE):
-                    S[i * L + q] = s0[b0 + q, i] if i < 12 else 0.0
-                if flags & ESTIMATOR:
-                    for i in range(12):
-                        S[(ESTIMATE + i) * L + q] = S[i * L + q]
-            lv.references(0.0, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, R1)
-            lv.rates(w, flags, S, R1, P, CP, G, wk, F)  # (its command sets the rotors' start)
-            if flags & ROTOR_LAG:
-                wmax2 = P[P_WMAX] * P[P_WMAX]
-                for i in range(4):
+                ids[q] = b0 + q
+                if flags & DOWNWASH and stepwise:
+                    for c in range(3):
+                        WAKE[c * L + q] = co.wake[b0 + q, c]
+            load_terms(TT, b0, w, TB)
+            if a0 == 0:  # sample 0: the integrals zero, the estimate the true state, the rotors at their first command
+                for q in range(w):
+                    alive[q] = True
+                    for i in range(N_STATE):
+                        S[i * L + q] = s0[b0 + q, i] if i < 12 else 0.0
+                    if flags & ESTIMATOR:
+                        for i in range(12):
+                            S[(ESTIMATE + i) * L + q] = S[i * L + q]
+                lv.references(0.0, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, R1)
+                lv.rates(w, flags, S, R1, P, CP, G, wk, F)  # (its command sets the rotors' start)
+                if flags & ROTOR_LAG:
+                    wmax2 = P[P_WMAX] * P[P_WMAX]
+                    for i in range(4):
+                        for q in range(w):
+                            S[(ROTORS + i) * L + q] = math.sqrt(min(max(W2[i * L + q], 0.0), wmax2))
+                lv.rates(w, flags, S, R1, P, CP, G, wk, F)
+                if coupled:  # the first step's wakes, from the drones' start
+                    lv.lane_wakes(w, run, alive, S, P, wk, WAKE, F)
+                lv.sample(np.int64(0), w, flags, S, R1, alive, ids, P, CP, G, wk, WAKE, out)
+            else:
+                for q in range(w):
+                    alive[q] = keep.alive[b0 + q] != 0.0
+                for g in range(segs.shape[0]):  # (the other rows stay 0, as they are in a flight)
+                    for i in range(segs[g, 0], segs[g, 1]):
+                        for q in range(w):
+                            S[i * L + q] = keep.S[i, b0 + q]
+                            F[i * L + q] = keep.F[i, b0 + q]
+            for step in range(a0, a1):
+                t0 = step * H
+                if coupled and step > 0:  # the step in the wakes of the drones as they are
+                    lv.lane_wakes(w, run, alive, S, P, wk, WAKE, F)
+                k_end = (step + 1) * per_step  # the sample at the step's end (none after the last step: nothing flies on)
+                m = k_end // every - 1 if flags & ESTIMATOR and step + 1 < n_macro and k_end % every == 0 else -1
+                if per_step > 1:  # the Hermite interpolation's start
+                    hermite(w, segs, 0.0, H, S, F, S, F, SA)
+                    hermite(w, segs, 0.0, H, F, F, F, F, FA)
+                for sq in range(n_sub):
+                    ts = t0 + sq * h
+                    lv.references(ts + 0.5 * h, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, RM)
+                    lv.references(ts + h, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, R1)
                     for q in range(w):
-                        S[(ROTORS + i) * L + q] = math.sqrt(min(max(W2[i * L + q], 0.0), wmax2))
-            lv.rates(w, flags, S, R1, P, CP, G, wk, F)
-            if coupled:  # the first step's wakes, from the drones' start
-                lv.lane_wakes(w, run, alive, S, P, wk, WAKE, F)
-            lv.sample(np.int64(0), w, flags, S, R1, alive, ids, P, CP, G, wk, WAKE, out)
-        else:
-            for q in range(w):
-                alive[q] = keep.alive[b0 + q] != 0.0
-            for g in range(segs.shape[0]):  # (the other rows stay 0, as they are in a flight)
+                        SAT[q] = 0.0
+                    rk_step(lv, w, segs, flags, h, S, F, RM, R1, P, CP, G, wk, K2, K3, K4, TMP, SN)
+                    # the lanes whose rotors saturated inside the step (the right-hand side has a kink
+                    # there) again in REFINE pieces of h/REFINE, each from its own first stage
+                    m_b = np.int64(0)  # (not the literal 0: numba would compile the calls given it for that constant)
+                    for q in range(w):
+                        FIN[q] = 1.0 if alive[q] and SAT[q] != 0.0 else 0.0
+                        if FIN[q] != 0.0:
+                            ids_b[m_b] = ids[q]
+                            lanes_copy(S, q, S_b, m_b, np.int64(N_STATE))
+                            lanes_copy(TB, q, TB_b, m_b, rows)
+                            lanes_copy(WAKE, q, WAKE_b, m_b, np.int64(3))
+                            m_b += 1
+                    if m_b > 0:
+                        hr = h / REFINE
+                        for piece in range(REFINE):
+                            tr = ts + piece * hr
+                            lv.references(tr, m_b, ids_b, TB_b, freqs, sched, act, wind, rate, WAKE_b, RB, R1_b)
+                            lv.rates(m_b, flags, S_b, R1_b, P, CP, G, wk, F_b)
+                            lv.references(tr + 0.5 * hr, m_b, ids_b, TB_b, freqs, sched, act, wind, rate, WAKE_b, RB, RM_b)
+                            lv.references(tr + hr, m_b, ids_b, TB_b, freqs, sched, act, wind, rate, WAKE_b, RB, R1_b)
+                            rk_step(lv, m_b, segs, flags, hr, S_b, F_b, RM_b, R1_b, P, CP, G, wk, K2, K3, K4, TMP, SN_b)
+                            S_b, SN_b = SN_b, S_b
+                        m_b = np.int64(0)
+                        for q in range(w):  # the refined lanes' ends
+                            if FIN[q] != 0.0:
+                                lanes_copy(S_b, m_b, SN, q, np.int64(N_STATE))
+                                m_b += 1
+                    diverged(w, segs, step * per_step + 1, alive, ids, R1, s0, err_bound, SN, FIN, acc)
+                    S, SN = SN, S
+                    if sq < n_sub - 1 or per_step > 1 or m < 0:
+                        lv.rates(w, flags, S, R1, P, CP, G, wk, F)
+                for qq in range(1, per_step + 1):
+                    k = step * per_step + qq
+                    if k >= n_samples:
+                        break
+                    if qq == per_step:  # the step's end: its state and reference as they are
+                        lv.sample(k, w, flags, S, R1, alive, ids, P, CP, G, wk, WAKE, out)
+                    else:
+                        hermite(w, segs, qq / per_step, H, SA, FA, S, F, SI)
+                        lv.references(k * dt, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, RQ)
+                        lv.sample(k, w, flags, SI, RQ, alive, ids, P, CP, G, wk, WAKE, out)
+                if m >= 0:  # recorded with the estimate before it, then x̂ corrected
+                    lv.measure(w, S, noise, m, b0, Kest, idx, RES)
+                    lv.rates(w, flags, S, R1, P, CP, G, wk, F)
+            for g in range(segs.shape[0]):  # the integrated rows (``segs``)
                 for i in range(segs[g, 0], segs[g, 1]):
                     for q in range(w):
-                        S[i * L + q] = keep.S[i, b0 + q]
-                        F[i * L + q] = keep.F[i, b0 + q]
-        for step in range(step0, step1):
-            t0 = step * H
-            if coupled and step > 0:  # the step in the wakes of the drones as they are
-                lv.lane_wakes(w, run, alive, S, P, wk, WAKE, F)
-            k_end = (step + 1) * per_step  # the sample at the step's end (none after the last step: nothing flies on)
-            m = k_end // every - 1 if flags & ESTIMATOR and step + 1 < n_macro and k_end % every == 0 else -1
-            if per_step > 1:  # the Hermite interpolation's start
-                hermite(w, segs, 0.0, H, S, F, S, F, SA)
-                hermite(w, segs, 0.0, H, F, F, F, F, FA)
-            for sq in range(n_sub):
-                ts = t0 + sq * h
-                lv.references(ts + 0.5 * h, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, RM)
-                lv.references(ts + h, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, R1)
-                for q in range(w):
-                    SAT[q] = 0.0
-                rk_step(lv, w, segs, flags, h, S, F, RM, R1, P, CP, G, wk, K2, K3, K4, TMP, SN)
-                # the lanes whose rotors saturated inside the step (the right-hand side has a kink
-                # there) again in REFINE pieces of h/REFINE, each from its own first stage
-                m_b = np.int64(0)  # (not the literal 0: numba would compile the calls given it for that constant)
-                for q in range(w):
-                    FIN[q] = 1.0 if alive[q] and SAT[q] != 0.0 else 0.0
-                    if FIN[q] != 0.0:
-                        ids_b[m_b] = ids[q]
-                        lanes_copy(S, q, S_b, m_b, np.int64(N_STATE))
-                        lanes_copy(TB, q, TB_b, m_b, rows)
-                        lanes_copy(WAKE, q, WAKE_b, m_b, np.int64(3))
-                        m_b += 1
-                if m_b > 0:
-                    hr = h / REFINE
-                    for piece in range(REFINE):
-                        tr = ts + piece * hr
-                        lv.references(tr, m_b, ids_b, TB_b, freqs, sched, act, wind, rate, WAKE_b, RB, R1_b)
-                        lv.rates(m_b, flags, S_b, R1_b, P, CP, G, wk, F_b)
-                        lv.references(tr + 0.5 * hr, m_b, ids_b, TB_b, freqs, sched, act, wind, rate, WAKE_b, RB, RM_b)
-                        lv.references(tr + hr, m_b, ids_b, TB_b, freqs, sched, act, wind, rate, WAKE_b, RB, R1_b)
-                        rk_step(lv, m_b, segs, flags, hr, S_b, F_b, RM_b, R1_b, P, CP, G, wk, K2, K3, K4, TMP, SN_b)
-                        S_b, SN_b = SN_b, S_b
-                    m_b = np.int64(0)
-                    for q in range(w):  # the refined lanes' ends
-                        if FIN[q] != 0.0:
-                            lanes_copy(S_b, m_b, SN, q, np.int64(N_STATE))
-                            m_b += 1
-                diverged(w, segs, step * per_step + 1, alive, ids, R1, s0, err_bound, SN, FIN, acc)
-                S, SN = SN, S
-                if sq < n_sub - 1 or per_step > 1 or m < 0:
-                    lv.rates(w, flags, S, R1, P, CP, G, wk, F)
-            for qq in range(1, per_step + 1):
-                k = step * per_step + qq
-                if k >= n_samples:
-                    break
-                if qq == per_step:  # the step's end: its state and reference as they are
-                    lv.sample(k, w, flags, S, R1, alive, ids, P, CP, G, wk, WAKE, out)
-                else:
-                    hermite(w, segs, qq / per_step, H, SA, FA, S, F, SI)
-                    lv.references(k * dt, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, RQ)
-                    lv.sample(k, w, flags, SI, RQ, alive, ids, P, CP, G, wk, WAKE, out)
-            if m >= 0:  # recorded with the estimate before it, then x̂ corrected
-                lv.measure(w, S, noise, m, b0, Kest, idx, RES)
-                lv.rates(w, flags, S, R1, P, CP, G, wk, F)
-        for g in range(segs.shape[0]):  # the integrated rows (``segs``)
-            for i in range(segs[g, 0], segs[g, 1]):
-                for q in range(w):
-                    keep.S[i, b0 + q] = S[i * L + q]
-                    keep.F[i, b0 + q] = F[i * L + q]
-        for q in range(w):
-            keep.alive[b0 + q] = 1.0 if alive[q] else 0.0
-        if flags & DOWNWASH and stepwise:  # the next step's sources
-            at, kt = keep.at[step1 % 2], P[P_K]
+                        keep.S[i, b0 + q] = S[i * L + q]
+                        keep.F[i, b0 + q] = F[i * L + q]
             for q in range(w):
-                j = b0 + q
-                at[0, j], at[1, j], at[2, j] = S[X * L + q], S[Y * L + q], S[Z * L + q]
-                at[3, j] = thrust(kt, wk, q)  # (at the end: the last right-hand side's ω²)
-                at[4, j] = keep.alive[j]
+                keep.alive[b0 + q] = 1.0 if alive[q] else 0.0
+            if flags & DOWNWASH and stepwise:  # the next step's sources
+                at, kt = keep.at[a1 % 2], P[P_K]
+                for q in range(w):
+                    j = b0 + q
+                    at[0, j], at[1, j], at[2, j] = S[X * L + q], S[Y * L + q], S[Z * L + q]
+                    at[3, j] = thrust(kt, wk, q)  # (at the end: the last right-hand side's ω²)
+                    at[4, j] = keep.alive[j]
+        if barrier != 0:  # (every thread's sources written before any reads them)
+            lv.sync(barrier)
 
 
 SAMPLE = Leaf(sample, types.void(I, I, I, F1, F1, B1, I1, F1, F1, F1, F1, F1, types.NamedTuple([F3] * 6 + [F2, F2], Out)))
 MEASURE = Leaf(measure, types.void(I, F1, F3, I, I, F2, I1, F1))
 
 
+@nb.njit(**LEAF)
+def _not_stepwise(at, group, j0, j1, rotor_radius, air_density, order, out, F, drag_z):
+    """``Leaves.receive`` of a flight not stepped together (never called)."""
+
+
+@nb.njit(**LEAF)
+def _no_barrier(address):
+    """``Leaves.sync`` where the C library has no barriers (never called: such flights fly in one thread)."""
+    return np.int32(0)
+
+
+NOT_STEPWISE = Leaf(_not_stepwise, RECEIVE.sig)
+SYNC: Leaf | External = BARRIER_WAIT if BARRIER_WAIT is not None else Leaf(_no_barrier, types.int32(types.intp))
+
+
 class Leaves(NamedTuple):
     """The loop's large compiled pieces, handed to :func:`fly` as first-class functions
-    (``leaves.Leaf``): each compiled on its own, not linked into the loop."""
+    (``leaves.Leaf``): each compiled on its own, not linked into the loop; and the C library's
+    barrier (``leaves.BARRIER_WAIT``) for the threads of a stepwise flight."""
 
     rates: Leaf
     references: Leaf
     sample: Leaf
     measure: Leaf
     lane_wakes: Leaf
+    receive: Leaf  # ``wake.RECEIVE`` for a stepwise flight, else ``NOT_STEPWISE`` (the same type: one loop)
+    sync: Leaf | External
 
 
-LEAVES = Leaves(RATES, REFERENCES, SAMPLE, MEASURE, LANE_WAKES)
+LEAVES = Leaves(RATES, REFERENCES, SAMPLE, MEASURE, LANE_WAKES, NOT_STEPWISE, SYNC)
 _LEAVES_TYPE = types.NamedTuple([leaf.type for leaf in LEAVES], Leaves)
 
 
@@ -487,5 +522,12 @@ def leaves() -> Leaves:
     """``LEAVES``, for :func:`fly`. On a first start a helper process compiles the right-hand side, the
     references and a sample's record while this one compiles the estimator's correction, the wakes
     in a block, the loop and then (as it would after the flight) the flight's measures."""
-    compile_beside(here=(MEASURE, LANE_WAKES), helper=(RATES, REFERENCES, SAMPLE), meanwhile=compile_measures)
+    compile_beside(here=(MEASURE, LANE_WAKES, NOT_STEPWISE), helper=(RATES, REFERENCES, SAMPLE), meanwhile=compile_measures)
     return LEAVES
+
+
+@functools.cache
+def stepwise_leaves() -> Leaves:
+    """:func:`leaves` with the wakes between the steps of a stepwise flight (``wake.RECEIVE``)."""
+    RECEIVE.compile()
+    return leaves()._replace(receive=RECEIVE)

@@ -7,12 +7,12 @@ searches here.
 - :func:`lane_wakes`: the drones of one block (at most ``layout.LANES``), all pairs, inside the
   nonlinear loop (``engine.nonlinear.fly``), for flights whose every run fits in a block.
 - :func:`receive`: the wakes at some of a flight's drones (a thread's chunk) from all of them,
-  any size, before each step of a flight stepped one call a step, by a neighbour search: the
+  any size, before each step of a stepwise flight (called by the loop), by a neighbour search: the
   drones sorted by their cell of a grid of cubes as wide as a wake reaches (insertion sort from
   the last step's order: nearly linear, as they move little; a hash table finds a column's run of
   cells), each receiver looking at the nine columns of cells around its own, from its own cell up
   to the highest whose wakes reach it. Each thread sorts all the drones for itself (~20 µs for
-  1,000) and sums the wakes at its own: the threads never wait for each other inside a step.
+  1,000) and sums the wakes at its own: the threads meet only once a step, after it.
   :func:`wakes` is it for every drone of a flight (tests, benchmarks).
 - :func:`wake_field`: the linear model's wakes, at the references on every sample.
 """
@@ -27,7 +27,7 @@ from numba.core import types
 
 from ..downwash import B_DECAY, DEPTH, S_SPREAD, WIDTH
 from ..layout import LANES, P_DRAG, P_K, P_RADIUS, P_RHO, VZ, W_GE, W_W, X, Y, Z
-from .lanes import B1, F1, INLINE, JIT, LEAF, I
+from .lanes import B1, F1, F2, I1, INLINE, JIT, LEAF, F, I
 from .leaves import Leaf
 
 L = LANES
@@ -133,6 +133,10 @@ def receive(at, group, j0, j1, rotor_radius, air_density, order, out, F, drag_z)
         _receive(at[:, g0:g1], max(j0, g0) - g0, min(j1, g1) - g0, rotor_radius, air_density, order[g0:g1], out[g0:g1])
     for j in range(j0, j1):
         F[VZ, j] += drag_z * out[j, 2]
+
+
+RECEIVE = Leaf(receive, types.void(F2, I, I, I, F, F, I1, F2, F2, F))
+""":func:`receive` as the nonlinear loop calls it between the steps of a stepwise flight (``leaves``)."""
 
 
 @nb.njit(**INLINE)
