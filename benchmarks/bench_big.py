@@ -16,6 +16,9 @@ opened in a headless Chromium. Rows:
 - **playback**: samples of the flight shown per second in the page (the time slider's value read
   every 100 ms for 5 s while playing) and frames painted per second.
 - **camera drag**: frames painted per second while the mouse orbits the view for 3 s.
+- **most messages a frame**: the most the page applied at one frame during the changes, while
+  playing (viser's client applies every message it holds at each frame: poses sent faster than
+  the page takes in a new scene pile up behind it; the designer keeps at most two poses in flight).
 The server's own time from the change to the scene sent is printed from the Results tab's
 "Last update" line ("with page"), beside the same change in a session with no browser on the
 machine ("server alone": on this 2-core machine Chromium's software renderer shares the cores).
@@ -52,6 +55,9 @@ VIEWPORT = {"width": 1280, "height": 720}
 ONE_PIXEL_JS = """() => { const box = document.querySelector('canvas[data-engine]').parentElement.parentElement;
   box.style.setProperty('width', '1px', 'important'); box.style.setProperty('height', '1px', 'important'); }"""
 TARGETS = {(1000, "linear"): 0.5, (1000, "nonlinear"): 1.5}
+# the messages the page applies at each frame (viser's client drains its whole queue once a frame)
+DRAINS_JS = """() => { const q = window.__viserMutable.messageQueue; window.__drains = [];
+  const splice = q.splice.bind(q); q.splice = (a, b, ...r) => { window.__drains.push(b); return splice(a, b, ...r); }; }"""
 
 
 def wall(n: int, model: str, rate: float) -> dict:
@@ -108,6 +114,7 @@ def case(chromium: str, n: int, model: str, repeats: int, painted: bool = True, 
                 page.wait_for_function(f"({RUN_JS})() >= 1", timeout=600000, polling=100)
                 if paused:
                     page.get_by_text("Play", exact=True).last.click()
+                page.evaluate(DRAINS_JS)
                 page.get_by_role("tab", name="Control").click()
                 box = _input(page, "Pattern speed σ (rad/s)")
                 to_page: list[float] = []
@@ -121,6 +128,8 @@ def case(chromium: str, n: int, model: str, repeats: int, painted: bool = True, 
                         raise RuntimeError(f"{n} drones: the change was refused: " + page.inner_text("#fd-verdict-badge"))
                     page.evaluate(FRAMES_JS)  # and two frames after it
                     to_page.append(time.perf_counter() - t0)
+                time.sleep(2.0)  # (the poses of the last change's first seconds)
+                most_a_frame = max(page.evaluate("() => window.__drains"), default=0)
                 page.get_by_role("tab", name="Results").click()
                 body = page.inner_text("body")
                 m = re.search(r"Last update: (\d+) ms", body)
@@ -151,7 +160,7 @@ def case(chromium: str, n: int, model: str, repeats: int, painted: bool = True, 
             proc.terminate()
             proc.wait(10)
     return {"to_page": to_page, "server_ms": server_ms, "shown_per_s": shown_per_s, "play_fps": play_fps,
-            "cam_fps": cam_fps}  # fmt: skip
+            "cam_fps": cam_fps, "most_a_frame": most_a_frame}  # fmt: skip
 
 
 def alone(n: int, model: str, repeats: int) -> float:
@@ -197,8 +206,8 @@ def main() -> None:
     view = "painted" if args.painted else "drawn 1 × 1 px"
     print(f"3-D view in the page: {view}; {os.cpu_count()} cores shared by the server and Chromium")
     print(f"{'design':<27} | {'server alone ms':>15} | {'with page ms':>12} | {'change→page s':>21} | {'target s':>8} | "
-          f"{'samples/s playing':>17} | {'fps playing':>11} | {'fps camera':>10}")  # fmt: skip
-    print("-" * 150)
+          f"{'samples/s playing':>17} | {'fps playing':>11} | {'fps camera':>10} | {'most messages a frame':>21}")  # fmt: skip
+    print("-" * 174)
     for n in (int(x) for x in args.cases.split(",")):
         for model in ("linear", "nonlinear"):
             name = f"{n:,} drones {model}" + (" 20 Hz" if n > 1000 else "")
@@ -210,7 +219,8 @@ def main() -> None:
                 continue
             target = TARGETS.get((n, model))
             print(f"{name:<27} | {own:>15.0f} | {r['server_ms']:>12.0f} | {statistics.median(r['to_page']):>8.2f} (max {max(r['to_page']):>5.2f}) | "
-                  f"{'' if target is None else f'{target:.1f}':>8} | {r['shown_per_s']:>17.1f} | {r['play_fps']:>11.1f} | {r['cam_fps']:>10.1f}",
+                  f"{'' if target is None else f'{target:.1f}':>8} | {r['shown_per_s']:>17.1f} | {r['play_fps']:>11.1f} | {r['cam_fps']:>10.1f} | "
+                  f"{r['most_a_frame']:>21}",
                   flush=True)  # fmt: skip
 
 

@@ -413,3 +413,29 @@ def test_the_verdict_takes_the_view_to_a_problem_and_no_design_is_lost(server):
         fresh.wait_for_function("() => document.body.innerText.includes('Opened the shared design')", timeout=60000, polling=500)
         fresh.screenshot(path=str(OUT / "shared_link.png"))
         browser.close()
+
+
+def test_the_tab_acknowledges_each_pose_it_applied():
+    """Playback sends the next pose once the tab has applied the last (``ViewReport.ready``): in a
+    real Chromium the page sends each pose's token back after applying what came before it, so
+    the poses the server waits on are acknowledged, the newest within a few poses of the last sent."""
+    from app.gui.designer import Designer
+
+    designer = Designer.start(port=0)
+    try:
+        with sync_playwright() as pw:
+            browser = pw.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+            page = browser.new_page(viewport={"width": 640, "height": 400})
+            page.goto(f"http://127.0.0.1:{designer.port}/")
+            deadline = time.time() + 150
+            while time.time() < deadline and not any(s.view.acks >= 5 for s in list(designer.sessions.values())):
+                time.sleep(0.5)
+            (session,) = designer.sessions.values()
+            assert session.runs >= 1 and session.view.acks >= 5, (session.runs, session.view.acks)
+            playing_since, acks_since = session.playback.sent, session.view.acks
+            time.sleep(3.0)
+            assert session.playback.sent > playing_since and session.view.acks > acks_since  # (it plays, acknowledged)
+            assert 1 <= session.view.last_acked <= session.view.token
+            browser.close()
+    finally:
+        designer.stop()

@@ -222,6 +222,26 @@ def test_a_stepwise_flight_split_over_threads_is_bit_for_bit_the_one_thread_flig
     np.testing.assert_array_equal(split.wake_speeds, alone.wake_speeds)
 
 
+def test_stepwise_flights_from_many_threads_at_once_share_the_pool_and_each_flies_as_alone(monkeypatch):
+    """Six stepwise flights at once from four threads (the API's): each sends one chunk to the
+    flights' pool and flies the other itself, the two meeting at their own barrier after each step;
+    a chunk waiting for a free thread of the pool holds up its own flight only."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    monkeypatch.setattr(SIM, "IN_LOOP", 0)
+    monkeypatch.setattr(SIM, "PARALLEL", True)
+    monkeypatch.setitem(SIM.PARALLEL_MIN_WORK, "nonlinear", 0)
+    f = _hold([(0.25 * (j % 4), 0.1 * (j // 8), 3.0 + 0.6 * (j // 4)) for j in range(12)], duration=3.0)
+    with SIM.flights_in_this_thread():
+        alone = simulate(f)
+    with ThreadPoolExecutor(4) as callers:
+        flights = [callers.submit(simulate, f) for _ in range(6)]
+        for flight in flights:
+            r = flight.result(timeout=120)
+            np.testing.assert_array_equal(r.positions, alone.positions)
+            np.testing.assert_array_equal(r.wake_speeds, alone.wake_speeds)
+
+
 @pytest.mark.parametrize("in_loop", [True, False])
 def test_each_run_of_a_coupled_flight_is_its_flight_alone(monkeypatch, in_loop):
     if not in_loop:

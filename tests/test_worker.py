@@ -107,3 +107,42 @@ def test_playback_keeps_the_pace_the_tab_reports_and_pauses_while_it_is_hidden()
     assert wait_until(lambda: p.sent > paused_at, 2)
     assert state["t"] - t_paused < 0.2  # resumes where it stood, without a jump for the hidden time
     p.stop(timeout=2)
+
+
+def test_playback_keeps_at_most_two_poses_in_flight_to_a_tab_that_acknowledges_them(monkeypatch):
+    """A tab that acknowledges its poses has at most ``IN_FLIGHT`` (2) sent and not yet applied: the
+    next goes once it applied one (or after ``ACK_TIMEOUT``), so a tab busy with a large new scene
+    is not sent poses to pile up."""
+    import app.gui.playback as pb
+
+    view = ViewReport()
+    state = {"t": 0.0}
+
+    def set_time(t):  # what the session does: the pose, and the token the tab sends back once applied
+        state["t"] = t
+        view.expect()
+
+    p = Playback(playing=lambda: True, speed=lambda: 1.0, end=lambda: 100.0, get_time=lambda: state["t"], set_time=set_time,
+                 period=0.01, view=view)  # fmt: skip
+    assert wait_until(lambda: p.sent >= 10, 2)  # (a tab that never acknowledges keeps the pace alone)
+    view.acked(view.token - 5)  # an old pose's acknowledgement: the tab has the script, five poses are not yet in
+    time.sleep(0.1)
+    held = p.sent
+    time.sleep(0.4)
+    assert p.sent == held  # nothing more until the tab takes them in
+    view.acked(view.token - 1)  # all but the last: one more may go
+    assert wait_until(lambda: p.sent == held + 1, 2)
+    time.sleep(0.2)
+    assert p.sent == held + 1 and view.token - view.last_acked == 2
+    for _ in range(3):
+        sent = p.sent
+        view.acked(view.token)  # all in: two may go
+        assert wait_until(lambda sent=sent: p.sent == sent + 2, 2)
+        time.sleep(0.1)
+        assert p.sent == sent + 2
+    monkeypatch.setattr(pb, "ACK_TIMEOUT", 0.2)  # lost acknowledgements: one pose more after each timeout
+    sent = p.sent
+    assert wait_until(lambda: p.sent > sent, 2)
+    time.sleep(0.1)
+    assert p.sent == sent + 1
+    p.stop(timeout=2)

@@ -1,5 +1,6 @@
 """Playback: advance the shown time at a chosen speed, looping over the flight, no faster than
-the browser draws, and not at all while its tab is hidden (``ViewReport``)."""
+the browser draws, not at all while its tab is hidden, and no more poses at a time than the tab
+has taken in (``ViewReport``)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,9 @@ log = logging.getLogger(__name__)
 
 HIDDEN = -1.0  # what a hidden tab reports as its frame rate
 STALLED_PERIOD = 1.0  # s between poses to a tab that drew no frame in its last report
+IN_FLIGHT = 2  # poses sent that the tab has not yet acknowledged, at most (two: one a frame, as it draws)
+ACK_TIMEOUT = 5.0  # s without an acknowledgement after which one more pose goes anyway
+ACK_POLL = 0.005  # s between looks for an acknowledgement
 
 
 class ViewReport:
@@ -23,10 +27,36 @@ class ViewReport:
     def __init__(self) -> None:
         self.fps: float | None = None
         self.reports = 0
+        self.token = 0  # the last pose (or scene) sent, each numbered for the tab to acknowledge
+        self.acks = 0  # acknowledgements received (none: a tab without the script, or a test's target)
+        self.last_acked = 0  # the newest token acknowledged
+        self._since = time.monotonic()  # the last pose sent or acknowledgement received
 
     def report(self, fps: float) -> None:
         self.fps = float(fps)
         self.reports += 1
+
+    def expect(self) -> int:
+        """A pose or scene is being sent: the token the tab acknowledges it with once it has
+        applied it (the tab applies what it is sent in order, all it holds at its next frame)."""
+        self.token += 1
+        self._since = time.monotonic()
+        return self.token
+
+    def acked(self, token: float) -> None:
+        self.acks += 1
+        self.last_acked = max(self.last_acked, int(token))
+        self._since = time.monotonic()
+
+    def ready(self) -> bool:
+        """Whether a pose may go: fewer than ``IN_FLIGHT`` sent and not yet acknowledged (a tab
+        that never acknowledges: always), or nothing sent or acknowledged for ``ACK_TIMEOUT`` s.
+        A tab busy taking in a large new scene draws no frames; poses sent at the pace of its last
+        report would queue behind the scene, and the tab applies every queued pose at its next
+        frame: at 5,000 drones they piled up faster than it drew them."""
+        if self.acks == 0 or self.token - self.last_acked < IN_FLIGHT:
+            return True
+        return time.monotonic() - self._since > ACK_TIMEOUT
 
     @property
     def hidden(self) -> bool:
@@ -43,7 +73,8 @@ class ViewReport:
 class Playback:
     """While ``playing()``, move the time by the elapsed wall time × ``speed()`` through
     ``set_time`` (modulo ``end()``), every ``period`` s or, once the tab reports (``view``), every
-    drawn frame if slower; nothing while the tab is hidden. Stops on ``stop()`` or when
+    drawn frame if slower; nothing while the tab is hidden or has not yet taken in the poses
+    before (``ViewReport.ready``). Stops on ``stop()`` or when
     ``set_time`` fails (the tab is gone)."""
 
     def __init__(self, *, playing: Callable[[], bool], speed: Callable[[], float], end: Callable[[], float | None],
@@ -68,10 +99,15 @@ class Playback:
 
     def _loop(self) -> None:
         last = time.perf_counter()
-        while not self._stop.wait(self.view.period(self.period)):
+        pause = self.view.period(self.period)
+        while not self._stop.wait(pause):
+            pause = self.view.period(self.period)
             now = time.perf_counter()
             end = self._end()
             if self._playing() and end is not None and not self.view.hidden:
+                if not self.view.ready():  # the tab still takes in the poses before: the next goes as soon as it has
+                    pause = ACK_POLL  # (and the time moves on meanwhile, as on a display that drops frames)
+                    continue
                 t = self._get() + (now - last) * self._speed()
                 try:
                     self._set(round(t % end if end > 0 else 0.0, 3))

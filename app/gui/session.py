@@ -262,6 +262,9 @@ class Session:
             self.view = ViewReport()
             self.view_rate = g.add_number("Frames drawn per second", initial_value=0.0, visible=False)
             g.add_html(view_script(self.view_rate._impl.uuid))  # (viser 1.1 keeps a control's id in _impl.uuid)
+            # and acknowledges each pose it applied (``ViewReport.ready``): the token back in a hidden control
+            self.pose_ack = g.add_number("Pose taken in", initial_value=0.0, visible=False)
+            self.pose_ask = g.add_html("")
             # the page says which browser and tab it is (outside the tabs: a tab's HTML is drawn only when shown)
             self.client_info = g.add_text("Page", initial_value="", visible=False)
             g.add_html(client_script(self.client_info._impl.uuid))
@@ -277,6 +280,7 @@ class Session:
         self.use_pattern.on_click(lambda _e: self.apply_pattern())
         self.time.on_update(lambda _e: self._show_time())
         self.view_rate.on_update(lambda _e: self._viewed(float(self.view_rate.value)))
+        self.pose_ack.on_update(lambda _e: self.view.acked(float(self.pose_ack.value)))
         self.drone_size.on_update(lambda _e: self.drawer.set_size(self.drone_size.value))
         self.follow.on_update(lambda _e: setattr(self.drawer, "follow", bool(self.follow.value)))
         self.reset.on_click(lambda _e: self.load_preset(self.preset.value))
@@ -769,6 +773,8 @@ class Session:
         with self.lock:
             if self.flight is not None:
                 self.drawer.show_time(self.flight, self.time.value)
+                # (after the poses, and after the scene where a new flight is shown: the tab applies them in order)
+                self.pose_ask.content = ack_script(self.pose_ack._impl.uuid, self.view.expect())
 
     # --- files ---------------------------------------------------------------------
     def _scenario_bytes(self) -> bytes:
@@ -795,6 +801,14 @@ def view_script(uuid: str) -> str:
           "if(m&&m.sendMessage)m.sendMessage({type:'GuiUpdateMessage',uuid:U,updates:{value:v}});}"
           "setInterval(report,2000);document.addEventListener('visibilitychange',report);})();")  # fmt: skip
     return f'<img alt="" src="data:," style="display:none" onerror="{js}">'
+
+
+def ack_script(uuid: str, token: int) -> str:
+    """HTML whose image runs a script in the tab (as :func:`view_script`) once the tab has applied
+    everything sent before it: it sends ``token`` as the value of the hidden number control ``uuid``."""
+    js = (f"(function(){{var m=window.__viserMutable;if(m&&m.sendMessage)m.sendMessage({{type:'GuiUpdateMessage',"
+          f"uuid:'{uuid}',updates:{{value:{int(token)}}}}});}})();")  # fmt: skip
+    return f'<img alt="" src="data:,{int(token)}" style="display:none" onerror="{js}">'
 
 
 def client_script(uuid: str) -> str:
