@@ -432,9 +432,13 @@ def test_the_tab_acknowledges_each_pose_it_applied():
                 time.sleep(0.5)
             (session,) = designer.sessions.values()
             assert session.runs >= 1 and session.view.acks >= 5, (session.runs, session.view.acks)
+            # it plays on, acknowledged (a software-rendering page here draws 2-3 frames/s, and takes
+            # seconds over a new scene's first frames)
             playing_since, acks_since = session.playback.sent, session.view.acks
-            time.sleep(3.0)
-            assert session.playback.sent > playing_since and session.view.acks > acks_since  # (it plays, acknowledged)
+            deadline = time.time() + 60
+            while time.time() < deadline and not (session.playback.sent >= playing_since + 5 and session.view.acks >= acks_since + 5):
+                time.sleep(0.5)
+            assert session.playback.sent >= playing_since + 5 and session.view.acks >= acks_since + 5
             assert 1 <= session.view.last_acked <= session.view.token
             browser.close()
     finally:
