@@ -248,6 +248,44 @@ def test_min_separation_matches_brute_force():
         np.testing.assert_array_equal(close, first)
 
 
+def test_the_merge_sort_keeps_equal_keys_in_order_as_an_insertion_sort_does():
+    from quadcore.engine import separation
+
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 7, 64, 1000):
+        keys = rng.integers(0, max(n // 4, 1), size=n).astype(float)  # (many equal keys)
+        order = rng.permutation(n).astype(np.int64)
+        want = order[np.argsort(keys, kind="stable")]
+        got_o, got_k = order.copy(), keys.copy()
+        separation.merge_sort(got_o, got_k, np.empty(n, dtype=np.int64), np.empty(n))
+        np.testing.assert_array_equal(got_o, want)
+        np.testing.assert_array_equal(got_k, np.sort(keys, kind="stable"))
+
+
+def test_the_closest_pair_of_a_turning_formation_matches_brute_force():
+    """A line of drones turning about its middle reverses its order along the sweep's axis within a
+    few samples (the insertion sort then hands over to the merge sort): the closest pair, its sample
+    and each drone's first close sample are brute force's."""
+    from quadcore.engine import separation
+
+    rng = np.random.default_rng(9)
+    n, n_t = 300, 40
+    angle = np.linspace(0.0, np.pi, n_t)
+    s = np.linspace(-15.0, 15.0, n)
+    pos = np.stack([np.cos(angle)[:, None] * s, np.sin(angle)[:, None] * s, np.zeros((n_t, n))], axis=2)
+    pos += rng.normal(scale=0.03, size=pos.shape)
+    pos = np.ascontiguousarray(pos)
+    close = np.empty(n, dtype=np.int64)
+    d, k, i, j = separation.min_separation(pos, n_t, 0.12, close)
+    dist = np.linalg.norm(pos[:, :, None, :] - pos[:, None, :, :], axis=3)
+    dist[:, np.arange(n), np.arange(n)] = np.inf
+    kk, ii, jj = np.unravel_index(np.argmin(dist), dist.shape)
+    assert d == pytest.approx(dist.min(), rel=1e-12) and (k, i, j) == (kk, min(ii, jj), max(ii, jj))
+    near = (dist < 0.12).any(axis=2)
+    np.testing.assert_array_equal(close, np.where(near.any(axis=0), np.argmax(near, axis=0), -1))
+    assert (close >= 0).sum() > 10
+
+
 def test_concurrent_simulations_from_threads_agree():
     """The API and the GUI simulate from several threads at once (the flights' pool included)."""
     from concurrent.futures import ThreadPoolExecutor
