@@ -28,7 +28,7 @@ of the loop (:class:`LeafType`'s unboxing).
 :class:`External` hands a loop a function of the C library the same way, and :class:`Barrier`
 is POSIX's barrier for the threads of one flight inside compiled code: a stepwise coupled flight
 (``simulate``'s runs too large for a block) flies each thread's drones in one call of the loop,
-the threads meeting after each step (about 8 µs a step on two cores, against 100-140 µs for a
+the threads meeting after each step (about 8 µs a step on two cores, against about 100 µs for a
 call of the loop a step and thread from Python).
 """
 

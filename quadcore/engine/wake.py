@@ -27,7 +27,7 @@ from numba.core import types
 
 from ..downwash import B_DECAY, DEPTH, S_SPREAD, WIDTH
 from ..layout import LANES, P_DRAG, P_K, P_RADIUS, P_RHO, VZ, W_GE, W_W, X, Y, Z
-from .lanes import B1, F1, F2, I1, INLINE, JIT, LEAF, F, I
+from .lanes import B1, F1, F2, I1, INLINE, JIT, LEAF, I
 from .leaves import Leaf
 
 L = LANES
@@ -135,7 +135,7 @@ def receive(at, group, j0, j1, rotor_radius, air_density, order, out, F, drag_z)
         F[VZ, j] += drag_z * out[j, 2]
 
 
-RECEIVE = Leaf(receive, types.void(F2, I, I, I, F, F, I1, F2, F2, F))
+RECEIVE = Leaf(receive, types.void(F2, I, I, I, types.float64, types.float64, I1, F2, F2, types.float64))
 """:func:`receive` as the nonlinear loop calls it between the steps of a stepwise flight (``leaves``)."""
 
 
