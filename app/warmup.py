@@ -5,7 +5,8 @@ flight's measures and downwash's wakes) on its first use on a machine, then load
 cache in well under a second. :func:`start` has a child process (``python -m app.warmup``)
 compile them into numba's cache in that order, the server loading each from the cache as the
 child reports it: the nonlinear loop first (on two cores in two processes, the measures too,
-``quadcore.engine.leaves``), then the linear loop and the wakes. Should the linear loop be ready
+``quadcore.engine.leaves``), then, at the lowest priority (behind the server's flights and the
+browser drawing the first picture), the linear loop and the wakes. Should the linear loop be ready
 first, the designer shows the linear flight meanwhile. numba compiles with Python's lock held, so
 compiling in the server's own process would stall its requests; in a child it takes a core of
 its own. :func:`describe` says, while that runs, what is being prepared and about how long it
@@ -29,6 +30,7 @@ from quadcore.compile import ITEMS, compile_all
 # seconds to compile on the 2-core development machine, empty cache (measured: benchmarks/bench_first_start.py)
 EXPECTED_S = {"nonlinear loop": 10.0, "linear loop": 5.0, "flight measures": 1.0, "wakes": 4.0}
 LOOP_OF = {Model.NONLINEAR: "nonlinear loop", Model.LINEAR: "linear loop"}
+FIRST_PICTURE = ("nonlinear loop", "flight measures")  # what the designer's default design needs (ITEMS' first two)
 
 _lock = threading.Lock()
 _active = 0  # flights of requests and designer tabs in progress
@@ -67,6 +69,8 @@ def child() -> None:
     threading.Thread(target=watch, daemon=True).start()
     for name, seconds in compile_all(tuple(sys.argv[1:]) or None):
         print(f"{name}\t{seconds:.2f}", flush=True)
+        if name == FIRST_PICTURE[-1] and hasattr(os, "nice"):  # the rest yields the cores to the server and the browser
+            os.nice(19)
 
 
 class _Child:

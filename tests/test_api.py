@@ -3,6 +3,7 @@
 import csv
 import io
 import json
+import os
 import re
 
 import numpy as np
@@ -348,3 +349,30 @@ def test_the_docs_example_is_small_enough_to_try_and_flies_clean():
     assert r.json()["warnings"] == []
     change = spec["paths"]["/api/change-search"]["post"]["requestBody"]["content"]["application/json"]["example"]
     assert change["formation_changes"]
+
+
+@pytest.mark.skipif(not hasattr(os, "getpriority"), reason="POSIX priorities")
+def test_the_warmup_yields_the_cores_once_the_first_picture_is_compiled():
+    """``serve``'s compiling child runs at the server's priority until what the designer's first
+    picture needs is ready, then at the lowest (the linear loop and the wakes compile behind the
+    server's flights and the browser); a child that compiles none of it keeps its priority."""
+    import subprocess
+    import sys
+    import time
+
+    from app import warmup
+
+    def child(*names: str) -> tuple[list[str], int]:
+        """The items a child reports and its priority once it has ended (kept while unreaped)."""
+        proc = subprocess.Popen([sys.executable, "-m", "app.warmup", *names], stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+        lines = [line.split("\t")[0] for line in proc.stdout]  # (it closes its output when it ends)
+        time.sleep(0.2)
+        nice = os.getpriority(os.PRIO_PROCESS, proc.pid)  # (a zombie keeps its priority until reaped)
+        proc.stdin.close()
+        proc.wait(30)
+        return lines, nice
+
+    own = os.getpriority(os.PRIO_PROCESS, 0)
+    assert warmup.FIRST_PICTURE == tuple(name for name, _ in warmup.ITEMS[:2]) == ("nonlinear loop", "flight measures")
+    assert child("flight measures", "wakes") == (["flight measures", "wakes"], 19)
+    assert child("wakes") == (["wakes"], own)
