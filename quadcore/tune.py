@@ -44,6 +44,30 @@ MIN_SCAN = 1.0 / 8.0  # the scan starts at this share of the design's own speed
 SCAN_STEP = math.sqrt(2.0)
 
 
+class _Budget:
+    """A search's time limit: a trial is started only while one as long as the longest so far (its
+    progress callback included) still ends within it, so that the answer comes within the limit
+    (the first trial excepted: an answer needs one)."""
+
+    def __init__(self, limit: float) -> None:
+        self.limit, self.t0, self.longest = limit, _clock(), 0.0
+
+    def elapsed(self) -> float:
+        return _clock() - self.t0
+
+    def past(self) -> bool:
+        """Whether the limit has passed."""
+        return self.elapsed() > self.limit
+
+    def no_room(self) -> bool:
+        """Whether a trial as long as the longest so far would end past the limit."""
+        return self.elapsed() + self.longest > self.limit
+
+    def took(self, started: float) -> None:
+        """A trial started at ``started`` (a reading of the clock) has ended."""
+        self.longest = max(self.longest, _clock() - started)
+
+
 class _Judged:
     """A flight of a search: the value flown (the field named ``VALUE``), the limits it broke
     (``broken``, empty: safe) and what was measured against which limit (``details``)."""
@@ -169,11 +193,12 @@ def fastest_safe(
     ----------
     max_saturation : largest allowed share of samples with a rotor command outside [0, ω_max], in [0, 1].
     tolerance : relative width of the final bracket (0.01: within 1 %).
-    time_limit : s, wall time of the whole search; past it the best safe speed found is returned.
+    time_limit : s, wall time of the whole search: a trial starts only while one as long as the
+        longest so far still ends within it (the first always); then the best safe speed found is returned.
     progress : called with every trial as it is flown.
     """
     _check_search(max_saturation, tolerance, (1e-4, 0.04, "5 % check beyond"), time_limit)
-    t0 = _clock()
+    budget = _Budget(time_limit)
     base = scenario.with_(model=Model.NONLINEAR)
     own = base.controller.pole_scale
     unit = base.controller.designed().fastest_rate / own  # the fastest pole at pole_scale 1
@@ -185,6 +210,7 @@ def fastest_safe(
         scale = min(scale, top)
         if scale in cache:
             return cache[scale]
+        started = _clock()
         trial_sc = base.with_(controller=replace(base.controller, pole_scale=scale))
         flight = run(trial_sc, prepared=prepared.with_design(trial_sc.controller.designed()))
         broken, details = judge(flight, max_saturation)
@@ -192,10 +218,10 @@ def fastest_safe(
         cache[scale] = trial
         if progress is not None:
             progress(trial)
+        budget.took(started)
         return trial
 
-    def out_of_time() -> bool:
-        return _clock() - t0 > time_limit
+    out_of_time = budget.no_room  # (whether to fly another trial)
 
     def next_unsafe(scale: float) -> float | None:
         """The first unsafe scan speed above ``scale``; the largest allowed one if none (it may be
@@ -214,7 +240,7 @@ def fastest_safe(
         t = fly(s)
         scan.append(t)
         if "plan_separation" in t.broken:  # the plan is the same at every speed: no speed is safe
-            return TuneResult(None, None, t.broken, t, tuple(cache.values()), True, _clock() - t0,
+            return TuneResult(None, None, t.broken, t, tuple(cache.values()), True, budget.elapsed(),
                               f"no safe speed: {t.details[t.broken.index('plan_separation')]}")  # fmt: skip
         diverged_in_a_row = diverged_in_a_row + 1 if "diverged" in t.broken else 0
         s *= SCAN_STEP
@@ -222,7 +248,7 @@ def fastest_safe(
     if not safe:
         slowest = scan[0]
         least = least_unsafe_words(scan)
-        return TuneResult(None, None, slowest.broken, slowest, tuple(cache.values()), not out_of_time(), _clock() - t0,
+        return TuneResult(None, None, slowest.broken, slowest, tuple(cache.values()), not budget.past(), budget.elapsed(),
                           f"no safe speed from pole_scale {slowest.pole_scale:.4g} up; at the slowest: {'; '.join(slowest.details)}"
                           + (f"; {least}" if least else ""))  # fmt: skip
     lo = safe[-1].pole_scale
@@ -252,7 +278,7 @@ def fastest_safe(
         lo = beyond.pole_scale  # a safe stretch beyond the boundary: its top is further up
         hi = next_unsafe(lo)
     best = base.with_(controller=replace(base.controller, pole_scale=lo), model=scenario.model)
-    elapsed = _clock() - t0
+    elapsed = budget.elapsed()
     if beyond is None or beyond.safe:
         binding: tuple[str, ...] = ("pole_limit",) if lo >= top else ()
         msg = (f"safe up to the largest allowed poles: pole_scale {lo:.4g}" if lo >= top else
@@ -377,7 +403,7 @@ def shortest_safe_change(
         raise InputError("index", f"must name a formation change, in [0, {len(changes) - 1}], got {index!r}" if changes
                          else "the design has no formation_changes to search")  # fmt: skip
     _check_search(max_saturation, tolerance, (1e-3, 0.05, "10 % check"), time_limit)
-    t0 = _clock()
+    budget = _Budget(time_limit)
     base = scenario.with_(model=Model.NONLINEAR)
     change = changes[index]
     nxt = [c.at for c in changes[index + 1 :]] + ([base.landing.at] if base.landing is not None else [])
@@ -393,16 +419,17 @@ def shortest_safe_change(
         d = min(d, longest)
         if d in cache:
             return cache[d]
+        started = _clock()
         flight = run(with_duration(d), record_rotors=True)
         broken, details, past = judge_window(flight, change.at, window_end, max_saturation, change.at + d + AFTER_CHANGE)
         trial = ChangeTrial(d, broken, details, past)
         cache[d] = trial
         if progress is not None:
             progress(trial)
+        budget.took(started)
         return trial
 
-    def out_of_time() -> bool:
-        return _clock() - t0 > time_limit
+    out_of_time = budget.no_room  # (whether to fly another trial)
 
     d = min(MIN_CHANGE, longest)
     last_unsafe: float | None = None
@@ -422,7 +449,7 @@ def shortest_safe_change(
         why = "; ".join(worst.details) if worst else "no trial flown"
         least = least_unsafe_words(list(cache.values()), " s")
         return ChangeSearch(index, None, None, worst.broken if worst else (), worst, tuple(cache.values()), window, longest,
-                            not out_of_time(), _clock() - t0,
+                            not budget.past(), budget.elapsed(),
                             f"no safe duration up to {longest:.3g} s (the longest before the next event); at the longest: {why}"
                             + (f"; {least}" if least else ""))  # fmt: skip
     hi = first_safe.duration
@@ -451,7 +478,7 @@ def shortest_safe_change(
     if checked and shorter is None:
         msg += f" (the check 10 % shorter did not fit in the {time_limit:g} s)"
     return ChangeSearch(index, hi, best, binding, shorter, tuple(cache.values()), window, longest, converged,
-                        _clock() - t0, msg)  # fmt: skip
+                        budget.elapsed(), msg)  # fmt: skip
 
 
 __all__ = ["LIMITS", "Trial", "TuneResult", "fastest_safe", "judge", "ChangeTrial", "ChangeSearch", "shortest_safe_change", "judge_window", "excess"]

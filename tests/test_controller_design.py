@@ -423,3 +423,28 @@ def test_tune_over_the_api_and_the_cli(tmp_path):
     assert r.returncode == 0, r.stderr
     assert "fastest safe pole_scale" in r.stdout and "flight  1:" in r.stderr
     assert Scenario.load(out).controller.pole_scale == pytest.approx(got["pole_scale"], rel=1e-3)
+
+
+def test_a_search_starts_no_trial_that_would_end_past_its_time_limit(monkeypatch):
+    """A search flies another trial only while one as long as the longest so far still ends within
+    the limit: trials of 1 s each against a 2.5 s limit make two (a third would end at 3 s), and the
+    answer comes within the limit. (It used to start the third at 2 s and answer at 3 s.)"""
+    import quadcore.tune as tune
+    from quadcore.tune import shortest_safe_change
+
+    flown = [0]
+    monkeypatch.setattr(tune, "_clock", lambda: float(flown[0]))  # each trial takes 1 s, its progress callback included
+
+    def progress(_trial):
+        flown[0] += 1
+
+    r = fastest_safe(Scenario.load(BELOW), time_limit=2.5, progress=progress)
+    assert len(r.trials) == 2 and r.elapsed == 2.0 <= 2.5 and not r.converged
+    flown[0] = 0
+    sc = Scenario.from_dict({"n_drones": 6, "duration": 10.0, "start": {"kind": "reference"},
+                             "formation_changes": [{"at": 2.0, "duration": 3.0, "formation": {"shape": "line", "spacing": 1.0}}]})  # fmt: skip
+    c = shortest_safe_change(sc, 0, time_limit=2.5, progress=progress)
+    assert len(c.trials) == 2 and c.elapsed == 2.0
+    flown[0] = 0
+    one = fastest_safe(Scenario.load(BELOW), time_limit=0.5, progress=progress)  # no room even for one: the first is flown
+    assert len(one.trials) == 1 and one.elapsed == 1.0
