@@ -28,20 +28,3 @@ def wait_until(pred, timeout: float = 30.0) -> bool:
             return True
         time.sleep(0.02)
     return bool(pred())
-
-
-# The suite runs in two processes (pytest-xdist, ``-n 2`` in ``pyproject.toml``), a file's tests in
-# one (its module fixtures, servers among them, start once). The tests that keep both cores busy for
-# minutes (a real Chromium rendering in software, schemathesis against a real server) run one after
-# another in one process, first (xdist would put a group of few tests last), beside the rest in the
-# other. ``-n 0`` runs everything in this process.
-HEAVY = {"test_api_schema.py", "test_browser.py"}
-
-
-def pytest_collection_modifyitems(config, items):
-    import pytest
-
-    items.sort(key=lambda item: item.path.name not in HEAVY)  # (stable)
-    for item in items:
-        name = item.path.name
-        item.add_marker(pytest.mark.xdist_group("heavy" if name in HEAVY else name))
