@@ -221,8 +221,6 @@ def fastest_safe(
         budget.took(started)
         return trial
 
-    out_of_time = budget.no_room  # (whether to fly another trial)
-
     def next_unsafe(scale: float) -> float | None:
         """The first unsafe scan speed above ``scale``; the largest allowed one if none (it may be
         safe: the bisection then confirms it), None at the top."""
@@ -236,7 +234,7 @@ def fastest_safe(
     scan: list[Trial] = []
     s = max(own * MIN_SCAN, min(own, 1e-6))  # (a design slower than 1e-6 × its poles starts at its own speed)
     diverged_in_a_row = 0
-    while s <= top * (1 + 1e-12) and diverged_in_a_row < 2 and not (scan and out_of_time()):  # (one trial at least: an answer)
+    while s <= top * (1 + 1e-12) and diverged_in_a_row < 2 and not (scan and budget.no_room()):  # (one trial at least: an answer)
         t = fly(s)
         scan.append(t)
         if "plan_separation" in t.broken:  # the plan is the same at every speed: no speed is safe
@@ -256,7 +254,7 @@ def fastest_safe(
     converged = True
     beyond: Trial | None = None
     while True:
-        while hi is not None and hi / lo > 1.0 + tolerance and not out_of_time():
+        while hi is not None and hi / lo > 1.0 + tolerance and not budget.no_room():
             mid = lo * math.sqrt(hi / lo)  # the geometric mean, without underflow at tiny scales
             if fly(mid).safe:
                 lo = mid
@@ -268,12 +266,12 @@ def fastest_safe(
             converged = False
             beyond = cache.get(min(hi, top))  # None: the scan stopped before it flew the top of the bracket
             break
-        if out_of_time():  # the 5 % check is a trial more, not flown past the limit: what broke at the bracket's top says it
+        if budget.no_room():  # the 5 % check is a trial more, not flown past the limit: what broke at the bracket's top says it
             converged = False
             beyond = cache.get(min(hi, top))
             break
         beyond = fly(lo * BEYOND)
-        if not beyond.safe or out_of_time():
+        if not beyond.safe or budget.no_room():
             break
         lo = beyond.pole_scale  # a safe stretch beyond the boundary: its top is further up
         hi = next_unsafe(lo)
@@ -429,12 +427,10 @@ def shortest_safe_change(
         budget.took(started)
         return trial
 
-    out_of_time = budget.no_room  # (whether to fly another trial)
-
     d = min(MIN_CHANGE, longest)
     last_unsafe: float | None = None
     first_safe: ChangeTrial | None = None
-    while not out_of_time():
+    while not budget.no_room():
         t = fly(d)
         if t.safe:
             first_safe = t
@@ -454,7 +450,7 @@ def shortest_safe_change(
                             + (f"; {least}" if least else ""))  # fmt: skip
     hi = first_safe.duration
     lo = last_unsafe
-    while lo is not None and hi / lo > 1.0 + tolerance and not out_of_time():
+    while lo is not None and hi / lo > 1.0 + tolerance and not budget.no_room():
         mid = math.sqrt(hi * lo)
         if fly(mid).safe:
             hi = mid
@@ -462,7 +458,7 @@ def shortest_safe_change(
             lo = mid
     converged = lo is None or hi / lo <= 1.0 + tolerance
     checked = hi * SHORTER >= MIN_CHANGE
-    shorter = fly(hi * SHORTER) if checked and not out_of_time() else None  # (a trial more: not flown past the limit)
+    shorter = fly(hi * SHORTER) if checked and not budget.no_room() else None  # (a trial more: not flown past the limit)
     best = with_duration(hi).with_(model=scenario.model)
     if shorter is not None and not shorter.safe:
         binding = shorter.broken
