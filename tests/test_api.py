@@ -223,7 +223,8 @@ def test_export_fits_a_room_and_names_bad_options():
     assert fit["room"] == [4.0, 4.0, 2.0] and fit["scale"] < 1
     bad = [("format=px4", "format"), ("", "format"), ("format=skyc&room=4,4", "room"), ("format=skyc&room=4,a,2", "room"),
            ("format=skyc&room=4,-1,2", "room[1]"), ("format=skyc&room=4,0,2", "room[1]"),
-           ("format=skyc&room=4,10001,2", "room[1]"), ("format=skyc&room=1e2,4,2", "room"), ("format=crazyflie&pieces=32", "pieces"),
+           ("format=skyc&room=4,10001,2", "room[1]"), ("format=skyc&room=1e2,4,2", "room"), ("format=skyc&room=", "room"),
+           ("format=crazyflie&pieces=32", "pieces"),
            ("format=crazyflie&pieces=1", "pieces"), ("format=crazyflie&pieces=91", "pieces"),
            ("format=crazyflie&encoding=bezier", "encoding"),
            ("format=skyc&max_speed=0", "max_speed")]

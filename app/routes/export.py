@@ -37,8 +37,9 @@ ROOM_PATTERN = rf"^{_SIDE},{_SIDE},{_SIDE}$"
 
 def _room(text: str | None) -> list[float] | None:
     """The room query 'x,y,z': refused exactly where ROOM_PATTERN (the schema's) refuses it, naming
-    the side out of its range (``room[1]``) where the rest is well formed."""
-    if text is None or text == "":
+    the side out of its range (``room[1]``) where the rest is well formed; ``room=`` with nothing
+    after it is refused as the pattern refuses it (no room is the parameter left out)."""
+    if text is None:
         return None
     parts = text.split(",")
     for i, part in enumerate(parts):
