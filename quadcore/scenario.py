@@ -128,7 +128,7 @@ class Scenario:
                 f"needs exactly n_drones = {self.n_drones} rows, got {len(self.start.positions or ())}",
             )
         self._check_plan()
-        self.sensing.every(self.sample_rate)
+        self.sensing.check_rates(self.sample_rate)
 
     def _check_plan(self) -> None:
         """Take-off, changes and landing in time order, each inside the flight; each change's formation valid for N."""

@@ -10,6 +10,7 @@ import schemathesis
 
 CHAIN_LENGTHS = {"x": 4, "y": 4, "z": 2, "yaw": 2}
 THESIS_POLES = {"x": [-1.6, -1.8, -2.0, -2.2], "y": [-1.6, -1.8, -2.0, -2.2], "z": [-1.8, -2.2], "yaw": [-2.0, -2.5]}
+OBSERVER_POLES = {"x": [-6.0, -7.0, -8.0, -9.0], "y": [-6.0, -7.0, -8.0, -9.0], "z": [-6.0, -8.0], "yaw": [-6.0, -8.0]}  # the default
 THESIS_Q = {"x": [256.0, 64.0, 16.0, 4.0], "y": [256.0, 64.0, 16.0, 4.0], "z": [16.0, 4.0], "yaw": [16.0, 4.0]}
 
 TEST_WORK = 60_000  # drone-samples: positive cases flying more than this are skipped (the test's time bound)
@@ -81,6 +82,12 @@ def _sensing_rules_hold(sen, sample_rate) -> bool:
         if any(noise.get(k, 0.0) <= 0.0 for k in measured):
             return False
     poles = est.get("poles") or {}
+    if est.get("kind") == "observer":  # the fastest pole at most 10 time constants between measurements
+        every = round(sample_rate / sen["rate"]) if sen.get("rate") is not None else 1
+        chains = {**OBSERVER_POLES, **poles}
+        fastest = max(abs(complex(p[0], p[1]) if isinstance(p, list) else complex(p)) for ch in chains.values() for p in ch)
+        if fastest > 10.0 * sample_rate / every:
+            return False
     for chain in poles.values():  # distinct observer poles with their conjugates
         ps = [complex(p[0], p[1]) if isinstance(p, list) else complex(p) for p in chain]
         if any(abs(a - b) <= 1e-9 * max(1.0, abs(a)) for i, a in enumerate(ps) for b in ps[:i]) or not _poles_pair(chain):

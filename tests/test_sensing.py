@@ -189,6 +189,39 @@ def test_sensing_is_validated_by_name():
     assert Scenario.from_dict(sc.to_dict()) == sc
 
 
+def test_an_observer_is_refused_only_past_ten_time_constants_between_measurements_and_placed_within():
+    """The rule the schema's description states: |p| ≤ 10 × the measurement rate. At the bound the
+    default poles (fastest 9 rad/s) are placed, just past it the rate is refused, naming it (or the
+    sample rate when every sample is measured); random designs inside the rule are all placed: each
+    error step M = Φ(I − K C) is a root of the polynomial with roots e^(pT) (Cayley–Hamilton: the
+    product of M − e^(pT) I vanishes; its eigenvalues themselves, near 0 here, are ill-conditioned)."""
+    observer = {"estimator": {"kind": "observer"}}
+    Scenario.from_dict({"sample_rate": 90.0, "sensing": {**observer, "rate": 0.9}})  # 9 rad/s at 0.9 Hz
+    for data, field in (({"sample_rate": 90.0, "sensing": {**observer, "rate": 0.5}}, "sensing.rate"),
+                        ({"sample_rate": 0.5, "sensing": observer}, "sample_rate")):  # fmt: skip
+        with pytest.raises(InputError) as exc:
+            Scenario.from_dict(data)
+        assert exc.value.field == field and "at least 0.9 Hz" in str(exc.value), exc.value
+    rng, worst = np.random.default_rng(5), []
+    for _ in range(60):
+        fastest = 10 ** rng.uniform(-0.5, 2.3)  # rad/s: 0.3 to 200
+        rate = fastest / (10.0 * rng.uniform(0.2, 1.0))
+        poles = {name: sorted((-fastest * rng.uniform(0.05, 1.0, k)).tolist()) for name, k in (("x", 4), ("y", 4), ("z", 2), ("yaw", 2))}
+        poles["x"][0] = -fastest
+        outputs = str(rng.choice(["position", "full"]))
+        s = parse_sensing({"estimator": {"kind": "observer", "poles": poles}, "outputs": outputs, "rate": rate}, "sensing")
+        est = design_estimator(s, QuadParams(), rate)
+        for name, want in poles.items():
+            ch = est.chains[name]
+            M = ch.Phi @ (np.eye(len(want)) - ch.K @ ch.C)
+            q = np.eye(len(want))
+            for z in np.exp(np.array(want) / rate):
+                q = q @ (M - z * np.eye(len(want)))
+            worst.append(np.abs(q).max() / max(1.0, np.abs(M).max()) ** len(want))
+    print(f"largest |q(M)| / max(1, |M|)^n: {max(worst):.1e}")
+    assert max(worst) < 1e-9
+
+
 def test_measurements_every_few_samples_fly_the_same_in_both_models():
     """Measuring every 4th sample, the nonlinear loop takes macro steps that end on measurements
     (and interpolates the samples between): its estimate's error matches the linear model's."""
