@@ -42,28 +42,31 @@ def test_observer_poles_are_the_requested_ones():
 def test_kalman_filter_error_covariance_is_python_controls_prediction():
     """Each chain's filter against the process it was designed for: x_{k+1} = Φ x_k + w_k with
     w ~ N(0, Q), y = C x + v, v ~ N(0, R), x̂⁻_{k+1} = Φ x̂⁺_k, x̂⁺ = x̂⁻ + K (y − C x̂⁻). The
-    empirical covariance of x − x̂⁻ is dlqe's P, that of x − x̂⁺ is (I − K C) P (N = 200,000 steps,
-    correlation within c ≲ 30 steps: relative error ≈ 2 %, checked at 8 %)."""
+    empirical covariance of x − x̂⁻ is dlqe's P, that of x − x̂⁺ is (I − K C) P: 1,000 independent
+    processes flown side by side for 400 steps from x = x̂ = 0, the last 200 counted (the errors'
+    correlation dies within c ≲ 30 steps: 200,000 samples, relative error ≈ 1-2 %, checked at 8 %)."""
     import control
 
     est = design_estimator(parse_sensing(KALMAN, "sensing"), QuadParams(), 100.0)
     rng = np.random.default_rng(0)
+    M, steps, counted = 1000, 400, 200
     for name, ch in est.chains.items():
         n = ch.A.shape[0]
         _L, P, _E = control.dlqe(ch.Phi, np.eye(n), ch.C, ch.Q, ch.R)
-        N = 200_000
-        w = rng.multivariate_normal(np.zeros(n), ch.Q, N)
-        v = rng.normal(0.0, np.sqrt(np.diag(ch.R)), (N, ch.C.shape[0]))
-        x = np.zeros(n)
-        xh = np.zeros(n)
-        pre, post = np.empty((N, n)), np.empty((N, n))
-        for k in range(N):
-            x = ch.Phi @ x + w[k]
-            xh = ch.Phi @ xh
-            pre[k] = x - xh
-            xh = xh + ch.K @ (ch.C @ x + v[k] - ch.C @ xh)
-            post[k] = x - xh
-        emp_pre, emp_post = np.cov(pre[1000:].T), np.cov(post[1000:].T)
+        w = rng.multivariate_normal(np.zeros(n), ch.Q, (steps, M))
+        v = rng.normal(0.0, np.sqrt(np.diag(ch.R)), (steps, M, ch.C.shape[0]))
+        x = np.zeros((M, n))
+        xh = np.zeros((M, n))
+        pre, post = [], []
+        for k in range(steps):
+            x = x @ ch.Phi.T + w[k]
+            xh = xh @ ch.Phi.T
+            if k >= steps - counted:
+                pre.append(x - xh)
+            xh = xh + (x @ ch.C.T + v[k] - xh @ ch.C.T) @ ch.K.T
+            if k >= steps - counted:
+                post.append(x - xh)
+        emp_pre, emp_post = (np.cov(np.concatenate(e).T) for e in (pre, post))
         for emp, want in ((emp_pre, np.asarray(P)), (emp_post, ch.P_updated)):
             d = np.sqrt(np.diag(want))
             np.testing.assert_allclose(emp / np.outer(d, d), want / np.outer(d, d), atol=0.08, err_msg=name)
