@@ -588,15 +588,26 @@ def test_wind_tab_sensing_controls_fly_an_estimator_and_round_trip(session):
     air.every.value = "2"
     air.suspended = False
     session.changed()
-    assert wait_until(lambda: session.runs > runs and session.flight.scenario.sensing.estimator.kind == "kalman", 60), session.error
+    # (the flight is shown, then its panels are written: wait for both)
+    assert wait_until(lambda: session.runs > runs and session.flight.scenario.sensing.estimator.kind == "kalman"
+                      and "Estimator" in session.analysis.content, 60), session.error  # fmt: skip
     sen = session.flight.scenario.sensing
     assert sen.rate == 50.0 and sen.noise.position == 0.02 and sen.outputs == "position"
-    assert "Estimator" in session.analysis.content and "observability rank 12" in session.analysis.content
+    assert "observability rank 12" in session.analysis.content
     # an observer with unreadable poles: a visible warning naming the field; the flight stays
     shown = session.flight
     air.kind.value = "observer"
     air.observer["z"].value = "-3, x"
     assert wait_until(lambda: session.error is not None and "sensing.estimator.poles.z[1]" in session.error, 30)
+    assert session.flight is shown
+    # poles too fast for the measurement rate (90 rad/s needs 9 Hz; every 20 samples is 5 Hz): the warning names the rate
+    air.suspended = True
+    air.observer["z"].value = "-6, -8"
+    air.observer["x"].value = "-60, -70, -80, -90"
+    air.every.value = "20"
+    air.suspended = False
+    session.changed()
+    assert wait_until(lambda: session.error is not None and "sensing.rate" in session.error and "at least 9 Hz" in session.error, 30), session.error
     assert session.flight is shown
     # a file's sensing comes back unchanged through the tab
     data = {**sc.to_dict(), "sensing": {"estimator": {"kind": "observer", "poles": {"x": [-3, -4, -5, -6]}}, "noise": {"position": 0.9},
