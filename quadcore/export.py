@@ -351,6 +351,20 @@ def _ms_knots(duration: float, pieces: int) -> np.ndarray:
     return k / 1000.0
 
 
+def _too_long(options: ExportOptions, fit: Fit, duration: float, pieces: int) -> tuple[str, str]:
+    """The field and message for a show longer than a Crazyflie holds: ``pieces`` compressed
+    pieces (what its memory takes of this show), each at most MAX_PIECE_MS."""
+    most = pieces * crazyflie.MAX_PIECE_MS / 1000
+    if fit.time_scale > 1.0:
+        field = "max_speed" if options.max_speed is not None else "max_acceleration"
+        why = f"the show lasts {duration:.6g} s once max_speed / max_acceleration stretch it ×{fit.time_scale:.4g}"
+        fix = f"allow a higher {field} (time stretched at most ×{fit.time_scale * most / duration:.4g}) or a shorter design"
+    else:
+        field, why, fix = "duration", f"the show lasts {duration:.6g} s", "shorten the design"
+    return field, (f"{why}: a Crazyflie's {crazyflie.MEMORY:,}-byte memory holds it in {pieces} compressed pieces, and a "
+                   f"piece lasts at most {crazyflie.MAX_PIECE_MS / 1000:g} s, so at most {most:.6g} s of this show; {fix}")
+
+
 def _unsafe(warnings: list[dict[str, Any]]) -> list[dict[str, Any]]:
     return [w for w in warnings if w["code"] in UNSAFE]
 
@@ -409,6 +423,8 @@ def export(scenario: Scenario, options: ExportOptions | None = None, *, flight: 
             blobs = []
             if cps is not None:
                 ms = np.round(np.diff(knots) * 1000).astype(np.int64)
+                if int(ms.max()) > crazyflie.MAX_PIECE_MS:  # (skyc: memory allows only m pieces, each too long)
+                    raise InputError(*_too_long(options, fit, duration, m))
                 try:
                     blobs = [crazyflie.compressed(jets[0, j, :, 0], ms, cps[j]) for j in range(n)]
                 except ValueError as exc:

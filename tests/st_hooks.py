@@ -164,8 +164,15 @@ def added_ground_fits(body) -> bool:
 
 
 def export_rules_hold(query) -> bool:
-    """The export's rules: a room is three sizes, each in [0.1, 10000] m; at most 31 poly4d pieces."""
+    """The export's rules: a room is three sizes, each in [0.1, 10000] m; at most 31 poly4d pieces.
+    And the test's bound for the compressed encodings (skyc, crazyflie compressed): a show slowed by
+    max_speed or max_acceleration below 1 may outlast what a Crazyflie's memory holds in pieces of at
+    most 65.535 s (the export refuses it, naming the limit; how long depends on the flight), so such
+    cases are not sent as positive."""
     q = query or {}
+    compressed = q.get("format") == "skyc" or (q.get("format") == "crazyflie" and q.get("encoding") == "compressed")
+    if compressed and any(q.get(k) not in (None, "") and float(q[k]) < 1.0 for k in ("max_speed", "max_acceleration")):
+        return False
     if q.get("format") == "crazyflie" and q.get("encoding", "poly4d") == "poly4d" and q.get("pieces") not in (None, ""):
         if int(q["pieces"]) > 31:
             return False

@@ -190,3 +190,17 @@ def test_bad_export_options_name_their_field(data, field):
     with pytest.raises(InputError) as err:
         ExportOptions.from_dict(data)
     assert err.value.field == field
+
+
+def test_a_show_stretched_past_what_a_crazyflie_holds_is_refused_naming_the_limit_that_stretched_it():
+    """skyc fits each drone's show into a Crazyflie's trajectory memory with fewer, longer
+    compressed pieces; past 65.535 s a piece no longer exists, so a show slowed that far (here
+    ×420 by max_speed) is refused naming max_speed, with how long a show this memory holds (it was
+    refused naming the room, which the request did not set). A little faster, it exports."""
+    sc = Scenario.from_dict(SHOW)
+    with pytest.raises(InputError) as err:
+        export(sc, ExportOptions(format="skyc", max_speed=0.02, allow_unsafe=True))
+    assert err.value.field == "max_speed" and "a piece lasts at most 65.535 s" in err.value.message, err.value
+    exp = export(sc, ExportOptions(format="skyc", max_speed=0.05, allow_unsafe=True))
+    assert exp.summary["fit"]["time_scale"] > 100 and exp.summary["memory"]["fits"]
+    assert exp.summary["duration"] / exp.summary["pieces_per_drone"] <= 65.535
