@@ -38,7 +38,11 @@ def rules_between_fields_hold(body) -> bool:
     n = body.get("n_drones", 3)
     dur, rate = body.get("duration", 30.0), body.get("sample_rate", 100.0)
     samples = int(round(dur * rate)) + 1
-    if dur * rate < 1 or n * samples * body.get("runs", 1) > TEST_WORK:
+    tau = (body.get("params") or {}).get("rotor_time_constant")
+    # a fast rotor lag shortens the nonlinear integrator's step (at most 0.1 τ, 40 ms without): a bound of
+    # how many more steps a sample costs, counted in the work as the API's budget counts it
+    factor = max(1.0, 0.4 / tau) if tau is not None and body.get("model", "nonlinear") == "nonlinear" else 1.0
+    if dur * rate < 1 or n * samples * body.get("runs", 1) * factor > TEST_WORK:
         return False
     env = body.get("environment") or {}
     if env.get("turbulence") is not None and sum(v * v for v in env.get("wind") or (0, 0, 0)) < 0.1**2:
