@@ -167,6 +167,33 @@ def added_ground_fits(body) -> bool:
     return True
 
 
+def compressed_coordinates_fit(body) -> bool:
+    """Whether the compressed encodings' ±32.767 m surely holds the design without a room: a bound of
+    every coordinate (the track's reach, each formation's widest offsets, the start's), so some designs
+    that would fit are not sent."""
+    n, dur = body.get("n_drones", 3), body.get("duration", 30.0)
+    track = body.get("track") or {}
+    kind = track.get("kind", "circle")
+    forms = [body.get("formation") or {}] + [ch.get("formation") or {} for ch in body.get("formation_changes") or []]
+    lag = max(abs(f.get("lag", 0.5)) for f in forms) * n
+    if kind == "line":
+        reach = abs(track.get("speed", 1.0)) * (dur + lag + 600.0)  # (an added landing lasts at most 600 s)
+    else:
+        reach = 2.0 * abs(track.get("radius", 8.0)) + abs(track.get("climb_rate", 0.1) if kind == "helix" else 0.0) * (dur + lag + 600.0)
+    reach += abs(track.get("height", 3.0))
+
+    def widest(f) -> float:  # a bound of the formation's offsets from the leader (each as a sum of its components)
+        if f.get("shape") == "custom":
+            return max((sum(abs(c) for c in o) for o in f.get("offsets") or []), default=0.0)
+        return n * (abs(f.get("spacing", 0.6)) + abs(f.get("height_step", 0.3)))
+
+    reach += max(map(widest, forms))
+    start = body.get("start") or {}
+    grid = abs(start.get("spacing", 1.0)) * (math.isqrt(max(n - 1, 0)) + 1)
+    given = max((abs(c) for p in start.get("positions") or [] for c in p), default=0.0)
+    return reach + grid + given <= 32.0
+
+
 def export_rules_hold(query) -> bool:
     """The export's rules: a room is three sizes, each in [0.1, 10000] m; at most 31 poly4d pieces.
     And the test's bound for the compressed encodings (skyc, crazyflie compressed): a show slowed by
@@ -306,6 +333,10 @@ def filter_case(ctx, case):
         if case.operation.path in ("/api/export", "/api/export/summary"):  # (ground refuse: the body must take off and land)
             grounded = isinstance(body, dict) and body.get("takeoff") is not None and body.get("landing") is not None
             refuse = (case.query or {}).get("ground") == "refuse"
+            q = case.query or {}
+            compressed = q.get("format") == "skyc" or (q.get("format") == "crazyflie" and q.get("encoding") == "compressed")
+            if compressed and q.get("room") in (None, "") and not compressed_coordinates_fit(body or {}):
+                return False
             return export_rules_hold(case.query) and (grounded or (not refuse and added_ground_fits(body or {})))
         if case.operation.path == "/api/change-search" and isinstance(body, dict):  # the index names one of the changes
             return int((case.query or {}).get("index", 0)) < len(body.get("formation_changes") or [])

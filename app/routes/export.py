@@ -71,7 +71,8 @@ def export_options(
 
 RULES = (" Rules JSON Schema cannot state, each refused with a 422 naming its field: at most 31 ``pieces`` with encoding "
          "poly4d (the Crazyflie's 4,096-byte memory holds 31 of 132 bytes), each compressed piece at most 65.535 s (a show slowed by "
-         "``max_speed`` or ``max_acceleration`` past what the memory holds in such pieces is refused naming that limit); with ``ground`` "
+         "``max_speed`` or ``max_acceleration`` past what the memory holds in such pieces is refused naming that limit), and they hold "
+         "coordinates within ±32.767 m (a larger design needs ``room``); with ``ground`` "
          "refuse the body has a takeoff and a landing; with ``ground`` add (the default) the take-off and landing it adds (from "
          "the highest drone at 0.5 m/s on average, at least 6 s each; the landing after the design's end and the take-off's) "
          "keep the plan's rules: the take-off ends before the first formation change or landing, each lasts at most 600 s, "
