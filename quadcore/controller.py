@@ -645,7 +645,8 @@ class ControllerConfig:
             except InputError as exc:
                 if self.pole_scale == 1.0:
                     raise
-                raise InputError("controller.pole_scale", f"too large for these weights: {exc.message}") from None
+                size = "large" if self.pole_scale > 1.0 else "small"
+                raise InputError("controller.pole_scale", f"too {size} for these weights: {exc.message}") from None
 
     def designed(self) -> ControllerDesign:
         """The gains: the registry's design (``DESIGNS``) selected by ``design``, sped up by
