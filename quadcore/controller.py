@@ -585,6 +585,7 @@ def _dump_design_params(value: QuadParams | None) -> dict[str, Any] | None:
 
 
 MAX_POLE_SCALE = 100.0
+MIN_POLE_SCALE = 1e-3  # (an LQR design scales its weights by pole_scale^(2k): far below, they underflow to 0)
 
 
 @dataclass(frozen=True)
@@ -605,7 +606,7 @@ class ControllerConfig:
     feedforward: str = declare("hover", kind=CHOICE, choices=tuple(FEEDFORWARDS), label="Feedforward",
                                doc="; ".join(f"{k}: {v}" for k, v in FEEDFORWARDS.items()))  # fmt: skip
     pole_scale: float = declare(1.0, unit="1", doc="factor on every closed-loop pole (the LQR weights scaled to match): "
-                                "> 1 is a faster, < 1 a slower controller", min=0.0, max=MAX_POLE_SCALE, min_exclusive=True,
+                                "> 1 is a faster, < 1 a slower controller", min=MIN_POLE_SCALE, max=MAX_POLE_SCALE,
                                 label="Pole scale", ui=(0.2, 5.0, 0.05))  # fmt: skip
     design_params: QuadParams | None = declare(None, kind=CUSTOM, nullable=True,
                                                doc="the parameters the controller is designed for (its feedforward and mixer); "

@@ -20,7 +20,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .controller import MAX_POLE
+from .controller import MAX_POLE, MIN_POLE_SCALE
 from .errors import InputError
 from .flight import Flight, prepare, run
 from .plan import MIN_BLEND
@@ -207,7 +207,7 @@ def fastest_safe(
     prepared = prepare(base)  # terms, plan, start states and air, once for every trial
 
     def fly(scale: float) -> Trial:
-        scale = min(scale, top)
+        scale = min(max(scale, MIN_POLE_SCALE), top)
         if scale in cache:
             return cache[scale]
         started = _clock()

@@ -50,11 +50,12 @@ def test_lqr_gains_are_python_controls_and_the_poles_eig_of_a_minus_bk():
 
 @pytest.mark.parametrize("kind", ["poles", "lqr"])
 @pytest.mark.parametrize("integral", [False, True])
-def test_pole_scale_scales_every_pole_exactly(kind, integral):
+@pytest.mark.parametrize("scale", [2.5, 1e-3])  # (1e-3: the smallest allowed)
+def test_pole_scale_scales_every_pole_exactly(kind, integral, scale):
     base = ControllerConfig(design=kind, integral=integral)
-    fast = ControllerConfig(design=kind, integral=integral, pole_scale=2.5)
+    fast = ControllerConfig(design=kind, integral=integral, pole_scale=scale)
     a, b = base.designed(), fast.designed()
-    np.testing.assert_allclose(np.sort_complex(b.closed_loop_eigenvalues()), np.sort_complex(2.5 * a.closed_loop_eigenvalues()), rtol=1e-8)
+    np.testing.assert_allclose(np.sort_complex(b.closed_loop_eigenvalues()), np.sort_complex(scale * a.closed_loop_eigenvalues()), rtol=1e-8)
     assert len(b.closed_loop_eigenvalues()) == (16 if integral else 12)
 
 
@@ -268,7 +269,8 @@ def test_flown_poles_are_the_nonlinear_closed_loops_jacobian_at_its_equilibrium(
         ({"design": "hinf"}, "controller.design", "allowed: ['poles', 'lqr']"),
         ({"feedforward": "exact"}, "controller.feedforward", "allowed: ['hover', 'flat']"),
         ({"integral": "yes"}, "controller.integral", "true or false"),
-        ({"pole_scale": 150}, "controller.pole_scale", "must be in (0, 100]"),
+        ({"pole_scale": 150}, "controller.pole_scale", "must be in [0.001, 100]"),
+        ({"design": "lqr", "pole_scale": 2.2e-313}, "controller.pole_scale", "must be in [0.001, 100]"),  # (its weights × s^(2k) were 0)
         ({"pole_scale": 95}, "controller.pole_scale", "the fastest pole"),
         ({"design_params": {"m": -1}}, "controller.design_params.m", "must be in"),
     ],
