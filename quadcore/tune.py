@@ -207,7 +207,7 @@ def fastest_safe(
     prepared = prepare(base)  # terms, plan, start states and air, once for every trial
 
     def fly(scale: float) -> Trial:
-        scale = min(max(scale, MIN_POLE_SCALE), top)
+        scale = min(scale, top)
         if scale in cache:
             return cache[scale]
         started = _clock()
@@ -232,7 +232,7 @@ def fastest_safe(
     # saturates), so the answer is the top of the fastest safe stretch the scan finds. Above two
     # diverged trials in a row every faster design diverges too (and such flights end early).
     scan: list[Trial] = []
-    s = max(own * MIN_SCAN, min(own, 1e-6))  # (a design slower than 1e-6 × its poles starts at its own speed)
+    s = max(own * MIN_SCAN, MIN_POLE_SCALE)  # (no slower than the slowest pole_scale allowed)
     diverged_in_a_row = 0
     while s <= top * (1 + 1e-12) and diverged_in_a_row < 2 and not (scan and budget.no_room()):  # (one trial at least: an answer)
         t = fly(s)
