@@ -16,9 +16,14 @@ THESIS_Q = {"x": [256.0, 64.0, 16.0, 4.0], "y": [256.0, 64.0, 16.0, 4.0], "z": [
 TEST_WORK = 60_000  # drone-samples: positive cases flying more than this are skipped (the test's time bound)
 
 
+def _pole(p) -> complex:
+    """A pole as JSON gives it: a number or [re, im]."""
+    return complex(p[0], p[1]) if isinstance(p, list) else complex(p)
+
+
 def _poles_pair(chain) -> bool:
     """A complex pole (|im| > 1e-12) has its conjugate in the chain (the documented rule)."""
-    poles = [complex(p[0], p[1]) if isinstance(p, list) else complex(p) for p in chain]
+    poles = [_pole(p) for p in chain]
     rest = [p for p in poles if abs(p.imag) > 1e-12]
     while rest:
         p = rest.pop()
@@ -89,11 +94,11 @@ def _sensing_rules_hold(sen, sample_rate) -> bool:
     if est.get("kind") == "observer":  # the fastest pole at most 10 time constants between measurements
         every = round(sample_rate / sen["rate"]) if sen.get("rate") is not None else 1
         chains = {**OBSERVER_POLES, **poles}
-        fastest = max(abs(complex(p[0], p[1]) if isinstance(p, list) else complex(p)) for ch in chains.values() for p in ch)
+        fastest = max(abs(_pole(p)) for ch in chains.values() for p in ch)
         if fastest > 10.0 * sample_rate / every:
             return False
     for chain in poles.values():  # distinct observer poles with their conjugates
-        ps = [complex(p[0], p[1]) if isinstance(p, list) else complex(p) for p in chain]
+        ps = [_pole(p) for p in chain]
         if any(abs(a - b) <= 1e-9 * max(1.0, abs(a)) for i, a in enumerate(ps) for b in ps[:i]) or not _poles_pair(chain):
             return False
     return True
@@ -194,15 +199,18 @@ def compressed_coordinates_fit(body) -> bool:
     return reach + grid + given <= 32.0
 
 
-def export_rules_hold(query) -> bool:
-    """The export's rules: a room is three sizes, each in [0.1, 10000] m; at most 31 poly4d pieces.
-    And the test's bound for the compressed encodings (skyc, crazyflie compressed): a show slowed by
+def export_rules_hold(query, body) -> bool:
+    """The export's rules: a room is three sizes, each in [0.1, 10000] m; at most 31 poly4d pieces;
+    the compressed encodings (skyc, crazyflie compressed) hold coordinates within ±32.767 m without a
+    room (``compressed_coordinates_fit``). And the test's bound for those encodings: a show slowed by
     max_speed or max_acceleration below 1 may outlast what a Crazyflie's memory holds in pieces of at
     most 65.535 s (the export refuses it, naming the limit; how long depends on the flight), so such
     cases are not sent as positive."""
     q = query or {}
     compressed = q.get("format") == "skyc" or (q.get("format") == "crazyflie" and q.get("encoding") == "compressed")
     if compressed and any(q.get(k) not in (None, "") and float(q[k]) < 1.0 for k in ("max_speed", "max_acceleration")):
+        return False
+    if compressed and q.get("room") in (None, "") and not compressed_coordinates_fit(body):
         return False
     if q.get("format") == "crazyflie" and q.get("encoding", "poly4d") == "poly4d" and q.get("pieces") not in (None, ""):
         if int(q["pieces"]) > 31:
@@ -230,7 +238,7 @@ def _controller_rules_hold(c) -> bool:
                 continue
             if len(chain) != CHAIN_LENGTHS[k] + integral:
                 return False
-        fastest = max(abs(complex(*p) if isinstance(p, list) else complex(p)) for ch in chains.values() for p in ch)
+        fastest = max(abs(_pole(p)) for ch in chains.values() for p in ch)
         return fastest * scale <= 200.0
     import control  # the LQR poles, computed here with python-control itself
 
@@ -333,11 +341,7 @@ def filter_case(ctx, case):
         if case.operation.path in ("/api/export", "/api/export/summary"):  # (ground refuse: the body must take off and land)
             grounded = isinstance(body, dict) and body.get("takeoff") is not None and body.get("landing") is not None
             refuse = (case.query or {}).get("ground") == "refuse"
-            q = case.query or {}
-            compressed = q.get("format") == "skyc" or (q.get("format") == "crazyflie" and q.get("encoding") == "compressed")
-            if compressed and q.get("room") in (None, "") and not compressed_coordinates_fit(body or {}):
-                return False
-            return export_rules_hold(case.query) and (grounded or (not refuse and added_ground_fits(body or {})))
+            return export_rules_hold(case.query, body or {}) and (grounded or (not refuse and added_ground_fits(body or {})))
         if case.operation.path == "/api/change-search" and isinstance(body, dict):  # the index names one of the changes
             return int((case.query or {}).get("index", 0)) < len(body.get("formation_changes") or [])
         return True
