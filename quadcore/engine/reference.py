@@ -58,18 +58,17 @@ STEP_TABLE = _step_table()
 
 
 @nb.njit(**INLINE)
-def _horner(row, u):
-    v = 0.0
-    for k in range(9, -1, -1):
-        v = v * u + row[k]
-    return v
-
-
-@nb.njit(**INLINE)
 def smooth_step(u, T):
-    """s and its first four time derivatives at u = (t − t₀)/T ∈ [0, 1] of a blend lasting T s."""
-    return (_horner(STEP_TABLE[0], u), _horner(STEP_TABLE[1], u) / T, _horner(STEP_TABLE[2], u) / (T * T),
-            _horner(STEP_TABLE[3], u) / (T * T * T), _horner(STEP_TABLE[4], u) / (T * T * T * T))  # fmt: skip
+    """s and its first four time derivatives at u = (t − t₀)/T ∈ [0, 1] of a blend lasting T s
+    (each row of ``STEP_TABLE`` by Horner's rule, the five side by side)."""
+    s0 = s1 = s2 = s3 = s4 = 0.0
+    for k in range(9, -1, -1):
+        s0 = s0 * u + STEP_TABLE[0][k]
+        s1 = s1 * u + STEP_TABLE[1][k]
+        s2 = s2 * u + STEP_TABLE[2][k]
+        s3 = s3 * u + STEP_TABLE[3][k]
+        s4 = s4 * u + STEP_TABLE[4][k]
+    return s0, s1 / T, s2 / (T * T), s3 / (T * T * T), s4 / (T * T * T * T)
 
 
 def lane_terms(poly: np.ndarray, cos_amp: np.ndarray, sin_amp: np.ndarray, freqs: np.ndarray, lag: np.ndarray, phases: int) -> np.ndarray:
