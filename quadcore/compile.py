@@ -19,11 +19,15 @@ from .variant import LOOPS
 
 def _fly(model: str) -> Callable[[], None]:
     def go() -> None:
+        from .controller import ControllerConfig
         from .flight import prepare
         from .scenario import Scenario
         from .simulate import Model, fly
 
-        fly(prepare(Scenario(n_drones=2, duration=0.1, model=Model(model))))
+        # the nonlinear loop's flat feedforward is a leaf of its own (``law.FLAT_ERRORS``), its
+        # stand-in another: both flown, the flat one first (the designer's first design flies it)
+        for feedforward in ("flat", "hover") if model == "nonlinear" else ("hover",):
+            fly(prepare(Scenario(n_drones=2, duration=0.1, model=Model(model), controller=ControllerConfig(feedforward=feedforward))))
 
     return go
 

@@ -35,7 +35,7 @@ from .params import QuadParams
 from .plan import planned_positions, planned_references
 from .sensing import EstimatorDesign, augmented_step
 from .tracks import TrackTerms
-from .variant import WIND, Variant
+from .variant import FLAT, WIND, Variant
 
 MAX_STEP = 0.04  # s, largest fixed RK4 step of the nonlinear simulator
 STEP_TIMES_POLE = 0.1  # h · max|p| ≤ this keeps RK4 far inside its accuracy region
@@ -579,7 +579,8 @@ def fly(flight: PreparedFlight, *, runs: int = 1, wind: np.ndarray | None = None
                               np.zeros((2, wake.AT_ROWS, n if stepwise else 1)))  # fmt: skip
         n_macro = (n_samples - 1 + integ.per_step - 1) // integ.per_step
         segs = np.array(variant.segments, dtype=np.int64)
-        lv = nonlinear.stepwise_leaves() if stepwise else nonlinear.leaves()
+        flat = (flags & FLAT) != 0
+        lv = nonlinear.stepwise_leaves(flat) if stepwise else nonlinear.leaves(flat)
 
         def fly_nonlinear(j0: int, j1: int, order: np.ndarray = NO_ORDER, barrier: int = 0) -> None:
             nonlinear.fly(j0, j1, 0, n_macro, flags, segs, n1, stepwise, course, f.constants, s0, keep, dt, integ.per_step,

@@ -272,8 +272,9 @@ def test_the_loops_call_their_large_leaves_by_address_and_each_loop_compiles_onc
 
     from quadcore.engine import linear, nonlinear
 
+    flat = {"controller": {"feedforward": "flat"}}
     for sc in (Scenario.from_dict({"n_drones": 3, "duration": 1.0, "model": m, **extra})
-               for m in ("nonlinear", "linear") for extra in ({}, {"sensing": KALMAN}, WINDY)):  # fmt: skip
+               for m in ("nonlinear", "linear") for extra in ({}, {"sensing": KALMAN}, WINDY, flat)):  # fmt: skip
         simulate(prepare(sc))
     compiled = [leaf for leaf in nonlinear.LEAVES if isinstance(leaf, Leaf)]  # (the C library's barrier is not compiled)
     names = {leaf.dispatcher.__name__ for leaf in compiled} | {wake.RECEIVE.dispatcher.__name__}
@@ -321,6 +322,30 @@ def test_threads_meet_at_the_barrier_inside_compiled_code_and_drift_apart_withou
             assert lag.min() == 0.0 and lag.max() <= 1.0
         else:
             assert lag[1].min() < 0.0  # (thread 1 finished long before thread 0: it saw it behind)
+
+
+FLAT_RUN = '''
+from quadcore import Scenario
+from quadcore.engine import law
+from quadcore.flight import prepare
+from quadcore.simulate import simulate
+seen = []
+for feedforward in ("hover", "flat"):
+    simulate(prepare(Scenario.from_dict({"n_drones": 2, "duration": 0.5, "controller": {"feedforward": feedforward}})))
+    seen.append((law.FLAT_ERRORS._address is not None, law.HOVER_ONLY._address is not None))
+print(seen)
+'''
+
+
+def test_only_a_flight_with_flat_feedforward_compiles_it():
+    """The flat feedforward's errors are a leaf handed down to the control law: a flight without it
+    is handed the stand-in and never compiles (or loads) them; a flat one then does (a process of
+    its own, so that no other test has flown flat feedforward in it before)."""
+    import subprocess
+    import sys
+
+    out = subprocess.run([sys.executable, "-c", FLAT_RUN], capture_output=True, text=True, check=True).stdout
+    assert out.split("\n")[-2] == "[(False, True), (True, True)]"
 
 
 TOY = '''

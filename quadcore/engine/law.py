@@ -5,6 +5,9 @@ The thesis's error states (eqs. 31–34) of each chain, e₁ … e₁₂, the fe
 hover feedforward (eq. 36 corrected) or the exact one by differential flatness (``flat``), all
 by the parameters of the drone the controller was designed for (``CP``). Then the squared rotor
 speeds ω² that realise u through the design's inverse mixer (unclipped: the actuators clip).
+The flat feedforward's errors (:func:`flat_errors`) are a leaf of their own that the loop hands
+down to :func:`control` (``FLAT_ERRORS``, or for a flight without them the stand-in
+``HOVER_ONLY``): a flight without flat feedforward does not compile them.
 
 Arrays are a block's flat rows (``layout``): the state ``S``, the references ``R`` and the scratch
 ``WK``, whose rows (``layout.W_*``) the law fills: the errors (12, then the 4 integrals), the flat
@@ -17,6 +20,7 @@ import math
 
 import numba as nb
 import numpy as np
+from numba.core import types
 
 from ..layout import (
     DPHI,
@@ -52,7 +56,8 @@ from ..layout import (
     Z,
 )
 from ..variant import ESTIMATOR, FLAT, INTEGRAL
-from .lanes import INLINE, LEAF
+from .lanes import F1, INLINE, LEAF, I
+from .leaves import Leaf
 
 L = LANES
 # error state e_i = r − scale·s (eqs. 31–34): its reference row, state row and the scale (1 or ±g)
@@ -119,15 +124,17 @@ def rotor_command(w, CP, WK):
 
 
 @nb.njit(**LEAF)
-def control(w, flags, S, R, CP, G, WK):
+def control(w, flags, S, R, CP, G, WK, flat):
     """The controller of lanes 0 … w − 1: errors of the state (or, with an estimator, of the
     estimate) against the references, the input and the commanded ω², into the scratch ``WK``'s
-    rows ``W_E``, ``W_FF``, ``W_U`` and ``W_W2`` (``layout``). Called by the right-hand side
-    (``physics.rates``) and a sample's record (``nonlinear.sample``), and compiled once for both
-    (inlined, it was typed twice: 1.2 s of a first start)."""
+    rows ``W_E``, ``W_FF``, ``W_U`` and ``W_W2`` (``layout``); with the ``FLAT`` flag the errors
+    and the feedforward are ``flat`` 's (``FLAT_ERRORS``, handed down by the loop: compiled only
+    where a flight has flat feedforward). Called by the right-hand side (``physics.rates``) and a
+    sample's record (``nonlinear.sample``), and compiled once for both (inlined, it was typed
+    twice: 1.2 s of a first start)."""
     o = ESTIMATE if flags & ESTIMATOR else 0
     if flags & FLAT:
-        flat_errors(w, S, o, R, CP, WK)
+        flat(w, S, o, R, CP, WK)
     else:
         errors(w, S, o, R, CP[P_G], WK)
     if flags & INTEGRAL:
@@ -231,3 +238,17 @@ def flat_errors(w, S, o, R, CP, WK):
         for i in range(12):
             k = 1.0 if ERROR_G[i] == 0 else ERROR_G[i] * g
             WK[(W_E + i) * L + q] = k * (WK[(W_FF + ERROR_STATE[i]) * L + q] - S[(o + ERROR_STATE[i]) * L + q])
+
+
+FLAT_ERRORS = Leaf(flat_errors, types.void(I, F1, I, F1, F1, F1))
+""":func:`flat_errors` as :func:`control` calls it: a leaf of its own, compiled apart from the
+right-hand side and a sample's record, and only for flights with flat feedforward (3.5 s of a
+first start's compile on the 2-core machine's slow day, ~1.2 s on a fast one)."""
+
+
+@nb.njit(**LEAF)
+def _hover_only(w, S, o, R, CP, WK):
+    """``FLAT_ERRORS``' stand-in for a flight without flat feedforward (never called)."""
+
+
+HOVER_ONLY = Leaf(_hover_only, FLAT_ERRORS.sig)

@@ -65,7 +65,7 @@ from ..layout import (
 )
 from ..variant import DOWNWASH, ESTIMATOR, RK3, ROTOR_LAG
 from .lanes import B1, F1, F2, F3, I1, INLINE, JIT, LEAF, I
-from .law import control
+from .law import FLAT_ERRORS, HOVER_ONLY, control
 from .leaves import BARRIER_WAIT, External, Leaf, compile_beside
 from .physics import RATES
 from .reference import REFERENCES, load_terms
@@ -188,24 +188,24 @@ def rk_step(lv, w, segs, flags, h, S, F, RM, R1, P, CP, G, wk, K2, K3, K4, TMP, 
     middle and end in ``RM`` and ``R1``: RK4, or with the RK3 flag Kutta's third-order step (k2 at
     the middle from S + h/2 k1, k3 at the end from S + h (2 k2 − k1), S + h/6 (k1 + 4 k2 + k3))."""
     step_input(w, segs, 0.5 * h, S, F, TMP)
-    lv.rates(w, flags, TMP, RM, P, CP, G, wk, K2)
+    lv.rates(w, flags, TMP, RM, P, CP, G, wk, K2, lv.flat)
     if flags & RK3:
         kutta_stage(w, segs, h, S, F, K2, TMP)
-        lv.rates(w, flags, TMP, R1, P, CP, G, wk, K3)
+        lv.rates(w, flags, TMP, R1, P, CP, G, wk, K3, lv.flat)
         kutta_step(w, segs, h, S, F, K2, K3, SN)
     else:
         step_input(w, segs, 0.5 * h, S, K2, TMP)
-        lv.rates(w, flags, TMP, RM, P, CP, G, wk, K3)
+        lv.rates(w, flags, TMP, RM, P, CP, G, wk, K3, lv.flat)
         step_input(w, segs, h, S, K3, TMP)
-        lv.rates(w, flags, TMP, R1, P, CP, G, wk, K4)
+        lv.rates(w, flags, TMP, R1, P, CP, G, wk, K4, lv.flat)
         rk4_step(w, segs, h, S, F, K2, K3, K4, SN)
 
 
 @nb.njit(**LEAF)
-def sample(k, w, flags, S, R, alive, ids, P, CP, G, WK, WAKE, out):
+def sample(k, w, flags, S, R, alive, ids, P, CP, G, WK, WAKE, out, flat):
     """Sample k of the live lanes: the controller's command at this state (``law.control``), the
     outputs and the per-drone accumulators (the command's saturation and largest ω², the largest tilt)."""
-    control(w, flags, S, R, CP, G, WK)
+    control(w, flags, S, R, CP, G, WK, flat)
     W2 = W_W2 * L
     acc = out.acc
     wmax2 = P[P_WMAX] * P[P_WMAX]
@@ -380,16 +380,16 @@ def fly(j0, j1, step0, step1, flags, segs, run, stepwise, co, c, s0, keep, dt, p
                         for i in range(12):
                             S[(ESTIMATE + i) * L + q] = S[i * L + q]
                 lv.references(0.0, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, R1)
-                lv.rates(w, flags, S, R1, P, CP, G, wk, F)  # (its command sets the rotors' start)
+                lv.rates(w, flags, S, R1, P, CP, G, wk, F, lv.flat)  # (its command sets the rotors' start)
                 if flags & ROTOR_LAG:
                     wmax2 = P[P_WMAX] * P[P_WMAX]
                     for i in range(4):
                         for q in range(w):
                             S[(ROTORS + i) * L + q] = math.sqrt(min(max(W2[i * L + q], 0.0), wmax2))
-                lv.rates(w, flags, S, R1, P, CP, G, wk, F)
+                lv.rates(w, flags, S, R1, P, CP, G, wk, F, lv.flat)
                 if coupled:  # the first step's wakes, from the drones' start
                     lv.lane_wakes(w, run, alive, S, P, wk, WAKE, F)
-                lv.sample(np.int64(0), w, flags, S, R1, alive, ids, P, CP, G, wk, WAKE, out)
+                lv.sample(np.int64(0), w, flags, S, R1, alive, ids, P, CP, G, wk, WAKE, out, lv.flat)
             else:
                 for q in range(w):
                     alive[q] = keep.alive[b0 + q] != 0.0
@@ -430,7 +430,7 @@ def fly(j0, j1, step0, step1, flags, segs, run, stepwise, co, c, s0, keep, dt, p
                         for piece in range(REFINE):
                             tr = ts + piece * hr
                             lv.references(tr, m_b, ids_b, TB_b, freqs, sched, act, wind, rate, WAKE_b, RB, R1_b)
-                            lv.rates(m_b, flags, S_b, R1_b, P, CP, G, wk, F_b)
+                            lv.rates(m_b, flags, S_b, R1_b, P, CP, G, wk, F_b, lv.flat)
                             lv.references(tr + 0.5 * hr, m_b, ids_b, TB_b, freqs, sched, act, wind, rate, WAKE_b, RB, RM_b)
                             lv.references(tr + hr, m_b, ids_b, TB_b, freqs, sched, act, wind, rate, WAKE_b, RB, R1_b)
                             rk_step(lv, m_b, segs, flags, hr, S_b, F_b, RM_b, R1_b, P, CP, G, wk, K2, K3, K4, TMP, SN_b)
@@ -443,20 +443,20 @@ def fly(j0, j1, step0, step1, flags, segs, run, stepwise, co, c, s0, keep, dt, p
                     diverged(w, segs, step * per_step + 1, alive, ids, R1, s0, err_bound, SN, FIN, acc)
                     S, SN = SN, S
                     if sq < n_sub - 1 or per_step > 1 or m < 0:
-                        lv.rates(w, flags, S, R1, P, CP, G, wk, F)
+                        lv.rates(w, flags, S, R1, P, CP, G, wk, F, lv.flat)
                 for qq in range(1, per_step + 1):
                     k = step * per_step + qq
                     if k >= n_samples:
                         break
                     if qq == per_step:  # the step's end: its state and reference as they are
-                        lv.sample(k, w, flags, S, R1, alive, ids, P, CP, G, wk, WAKE, out)
+                        lv.sample(k, w, flags, S, R1, alive, ids, P, CP, G, wk, WAKE, out, lv.flat)
                     else:
                         hermite(w, segs, qq / per_step, H, SA, FA, S, F, SI)
                         lv.references(k * dt, w, ids, TB, freqs, sched, act, wind, rate, WAKE, RB, RQ)
-                        lv.sample(k, w, flags, SI, RQ, alive, ids, P, CP, G, wk, WAKE, out)
+                        lv.sample(k, w, flags, SI, RQ, alive, ids, P, CP, G, wk, WAKE, out, lv.flat)
                 if m >= 0:  # recorded with the estimate before it, then x̂ corrected
                     lv.measure(w, S, noise, m, b0, Kest, idx, RES)
-                    lv.rates(w, flags, S, R1, P, CP, G, wk, F)
+                    lv.rates(w, flags, S, R1, P, CP, G, wk, F, lv.flat)
             for g in range(segs.shape[0]):  # the integrated rows (``segs``)
                 for i in range(segs[g, 0], segs[g, 1]):
                     for q in range(w):
@@ -475,7 +475,7 @@ def fly(j0, j1, step0, step1, flags, segs, run, stepwise, co, c, s0, keep, dt, p
             lv.sync(barrier)
 
 
-SAMPLE = Leaf(sample, types.void(I, I, I, F1, F1, B1, I1, F1, F1, F1, F1, F1, types.NamedTuple([F3] * 6 + [F2, F2], Out)))
+SAMPLE = Leaf(sample, types.void(I, I, I, F1, F1, B1, I1, F1, F1, F1, F1, F1, types.NamedTuple([F3] * 6 + [F2, F2], Out), FLAT_ERRORS.type))
 MEASURE = Leaf(measure, types.void(I, F1, F3, I, I, F2, I1, F1))
 
 
@@ -506,9 +506,10 @@ class Leaves(NamedTuple):
     lane_wakes: Leaf
     receive: Leaf  # ``wake.RECEIVE`` for a stepwise flight, else ``NOT_STEPWISE`` (the same type: one loop)
     sync: Leaf | External
+    flat: Leaf  # ``law.FLAT_ERRORS`` for a flight with flat feedforward, else ``law.HOVER_ONLY`` (the same type)
 
 
-LEAVES = Leaves(RATES, REFERENCES, SAMPLE, MEASURE, LANE_WAKES, NOT_STEPWISE, SYNC)
+LEAVES = Leaves(RATES, REFERENCES, SAMPLE, MEASURE, LANE_WAKES, NOT_STEPWISE, SYNC, HOVER_ONLY)
 _LEAVES_TYPE = types.NamedTuple([leaf.type for leaf in LEAVES], Leaves)
 
 
@@ -518,16 +519,24 @@ def _typeof_leaves(val: Leaves, c: object) -> types.NamedTuple:
 
 
 @functools.cache
-def leaves() -> Leaves:
-    """``LEAVES``, for :func:`fly`. On a first start a helper process compiles the right-hand side, the
-    references and a sample's record while this one compiles the estimator's correction, the wakes
-    in a block, the loop and then (as it would after the flight) the flight's measures."""
-    compile_beside(here=(MEASURE, LANE_WAKES, NOT_STEPWISE), helper=(RATES, REFERENCES, SAMPLE), meanwhile=compile_measures)
-    return LEAVES
+def leaves(flat: bool = False) -> Leaves:
+    """``LEAVES``, for :func:`fly`, with flat feedforward's errors (``law.FLAT_ERRORS``) where the
+    flight has it (``flat``). On a first start a helper process compiles the right-hand side, the
+    references and a sample's record (and the flat feedforward) while this one compiles the
+    estimator's correction, the wakes in a block, the loop and then (as it would after the flight)
+    the flight's measures."""
+    # the two processes' shares about equal: the flat feedforward's errors, or in their stead the
+    # estimator's correction and the block's wakes, go with the right-hand side's leaves
+    rhs = (RATES, REFERENCES, SAMPLE)
+    if flat:
+        compile_beside(here=(MEASURE, LANE_WAKES, NOT_STEPWISE), helper=(*rhs, FLAT_ERRORS), meanwhile=compile_measures)
+    else:
+        compile_beside(here=(NOT_STEPWISE, HOVER_ONLY), helper=(*rhs, MEASURE, LANE_WAKES), meanwhile=compile_measures)
+    return LEAVES._replace(flat=FLAT_ERRORS if flat else HOVER_ONLY)
 
 
 @functools.cache
-def stepwise_leaves() -> Leaves:
+def stepwise_leaves(flat: bool = False) -> Leaves:
     """:func:`leaves` with the wakes between the steps of a stepwise flight (``wake.RECEIVE``)."""
     RECEIVE.compile()
-    return leaves()._replace(receive=RECEIVE)
+    return leaves(flat)._replace(receive=RECEIVE)

@@ -62,7 +62,7 @@ from ..layout import (
 )
 from ..variant import DRAG, ESTIMATOR, GROUND_EFFECT, INTEGRAL, ROTOR_LAG
 from .lanes import F1, INLINE, LEAF, I, sincos
-from .law import control
+from .law import FLAT_ERRORS, control
 from .leaves import Leaf
 
 L = LANES
@@ -223,14 +223,14 @@ def estimator_rates(w, S, CP, WK, D):
 
 
 @nb.njit(**LEAF)
-def rates(w, flags, S, R, P, CP, G, WK, D):
+def rates(w, flags, S, R, P, CP, G, WK, D, flat):
     """The closed loop's right-hand side D = dS/dt of lanes 0 … w − 1 at state ``S`` and references
     ``R`` (the parameters of the flown drone ``P`` and of the design ``CP``, the gains ``G``, the
-    scratch ``WK``): the controller (``law.control``), then each term; the scratch's ``W_SAT`` row
+    scratch ``WK``): the controller (``law.control``, ``flat`` its flat feedforward), then each term; the scratch's ``W_SAT`` row
     is set to 1 where a rotor of the lane saturated (left as it was elsewhere).
 
     The one place the terms are called: a new one is its function above and its flag's line here."""
-    control(w, flags, S, R, CP, G, WK)
+    control(w, flags, S, R, CP, G, WK, flat)
     actuators(w, flags, S, P, WK, D)
     if flags & GROUND_EFFECT:
         ground_effect(w, S, P, WK)
@@ -243,5 +243,5 @@ def rates(w, flags, S, R, P, CP, G, WK, D):
         estimator_rates(w, S, CP, WK, D)
 
 
-RATES = Leaf(rates, types.void(I, I, F1, F1, F1, F1, F1, F1, F1))
+RATES = Leaf(rates, types.void(I, I, F1, F1, F1, F1, F1, F1, F1, FLAT_ERRORS.type))
 """:func:`rates` as the nonlinear loop calls it (``leaves``)."""
