@@ -270,13 +270,14 @@ def test_the_loops_call_their_large_leaves_by_address_and_each_loop_compiles_onc
     for the leaves' function types, and flights with options reuse each loop's one version."""
     import dis
 
-    from quadcore.engine import linear, nonlinear
+    from quadcore.engine import law, linear, nonlinear
 
     flat = {"controller": {"feedforward": "flat"}}
     for sc in (Scenario.from_dict({"n_drones": 3, "duration": 1.0, "model": m, **extra})
                for m in ("nonlinear", "linear") for extra in ({}, {"sensing": KALMAN}, WINDY, flat)):  # fmt: skip
         simulate(prepare(sc))
     compiled = [leaf for leaf in nonlinear.LEAVES if isinstance(leaf, Leaf)]  # (the C library's barrier is not compiled)
+    compiled.append(law.FLAT_ERRORS)  # (the flat flights' in place of LEAVES' stand-in)
     names = {leaf.dispatcher.__name__ for leaf in compiled} | {wake.RECEIVE.dispatcher.__name__}
     for fn in (nonlinear.fly, nonlinear.rk_step, linear.fly):
         assert not names & {i.argval for i in dis.get_instructions(fn.py_func) if i.opname == "LOAD_GLOBAL"}, fn

@@ -226,8 +226,9 @@ def estimator_rates(w, S, CP, WK, D):
 def rates(w, flags, S, R, P, CP, G, WK, D, flat):
     """The closed loop's right-hand side D = dS/dt of lanes 0 … w − 1 at state ``S`` and references
     ``R`` (the parameters of the flown drone ``P`` and of the design ``CP``, the gains ``G``, the
-    scratch ``WK``): the controller (``law.control``, ``flat`` its flat feedforward), then each term; the scratch's ``W_SAT`` row
-    is set to 1 where a rotor of the lane saturated (left as it was elsewhere).
+    scratch ``WK``): the controller (``law.control``, ``flat`` its flat feedforward), then each
+    term; the scratch's ``W_SAT`` row is set to 1 where a rotor of the lane saturated (left as it
+    was elsewhere).
 
     The one place the terms are called: a new one is its function above and its flag's line here."""
     control(w, flags, S, R, CP, G, WK, flat)
