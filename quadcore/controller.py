@@ -29,6 +29,8 @@ CHAINS: dict[str, int] = {"x": 4, "y": 4, "z": 2, "yaw": 2}
 CHAIN_SLICES: dict[str, slice] = {"x": slice(0, 4), "y": slice(4, 8), "z": slice(8, 10), "yaw": slice(10, 12)}
 
 MAX_POLE = 200.0  # rad/s, largest |re| and |im| of a pole
+MIN_POLE = 1e-6  # rad/s, smallest |re| of a pole a design gives (a time constant of 11.6 days: slower than any flight;
+# far below it a pole times pole_scale could round to 0: a subnormal −5e-324 × 0.5 did)
 MAX_SETTLE_HORIZON = 1e5  # s: a chain slower than this is reported as never settling (inf)
 
 DEFAULT_POLES: dict[str, tuple[complex, ...]] = {
@@ -53,6 +55,8 @@ def _parse_pole(value: object, where: str) -> complex:
         raise InputError(where, f"must be a number or [re, im], got {value!r}")
     if not (math.isfinite(p.real) and math.isfinite(p.imag)):
         raise InputError(where, f"must be finite, got {value!r}")
+    if -MIN_POLE < p.real < 0.0:  # (≥ 0: refused as unstable where the chain is checked)
+        raise InputError(where, f"real part must be ≤ -{MIN_POLE:g} rad/s (a slower pole's time constant is over 11 days), got {value!r}")
     return p
 
 
@@ -559,7 +563,7 @@ def _parse_poles(value: Any, where: str) -> Poles:
 
 
 def _poles_schema() -> dict[str, Any]:
-    real = {"type": "number", "minimum": -MAX_POLE, "exclusiveMaximum": 0.0}
+    real = {"type": "number", "minimum": -MAX_POLE, "maximum": -MIN_POLE}
     pole = {"anyOf": [real, {"type": "array", "prefixItems": [real, {"type": "number", "minimum": -MAX_POLE, "maximum": MAX_POLE}],
                               "minItems": 2, "maxItems": 2, "items": False}],
             "description": "a pole (rad/s): a number, or [re, im] (its conjugate must be in the same chain)"}  # fmt: skip
@@ -595,7 +599,8 @@ class ControllerConfig:
     design: str = declare("poles", kind=CHOICE, choices=tuple(DESIGNS), label="Gain design",
                           doc="; ".join(f"{k}: {v}" for k, v in DESIGNS.items()))  # fmt: skip
     poles: Poles = declare(kind=CUSTOM, factory=lambda: DEFAULT, unit="rad/s", label="Poles",
-                           doc="closed-loop poles per chain (design 'poles'); real part < 0, |re|, |im| ≤ 200, complex ones with their conjugates",
+                           doc="closed-loop poles per chain (design 'poles'); real part in [-200, -1e-06], |im| ≤ 200, "
+                               "complex ones with their conjugates",
                            custom=(_parse_poles, Poles.to_dict, _poles_schema()))  # fmt: skip
     lqr: LqrWeights = declare(kind=NESTED, nested=LqrWeights, factory=LqrWeights,
                               doc="LQR weights per chain (design 'lqr'): Q per error state, R per input")  # fmt: skip

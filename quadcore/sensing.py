@@ -32,7 +32,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ._blas import single_threaded_blas
-from .controller import CHAINS, MAX_POLE, _chain_lists, _fmt, _parse_pole
+from .controller import CHAINS, MAX_POLE, MIN_POLE, _chain_lists, _fmt, _parse_pole
 from .errors import InputError
 from .fields import CHOICE, CUSTOM, INTEGER, NESTED, build, declare, dump, validate
 from .params import QuadParams
@@ -85,7 +85,7 @@ def _parse_observer_poles(value: Any, where: str) -> dict[str, tuple[complex, ..
             raise InputError(at, f"needs exactly {CHAINS[name]} poles (one per state of the chain), got {len(poles)}")
         for i, p in enumerate(poles):
             if p.real >= 0 or abs(p.real) > MAX_POLE or abs(p.imag) > MAX_POLE:
-                raise InputError(f"{at}[{i}]", f"real part must be in [-{MAX_POLE:g}, 0) and |im| ≤ {MAX_POLE:g} rad/s, got {_fmt(p)}")
+                raise InputError(f"{at}[{i}]", f"real part must be in [-{MAX_POLE:g}, -{MIN_POLE:g}] and |im| ≤ {MAX_POLE:g} rad/s, got {_fmt(p)}")
         for i, p in enumerate(poles):
             if any(abs(p - q) <= 1e-9 * max(1.0, abs(p)) for q in poles[:i]):
                 raise InputError(f"{at}[{i}]", f"repeats pole {_fmt(p)}: an observer of one output per chain needs distinct poles")
@@ -99,8 +99,8 @@ def _dump_poles(value: dict[str, tuple[complex, ...]]) -> dict[str, list[Any]]:
     return {name: [p.real if p.imag == 0 else [p.real, p.imag] for p in value[name]] for name in CHAINS}
 
 
-_POLE_ITEM = {"anyOf": [{"type": "number", "exclusiveMaximum": 0, "minimum": -MAX_POLE},
-                        {"type": "array", "prefixItems": [{"type": "number", "exclusiveMaximum": 0, "minimum": -MAX_POLE},
+_POLE_ITEM = {"anyOf": [{"type": "number", "maximum": -MIN_POLE, "minimum": -MAX_POLE},
+                        {"type": "array", "prefixItems": [{"type": "number", "maximum": -MIN_POLE, "minimum": -MAX_POLE},
                                                           {"type": "number", "minimum": -MAX_POLE, "maximum": MAX_POLE}],
                          "minItems": 2, "maxItems": 2, "items": False}]}  # fmt: skip
 POLES_SCHEMA = {"type": "object", "additionalProperties": False,

@@ -5,7 +5,18 @@ import numpy as np
 import pytest
 import scipy.optimize
 
-from quadcore.controller import CHAIN_SLICES, CHAINS, ControllerConfig, Poles, chain_gains, chain_matrices, design
+from quadcore import Scenario
+from quadcore.controller import (
+    CHAIN_SLICES,
+    CHAINS,
+    MIN_POLE,
+    MIN_POLE_SCALE,
+    ControllerConfig,
+    Poles,
+    chain_gains,
+    chain_matrices,
+    design,
+)
 from quadcore.errors import InputError
 
 CASES = {
@@ -66,6 +77,24 @@ def test_bad_poles_are_refused_by_name(poles, field, phrase):
         ControllerConfig(poles=Poles(**poles))
     assert err.value.field == field
     assert phrase in str(err.value)
+
+
+def test_a_pole_slower_than_the_bound_is_refused_where_it_is_given_and_the_bound_scales_safely():
+    """|re| ≥ MIN_POLE for a pole given in JSON (controller and observer): a subnormal real part times
+    a pole_scale below 1 rounded to 0 and the design was refused naming a pole the request had
+    given as stable. At the bound, the smallest pole_scale still leaves every pole stable."""
+    for bad in (-5e-7, -5e-324, [-5e-324, 0.0]):
+        with pytest.raises(InputError, match=r"real part must be ≤ -1e-06") as err:
+            Scenario.from_dict({"controller": {"poles": {"x": [bad, -1, -2, -3]}, "pole_scale": 0.5}})
+        assert err.value.field == "controller.poles.x[0]"
+        with pytest.raises(InputError, match=r"real part must be ≤ -1e-06") as err:
+            Scenario.from_dict({"sensing": {"estimator": {"kind": "observer", "poles": {"z": [bad, -7]}}}})
+        assert err.value.field == "sensing.estimator.poles.z[0]"
+    with pytest.raises(InputError, match="real part must be < 0"):  # (a pole at 0 is refused as unstable, as before)
+        Scenario.from_dict({"controller": {"poles": {"z": [-0.0, -2]}}})
+    c = Scenario.from_dict({"controller": {"poles": {"x": [-MIN_POLE, -1, -2, -3]}, "pole_scale": MIN_POLE_SCALE}}).controller
+    slowest = min(abs(p.real) for p in c.poles.scaled(c.pole_scale).all())
+    assert slowest == pytest.approx(MIN_POLE * MIN_POLE_SCALE, rel=1e-12) and np.all(np.linalg.eigvals(c.designed().A_cl).real < 0)
 
 
 def test_poles_json_forms():

@@ -9,7 +9,18 @@ from fastapi import APIRouter
 from fastapi.responses import JSONResponse
 
 from quadcore import SHAPES, START_KINDS, Scenario, crazyflie
-from quadcore.controller import CHAINS, DEFAULT_POLES, DEFAULT_Q, DEFAULT_Q_INTEGRAL, DESIGNS, FEEDFORWARDS, INTEGRAL_POLE, MAX_POLE, ControllerConfig
+from quadcore.controller import (
+    CHAINS,
+    DEFAULT_POLES,
+    DEFAULT_Q,
+    DEFAULT_Q_INTEGRAL,
+    DESIGNS,
+    FEEDFORWARDS,
+    INTEGRAL_POLE,
+    MAX_POLE,
+    MIN_POLE,
+    ControllerConfig,
+)
 from quadcore.downwash import B_DECAY, DEPTH, S_SPREAD, WIDTH
 from quadcore.export import ENCODINGS, FORMATS, GROUND, MAX_PIECES, UNSAFE, ExportOptions
 from quadcore.fields import describe
@@ -50,7 +61,7 @@ def catalog() -> dict[str, Any]:
         "controller": {
             "chains": CHAINS,
             "default_poles": {k: [p.real for p in v] for k, v in DEFAULT_POLES.items()},
-            "pole_rule": f"real part < 0, |re|, |im| ≤ {MAX_POLE:g} rad/s, complex poles with their conjugates; "
+            "pole_rule": f"real part in [-{MAX_POLE:g}, -{MIN_POLE:g}], |im| ≤ {MAX_POLE:g} rad/s, complex poles with their conjugates; "
             "a pole is a number or [re, im]",
             "parameters": controller,
             "cone_angle": controller["cone_angle"],
