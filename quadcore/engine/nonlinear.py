@@ -521,12 +521,11 @@ def _typeof_leaves(val: Leaves, c: object) -> types.NamedTuple:
 @functools.cache
 def leaves(flat: bool = False) -> Leaves:
     """``LEAVES``, for :func:`fly`, with flat feedforward's errors (``law.FLAT_ERRORS``) where the
-    flight has it (``flat``). On a first start a helper process compiles the right-hand side, the
-    references and a sample's record (and the flat feedforward) while this one compiles the
-    estimator's correction, the wakes in a block, the loop and then (as it would after the flight)
-    the flight's measures."""
-    # the two processes' shares about equal: the flat feedforward's errors, or in their stead the
-    # estimator's correction and the block's wakes, go with the right-hand side's leaves
+    flight has it (``flat``), else their stand-in. On a first start a helper process compiles the
+    right-hand side, the references and a sample's record, and the flat feedforward's errors or,
+    in their stead, the estimator's correction and the wakes in a block (the two processes' shares
+    about equal), while this one compiles the other leaves, the loop and then (as it would after
+    the flight) the flight's measures."""
     rhs = (RATES, REFERENCES, SAMPLE)
     if flat:
         compile_beside(here=(MEASURE, LANE_WAKES, NOT_STEPWISE), helper=(*rhs, FLAT_ERRORS), meanwhile=compile_measures)
