@@ -243,7 +243,7 @@ def flat_errors(w, S, o, R, CP, WK):
 FLAT_ERRORS = Leaf(flat_errors, types.void(I, F1, I, F1, F1, F1))
 """:func:`flat_errors` as :func:`control` calls it: a leaf of its own, compiled apart from the
 right-hand side and a sample's record, and only for flights with flat feedforward (3.5 s of a
-first start's compile on the 2-core machine's slow day, ~1.2 s on a fast one)."""
+first start's compile on the 2-core machine, 2026-12-24: a third of the right-hand side's)."""
 
 
 @nb.njit(**LEAF)
