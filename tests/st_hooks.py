@@ -3,6 +3,7 @@
 import cmath
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
@@ -350,7 +351,12 @@ def filter_case(ctx, case):
 
 @schemathesis.check
 def every_4xx_names_its_field(ctx, response, case):
-    """A refusal says which field is wrong and what is allowed ({detail: [{field, msg, …}]})."""
+    """A refusal says which field is wrong and what is allowed ({detail: [{field, msg, …}]}).
+    Each response it reads adds its status code to the file ``FD_ST_CHECKED`` names (the test
+    counts them: schemathesis's report does not say which checks ran)."""
+    if os.environ.get("FD_ST_CHECKED"):
+        with open(os.environ["FD_ST_CHECKED"], "a", encoding="ascii") as f:
+            f.write(f"{response.status_code}\n")
     if response.status_code == 409 and case.operation.path.startswith("/api/export"):  # unsafe: the flight's reasons
         body = response.json()
         if not body.get("reasons") or not all(r.get("code") and r.get("message") for r in body["reasons"]):

@@ -51,7 +51,8 @@ def api_url():
 
 def test_schemathesis_finds_nothing(api_url, tmp_path):
     report = tmp_path / "report.json"
-    env = dict(os.environ, SCHEMATHESIS_HOOKS="st_hooks", PYTHONPATH=str(ROOT / "tests"))
+    checked = tmp_path / "checked.txt"  # one line per response our own check read: its status code
+    env = dict(os.environ, SCHEMATHESIS_HOOKS="st_hooks", PYTHONPATH=str(ROOT / "tests"), FD_ST_CHECKED=str(checked))
     cmd = [str(ST), "run", f"{api_url}/openapi.json", "--checks", "all", "--mode", "all", "--max-examples", "30",
            "--seed", "7", "--workers", "2", "--request-timeout", "120", "--suppress-health-check", "all",
            "--report", "json", "--report-json-path", str(report)]  # fmt: skip
@@ -61,7 +62,11 @@ def test_schemathesis_finds_nothing(api_url, tmp_path):
     assert rep["complete"] and rep["operations"]["tested"] == rep["operations"]["total"] >= 7
     assert rep["test_cases"]["generated"] >= 500, rep["test_cases"]
     assert rep["test_cases"]["with_failures"] == 0 and not rep["failures"] and not rep["errors"]
-    assert "every_4xx_names_its_field" in r.stdout + json.dumps(rep) or rep["test_cases"]["generated"] > 0
+    # our check read every case's response, and hundreds were refusals (seen 2026-12-25: 10,511 cases
+    # generated and checked, 9,993 refusals)
+    codes = [int(c) for c in checked.read_text().split()]
+    assert len(codes) >= rep["test_cases"]["generated"], (len(codes), rep["test_cases"])
+    assert sum(400 <= c < 500 for c in codes) >= 100, sorted(set(codes))
 
 
 def test_every_4xx_names_its_field(api_url):
