@@ -60,11 +60,6 @@ COLORS_JS = """() => { const node = window.__viserMutable.nodeRefFromName["/dron
   const n = mesh._instancesCount !== undefined ? mesh._instancesCount : mesh.count; const out = [];
   for (let i = 0; i < n; i++) { const col = new mesh.material.color.constructor(); mesh.getColorAt(i, col); out.push(col.getHexString()); }
   return out; }"""
-# the view for every check that does not need 1,400 px: software WebGL's cost grows with the pixels
-# it fills, and the page answers after its frames (test_designer_in_chromium alone, one run each:
-# 237 s at 1,400 × 900 throughout, 185 s at this size after the tab row's check, 154-168 s at 700 × 448,
-# where viser's software-rendering notice covers the verdict)
-SMALL = {"width": 1000, "height": 640}
 RENDER_JS = "() => { const r = window.__viserTestpoints.rendererInfo.render; return [r.frame, r.calls, r.triangles]; }"
 
 
@@ -128,10 +123,8 @@ def test_designer_in_chromium(server):
         # the tab row fits one line at 1,400 px: one tab per task
         tops = page.evaluate("() => [...document.querySelectorAll('[role=tab]')].map(t => Math.round(t.getBoundingClientRect().top))")
         assert len(tops) == 7 and len(set(tops)) == 1, tops
-        page.set_viewport_size(SMALL)  # (the same aspect: the camera's framing is the same)
         # a second tab of the same browser (its profile) opens the browser's design in progress (23 drones), as its own copy
         other = context.new_page()
-        other.set_viewport_size(SMALL)
         other.set_default_timeout(150_000)
         other.goto(server["designer"])
         other.wait_for_function(f"({COUNT_JS})() === 23", timeout=150000, polling=500)
@@ -361,7 +354,7 @@ def test_the_verdict_takes_the_view_to_a_problem_and_no_design_is_lost(server):
     pair, when = want["min_separation_pair"], want["min_separation_time"]
     with sync_playwright() as pw:
         browser = pw.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
-        context = browser.new_context(viewport=SMALL)  # its own localStorage
+        context = browser.new_context(viewport={"width": 1000, "height": 640})  # its own localStorage (a small view: software WebGL draws faster)
         page = context.new_page()
         page.set_default_timeout(150_000)
         page.goto(server["designer"])
@@ -413,7 +406,7 @@ def test_the_verdict_takes_the_view_to_a_problem_and_no_design_is_lost(server):
         page.get_by_role("button", name="Share this design as a link").click()
         page.wait_for_function("() => /\\?design=[0-9a-f]{16}/.test(document.body.innerText)", timeout=60000, polling=500)
         link = re.search(r"(http://\S+\?design=[0-9a-f]{16})", page.inner_text("body")).group(1)
-        fresh = browser.new_context(viewport=SMALL).new_page()
+        fresh = browser.new_context(viewport={"width": 1000, "height": 640}).new_page()
         fresh.set_default_timeout(150_000)
         fresh.goto(link)
         fresh.wait_for_function(f"({COUNT_JS})() === 9", timeout=150000, polling=500)
