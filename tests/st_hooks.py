@@ -14,6 +14,7 @@ THESIS_POLES = {"x": [-1.6, -1.8, -2.0, -2.2], "y": [-1.6, -1.8, -2.0, -2.2], "z
 OBSERVER_POLES = {"x": [-6.0, -7.0, -8.0, -9.0], "y": [-6.0, -7.0, -8.0, -9.0], "z": [-6.0, -8.0], "yaw": [-6.0, -8.0]}  # the default
 THESIS_Q = {"x": [256.0, 64.0, 16.0, 4.0], "y": [256.0, 64.0, 16.0, 4.0], "z": [16.0, 4.0], "yaw": [16.0, 4.0]}
 
+CHECKED = os.environ.get("FD_ST_CHECKED")  # where every_4xx_names_its_field lists the responses it read (or None)
 TEST_WORK = 60_000  # drone-samples: positive cases flying more than this are skipped (the test's time bound)
 
 
@@ -354,8 +355,8 @@ def every_4xx_names_its_field(ctx, response, case):
     """A refusal says which field is wrong and what is allowed ({detail: [{field, msg, …}]}).
     Each response it reads adds its status code to the file ``FD_ST_CHECKED`` names (the test
     counts them: schemathesis's report does not say which checks ran)."""
-    if os.environ.get("FD_ST_CHECKED"):
-        with open(os.environ["FD_ST_CHECKED"], "a", encoding="ascii") as f:
+    if CHECKED:
+        with open(CHECKED, "a", encoding="ascii") as f:
             f.write(f"{response.status_code}\n")
     if response.status_code == 409 and case.operation.path.startswith("/api/export"):  # unsafe: the flight's reasons
         body = response.json()
