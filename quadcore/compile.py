@@ -49,11 +49,18 @@ def _wakes() -> None:
     wake.RECEIVE.compile()  # (as the nonlinear loop calls it: the same machine code as above)
 
 
+def _big_measures() -> None:
+    from .engine import separation
+
+    separation.BIG_MEASURE.compile()
+
+
 ITEMS: tuple[tuple[str, Callable[[], None]], ...] = (
     ("nonlinear loop", _fly("nonlinear")),  # the designer's first picture: the nonlinear loop and the measures
     ("flight measures", _measures),  # every flight's
     *((f"{model} loop", _fly(model)) for model in LOOPS if model != "nonlinear"),
     ("wakes", _wakes),  # downwash's: a run too large for a block, the linear model's
+    ("big flights' closest pair", _big_measures),  # from separation.STRIP_DRONES drones
 )
 """What is compiled, in order: (name, what compiles it)."""
 

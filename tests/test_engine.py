@@ -249,8 +249,9 @@ def test_one_variant_per_flight_names_every_option_it_has():
 
 
 def test_the_product_compiles_one_loop_per_model_and_the_measures():
-    assert [name for name, _ in ITEMS] == ["nonlinear loop", "flight measures", "linear loop", "wakes"]
-    assert len(ITEMS) <= 4
+    names = [name for name, _ in ITEMS]
+    assert names == ["nonlinear loop", "flight measures", "linear loop", "wakes", "big flights' closest pair"]
+    assert len([name for name in names if name.endswith(" loop")]) <= 4
 
 
 def test_a_prepared_flight_flies_again_with_other_gains_keeping_its_terms():

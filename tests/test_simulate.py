@@ -217,6 +217,56 @@ def test_min_separation_matches_brute_force_on_a_wall_of_drones_in_columns():
     assert close.tolist() == np.where(near.any(axis=0), np.argmax(near, axis=0), -1).tolist()
 
 
+def test_the_strip_sweep_gives_the_plain_sweeps_result_exactly_ties_included():
+    """A wall's columns (many drones at one place along the sweep's axis) are swept strip by strip:
+    on lattices in each plane whose coordinates are exact in binary (many pairs exactly equally
+    close), moving, jittered by multiples of 1/8 m, one drone diverged (NaN), the closest pair, its
+    sample and each drone's first close sample are the plain sweep's, and brute force's."""
+    from quadcore.engine import separation
+
+    rng = np.random.default_rng(21)
+    cols, n_t = 12, 25
+    n = cols * cols
+    for plane in ((0, 2), (1, 2), (0, 1)):
+        base = np.zeros((n, 3))
+        base[:, plane[0]], base[:, plane[1]] = np.arange(n) % cols, np.arange(n) // cols
+        # (swept by strips: n × the reach, 1 m at least, exceeds STRIP_WINDOW × the spread along the axis, 11 m)
+        assert n * 1.0 > separation.STRIP_WINDOW * (cols - 1)
+        for jitter, safety, diverged in ((0.0, 0.5, False), (0.25, 0.5, False), (0.5, 1.2, False), (0.5, 0.8, True)):
+            pos = base[None] + np.linspace(0.0, 3.0, n_t)[:, None, None] * np.array([1.0, 0.5, 0.25])
+            pos += np.round(rng.normal(scale=jitter, size=pos.shape) * 8) / 8
+            if diverged:
+                pos[n_t // 2 :, 7] = np.nan
+            pos = np.ascontiguousarray(pos)
+            got, want = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)
+            assert separation.strip_sweep(pos, n_t, safety, got) == separation.plain_sweep(pos, n_t, safety, want)
+            np.testing.assert_array_equal(got, want)
+            if not diverged:  # (and both are brute force's)
+                dist = np.linalg.norm(pos[:, :, None, :] - pos[:, None, :, :], axis=3)
+                dist[:, np.arange(n), np.arange(n)] = np.inf
+                assert separation.min_separation(pos, n_t, safety, got)[0] == dist.min()
+                near = (dist < safety).any(axis=2)
+                np.testing.assert_array_equal(got, np.where(near.any(axis=0), np.argmax(near, axis=0), -1))
+    # two pairs equally close, first met at sample 1, where the strips are 1 m wide (the lattice's best):
+    # #14's partner #16 beside it in its strip (z 1.875) and #13 in the strip above (z 2.125), both
+    # at x 2.25, #13 first in the order (it was at x = 1 at sample 0, #16 at 4): the plain sweep
+    # meets #13 first, the strips meet #16 first and must keep #13
+    lattice = np.stack([np.arange(36) % 6, np.zeros(36), np.arange(36) // 6], axis=1).astype(float)
+    moved = lattice.copy()
+    moved[14], moved[16], moved[13] = (2.0, 0.0, 1.875), (2.25, 0.25, 1.875), (2.25, 0.0, 2.125)
+    pos = np.ascontiguousarray(np.stack([lattice, moved]))
+    close = np.empty(36, dtype=np.int64)
+    assert separation.strip_sweep(pos, 2, 0.3, close) == separation.plain_sweep(pos, 2, 0.3, close) == (0.125**0.5, 1, 13, 14)
+    # a flight's check takes the strips for a big wall, not for a line of as many drones
+    j = np.arange(separation.STRIP_DRONES, dtype=float)
+    wall = np.stack([j % 16, np.zeros_like(j), j // 16], axis=1)
+    line = np.stack([j, np.zeros_like(j), np.zeros_like(j)], axis=1)
+    close = np.empty(len(j), dtype=np.int64)
+    for p, strips in ((wall, True), (line, False), (wall[:-1], False)):  # (the last: one drone too few)
+        p = np.ascontiguousarray(np.repeat(p[None], 3, axis=0))
+        assert separation.by_strips(p, 3, 0.5, close[: p.shape[1]]) is strips
+
+
 def test_a_big_flights_planned_paths_checked_in_a_thread_beside_give_the_same_metrics(monkeypatch):
     import quadcore.metrics as qm
 
