@@ -123,9 +123,9 @@ def plain_sweep(pos, n_valid, safety, close):
     (−1 if never). A flagged drone costs only the minimum's sweep, so dense formations stay near
     O(n) per sample.
 
-    (It starts as :func:`_start` and :func:`_order`, written out: numba's inlining of them here
-    made the first start's compile of the measures 1-1.6 s longer, every flight's. tests/
-    test_simulate.py checks that :func:`strip_sweep`, which calls them, gives its results.)
+    (Its first lines are :func:`_start` and :func:`_order` written out, and its pairs are met as
+    in :func:`strip_sweep`: inlined here, the two made the measures' compile 1-1.6 s longer at
+    every first start. tests/test_simulate.py holds the two sweeps' results equal.)
     """
     n = pos.shape[1]
     best = np.inf
