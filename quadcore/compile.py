@@ -24,8 +24,12 @@ def _fly(model: str) -> Callable[[], None]:
         from .scenario import Scenario
         from .simulate import Model, fly
 
-        # the nonlinear loop's flat feedforward is a leaf of its own (``law.FLAT_ERRORS``), its
-        # stand-in another: both flown, the flat one first (the designer's first design flies it)
+        if model == "nonlinear":  # the leaves of every option (a flight compiles its own options' alone)
+            from .engine import nonlinear
+
+            nonlinear.leaves(flat=True, estimator=True, coupled=True)
+        # flat feedforward's errors (``law.FLAT_ERRORS``) and their stand-in: both flown, the flat
+        # one first (the designer's first design flies it)
         for feedforward in ("flat", "hover") if model == "nonlinear" else ("hover",):
             fly(prepare(Scenario(n_drones=2, duration=0.1, model=Model(model), controller=ControllerConfig(feedforward=feedforward))))
 

@@ -580,7 +580,7 @@ def fly(flight: PreparedFlight, *, runs: int = 1, wind: np.ndarray | None = None
         n_macro = (n_samples - 1 + integ.per_step - 1) // integ.per_step
         segs = np.array(variant.segments, dtype=np.int64)
         flat = (flags & FLAT) != 0
-        lv = nonlinear.stepwise_leaves(flat) if stepwise else nonlinear.leaves(flat)
+        lv = nonlinear.stepwise_leaves(flat, est is not None) if stepwise else nonlinear.leaves(flat, est is not None, coupled)
 
         def fly_nonlinear(j0: int, j1: int, order: np.ndarray = NO_ORDER, barrier: int = 0) -> None:
             nonlinear.fly(j0, j1, 0, n_macro, flags, segs, n1, stepwise, course, f.constants, s0, keep, dt, integ.per_step,

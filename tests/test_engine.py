@@ -278,8 +278,8 @@ def test_the_loops_call_their_large_leaves_by_address_and_each_loop_compiles_onc
                for m in ("nonlinear", "linear") for extra in ({}, {"sensing": KALMAN}, WINDY, flat)):  # fmt: skip
         simulate(prepare(sc))
     compiled = [leaf for leaf in nonlinear.LEAVES if isinstance(leaf, Leaf)]  # (the C library's barrier is not compiled)
-    compiled.append(law.FLAT_ERRORS)  # (the flat flights' in place of LEAVES' stand-in)
-    names = {leaf.dispatcher.__name__ for leaf in compiled} | {wake.RECEIVE.dispatcher.__name__}
+    compiled += [law.FLAT_ERRORS, nonlinear.MEASURE]  # (the flat and the Kalman flights' in place of LEAVES' stand-ins)
+    names = {leaf.dispatcher.__name__ for leaf in compiled} | {wake.RECEIVE.dispatcher.__name__, wake.LANE_WAKES.dispatcher.__name__}
     for fn in (nonlinear.fly, nonlinear.rk_step, linear.fly):
         assert not names & {i.argval for i in dis.get_instructions(fn.py_func) if i.opname == "LOAD_GLOBAL"}, fn
     assert nonlinear.fly.signatures == [nonlinear.fly.signatures[0][:-1] + (nb.typeof(nonlinear.LEAVES),)]

@@ -28,7 +28,8 @@ first flight took 36 s when the graph was three deep). So the large leaves (``ph
 the loops as first-class functions (``leaves.Leaf``): each compiles once, apart from the loops,
 and on a first start in a helper process beside them; only the small ones (the RK sums, a
 divergence's test) are linked in. The flat feedforward (``law.FLAT_ERRORS``) is such a leaf too,
-handed down to the control law: a flight without it compiles only its stand-in. An option is a
+handed down to the control law; a flight without flat feedforward, an estimator or wakes in the
+loop compiles only the stand-ins of their leaves (no body, never called). An option is a
 flag tested once per block and step, outside the loops over lanes: a flight without it takes none
 of its code.
 """

@@ -490,7 +490,19 @@ def _no_barrier(address):
     return np.int32(0)
 
 
+@nb.njit(**LEAF)
+def _no_estimator(w, S, noise, m, j0, K, idx, RES):
+    """``Leaves.measure`` of a flight without an estimator (never called)."""
+
+
+@nb.njit(**LEAF)
+def _not_coupled(w, group, alive, S, P, WK, WAKE, F):
+    """``Leaves.lane_wakes`` of a flight whose drones meet no wakes in the loop (never called)."""
+
+
 NOT_STEPWISE = Leaf(_not_stepwise, RECEIVE.sig)
+NO_ESTIMATOR = Leaf(_no_estimator, MEASURE.sig)
+NOT_COUPLED = Leaf(_not_coupled, LANE_WAKES.sig)
 SYNC: Leaf | External = BARRIER_WAIT if BARRIER_WAIT is not None else Leaf(_no_barrier, types.int32(types.intp))
 
 
@@ -502,14 +514,14 @@ class Leaves(NamedTuple):
     rates: Leaf
     references: Leaf
     sample: Leaf
-    measure: Leaf
-    lane_wakes: Leaf
-    receive: Leaf  # ``wake.RECEIVE`` for a stepwise flight, else ``NOT_STEPWISE`` (the same type: one loop)
+    measure: Leaf  # the estimator's correction (``MEASURE``) for a flight with one, else ``NO_ESTIMATOR`` (the same type: one loop)
+    lane_wakes: Leaf  # ``wake.LANE_WAKES`` for a flight coupled in the loop, else ``NOT_COUPLED``
+    receive: Leaf  # ``wake.RECEIVE`` for a stepwise flight, else ``NOT_STEPWISE``
     sync: Leaf | External
-    flat: Leaf  # ``law.FLAT_ERRORS`` for a flight with flat feedforward, else ``law.HOVER_ONLY`` (the same type)
+    flat: Leaf  # ``law.FLAT_ERRORS`` for a flight with flat feedforward, else ``law.HOVER_ONLY``
 
 
-LEAVES = Leaves(RATES, REFERENCES, SAMPLE, MEASURE, LANE_WAKES, NOT_STEPWISE, SYNC, HOVER_ONLY)
+LEAVES = Leaves(RATES, REFERENCES, SAMPLE, NO_ESTIMATOR, NOT_COUPLED, NOT_STEPWISE, SYNC, HOVER_ONLY)
 _LEAVES_TYPE = types.NamedTuple([leaf.type for leaf in LEAVES], Leaves)
 
 
@@ -519,23 +531,26 @@ def _typeof_leaves(val: Leaves, c: object) -> types.NamedTuple:
 
 
 @functools.cache
-def leaves(flat: bool = False) -> Leaves:
-    """``LEAVES``, for :func:`fly`, with flat feedforward's errors (``law.FLAT_ERRORS``) where the
-    flight has it (``flat``), else their stand-in. On a first start a helper process compiles the
-    right-hand side, the references and a sample's record, and the flat feedforward's errors or,
-    in their stead, the estimator's correction and the wakes in a block (the two processes' shares
+def leaves(flat: bool = False, estimator: bool = False, coupled: bool = False) -> Leaves:
+    """``LEAVES``, for :func:`fly`, with the leaves of the options the flight has: flat
+    feedforward's errors (``law.FLAT_ERRORS``, ``flat``), the estimator's correction
+    (``MEASURE``, ``estimator``) and the wakes in a block (``wake.LANE_WAKES``, ``coupled``: a
+    flight with downwash stepped in the loop); each option it does not have gets its stand-in (no
+    body), so that a flight compiles only what it can call. On a first start a helper process
+    compiles the right-hand side, the references and a sample's record, and the flat feedforward's
+    errors or else the estimator's correction where the flight has them (the two processes' shares
     about equal), while this one compiles the other leaves, the loop and then (as it would after
     the flight) the flight's measures."""
-    rhs = (RATES, REFERENCES, SAMPLE)
-    if flat:
-        compile_beside(here=(MEASURE, LANE_WAKES, NOT_STEPWISE), helper=(*rhs, FLAT_ERRORS), meanwhile=compile_measures)
-    else:
-        compile_beside(here=(NOT_STEPWISE, HOVER_ONLY), helper=(*rhs, MEASURE, LANE_WAKES), meanwhile=compile_measures)
-    return LEAVES._replace(flat=FLAT_ERRORS if flat else HOVER_ONLY)
+    chosen = LEAVES._replace(flat=FLAT_ERRORS if flat else HOVER_ONLY, measure=MEASURE if estimator else NO_ESTIMATOR,
+                             lane_wakes=LANE_WAKES if coupled else NOT_COUPLED)  # fmt: skip
+    shared = (FLAT_ERRORS,) if flat else (MEASURE,) if estimator else ()
+    here = tuple(leaf for leaf in (chosen.flat, chosen.measure, chosen.lane_wakes, NOT_STEPWISE) if leaf not in shared)
+    compile_beside(here=here, helper=(RATES, REFERENCES, SAMPLE, *shared), meanwhile=compile_measures)
+    return chosen
 
 
 @functools.cache
-def stepwise_leaves(flat: bool = False) -> Leaves:
+def stepwise_leaves(flat: bool = False, estimator: bool = False) -> Leaves:
     """:func:`leaves` with the wakes between the steps of a stepwise flight (``wake.RECEIVE``)."""
     RECEIVE.compile()
-    return leaves(flat)._replace(receive=RECEIVE)
+    return leaves(flat, estimator)._replace(receive=RECEIVE)
