@@ -19,8 +19,8 @@ opened in a headless Chromium. Rows:
 - **most messages a frame**: the most the page applied at one frame during the changes, while
   playing (viser's client applies every message it holds at each frame: poses sent faster than
   the page takes in a new scene pile up behind it; the designer keeps at most two poses in flight).
-The server's own time from the change to the scene sent is printed from the Results tab's
-"Last update" line ("with page"), beside the same change in a session with no browser on the
+The server's own time from the change to the scene sent is read from the Results tab's "Last
+update" line of each change, as the page receives it ("with page", the median), beside the same change in a session with no browser on the
 machine ("server alone": on this 2-core machine Chromium's software renderer shares the cores).
 
     python benchmarks/bench_big.py [--repeats 5] [--cases 21,1000,5000]
@@ -55,9 +55,14 @@ VIEWPORT = {"width": 1280, "height": 720}
 ONE_PIXEL_JS = """() => { const box = document.querySelector('canvas[data-engine]').parentElement.parentElement;
   box.style.setProperty('width', '1px', 'important'); box.style.setProperty('height', '1px', 'important'); }"""
 TARGETS = {(1000, "linear"): 0.5, (1000, "nonlinear"): 1.5}
-# the messages the page applies at each frame (viser's client drains its whole queue once a frame)
-DRAINS_JS = """() => { const q = window.__viserMutable.messageQueue; window.__drains = [];
-  const splice = q.splice.bind(q); q.splice = (a, b, ...r) => { window.__drains.push(b); return splice(a, b, ...r); }; }"""
+# the messages the page applies at each frame (viser's client drains its whole queue once a frame),
+# and among them the Results tab's "Last update" lines (the designer's own time of each change)
+DRAINS_JS = """() => { const q = window.__viserMutable.messageQueue; window.__drains = []; window.__updates = [];
+  const splice = q.splice.bind(q); q.splice = (a, b, ...r) => { window.__drains.push(b); const out = splice(a, b, ...r);
+    for (const m of out) { const md = m && m.type === 'GuiUpdateMessage' && m.updates ? m.updates._markdown : undefined;
+      if (typeof md === 'string' && md.startsWith('Last update:')) window.__updates.push(md); }
+    return out; }; }"""
+UPDATES_JS = "() => window.__updates.length"
 
 
 def wall(n: int, model: str, rate: float) -> dict:
@@ -119,7 +124,7 @@ def case(chromium: str, n: int, model: str, repeats: int, painted: bool = True, 
                 box = _input(page, "Pattern speed σ (rad/s)")
                 to_page: list[float] = []
                 for v in (2.1, 2.2, 2.3, 2.4, 2.5, 2.6, 2.7)[:repeats]:
-                    run = page.evaluate(RUN_JS)
+                    run, seen_updates = page.evaluate(RUN_JS), page.evaluate(UPDATES_JS)
                     box.fill(f"{v:g}")
                     t0 = time.perf_counter()
                     box.press("Enter")
@@ -128,12 +133,12 @@ def case(chromium: str, n: int, model: str, repeats: int, painted: bool = True, 
                         raise RuntimeError(f"{n} drones: the change was refused: " + page.inner_text("#fd-verdict-badge"))
                     page.evaluate(FRAMES_JS)  # and two frames after it
                     to_page.append(time.perf_counter() - t0)
+                    page.wait_for_function(f"({UPDATES_JS})() > {seen_updates}", timeout=60000, polling=20)  # (sent after the badge)
                 time.sleep(2.0)  # (the poses of the last change's first seconds)
                 most_a_frame = max(page.evaluate("() => window.__drains"), default=0)
+                lines = page.evaluate("() => window.__updates")
+                server_ms = [float(m.group(1)) for m in (re.search(r"Last update: (\d+) ms", line) for line in lines) if m]
                 page.get_by_role("tab", name="Results").click()
-                body = page.inner_text("body")
-                m = re.search(r"Last update: (\d+) ms", body)
-                server_ms = float(m.group(1)) if m else float("nan")
                 # playback: the time slider's value while playing, read every 100 ms, and frames painted
                 slider = _input(page, "Time (s)").element_handle(timeout=120000)  # (found once: reading it then never waits)
                 seen, t_end = [], time.perf_counter() + 5.0
@@ -218,7 +223,8 @@ def main() -> None:
                 print(f"{name:<27} | {own:>15.0f} | failed in the page: {type(exc).__name__}: {str(exc)[:120]}", flush=True)
                 continue
             target = TARGETS.get((n, model))
-            print(f"{name:<27} | {own:>15.0f} | {r['server_ms']:>12.0f} | {statistics.median(r['to_page']):>8.2f} (max {max(r['to_page']):>5.2f}) | "
+            with_page = statistics.median(r["server_ms"]) if r["server_ms"] else float("nan")
+            print(f"{name:<27} | {own:>15.0f} | {with_page:>12.0f} | {statistics.median(r['to_page']):>8.2f} (max {max(r['to_page']):>5.2f}) | "
                   f"{'' if target is None else f'{target:.1f}':>8} | {r['shown_per_s']:>17.1f} | {r['play_fps']:>11.1f} | {r['cam_fps']:>10.1f} | "
                   f"{r['most_a_frame']:>21}",
                   flush=True)  # fmt: skip
