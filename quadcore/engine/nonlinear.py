@@ -538,12 +538,12 @@ def leaves(flat: bool = False, estimator: bool = False, coupled: bool = False) -
     flight with downwash stepped in the loop); each option it does not have gets its stand-in (no
     body), so that a flight compiles only what it can call. On a first start a helper process
     compiles the right-hand side, the references and a sample's record, and the flat feedforward's
-    errors or else the estimator's correction where the flight has them (the two processes' shares
-    about equal), while this one compiles the other leaves, the loop and then (as it would after
-    the flight) the flight's measures."""
+    errors or, for a flight without them, its estimator's correction and wakes in a block where it
+    has them (the two processes' shares about equal), while this one compiles the other leaves, the
+    loop and then (as it would after the flight) the flight's measures."""
     chosen = LEAVES._replace(flat=FLAT_ERRORS if flat else HOVER_ONLY, measure=MEASURE if estimator else NO_ESTIMATOR,
                              lane_wakes=LANE_WAKES if coupled else NOT_COUPLED)  # fmt: skip
-    shared = (FLAT_ERRORS,) if flat else (MEASURE,) if estimator else ()
+    shared = (FLAT_ERRORS,) if flat else tuple(leaf for leaf in (MEASURE, LANE_WAKES) if leaf in chosen)
     here = tuple(leaf for leaf in (chosen.flat, chosen.measure, chosen.lane_wakes, NOT_STEPWISE) if leaf not in shared)
     compile_beside(here=here, helper=(RATES, REFERENCES, SAMPLE, *shared), meanwhile=compile_measures)
     return chosen
