@@ -20,8 +20,9 @@ opened in a headless Chromium. Rows:
   playing (viser's client applies every message it holds at each frame: poses sent faster than
   the page takes in a new scene pile up behind it; the designer keeps at most two poses in flight).
 The server's own time from the change to the scene sent is read from the Results tab's "Last
-update" line of each change, as the page receives it ("with page", the median), beside the same change in a session with no browser on the
-machine ("server alone": on this 2-core machine Chromium's software renderer shares the cores).
+update" line of each change, as the page receives it ("with page", the median), beside the same
+change in a session with no browser on the machine ("server alone": on this 2-core machine
+Chromium's software renderer shares the cores).
 
     python benchmarks/bench_big.py [--repeats 5] [--cases 21,1000,5000]
 """

@@ -242,12 +242,12 @@ def strip_sweep(pos, n_valid, safety, close):
         order[i] = i
     keys, order_2, keys_2 = np.empty(n), np.empty(n, dtype=np.int64), np.empty(n)
     sx, sy, sz = np.empty(n), np.empty(n), np.empty(n)
+    sa_axis = sx if a0 == 0 else sy if a0 == 1 else sz  # (the sorted positions along the sweep's axis, and the strips')
+    s1 = sx if a1 == 0 else sy if a1 == 1 else sz
     strip, member = np.empty(n, dtype=np.int64), np.empty(n, dtype=np.int64)  # each place's strip; the places, strip by strip
     first, done = np.empty(n + 1, dtype=np.int64), np.empty(n, dtype=np.int64)  # where each strip starts in ``member``; its next
     for k in range(n_valid):
         _order(pos, k, a0, order, keys, order_2, keys_2, sx, sy, sz)
-        sa_axis = sx if a0 == 0 else sy if a0 == 1 else sz
-        s1 = sx if a1 == 0 else sy if a1 == 1 else sz
         # the strips: as wide as the reach, where that pays (else one strip: the whole order)
         reach, lo, width, n_strips = max(best, safety), 0.0, 1.0, 1
         if 0.0 < reach < np.inf and n * reach > STRIP_WINDOW * (sa_axis[n - 1] - sa_axis[0]):
