@@ -129,6 +129,7 @@ class FlightResult:
         metrics, the API payload and the GUI plot all read it)."""
         if not self._error:
             err = np.empty(self.positions.shape[:2])
+            separation.compile_measures()  # (on a first start perhaps the helper's: waited for)
             separation.error_norms(self.references, self.positions, err)
             err.flags.writeable = False
             self._error.append(err)

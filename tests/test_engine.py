@@ -364,29 +364,36 @@ def add(w, x):
 def times(w, x):
     x[0] *= w
 
-ADD, TIMES = Leaf(add, types.void(I, F1)), Leaf(times, types.void(I, F1))
+@nb.njit(cache=True)
+def minus(w, x):
+    x[0] -= w
+
+ADD, TIMES, MINUS = Leaf(add, types.void(I, F1)), Leaf(times, types.void(I, F1)), Leaf(minus, types.void(I, F1))
 
 @nb.njit(cache=True)
-def loop(f, g, x):
+def loop(f, g, h, x):
     f(2, x)
     g(3, x)
+    h(4, x)
 '''
 TOY_RUN = '''
 import numpy as np, toy_leaves as t
 from quadcore.engine import leaves
-leaves.compile_beside(here=(t.ADD,), helper=(t.TIMES,), meanwhile=lambda: None)
-helper, meanwhile = t.TIMES.helper is not None, len(leaves._meanwhile)
+leaves.compile_beside(here=(t.ADD,), helper=(t.TIMES,), shared=(t.MINUS,))
+helper, shared = t.TIMES.helper is not None, len(leaves._unclaimed)
 x = np.ones(1)
-t.loop(t.ADD, t.TIMES, x)
-print(helper, meanwhile, x[0], sum(t.times.stats.cache_hits.values()), sum(t.times.stats.cache_misses.values()))
+t.loop(t.ADD, t.TIMES, t.MINUS, x)
+stats = [sum(f.stats.cache_hits.values()) + 2 * sum(f.stats.cache_misses.values()) for f in (t.times, t.minus)]
+print(helper, shared, x[0], *stats)
 '''
 
 
 def test_a_first_start_compiles_leaves_in_a_helper_and_a_warm_one_loads_them(tmp_path):
     """On an empty cache (a toy module's: the engine's own cold start is the browser test's) the
     probe misses the cache, so (with two cores) a helper process compiles the helper's leaves,
-    which this process then loads from the cache (a cache hit here), the work for meanwhile
-    waiting its turn; on the warm cache no helper starts. Calls through the leaves are right."""
+    which this process then loads from the cache (a cache hit here), and the shared one is
+    compiled by exactly one of the two (a hit here, or a miss here); on the warm cache no helper
+    starts. Calls through the leaves are right."""
     import os
     import subprocess
     import sys
@@ -398,13 +405,22 @@ def test_a_first_start_compiles_leaves_in_a_helper_and_a_warm_one_loads_them(tmp
     def run_toy() -> list[str]:
         return subprocess.run([sys.executable, "-c", TOY_RUN], env=env, cwd=tmp_path, capture_output=True, text=True, check=True).stdout.split()
 
-    two_cores = str((os.cpu_count() or 1) >= 2)  # (on one core everything compiles here)
-    cold = [two_cores, "1" if two_cores == "True" else "0", "9.0", "1" if two_cores == "True" else "0", "0" if two_cores == "True" else "1"]
-    assert run_toy() == cold  # (1 + 2) × 3
-    assert run_toy() == ["False", "0", "9.0", "1", "0"]  # warm: no helper, loaded from the cache
+    # each line: helper started, shared leaves left to claim, (1 + 2) × 3 − 4, and how times and
+    # minus came here: 1 a cache hit (the helper compiled it), 2 a miss (compiled here)
+    cold = run_toy()
+    if (os.cpu_count() or 1) >= 2:
+        assert cold[:4] == ["True", "1", "5.0", "1"] and cold[4] in ("1", "2")
+    else:  # (on one core everything compiles here)
+        assert cold == ["False", "0", "5.0", "2", "2"]
+    assert run_toy() == ["False", "0", "5.0", "1", "1"]  # warm: no helper, loaded from the cache
 
 
-def test_while_a_leaf_waits_for_its_helper_it_does_the_work_for_meanwhile():
+def test_while_a_leaf_waits_for_its_helper_it_compiles_the_shared_leaves_the_helper_has_not_claimed(tmp_path):
+    """A shared leaf is compiled by the process that claims it first (a file of its name on the
+    board, created exclusively): waiting for the helper, this process compiles the shared leaves
+    still unclaimed and leaves the helper's claims to it; one claimed by the helper waits for it
+    (its end, or its mark ``name.done``), then loads (or, should it have failed, compiles) here.
+    The helper's side (``compile_named``) compiles only what it claims, and marks it done."""
     import subprocess
 
     import numba as nb
@@ -418,19 +434,47 @@ def test_while_a_leaf_waits_for_its_helper_it_does_the_work_for_meanwhile():
         for q in range(w):
             x[q] *= 3.0
 
-    done = []
-    leaf = leaves.Leaf(triple, types.void(I, F1))
-    leaf.helper = subprocess.Popen(["sleep", "1"])
-    leaves._meanwhile.extend([lambda: done.append(leaf.helper.poll()), lambda: done.append("second")])
-    leaf.compile()
-    assert done == [None, "second"]  # both, while the helper still ran
-    assert leaf.helper.returncode == 0 and not leaves._meanwhile
-    leaf2 = leaves.Leaf(triple, types.void(I, F1))  # a helper that has ended: nothing is done meanwhile, and nothing is left to do
-    leaf2.helper = subprocess.Popen(["true"])
-    leaf2.helper.wait()
-    leaves._meanwhile.append(lambda: done.append("late"))
-    leaf2.compile()
-    assert done == [None, "second"] and not leaves._meanwhile
+    leaf, theirs, ours = (leaves.Leaf(triple, types.void(I, F1)) for _ in range(3))
+    ours.name = "test:ours"  # (the three share a function: names of their own for their claims)
+    helper = subprocess.Popen(["sleep", "1"])
+    for each in (leaf, theirs, ours):
+        each.helper = helper
+    for each in (leaf, theirs, ours):
+        each.board, each.shared = str(tmp_path), each is not leaf
+    (tmp_path / theirs.name).touch()  # the helper's claim
+    leaves._unclaimed.extend([theirs, ours])
+    leaf.compile()  # (not shared: it waits for the helper)
+    assert helper.returncode == 0 and not leaves._unclaimed
+    assert ours._address is not None and ours.helper is None and (tmp_path / "test:ours").exists()  # claimed, compiled meanwhile
+    assert theirs._address is None and theirs.helper is helper  # left to the helper
+    theirs.compile()  # the helper's, and it has ended: loaded (here: compiled) now
+    assert theirs._address is not None and theirs.helper is helper
+
+    marked = leaves.Leaf(triple, types.void(I, F1))  # one the helper has marked done: no wait for its end
+    marked.name, marked.board, marked.helper = "test:marked", str(tmp_path), subprocess.Popen(["sleep", "30"])
+    (tmp_path / "test:marked.done").touch()
+    try:
+        marked.compile()
+        assert marked._address is not None and marked.helper.poll() is None
+    finally:
+        marked.helper.kill()
+        marked.helper.wait()
+
+    @nb.njit
+    def twice(w, x):
+        for q in range(w):
+            x[q] *= 2.0
+
+    mine, taken = leaves.Leaf(twice, types.void(I, F1)), leaves.Leaf(triple, types.void(I, F1))
+    mine.name, taken.name = "test:mine", "test:taken"
+    leaves._DECLARED.update({"test:mine": mine, "test:taken": taken})
+    try:
+        (tmp_path / "test:taken").touch()  # claimed by the other process
+        leaves.compile_named([], ["test:mine", "test:taken"], str(tmp_path))
+    finally:
+        del leaves._DECLARED["test:mine"], leaves._DECLARED["test:taken"]
+    assert mine._address is not None and taken._address is None
+    assert (tmp_path / "test:mine.done").exists() and not (tmp_path / "test:taken.done").exists()
 
 
 def test_a_leaf_whose_helper_failed_is_compiled_here():

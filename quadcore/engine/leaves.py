@@ -11,9 +11,11 @@ independently of one another, each cached on its own.
 
 Being independent, they can compile at the same time: :func:`compile_beside` has a helper
 process compile some leaves (into numba's cache, which the two processes share) while this
-process compiles the loop and the others, and, should it then wait for the helper, work it would
-do after the loop anyway (a flight's measures). It starts the helper only when a tiny function
-(``PROBE``) was not in the cache (a first start); on a warm cache everything loads here.
+process compiles the loop and the others; the leaves either may compile (``shared``: the last
+ones the flight needs, and its measures) go to whichever is free first, each claimed by creating
+a file of its name in a folder both know (``O_EXCL``: one of them succeeds). It starts the helper
+only when a tiny function (``PROBE``) was not in the cache (a first start); on a warm cache
+everything loads here.
 
 Of numba this uses what it documents, first-class function types and its extension API
 (``typeof_impl``, ``register_model``, ``unbox``), and two classes of its own that its reference
@@ -34,13 +36,16 @@ call of the loop a step and thread from Python).
 
 from __future__ import annotations
 
+import atexit
 import ctypes
 import importlib
 import os
+import shutil
 import subprocess
 import sys
+import tempfile
 import threading
-from collections.abc import Callable
+import time
 from typing import Any
 
 import numba as nb
@@ -52,7 +57,7 @@ from numba.extending import NativeValue, register_model, typeof_impl, unbox
 
 HELPER_TIMEOUT_S = 300.0  # s a leaf waits for the helper compiling it (~10 s on two cores) before it compiles it itself
 _DECLARED: dict[str, Leaf] = {}  # every leaf, by its name (``module:function``)
-_meanwhile: list[Callable[[], object]] = []  # work for this process while it waits for the helper (:func:`compile_beside`)
+_unclaimed: list[Leaf] = []  # the shared leaves this process may claim while it waits for the helper (:func:`compile_beside`)
 
 
 class LeafType(types.FunctionType):
@@ -67,32 +72,61 @@ register_model(LeafType)(FunctionModel)
 class Leaf:
     """A compiled function (an ``njit`` dispatcher) as a first-class function of signature ``sig``.
     Compiled, or loaded from the cache, the first time its address is asked for (when a loop is
-    first called with it); where :func:`compile_beside` started a helper that compiles it, after
-    that helper has ended."""
+    first called with it); where :func:`compile_beside` started a helper that compiles it, once
+    the helper has (or has ended)."""
 
     def __init__(self, dispatcher: Any, sig: Any) -> None:
         self.dispatcher, self.sig = dispatcher, sig
         self.name = f"{dispatcher.py_func.__module__}:{dispatcher.py_func.__name__}"
         _DECLARED[self.name] = self
         self.type = LeafType(sig)
-        self.helper: subprocess.Popen[bytes] | None = None
+        self.helper: subprocess.Popen[bytes] | None = None  # the helper that compiles it (or may, if shared)
+        self.board: str | None = None  # the helper's folder of claims and of leaves done (:func:`compile_beside`)
+        self.shared = False  # whether this process may claim it
         self._address: int | None = None
         self._lock = threading.Lock()
+
+    def claim(self) -> bool:
+        """Whether this process compiles it (where a helper may): a shared leaf that the helper has
+        not claimed first, claimed now (its name created in ``board``, exclusively)."""
+        if not self.shared or self.board is None:
+            return False
+        try:
+            os.close(os.open(os.path.join(self.board, self.name), os.O_CREAT | os.O_EXCL | os.O_WRONLY))
+        except FileExistsError:
+            return False  # the helper's
+        except OSError:
+            pass  # (no folder: compiled here)
+        self.helper = None
+        return True
+
+    def _wait(self) -> None:
+        """Wait until the helper has compiled it (or ended, or hung past ``HELPER_TIMEOUT_S``: then
+        it is killed), claiming and compiling meanwhile the shared leaves it has not begun."""
+        assert self.helper is not None
+        done = os.path.join(self.board, self.name + ".done") if self.board is not None else None
+        deadline = time.monotonic() + HELPER_TIMEOUT_S
+        while self.helper.poll() is None and not (done is not None and os.path.exists(done)):
+            try:
+                leaf = _unclaimed.pop(0)  # (another thread may have taken the last)
+            except IndexError:
+                leaf = None
+            if leaf is not None:
+                if leaf is not self and leaf.claim():
+                    leaf.compile()
+            elif time.monotonic() > deadline:
+                self.helper.kill()
+                self.helper.wait()
+            else:
+                time.sleep(0.005)
 
     def compile(self) -> bool:
         """Compile it here (or load it from the cache); True if it was compiled (not in the cache)."""
         with self._lock:
             if self._address is not None:
                 return False
-            if self.helper is not None:  # (should it fail or hang, it is compiled here)
-                while _meanwhile and self.helper.poll() is None:
-                    _meanwhile.pop(0)()
-                try:
-                    self.helper.wait(HELPER_TIMEOUT_S)
-                except subprocess.TimeoutExpired:
-                    self.helper.kill()
-                    self.helper.wait()
-                _meanwhile.clear()  # (what is left is done when it is first needed)
+            if self.helper is not None and not self.claim():  # (should the helper fail or hang, it is compiled here)
+                self._wait()
             d, args = self.dispatcher, self.sig.args
             d.compile(args)
             self._address = CompileResultWAP(d.overloads[args]).__wrapper_address__()  # its C-callable wrapper
@@ -180,33 +214,43 @@ PROBE = Leaf(_probe, types.int64(types.int64))
 """Compiled first by :func:`compile_beside`, in well under a second: not in the cache, a first start."""
 
 
-def compile_beside(here: tuple[Leaf, ...], helper: tuple[Leaf, ...], meanwhile: Callable[[], object] | None = None) -> None:
+def compile_beside(here: tuple[Leaf, ...], helper: tuple[Leaf, ...], shared: tuple[Leaf, ...] = ()) -> None:
     """Where ``PROBE`` was not in the cache (a first start) and there are two cores, start a helper
-    process that compiles the ``helper`` leaves; compile the ``here`` leaves here. (Those the helper
-    compiles are loaded from the cache when a loop first asks for them, after it has ended; should
-    this process then still wait for it, it first runs ``meanwhile``.)"""
+    process that compiles the ``helper`` leaves and then those of ``shared`` this process has not
+    claimed; compile the ``here`` leaves here. A leaf the helper compiles is loaded from the cache
+    when it is first asked for, once the helper has marked it done; while this process waits for
+    one, it claims and compiles the ``shared`` leaves the helper has not begun, in their order.
+    (The board: a temporary folder of claims, a file for each leaf's name, and ``name.done``.)"""
     if PROBE.compile() and helper and (os.cpu_count() or 1) >= 2:
-        names = [leaf.name for leaf in helper]
+        board = tempfile.mkdtemp(prefix="quadcore-leaves-")
+        atexit.register(shutil.rmtree, board, ignore_errors=True)
+        names, later = [leaf.name for leaf in helper], [leaf.name for leaf in shared]
         package = __name__.split(".")[0]
         folder = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # the package's
         # the package's folder as a bare package, without its ``__init__`` (which imports the whole
         # core: scipy, python-control, 0.4 s); the engine needs none of it
         code = (f"import sys, types; p = types.ModuleType({package!r}); p.__path__ = [{folder!r}]; sys.modules[{package!r}] = p; "
-                f"from {__name__} import compile_named; compile_named({names!r})")  # fmt: skip
+                f"from {__name__} import compile_named; compile_named({names!r}, {later!r}, {board!r})")  # fmt: skip
         try:  # (what it fails to compile is compiled here: its errors show here)
             proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         except OSError:
             proc = None
-        for leaf in helper:
-            leaf.helper = proc
-        if proc is not None and meanwhile is not None:
-            _meanwhile.append(meanwhile)
+        if proc is not None:
+            for leaf in helper + shared:
+                leaf.helper, leaf.board, leaf.shared = proc, board, leaf in shared
+            _unclaimed.extend(shared)
     for leaf in here:
         leaf.compile()
 
 
-def compile_named(names: list[str]) -> None:
-    """The helper's work: compile the leaves ``names`` (``module:function``, :attr:`Leaf.name`)."""
-    for name in names:
+def compile_named(names: list[str], shared: list[str] = [], board: str | None = None) -> None:  # noqa: B006 (read only)
+    """The helper's work: compile the leaves ``names`` (``module:function``, :attr:`Leaf.name`),
+    then each of ``shared`` it claims, on ``board`` (:func:`compile_beside`), marking each done there."""
+    for name in names + shared:
         importlib.import_module(name.partition(":")[0])  # (declares its leaves)
-        _DECLARED[name].compile()
+        leaf = _DECLARED[name]
+        leaf.board, leaf.shared = board, name in shared
+        if name in names or leaf.claim():
+            leaf.compile()
+            if board is not None:
+                open(os.path.join(board, name + ".done"), "w").close()

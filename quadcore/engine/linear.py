@@ -224,5 +224,5 @@ def _measure_errors(w, E, ne0, J, MK, noise, m, ids, tmp):
 def leaves() -> Leaf:
     """``REFERENCES``, for :func:`fly`. On a first start a helper process compiles them and the
     flight's measures while this one compiles the loop."""
-    compile_beside(here=(), helper=(REFERENCES, *MEASURES))
+    compile_beside(here=(), helper=(REFERENCES,), shared=MEASURES)
     return REFERENCES

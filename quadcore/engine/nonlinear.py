@@ -69,7 +69,7 @@ from .law import FLAT_ERRORS, HOVER_ONLY, control
 from .leaves import BARRIER_WAIT, External, Leaf, compile_beside
 from .physics import RATES
 from .reference import REFERENCES, load_terms
-from .separation import compile_measures
+from .separation import MEASURES
 from .wake import LANE_WAKES, RECEIVE, thrust
 
 L = LANES
@@ -537,15 +537,15 @@ def leaves(flat: bool = False, estimator: bool = False, coupled: bool = False) -
     (``MEASURE``, ``estimator``) and the wakes in a block (``wake.LANE_WAKES``, ``coupled``: a
     flight with downwash stepped in the loop); each option it does not have gets its stand-in (no
     body), so that a flight compiles only what it can call. On a first start a helper process
-    compiles the right-hand side, the references and a sample's record, and the flat feedforward's
-    errors or, for a flight without them, its estimator's correction and wakes in a block where it
-    has them (the two processes' shares about equal), while this one compiles the other leaves, the
-    loop and then (as it would after the flight) the flight's measures."""
+    compiles the right-hand side and the references while this one compiles the stand-ins and the
+    loop; a sample's record, the options' own leaves and the flight's measures go to whichever of
+    the two is free first (``leaves.compile_beside``: the helper is sometimes the faster by 3 s,
+    sometimes the slower by 2)."""
     chosen = LEAVES._replace(flat=FLAT_ERRORS if flat else HOVER_ONLY, measure=MEASURE if estimator else NO_ESTIMATOR,
                              lane_wakes=LANE_WAKES if coupled else NOT_COUPLED)  # fmt: skip
-    shared = (FLAT_ERRORS,) if flat else tuple(leaf for leaf in (MEASURE, LANE_WAKES) if leaf in chosen)
-    here = tuple(leaf for leaf in (chosen.flat, chosen.measure, chosen.lane_wakes, NOT_STEPWISE) if leaf not in shared)
-    compile_beside(here=here, helper=(RATES, REFERENCES, SAMPLE, *shared), meanwhile=compile_measures)
+    own = tuple(leaf for leaf in (FLAT_ERRORS, MEASURE, LANE_WAKES) if leaf in chosen)
+    here = tuple(leaf for leaf in (chosen.flat, chosen.measure, chosen.lane_wakes, NOT_STEPWISE) if leaf not in own)
+    compile_beside(here=here, helper=(RATES, REFERENCES), shared=(SAMPLE, *own, *MEASURES))
     return chosen
 
 

@@ -362,6 +362,7 @@ def min_separation(pos: np.ndarray, n_valid: int, safety: float, close: np.ndarr
     """The closest pair of ``pos`` (n_t, n, 3, C-contiguous) over samples 0..n_valid−1: (distance m,
     sample, i, j), and each drone's first sample within ``safety`` m of another into ``close``
     (n,): :func:`plain_sweep`'s, by :func:`strip_sweep` where :func:`by_strips`."""
+    compile_measures()  # (on a first start, the helper's compile waited for, if it has them: ``leaves.compile_beside``)
     sweep = strip_sweep if by_strips(pos, n_valid, safety, close) else plain_sweep
     return sweep(pos, n_valid, safety, close)
 
@@ -375,6 +376,6 @@ BIG_MEASURE = Leaf(strip_sweep, SWEEP)
 
 
 def compile_measures() -> None:
-    """Compile (or load from the cache) both measures."""
+    """Compile (or load from the cache) both measures (a lock and a test once they are)."""
     for leaf in MEASURES:
         leaf.compile()
