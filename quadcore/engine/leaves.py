@@ -73,7 +73,7 @@ class Leaf:
     """A compiled function (an ``njit`` dispatcher) as a first-class function of signature ``sig``.
     Compiled, or loaded from the cache, the first time its address is asked for (when a loop is
     first called with it); where :func:`compile_beside` started a helper that compiles it, once
-    the helper has (or has ended)."""
+    the helper has compiled it (or has ended)."""
 
     def __init__(self, dispatcher: Any, sig: Any) -> None:
         self.dispatcher, self.sig = dispatcher, sig
