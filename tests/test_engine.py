@@ -415,12 +415,14 @@ def test_a_first_start_compiles_leaves_in_a_helper_and_a_warm_one_loads_them(tmp
     assert run_toy() == ["False", "0", "5.0", "1", "1"]  # warm: no helper, loaded from the cache
 
 
-def test_while_a_leaf_waits_for_its_helper_it_compiles_the_shared_leaves_the_helper_has_not_claimed(tmp_path):
+def test_while_a_leaf_waits_for_its_helper_it_compiles_the_shared_leaves_the_helper_has_not_claimed(tmp_path, monkeypatch):
     """A shared leaf is compiled by the process that claims it first (a file of its name on the
     board, created exclusively): waiting for the helper, this process compiles the shared leaves
     still unclaimed and leaves the helper's claims to it; one claimed by the helper waits for it
     (its end, or its mark ``name.done``), then loads (or, should it have failed, compiles) here.
-    The helper's side (``compile_named``) compiles only what it claims, and marks it done."""
+    The helper's side (``compile_named``) compiles only what it claims, marks it done, and removes
+    the board as it ends."""
+    import shutil
     import subprocess
 
     import numba as nb
@@ -468,13 +470,18 @@ def test_while_a_leaf_waits_for_its_helper_it_compiles_the_shared_leaves_the_hel
     mine, taken = leaves.Leaf(twice, types.void(I, F1)), leaves.Leaf(triple, types.void(I, F1))
     mine.name, taken.name = "test:mine", "test:taken"
     leaves._DECLARED.update({"test:mine": mine, "test:taken": taken})
+    board = tmp_path / "board"
+    board.mkdir()
+    seen: list[set[str]] = []  # the board as the helper leaves it, just before it removes it
+    real_rmtree = shutil.rmtree
+    monkeypatch.setattr(shutil, "rmtree", lambda path, **kw: (seen.append({p.name for p in board.iterdir()}), real_rmtree(path, **kw)))
     try:
-        (tmp_path / "test:taken").touch()  # claimed by the other process
-        leaves.compile_named([], ["test:mine", "test:taken"], str(tmp_path))
+        (board / "test:taken").touch()  # claimed by the other process
+        leaves.compile_named([], ["test:mine", "test:taken"], str(board))
     finally:
         del leaves._DECLARED["test:mine"], leaves._DECLARED["test:taken"]
     assert mine._address is not None and taken._address is None
-    assert (tmp_path / "test:mine.done").exists() and not (tmp_path / "test:taken.done").exists()
+    assert seen == [{"test:mine", "test:mine.done", "test:taken"}] and not board.exists()  # marked done, then removed
 
 
 def test_a_leaf_whose_helper_failed_is_compiled_here():

@@ -223,7 +223,7 @@ def compile_beside(here: tuple[Leaf, ...], helper: tuple[Leaf, ...], shared: tup
     (The board: a temporary folder of claims, a file for each leaf's name, and ``name.done``.)"""
     if PROBE.compile() and helper and (os.cpu_count() or 1) >= 2:
         board = tempfile.mkdtemp(prefix="quadcore-leaves-")
-        atexit.register(shutil.rmtree, board, ignore_errors=True)
+        atexit.register(shutil.rmtree, board, ignore_errors=True)  # (the helper removes it as it ends)
         names, later = [leaf.name for leaf in helper], [leaf.name for leaf in shared]
         package = __name__.split(".")[0]
         folder = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))  # the package's
@@ -245,12 +245,17 @@ def compile_beside(here: tuple[Leaf, ...], helper: tuple[Leaf, ...], shared: tup
 
 def compile_named(names: list[str], shared: list[str] = [], board: str | None = None) -> None:  # noqa: B006 (read only)
     """The helper's work: compile the leaves ``names`` (``module:function``, :attr:`Leaf.name`),
-    then each of ``shared`` it claims, on ``board`` (:func:`compile_beside`), marking each done there."""
-    for name in names + shared:
-        importlib.import_module(name.partition(":")[0])  # (declares its leaves)
-        leaf = _DECLARED[name]
-        leaf.board, leaf.shared = board, name in shared
-        if name in names or leaf.claim():
-            leaf.compile()
-            if board is not None:
-                open(os.path.join(board, name + ".done"), "w").close()
+    then each of ``shared`` it claims, on ``board`` (:func:`compile_beside`), marking each done
+    there; then remove the board (what is asked for after that loads, or compiles, there)."""
+    try:
+        for name in names + shared:
+            importlib.import_module(name.partition(":")[0])  # (declares its leaves)
+            leaf = _DECLARED[name]
+            leaf.board, leaf.shared = board, name in shared
+            if name in names or leaf.claim():
+                leaf.compile()
+                if board is not None:
+                    open(os.path.join(board, name + ".done"), "w").close()
+    finally:
+        if board is not None:
+            shutil.rmtree(board, ignore_errors=True)
