@@ -222,7 +222,7 @@ def _measure_errors(w, E, ne0, J, MK, noise, m, ids, tmp):
 
 @functools.cache
 def leaves() -> Leaf:
-    """``REFERENCES``, for :func:`fly`. On a first start a helper process compiles them and the
-    flight's measures while this one compiles the loop."""
+    """``REFERENCES``, for :func:`fly`. On a first start a helper process compiles them while this
+    one compiles the loop; the flight's measures go to whichever is free first (``compile_beside``)."""
     compile_beside(here=(), helper=(REFERENCES,), shared=MEASURES)
     return REFERENCES
