@@ -484,6 +484,46 @@ def test_while_a_leaf_waits_for_its_helper_it_compiles_the_shared_leaves_the_hel
     assert seen == [{"test:mine", "test:mine.done", "test:taken"}] and not board.exists()  # marked done, then removed
 
 
+def test_a_waiting_leaf_leaves_a_shared_leaf_to_the_thread_of_this_process_that_is_compiling_it(tmp_path):
+    """Threads of one process (the designer's flights, the API's runs, serve's warm-up) may ask for
+    leaves at once: a leaf waiting for the helper claims only the shared leaves no other thread is
+    at (their lock free). Else both would settle one leaf's claim: the waiting thread claiming it
+    (and clearing its helper) and then blocking on its lock, the thread at it finding it claimed
+    and waiting for a helper that never compiles it, or failing on the cleared helper."""
+    import subprocess
+    import threading
+
+    import numba as nb
+    from numba.core import types
+
+    from quadcore.engine import leaves
+    from quadcore.engine.lanes import F1, I
+
+    @nb.njit
+    def quarter(w, x):
+        for q in range(w):
+            x[q] *= 0.25
+
+    helper = subprocess.Popen(["sleep", "0.5"])
+    waiting, busy = leaves.Leaf(quarter, types.void(I, F1)), leaves.Leaf(quarter, types.void(I, F1))
+    busy.name = "test:busy"
+    waiting.helper = busy.helper = helper
+    busy.board, busy.shared = str(tmp_path), True
+    leaves._unclaimed.append(busy)
+    busy._lock.acquire()  # another thread is at it
+    try:
+        th = threading.Thread(target=waiting.compile, daemon=True)
+        th.start()
+        th.join(30)
+        assert not th.is_alive()  # it waited for the helper alone
+        assert busy not in leaves._unclaimed and not (tmp_path / "test:busy").exists() and busy.helper is helper
+    finally:
+        busy._lock.release()
+    assert waiting._address is not None and busy._address is None
+    busy.compile()  # the thread at it: claims it (unclaimed) and compiles it
+    assert busy._address is not None and busy.helper is None and (tmp_path / "test:busy").exists()
+
+
 def test_a_leaf_whose_helper_failed_is_compiled_here():
     import subprocess
 

@@ -112,13 +112,23 @@ class Leaf:
             except IndexError:
                 leaf = None
             if leaf is not None:
-                if leaf is not self and leaf.claim():
-                    leaf.compile()
+                leaf.compile_if_claimed()
             elif time.monotonic() > deadline:
                 self.helper.kill()
                 self.helper.wait()
             else:
                 time.sleep(0.005)
+
+    def compile_if_claimed(self) -> None:
+        """Compile it here if no other thread of this process is at it (its lock is free) and this
+        process claims it (a shared leaf the helper has not begun); else leave it to them. (The
+        helper's process and this one's threads each settle a leaf's claim under its lock.)"""
+        if self._lock.acquire(blocking=False):
+            try:
+                if self._address is None and self.helper is not None and self.claim():
+                    self._compile()
+            finally:
+                self._lock.release()
 
     def compile(self) -> bool:
         """Compile it here (or load it from the cache); True if it was compiled (not in the cache)."""
@@ -127,10 +137,13 @@ class Leaf:
                 return False
             if self.helper is not None and not self.claim():  # (should the helper fail or hang, it is compiled here)
                 self._wait()
-            d, args = self.dispatcher, self.sig.args
-            d.compile(args)
-            self._address = CompileResultWAP(d.overloads[args]).__wrapper_address__()  # its C-callable wrapper
-            return d.stats.cache_misses[args] > 0
+            return self._compile()
+
+    def _compile(self) -> bool:
+        d, args = self.dispatcher, self.sig.args
+        d.compile(args)
+        self._address = CompileResultWAP(d.overloads[args]).__wrapper_address__()  # its C-callable wrapper
+        return d.stats.cache_misses[args] > 0
 
     @property
     def address(self) -> int:
