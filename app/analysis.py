@@ -42,6 +42,7 @@ def _analysis(controller: ControllerConfig, params: QuadParams) -> dict[str, Any
         "closed_loop_eigenvalues": [[float(e.real), float(e.imag)] for e in eig],
         "flown_closed_loop_eigenvalues": [[float(e.real), float(e.imag)] for e in flown],
         "flown_stable": bool(np.all(flown.real < 0)),
+        "rotor_time_constant": params.rotor_time_constant,
         "margins": flown_margins,
         "nominal_margins": flown_margins if same_drone else {k: m.to_dict() for k, m in margins(ctl, controller.design_params or params).items()},
         "cone_angle": controller.cone_angle,

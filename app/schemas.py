@@ -204,6 +204,9 @@ class AnalysisOut(BaseModel):
     flown_closed_loop_eigenvalues: list[list[Num]] = Field(
         description="the flown drone's hover linearisation under the design's gains, [re, im] pairs, rad/s")
     flown_stable: bool = Field(description="every flown closed-loop pole has a negative real part")
+    rotor_time_constant: float | None = Field(
+        description="s, the flown drone's rotor lag (params.rotor_time_constant): the flown poles and the margins include it, "
+                    "one more pole per chain; null: instantaneous rotors")
     margins: dict[str, dict[str, Num]] = Field(
         description="per chain, of the flown drone's loop: gain_margin (factor at the first phase crossover), phase_margin (deg), "
                     "delay_margin (s), gain_crossover and phase_crossover (rad/s), upper_gain_margin_db (> 0) and "

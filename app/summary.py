@@ -225,9 +225,11 @@ def analysis_rows(a: dict[str, Any]) -> Rows:
     rows.append(("closed-loop poles", f"(eig of A′ − B′K, 4 digits): {eig}"))
     rows.append((f"in the {a['cone_angle']:g}° cone", "yes" if a["in_cone"] else f"NO: the {', '.join(outside)} chain's poles leave it "
                                                                                   "(less damped than the cone's half-angle allows)"))  # fmt: skip
-    if not a["designed_for_flown_drone"]:
+    tau = a.get("rotor_time_constant")
+    if not a["designed_for_flown_drone"] or tau is not None:  # (else the flown poles are the design's)
         flown = ", ".join(format_pole(complex(re, im), digits=4, drop_imag_below=1e-3) for re, im in a["flown_closed_loop_eigenvalues"])
-        rows.append(("flown drone's poles", f"{flown}" + ("" if a["flown_stable"] else " — UNSTABLE")))
+        lag = "" if tau is None else f" (with the rotors' lag τ = {1e3 * tau:g} ms: one more pole per chain)"
+        rows.append(("flown drone's poles", f"{flown}{lag}" + ("" if a["flown_stable"] else " — UNSTABLE")))
     est = a.get("estimator")
     if est and est["kind"] != "perfect":
         poles = "; ".join(f"{k}: " + ", ".join(format_pole(complex(re, im), digits=4, drop_imag_below=1e-6) for re, im in v)

@@ -9,6 +9,7 @@ import time
 import urllib.error
 import urllib.request
 
+import numpy as np
 import pytest
 
 from conftest import ROOT, SCENARIOS
@@ -78,6 +79,30 @@ def test_cli_analyze_prints_the_design_its_margins_and_json(tmp_path):
     j = json.loads(_cli("analyze", str(sc), "--json").stdout)
     assert j["design"] == "lqr" and len(j["closed_loop_eigenvalues"]) == 16 and set(j["margins"]) == {"x", "y", "z", "yaw"}
     assert j["flown_closed_loop_eigenvalues"] != j["closed_loop_eigenvalues"] and "A" not in j
+
+
+def test_cli_analyze_shows_the_poles_flown_with_the_rotors_lag(tmp_path):
+    """With rotor lag the flown poles are not the design's (one more per chain): the text says so,
+    and the JSON's are, chain by chain, the roots of (τ s + 1) sⁿ + kₙ sⁿ⁻¹ + … + k₁ (numpy's roots
+    of the closed form, against the state-space eigenvalues the analysis computes)."""
+    sc = tmp_path / "lag.json"
+    sc.write_text(json.dumps({"params": {"rotor_time_constant": 0.05}}))
+    r = _cli("analyze", str(sc))
+    assert r.returncode == 0, r.stderr
+    assert re.search(r"^flown drone's poles: .+ \(with the rotors' lag τ = 50 ms: one more pole per chain\)$", r.stdout, re.M)
+    j = json.loads(_cli("analyze", str(sc), "--json").stdout)
+    assert j["designed_for_flown_drone"] and j["rotor_time_constant"] == 0.05 and j["flown_stable"]
+    flown = np.array([complex(re_, im) for re_, im in j["flown_closed_loop_eigenvalues"]])
+    want = np.concatenate([np.roots(np.polyadd(np.polymul([0.05, 1.0], np.r_[1.0, np.zeros(len(k))]), k[::-1]))
+                           for k in (np.array(j["gains"][name]) for name in ("x", "y", "z", "yaw"))])  # fmt: skip
+    assert flown.size == want.size == 16
+    for w in want:  # each closed-form root matched to a distinct flown pole
+        i = int(np.argmin(abs(flown - w)))
+        assert abs(flown[i] - w) < 1e-6 * max(1.0, abs(w)), (w, flown)
+        flown = np.delete(flown, i)
+    plain = _cli("analyze", "scenarios/fig09_circle_v3.json")
+    assert "flown drone's poles" not in plain.stdout  # (no lag, designed for the drone flown: they are the design's)
+    assert json.loads(_cli("analyze", "scenarios/fig09_circle_v3.json", "--json").stdout)["rotor_time_constant"] is None
 
 
 def _get(url, data=None, timeout=30):

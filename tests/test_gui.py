@@ -319,6 +319,12 @@ def test_controller_tab_lqr_integral_flat_and_tune(below):
     c.mass_error.value = 0.0
     c.feedforward.value = "hover"
     assert wait_until(lambda: below.flight.scenario.controller.design_params is None and not below.flight.scenario.controller.integral, 30)
+    assert "Flown drone's poles" not in below.analysis.content
+    below.control("params.rotor_time_constant").value = 0.05
+    below.controls.toggles["params.rotor_time_constant"].value = True  # the rotors lag: the flown poles are not the design's
+    assert wait_until(lambda: below.flight.scenario.params.rotor_time_constant == 0.05 and "rotors' lag τ = 50 ms" in below.analysis.content, 30)
+    below.controls.toggles["params.rotor_time_constant"].value = False
+    assert wait_until(lambda: below.flight.scenario.params.rotor_time_constant is None and "Flown drone's poles" not in below.analysis.content, 30)
     from quadcore.tune import fastest_safe
 
     want = fastest_safe(below.design(), time_limit=20.0).pole_scale
