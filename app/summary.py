@@ -18,6 +18,15 @@ Rows = list[tuple[str, str]]
 MODEL_WORDS = {Model.NONLINEAR: "nonlinear Newton–Euler model with rotor limits", Model.LINEAR: "thesis's linear hover model"}
 
 
+def model_words(flight: Flight) -> str:
+    """The model flown in words, with the rotors' lag where the drone has one (the linear model leaves it out)."""
+    r, tau = flight.result, flight.scenario.params.rotor_time_constant
+    if tau is None:
+        return MODEL_WORDS[r.model]
+    lag = f"τ = {1e3 * tau:g} ms"
+    return f"{MODEL_WORDS[r.model]} and rotor lag {lag}" if r.model == Model.NONLINEAR else f"{MODEL_WORDS[r.model]} (without the rotor lag {lag})"
+
+
 def drones(n: int) -> str:
     """"1 drone", "21 drones"."""
     return "1 drone" if n == 1 else f"{n} drones"
@@ -103,7 +112,7 @@ def flight_rows(flight: Flight) -> Rows:
     settle = "never (within the flight)" if m.settling_time is None else f"{m.settling_time:.2f} s"
     return [
         ("status", f"{status_word(flight)} — {r.message}"),
-        ("model", f"{MODEL_WORDS[r.model]}, {drones(r.n_drones)}, {r.t[-1]:.1f} s"),
+        ("model", f"{model_words(flight)}, {drones(r.n_drones)}, {r.t[-1]:.1f} s"),
         ("settling time", f"{settle} (error ≤ {lim.settle_tolerance:g} m)"),
         ("steady error", f"{m.steady_error:.3g} m (largest over the last 10 %), final {m.final_error:.3g} m"),
         ("min separation", sep),

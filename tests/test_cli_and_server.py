@@ -82,7 +82,8 @@ def test_cli_analyze_prints_the_design_its_margins_and_json(tmp_path):
 
 
 def test_cli_analyze_shows_the_poles_flown_with_the_rotors_lag(tmp_path):
-    """With rotor lag the flown poles are not the design's (one more per chain): the text says so,
+    """With rotor lag the flown poles are not the design's (one more per chain): the text says so
+    (and a flight's model row names the lag, or that the linear model leaves it out),
     and the JSON's are, chain by chain, the roots of (τ s + 1) sⁿ + kₙ sⁿ⁻¹ + … + k₁ (numpy's roots
     of the closed form, against the state-space eigenvalues the analysis computes)."""
     sc = tmp_path / "lag.json"
@@ -100,6 +101,10 @@ def test_cli_analyze_shows_the_poles_flown_with_the_rotors_lag(tmp_path):
         i = int(np.argmin(abs(flown - w)))
         assert abs(flown[i] - w) < 1e-6 * max(1.0, abs(w)), (w, flown)
         flown = np.delete(flown, i)
+    r = _cli("simulate", str(sc), "--set", "duration=2")  # the flight's own words say it too
+    assert re.search(r"^model: +nonlinear Newton–Euler model with rotor limits and rotor lag τ = 50 ms, 3 drones", r.stdout, re.M), r.stdout
+    r = _cli("simulate", str(sc), "--set", "duration=2", "--model", "linear")
+    assert re.search(r"^model: +thesis's linear hover model \(without the rotor lag τ = 50 ms\), 3 drones", r.stdout, re.M), r.stdout
     plain = _cli("analyze", "scenarios/fig09_circle_v3.json")
     assert "flown drone's poles" not in plain.stdout  # (no lag, designed for the drone flown: they are the design's)
     assert json.loads(_cli("analyze", "scenarios/fig09_circle_v3.json", "--json").stdout)["rotor_time_constant"] is None

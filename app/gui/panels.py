@@ -22,7 +22,7 @@ LEGEND = ("<small>Drones: gold = leader · navy = follower · <b>red = breaks a 
 def status_text(flight: Flight) -> str:
     r = flight.result
     message = r.message[:1].upper() + r.message[1:]
-    return f"**{summary.status_word(flight)}** — {summary.drones(r.n_drones)}, {summary.MODEL_WORDS[r.model]}. {message}."
+    return f"**{summary.status_word(flight)}** — {summary.drones(r.n_drones)}, {summary.model_words(flight)}. {message}."
 
 
 BADGE_COLOURS = {"safe": "#2e7d32", "unsafe": "#c62828", "busy": "#546e7a", "refused": "#ef6c00"}
