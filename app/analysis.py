@@ -11,7 +11,7 @@ import numpy as np
 from quadcore import CHAINS, QuadParams, Scenario, hover_linearization
 from quadcore.controller import ControllerConfig
 from quadcore.model import OUTPUT_NAMES, STATE_NAMES
-from quadcore.robustness import flown_eigenvalues, margins
+from quadcore.robustness import flown_eigenvalues, flown_settling_times, margins
 from quadcore.sensing import CHAIN_STATES
 
 
@@ -49,6 +49,7 @@ def _analysis(controller: ControllerConfig, params: QuadParams) -> dict[str, Any
         "in_cone": ctl.in_cone(controller.cone_angle),
         "chain_in_cone": {name: ctl.in_cone(controller.cone_angle, name) for name in CHAINS},
         "settling_times": ctl.settling_times(),
+        "flown_settling_times": flown_settling_times(ctl, params, controller.design_params),
         "outputs": list(OUTPUT_NAMES),
         "units": {"poles": "rad/s", "settling_times": "s", "cone_angle": "deg", "phase_margin": "deg",
                   "delay_margin": "s", "gain_crossover": "rad/s", "phase_crossover": "rad/s"},

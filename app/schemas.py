@@ -217,6 +217,8 @@ class AnalysisOut(BaseModel):
     in_cone: bool
     chain_in_cone: dict[str, bool] = Field(description="per chain, whether its poles lie in the cone")
     settling_times: dict[str, Num] = Field(description="per chain, 2 % settling, s; null: slower than any flight")
+    flown_settling_times: dict[str, Num] = Field(
+        description="the same for the flown drone under the design's gains (with the rotors' lag where it has one)")
     outputs: list[str] = Field(description="the rows of C: the measured outputs")
     units: dict[str, str]
     estimator: dict[str, Any] = Field(description="sensing's state estimator: kind, outputs, measured states, period (s), "

@@ -211,6 +211,10 @@ def format_pole(p: complex, *, digits: int = 6, drop_imag_below: float = 0.0) ->
     return f"{p.real:.{digits}g}{p.imag:+.{digits}g}j"
 
 
+def _settle_words(t: float | None) -> str:
+    return "never" if t is None or t == float("inf") else f"{t:.2f} s"
+
+
 def analysis_rows(a: dict[str, Any]) -> Rows:
     """The controller analysis in the field's words: per chain its poles (and whether they keep to
     the cone), gains, gain margins up and down in dB, phase and delay margins, settling."""
@@ -226,8 +230,7 @@ def analysis_rows(a: dict[str, Any]) -> Rows:
     for name, poles in a["poles"].items():
         ps = ", ".join(format_pole(complex(*p) if isinstance(p, list) else complex(p), digits=4, drop_imag_below=1e-3) for p in poles)
         cone = "in" if a["chain_in_cone"][name] else "OUTSIDE"
-        settle = a["settling_times"][name]
-        settle_words = "never" if settle is None or settle == float("inf") else f"{settle:.2f} s"
+        settle_words = _settle_words(a["settling_times"][name])
         gains = ", ".join(f"{g:.3g}" for g in a["gains"][name])
         rows.append((f"{name} chain", f"poles {ps} rad/s ({cone} the {a['cone_angle']:g}° cone); gains [{gains}]; "
                                       f"{margin_words(a['margins'][name])}; settles (2 %) in {settle_words}"))  # fmt: skip
@@ -239,6 +242,8 @@ def analysis_rows(a: dict[str, Any]) -> Rows:
         flown = ", ".join(format_pole(complex(re, im), digits=4, drop_imag_below=1e-3) for re, im in a["flown_closed_loop_eigenvalues"])
         lag = "" if tau is None else f" (with the rotors' lag τ = {1e3 * tau:g} ms: one more pole per chain)"
         rows.append(("flown drone's poles", f"{flown}{lag}" + ("" if a["flown_stable"] else " — UNSTABLE")))
+        settle = ", ".join(f"{name} {_settle_words(t)}" for name, t in a["flown_settling_times"].items())
+        rows.append(("flown drone settles", f"(2 %) {settle}"))
     est = a.get("estimator")
     if est and est["kind"] != "perfect":
         poles = "; ".join(f"{k}: " + ", ".join(format_pole(complex(re, im), digits=4, drop_imag_below=1e-6) for re, im in v)

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._blas import single_threaded_blas
-from .controller import CHAINS, ControllerDesign, chain_matrices
+from .controller import CHAINS, ControllerDesign, chain_matrices, settling_time
 from .params import QuadParams
 
 
@@ -76,6 +76,17 @@ def flown_eigenvalues(design: ControllerDesign, params: QuadParams, design_param
             A, B, K = flown_chain(design, name, params, design_params)
             out.append(np.linalg.eigvals(A - B @ K))
     return np.concatenate(out)
+
+
+def flown_settling_times(design: ControllerDesign, params: QuadParams, design_params: QuadParams | None) -> dict[str, float]:
+    """Per chain, the 2 % settling time (s) of the flown drone's position (or yaw) error under the
+    design's gains (``controller.settling_time`` of its flown closed loop; the rotors' lag, where
+    it has one, starts at rest); equal to ``design.settling_times()`` for the designed drone."""
+    out = {}
+    for name in CHAINS:
+        A, B, K = flown_chain(design, name, params, design_params)
+        out[name] = settling_time(A - B @ K, state=1 if design.integral else 0)
+    return out
 
 
 @dataclass(frozen=True)

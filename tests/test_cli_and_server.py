@@ -91,8 +91,10 @@ def test_cli_analyze_shows_the_poles_flown_with_the_rotors_lag(tmp_path):
     r = _cli("analyze", str(sc))
     assert r.returncode == 0, r.stderr
     assert re.search(r"^flown drone's poles: .+ \(with the rotors' lag τ = 50 ms: one more pole per chain\)$", r.stdout, re.M)
+    assert re.search(r"^flown drone settles: +\(2 %\) x \d+\.\d\d s, y \d+\.\d\d s, z \d+\.\d\d s, yaw \d+\.\d\d s$", r.stdout, re.M)
     j = json.loads(_cli("analyze", str(sc), "--json").stdout)
     assert j["designed_for_flown_drone"] and j["rotor_time_constant"] == 0.05 and j["flown_stable"]
+    assert set(j["flown_settling_times"]) == {"x", "y", "z", "yaw"} and j["flown_settling_times"] != j["settling_times"]
     flown = np.array([complex(re_, im) for re_, im in j["flown_closed_loop_eigenvalues"]])
     want = np.concatenate([np.roots(np.polyadd(np.polymul([0.05, 1.0], np.r_[1.0, np.zeros(len(k))]), k[::-1]))
                            for k in (np.array(j["gains"][name]) for name in ("x", "y", "z", "yaw"))])  # fmt: skip

@@ -212,6 +212,34 @@ def test_the_flown_poles_with_rotor_lag_are_the_eigenvalues_of_the_linearised_cl
         _same_roots(np.roots(poly), got, 1e-6, subset=True)
 
 
+@pytest.mark.parametrize("integral", [False, True])
+def test_the_flown_settling_times_with_rotor_lag_are_those_of_the_lagged_chain_integrated(integral):
+    """Each chain with the lag, integrated by ``solve_ivp`` from its equations (eₖ' = eₖ₊₁, eₙ' = ν,
+    τ ν' = −Σ kᵢ eᵢ − ν; with integral action the integral first) from a unit position (or yaw)
+    error, leaves the 2 % band for the last time when ``flown_settling_times`` says (to its samples)."""
+    from scipy.integrate import solve_ivp
+
+    from quadcore.robustness import flown_settling_times
+
+    tau = 0.08
+    ctl = ControllerConfig(integral=integral).designed()
+    got = flown_settling_times(ctl, QuadParams(rotor_time_constant=tau), None)
+    for name, k in ctl.gains.items():
+        n = len(k)
+
+        def rhs(_t, y, k=k, n=n):
+            e, nu = y[:n], y[n]
+            return np.r_[e[1:], nu, (-k @ e - nu) / tau]
+
+        y0 = np.zeros(n + 1)
+        y0[1 if integral else 0] = 1.0
+        ts = np.arange(0.0, 40.0, 1e-3)
+        e1 = solve_ivp(rhs, (0.0, ts[-1]), y0, t_eval=ts, rtol=1e-10, atol=1e-12, method="DOP853").y[1 if integral else 0]
+        want = ts[np.flatnonzero(np.abs(e1) > 0.02)[-1]]
+        assert 0.5 < want < 30.0 and abs(got[name] - want) < 0.01, (name, got[name], want)  # (its samples: ~4 ms apart here)
+    assert flown_settling_times(ctl, QuadParams(), None) == pytest.approx(ctl.settling_times(), abs=1e-12)  # no lag: the design's
+
+
 def _same_roots(a: np.ndarray, b: np.ndarray, tol: float, subset: bool = False) -> None:
     """Each of ``a`` matched to a distinct nearest of ``b`` within ``tol`` (all of b too, unless a subset)."""
     left = list(b)

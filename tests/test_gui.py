@@ -313,16 +313,17 @@ def test_controller_tab_lqr_integral_flat_and_tune(below):
     assert wait_until(lambda: below.runs > runs and below.flight.scenario.controller.design_params is not None, 30), below.error
     sc = below.flight.scenario
     assert sc.controller.feedforward == "flat" and sc.controller.design_params.m == pytest.approx(sc.params.m * 1.2)
-    assert "Flown drone's poles" in below.analysis.content
+    assert wait_until(lambda: "Flown drone's poles" in below.analysis.content, 10)  # (the panels follow the flight's scene)
     c.integral.value = False  # the extra poles go again
     assert wait_until(lambda: len(pole_patterns.parse_poles(below.pole_text["x"].value, "x")) == 4, 10)
     c.mass_error.value = 0.0
     c.feedforward.value = "hover"
-    assert wait_until(lambda: below.flight.scenario.controller.design_params is None and not below.flight.scenario.controller.integral, 30)
-    assert "Flown drone's poles" not in below.analysis.content
+    assert wait_until(lambda: below.flight.scenario.controller.design_params is None and not below.flight.scenario.controller.integral
+                      and "Flown drone's poles" not in below.analysis.content, 30)  # fmt: skip
     below.control("params.rotor_time_constant").value = 0.05
     below.controls.toggles["params.rotor_time_constant"].value = True  # the rotors lag: the flown poles are not the design's
-    assert wait_until(lambda: below.flight.scenario.params.rotor_time_constant == 0.05 and "rotors' lag τ = 50 ms" in below.analysis.content, 30)
+    assert wait_until(lambda: below.flight.scenario.params.rotor_time_constant == 0.05 and "rotors' lag τ = 50 ms" in below.analysis.content
+                      and "Flown drone settles" in below.analysis.content, 30)  # fmt: skip
     below.controls.toggles["params.rotor_time_constant"].value = False
     assert wait_until(lambda: below.flight.scenario.params.rotor_time_constant is None and "Flown drone's poles" not in below.analysis.content, 30)
     from quadcore.tune import fastest_safe
