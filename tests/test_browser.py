@@ -146,6 +146,7 @@ def test_designer_in_chromium(server):
         frame, calls, triangles = page.evaluate(RENDER_JS)
         assert frame > 0 and calls > 0 and triangles > 0, (frame, calls, triangles)
         page.screenshot(path=str(OUT / "designer.png"))
+        check_drones_stand_out_from_their_paths(OUT / "designer.png", ndc)
         check_line_track_stays_in_view(page)
         check_red_means_now(page, server)
         check_one_click_download(page)
@@ -155,6 +156,24 @@ def test_designer_in_chromium(server):
         check_wind_arrow_and_runs_band(page)
         check_playback_follows_the_tab(page)
         browser.close()
+
+
+def check_drones_stand_out_from_their_paths(png, ndc):
+    """The drones are drawn in their own colour, not in the light blue of their paths: around most
+    followers' places on the screenshot (``ndc``: each drone's place in the view) there is a pixel
+    of the navy the followers are drawn in (red below 80, blue over red by 50), which neither the
+    paths (120, 160, 235), the ground's grid nor a navy washed out by the scene's light are."""
+    import numpy as np
+    from PIL import Image
+
+    image = np.asarray(Image.open(png).convert("RGB")).astype(int)
+    h, w, _ = image.shape
+    seen = []
+    for x, y, _depth in ndc[1:]:  # (the leader is gold)
+        px, py = int((x + 1) / 2 * w), int((1 - y) / 2 * h)
+        around = image[max(py - 6, 0) : py + 7, max(px - 6, 0) : px + 7].reshape(-1, 3)
+        seen.append(bool(((around[:, 0] < 80) & (around[:, 2] - around[:, 0] > 50)).any()))
+    assert sum(seen) >= 0.75 * len(seen), f"only {sum(seen)} of {len(seen)} followers drawn in navy: {seen}"
 
 
 def _row_input(page, label):

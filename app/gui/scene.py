@@ -45,6 +45,11 @@ FRAME_MARGIN = 3.0  # m added to what the camera frames (two drones close togeth
 MIN_SCREEN_SHARE = 0.015  # of the view's height: the least a drone is drawn wide at the formation's distance
 DRONE_SPAN = 0.45  # m: a drone's width at scale 1 (two arms of 0.225 m)
 PANEL_SHIFT = 0.22  # of the framed span: the look-at point moves right so the scene clears the panel
+# viser's image-based light at its default intensity (1) washes every colour out: a navy drone was
+# drawn (137, 170, 225), the light blue of the paths (120, 160, 235), and the drones could not be
+# told from their paths; at 0.2 it is drawn (44, 78, 133), the gold leader (162, 142, 53) (medians
+# of their pixels, software WebGL)
+ENVIRONMENT_LIGHT = 0.2
 
 
 def _segments(paths: np.ndarray, budget: int) -> np.ndarray:
@@ -128,6 +133,7 @@ class SceneDrawer:
         self.scene = target.scene
         self.target = target
         self.scene.set_up_direction("+z")
+        self.scene.configure_environment_map(environment_intensity=ENVIRONMENT_LIGHT)
         self.scene.add_grid("/ground", width=60, height=60, cell_size=1.0, position=(0, 0, 0))
         self.drones = None
         self.n = -1
