@@ -644,6 +644,8 @@ def test_the_default_reads_safe_and_fig14s_problems_take_the_view_to_their_momen
     assert p.time == f.metrics.min_separation_time and set(p.focus) == set(f.metrics.min_separation_pair)
     assert session.playing.value is False and session.time.value == pytest.approx(p.time)
     assert set(p.focus) <= set(session.drawer.labelled) and session.drone.value == f"#{p.focus[0]}"
+    # the pair's numbers (its drones millimetres apart) side by side, not one over the other
+    assert {session.drawer._labels[j].anchor for j in p.focus} == {"bottom-left", "bottom-right"}
     assert f"**Drone #{p.focus[0]}**" in session.drone_md.content and "closest neighbour" in session.drone_md.content
     # every problem's time is marked on the timeline
     for q in probs:

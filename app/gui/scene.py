@@ -40,6 +40,7 @@ MAX_ELLIPSOIDS = 60  # drones in trouble that get their safety ellipsoid drawn
 MAX_SEGMENTS = 8_000
 MAX_DROP_LINES = 200  # drones that get a line down to the ground (depth cue)
 MAX_LABELS = 12  # drones whose number is shown at once
+LABEL_ANCHORS = ("bottom-left", "bottom-right")  # a number to the right of its drone, the next one's to the left
 SIMPLE_ABOVE = 500  # drones: bigger formations are drawn with the simple mesh (quad_mesh(simple=True))
 FRAME_MARGIN = 3.0  # m added to what the camera frames (two drones close together: a few metres of context)
 MIN_SCREEN_SHARE = 0.015  # of the view's height: the least a drone is drawn wide at the formation's distance
@@ -228,12 +229,15 @@ class SceneDrawer:
     def set_labels(self, drones: tuple[int, ...], positions: np.ndarray) -> None:
         """Show the numbers of ``drones`` (at most MAX_LABELS) beside them at ``positions`` (n, 3)."""
         keep = tuple(sorted({int(d) for d in drones if 0 <= d < positions.shape[0]}))[:MAX_LABELS]
-        for j in [j for j in self._labels if j not in keep]:
+        # every other number to the left of its drone: a pair closer than a number is wide (a
+        # separation problem's) shows both numbers side by side, not one over the other
+        anchors = {j: LABEL_ANCHORS[i % 2] for i, j in enumerate(keep)}
+        for j in [j for j, h in self._labels.items() if anchors.get(j) != h.anchor]:
             self._labels.pop(j).remove()
         for j in keep:
             if j not in self._labels:
                 self._labels[j] = self.scene.add_label(f"/labels/drone_{j}", f"#{j}", position=tuple(positions[j].astype(float)),
-                                                       anchor="bottom-left", font_screen_scale=1.3)  # fmt: skip
+                                                       anchor=anchors[j], font_screen_scale=1.3)  # fmt: skip
         self.labelled = keep
         self._move_labels(positions)
 
