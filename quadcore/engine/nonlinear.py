@@ -521,6 +521,12 @@ class Leaves(NamedTuple):
     flat: Leaf  # ``law.FLAT_ERRORS`` for a flight with flat feedforward, else ``law.HOVER_ONLY``
 
 
+BY_COMPILE_TIME = (MEASURES[0], FLAT_ERRORS, SAMPLE, MEASURE, LANE_WAKES, MEASURES[1])
+"""The leaves either process may compile on a first start (``leaves.compile_beside``'s ``shared``), the
+longest to compile first: the closest pair, flat feedforward's errors, a sample's record, the
+estimator's correction, the wakes in a block, the tracking errors (about 1.4, 1.0, 0.9, 0.5, 0.4 and
+0.1 s on the 2-core machine). Each process takes the next one it is free for, so a long one left
+last would keep the other waiting (1.6 s at the end of the designer's first design, seen so)."""
 LEAVES = Leaves(RATES, REFERENCES, SAMPLE, NO_ESTIMATOR, NOT_COUPLED, NOT_STEPWISE, SYNC, HOVER_ONLY)
 _LEAVES_TYPE = types.NamedTuple([leaf.type for leaf in LEAVES], Leaves)
 
@@ -539,13 +545,15 @@ def leaves(flat: bool = False, estimator: bool = False, coupled: bool = False) -
     body), so that a flight compiles only what it can call. On a first start a helper process
     compiles the right-hand side and the references while this one compiles the stand-ins and the
     loop; a sample's record, the options' own leaves and the flight's measures go to whichever of
-    the two is free first (``leaves.compile_beside``: the helper is sometimes the faster by 3 s,
-    sometimes the slower by 2)."""
+    the two is free first, the longest first (``BY_COMPILE_TIME``; ``leaves.compile_beside``: the
+    helper is sometimes the faster by 3 s, sometimes the slower by 2)."""
     chosen = LEAVES._replace(flat=FLAT_ERRORS if flat else HOVER_ONLY, measure=MEASURE if estimator else NO_ESTIMATOR,
                              lane_wakes=LANE_WAKES if coupled else NOT_COUPLED)  # fmt: skip
     own = tuple(leaf for leaf in (FLAT_ERRORS, MEASURE, LANE_WAKES) if leaf in chosen)
     here = tuple(leaf for leaf in (chosen.flat, chosen.measure, chosen.lane_wakes, NOT_STEPWISE) if leaf not in own)
-    compile_beside(here=here, helper=(RATES, REFERENCES), shared=(SAMPLE, *own, *MEASURES))
+    needed = (SAMPLE, *own, *MEASURES)
+    shared = tuple(leaf for leaf in BY_COMPILE_TIME if leaf in needed)
+    compile_beside(here=here, helper=(RATES, REFERENCES), shared=shared)
     return chosen
 
 
