@@ -18,12 +18,17 @@ Rows = list[tuple[str, str]]
 MODEL_WORDS = {Model.NONLINEAR: "nonlinear Newton–Euler model with rotor limits", Model.LINEAR: "thesis's linear hover model"}
 
 
+def lag_words(tau: float) -> str:
+    """The rotors' time constant in words: "τ = 50 ms"."""
+    return f"τ = {1e3 * tau:g} ms"
+
+
 def model_words(flight: Flight) -> str:
     """The model flown in words, with the rotors' lag where the drone has one (the linear model leaves it out)."""
     r, tau = flight.result, flight.scenario.params.rotor_time_constant
     if tau is None:
         return MODEL_WORDS[r.model]
-    lag = f"τ = {1e3 * tau:g} ms"
+    lag = lag_words(tau)
     return f"{MODEL_WORDS[r.model]} and rotor lag {lag}" if r.model == Model.NONLINEAR else f"{MODEL_WORDS[r.model]} (without the rotor lag {lag})"
 
 
@@ -240,7 +245,7 @@ def analysis_rows(a: dict[str, Any]) -> Rows:
     tau = a.get("rotor_time_constant")
     if not a["designed_for_flown_drone"] or tau is not None:  # (else the flown poles are the design's)
         flown = ", ".join(format_pole(complex(re, im), digits=4, drop_imag_below=1e-3) for re, im in a["flown_closed_loop_eigenvalues"])
-        lag = "" if tau is None else f" (with the rotors' lag τ = {1e3 * tau:g} ms: one more pole per chain)"
+        lag = "" if tau is None else f" (with the rotors' lag {lag_words(tau)}: one more pole per chain)"
         rows.append(("flown drone's poles", f"{flown}{lag}" + ("" if a["flown_stable"] else " — UNSTABLE")))
         settle = ", ".join(f"{name} {_settle_words(t)}" for name, t in a["flown_settling_times"].items())
         rows.append(("flown drone settles", f"(2 %) {settle}"))
