@@ -26,7 +26,7 @@ from quadcore.compile import ITEMS
 from quadcore.controller import ControllerConfig
 from quadcore.engine import wake
 from quadcore.engine.lanes import sincos
-from quadcore.engine.leaves import BARRIER_WAIT, Barrier, Leaf, LeafType
+from quadcore.engine.leaves import BARRIER_WAIT, Barrier, Leaf
 from quadcore.flight import prepare, run
 from quadcore.plan import planned_references
 from quadcore.robustness import flown_eigenvalues
@@ -312,8 +312,9 @@ def test_the_loops_call_their_large_leaves_by_address_and_each_loop_compiles_onc
         assert not names & {i.argval for i in dis.get_instructions(fn.py_func) if i.opname == "LOAD_GLOBAL"}, fn
     assert nonlinear.fly.signatures == [nonlinear.fly.signatures[0][:-1] + (nb.typeof(nonlinear.LEAVES),)]
     assert linear.fly.signatures == [linear.fly.signatures[0][:-1] + (nonlinear.REFERENCES.type,)]
-    assert all(isinstance(t, LeafType) for t in nb.typeof(nonlinear.LEAVES))
-    assert [leaf.dispatcher.signatures for leaf in compiled] == [[leaf.sig.args] for leaf in compiled]
+    assert all(isinstance(t, nb.types.FunctionType) for t in nb.typeof(nonlinear.LEAVES))
+    # each compiled once, as a C callback at an address (numba's cfunc): its dispatcher never compiles
+    assert all(leaf.address > 0 and leaf.compiled_here is not None and leaf.dispatcher.signatures == [] for leaf in compiled)
 
 
 @nb.njit(nogil=True)
@@ -411,7 +412,7 @@ leaves.compile_beside(here=(t.ADD,), helper=(t.TIMES,), shared=(t.MINUS,))
 helper, shared = t.TIMES.helper is not None, len(leaves._unclaimed)
 x = np.ones(1)
 t.loop(t.ADD, t.TIMES, t.MINUS, x)
-stats = [sum(f.stats.cache_hits.values()) + 2 * sum(f.stats.cache_misses.values()) for f in (t.times, t.minus)]
+stats = [2 if leaf.compiled_here else 1 for leaf in (t.TIMES, t.MINUS)]
 print(helper, shared, x[0], *stats)
 '''
 

@@ -17,15 +17,15 @@ a file of its name in a folder both know (``O_EXCL``: one of them succeeds). It 
 only when a tiny function (``PROBE``) was not in the cache (a first start); on a warm cache
 everything loads here.
 
-Of numba this uses what it documents, first-class function types and its extension API
-(``typeof_impl``, ``register_model``, ``unbox``), and two classes of its own that its reference
-does not list: the data model of a function value (``FunctionModel``) and the C wrapper's address
-of a compile result (``CompileResultWAP``). Every flight goes through them, so a numba that
-changed them would fail every engine test at once, not one flight quietly.
+Of numba this uses only what it documents: first-class function types (``types.FunctionType``)
+and the wrapper address protocol (``types.WrapperAddressProtocol``: a leaf is a function value
+whose C-callable address numba asks for when a loop is called with it), a leaf's code compiled as
+a C callback (``numba.cfunc``: its ``address``), and ``typeof_impl`` of its extension API.
 
 A leaf's call is an indirect call, once per block and stage: next to nothing beside the
-arithmetic over a block's lanes. Handing the leaves to the loop costs 1-2 µs a leaf at each call
-of the loop (:class:`LeafType`'s unboxing).
+arithmetic over a block's lanes. Handing the loop its eight leaves costs about 29 µs at each
+call of the loop (numba's unboxing of a function value: it unpickles the signature and asks this
+object for its address; a flight calls the loop once a thread).
 
 :class:`External` hands a loop a function of the C library the same way, and :class:`Barrier`
 is POSIX's barrier for the threads of one flight inside compiled code: a stepwise coupled flight
@@ -50,36 +50,34 @@ from typing import Any
 
 import numba as nb
 import numpy as np
-from numba.core import cgutils, types
-from numba.core.types.function_type import CompileResultWAP
-from numba.experimental.function_type import FunctionModel
-from numba.extending import NativeValue, register_model, typeof_impl, unbox
+from numba.core import types
+from numba.extending import typeof_impl
 
 HELPER_TIMEOUT_S = 300.0  # s a leaf waits for the helper compiling it (~10 s on two cores) before it compiles it itself
 _DECLARED: dict[str, Leaf] = {}  # every leaf, by its name (``module:function``)
 _unclaimed: list[Leaf] = []  # the shared leaves this process may claim while it waits for the helper (:func:`compile_beside`)
 
 
-class LeafType(types.FunctionType):
-    """numba's type of a :class:`Leaf`: a first-class function (``types.FunctionType``), unboxed
-    from the leaf's compiled address in one attribute read (numba's own unboxing of a function
-    value asks Python twice for it: ~5 µs a leaf, at every call of the loop)."""
+LeafType = types.FunctionType
+"""(The leaves' own type until they became numba's plain function values: the keys of compile
+caches written before name it, and numba unpickles a cache's index before it finds it stale, so
+without this name a ``git pull`` onto an old cache failed every flight.)"""
 
 
-register_model(LeafType)(FunctionModel)
+class Leaf(types.WrapperAddressProtocol):
+    """A function (an ``njit`` dispatcher's, with its options) as a first-class function of
+    signature ``sig`` (``type``: numba's ``types.FunctionType``), compiled as a C callback
+    (``numba.cfunc``; into numba's cache where ``cache``). Compiled, or loaded from the cache, the
+    first time its address is asked for (when a loop is first called with it); where
+    :func:`compile_beside` started a helper that compiles it, once the helper has compiled it (or
+    has ended). The dispatcher stays callable from Python (tests) and compiles apart."""
 
-
-class Leaf:
-    """A compiled function (an ``njit`` dispatcher) as a first-class function of signature ``sig``.
-    Compiled, or loaded from the cache, the first time its address is asked for (when a loop is
-    first called with it); where :func:`compile_beside` started a helper that compiles it, once
-    the helper has compiled it (or has ended)."""
-
-    def __init__(self, dispatcher: Any, sig: Any) -> None:
-        self.dispatcher, self.sig = dispatcher, sig
+    def __init__(self, dispatcher: Any, sig: Any, cache: bool = True) -> None:
+        self.dispatcher, self.sig, self.cache = dispatcher, sig, cache
         self.name = f"{dispatcher.py_func.__module__}:{dispatcher.py_func.__name__}"
         _DECLARED[self.name] = self
-        self.type = LeafType(sig)
+        self.type = types.FunctionType(sig)
+        self.compiled_here: bool | None = None  # after it is compiled: whether here (else loaded from the cache)
         self.helper: subprocess.Popen[bytes] | None = None  # the helper that compiles it (or may, if shared)
         self.board: str | None = None  # the helper's folder of claims and of leaves done (:func:`compile_beside`)
         self.shared = False  # whether this process may claim it
@@ -140,50 +138,58 @@ class Leaf:
             return self._compile()
 
     def _compile(self) -> bool:
-        d, args = self.dispatcher, self.sig.args
-        d.compile(args)
-        self._address = CompileResultWAP(d.overloads[args]).__wrapper_address__()  # its C-callable wrapper
-        return d.stats.cache_misses[args] > 0
+        options = {key: value for key, value in self.dispatcher.targetoptions.items() if key != "nopython"}
+        callback = nb.cfunc(self.sig, cache=self.cache, **options)(self.dispatcher.py_func)  # (compiled, or loaded, here)
+        self._address = callback.address  # its C-callable code
+        self.compiled_here = callback.cache_hits == 0
+        return self.compiled_here
 
     @property
     def address(self) -> int:
-        """The address of its compiled C-callable wrapper (what the loop calls)."""
+        """The address of its compiled C-callable code (what the loop calls)."""
         if self._address is None:
             self.compile()
         assert self._address is not None
         return self._address
 
+    def __wrapper_address__(self) -> int:  # (the wrapper address protocol: numba asks for it at each call of a loop)
+        return self.address
 
-@typeof_impl.register(Leaf)
-def _typeof_leaf(val: Leaf, c: Any) -> LeafType:
-    return val.type
-
-
-@unbox(LeafType)
-def _unbox_leaf(typ: LeafType, obj: Any, c: Any) -> NativeValue:
-    fn = cgutils.create_struct_proxy(typ)(c.context, c.builder)
-    addr = c.pyapi.object_getattr_string(obj, "address")
-    with cgutils.if_unlikely(c.builder, cgutils.is_null(c.builder, addr)):  # (it failed to compile: the error is raised)
-        c.builder.ret(c.pyapi.get_null_object())
-    fn.c_addr = c.pyapi.long_as_voidptr(addr)
-    c.pyapi.decref(addr)
-    voidptr = c.context.get_value_type(types.voidptr)
-    fn.py_addr = c.builder.ptrtoint(obj, voidptr)
-    fn.jit_addr = cgutils.get_null_value(voidptr)  # (called through the C wrapper)
-    return NativeValue(fn._getvalue(), is_error=c.pyapi.c_api_error())
+    def signature(self) -> Any:
+        return self.sig
 
 
-class External:
+class PythonLeaf(Leaf):
+    """A leaf that Python calls (its dispatcher, for the arrays of a whole flight: the measures),
+    not a loop: compiled as the dispatcher's version for ``sig``, apart and perhaps in the helper
+    as the loops' leaves are; it has no address for a loop."""
+
+    def _compile(self) -> bool:
+        args = self.sig.args
+        self.dispatcher.compile(args)
+        self._address = 0  # (compiled: it is called through its dispatcher, not at an address)
+        self.compiled_here = self.dispatcher.stats.cache_misses[args] > 0
+        return self.compiled_here
+
+
+class External(types.WrapperAddressProtocol):
     """A C function of this process (the C library's), called by a loop as a leaf of signature
-    ``sig`` (the same :class:`LeafType`): nothing to compile."""
+    ``sig`` (the same ``types.FunctionType``): nothing to compile."""
 
     def __init__(self, address: int, sig: Any) -> None:
-        self.address, self.sig, self.type = address, sig, LeafType(sig)
+        self.address, self.sig, self.type = address, sig, types.FunctionType(sig)
+
+    def __wrapper_address__(self) -> int:
+        return self.address
+
+    def signature(self) -> Any:
+        return self.sig
 
 
+@typeof_impl.register(Leaf)
 @typeof_impl.register(External)
-def _typeof_external(val: External, c: Any) -> LeafType:
-    return val.type
+def _typeof_leaf(val: Leaf | External, c: Any) -> types.FunctionType:
+    return val.type  # (numba's typeof of a function value builds its type anew at every call of a loop)
 
 
 try:

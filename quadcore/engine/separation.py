@@ -9,7 +9,7 @@ import numpy as np
 from numba.core import types
 
 from .lanes import F2, F3, I1, INLINE, JIT, F, I
-from .leaves import Leaf
+from .leaves import PythonLeaf
 
 
 @nb.njit(**JIT)
@@ -368,10 +368,10 @@ def min_separation(pos: np.ndarray, n_valid: int, safety: float, close: np.ndarr
 
 
 SWEEP = types.Tuple((F, I, I, I))(F3, I, F, I1)
-MEASURES = (Leaf(plain_sweep, SWEEP), Leaf(error_norms, types.void(F3, F3, F2)))
+MEASURES = (PythonLeaf(plain_sweep, SWEEP), PythonLeaf(error_norms, types.void(F3, F3, F2)))
 """Both measures for the arrays a flight gives them (called from Python, compiled like the loops'
-leaves: on a first start possibly in the helper, ``leaves.compile_beside``)."""
-BIG_MEASURE = Leaf(strip_sweep, SWEEP)
+leaves, ``leaves.PythonLeaf``: on a first start possibly in the helper, ``leaves.compile_beside``)."""
+BIG_MEASURE = PythonLeaf(strip_sweep, SWEEP)
 """The closest pair of a big flight (compiled when first needed, or by ``formation-designer compile``)."""
 
 
