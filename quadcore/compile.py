@@ -43,14 +43,11 @@ def _measures() -> None:
 
 
 def _wakes() -> None:
-    """The wakes between the steps of a run too large for the loop, and the linear model's."""
+    """The wakes between the steps of a run too large for the loop (as the nonlinear loop calls
+    them: a leaf), and the linear model's."""
     from .engine import wake
-    from .layout import N_STATE
 
-    pos = np.zeros((2, 2, 3))
-    wake.wakes(np.zeros((N_STATE, 2)), np.ones(2), np.ones(2), 0.1, 1.225, 2, np.arange(2), np.zeros((2, 3)), np.zeros((N_STATE, 2)), 0.0)
-    wake.wake_field(pos, 1.0, 0.1, 1.225, 2, np.zeros((2, 2, 3)))
-    wake.RECEIVE.compile()  # (as the nonlinear loop calls it: the same machine code as above)
+    wake.wake_field(np.zeros((2, 2, 3)), 1.0, 0.1, 1.225, 2, np.zeros((2, 2, 3)), wake.RECEIVE)
 
 
 def _big_measures() -> None:

@@ -475,7 +475,7 @@ class PreparedFlight:
             pos[k0 : k0 + 256] = planned_references(self.terms, self.lag, self.schedule, t[k0 : k0 + 256])[:, :, :3, 0]
         out = np.empty_like(pos)
         p = self.params
-        wake.wake_field(pos, p.m * p.g, p.rotor_radius, self.air_density, self.n, out)
+        wake.wake_field(pos, p.m * p.g, p.rotor_radius, self.air_density, self.n, out, wake.RECEIVE)
         return out
 
     def with_design(self, design: ControllerDesign) -> PreparedFlight:

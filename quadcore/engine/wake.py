@@ -222,10 +222,11 @@ def _receive(at, q0, q1, rotor_radius, air_density, order, out):
 
 
 @nb.njit(**JIT)
-def wake_field(pos, thrust, rotor_radius, air_density, group, out):
+def wake_field(pos, thrust, rotor_radius, air_density, group, out, receive):
     """``out`` (n_t, n, 3): the wakes of :func:`wakes` at every sample of the positions ``pos``
     (n_t, n, 3), every drone giving the thrust ``thrust`` N (the linear model's: its references at
-    the hover thrust)."""
+    the hover thrust); ``receive`` is ``RECEIVE`` (the nonlinear loop's leaf, handed in so that
+    :func:`receive` compiles once, not also linked in here)."""
     n = pos.shape[1]
     at, F = np.empty((AT_ROWS, n)), np.zeros((VZ + 1, n))
     at[3, :], at[4, :] = thrust, 1.0
