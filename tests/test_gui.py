@@ -187,7 +187,29 @@ def test_error_plot_summarises_large_formations(session):
     err = f.result.tracking_error()
     worst = np.asarray(data[3])
     stride = max(1, len(f.result.t) // 600)
-    np.testing.assert_allclose(worst, err[::stride].max(axis=1))
+    np.testing.assert_allclose(worst, err[::stride].max(axis=1) * session.error_unit[1])
+
+
+def test_the_error_plot_is_in_a_unit_its_ticks_can_show(session):
+    """uPlot writes an axis's numbers with at most three decimals: the first design's errors (all
+    below 0.05 mm) read "0" at every tick in metres. The plot takes the largest unit in which the
+    largest error is at least 0.01 (so a fifth of it, about a tick's step, keeps a digit within
+    three decimals), says it in its title, and holds the errors in it."""
+    from app.gui.session import ERROR_UNITS, error_unit
+
+    for largest in np.logspace(-8, 2, 41):
+        unit = error_unit(float(largest), log=False)
+        step = largest * unit[1] / 5  # about uPlot's step between ticks
+        assert round(step, 3) > 0 or unit == ERROR_UNITS[-1], (largest, unit)
+        larger = ERROR_UNITS[: ERROR_UNITS.index(unit)]
+        assert all(largest * factor < 0.01 for _name, factor in larger), (largest, unit)  # (no larger unit would do)
+    assert error_unit(2.0, log=True) == ("mm", 1e3)  # a log scale's floor (1e-5 m) reads 0.01 there
+    with session.lock:
+        f, data, title, unit = session.flight, session.plot.data, session.plot.title, session.error_unit
+    err = f.result.tracking_error()
+    assert err.max() < 5e-5 and unit == ("mm", 1e3) and title == "Tracking error ‖r − p‖ (mm)"
+    stride = max(1, len(f.result.t) // 600)
+    np.testing.assert_allclose(np.asarray(data[1]), err[::stride, 0] * 1e3)
 
 
 def test_controls_come_from_the_declarations(session):
@@ -566,7 +588,7 @@ def test_wind_tab_sets_the_air_shows_the_arrow_and_the_runs_band(session):
     labels = [s["label"] for s in series]
     assert labels[-3:] == ["runs 5 %", "runs median", "runs 95 %"]
     stride = max(1, len(f.result.t) // 600)
-    np.testing.assert_allclose(np.asarray(data[-1]), f.spread.error_percentiles[:: stride, 2])
+    np.testing.assert_allclose(np.asarray(data[-1]), f.spread.error_percentiles[:: stride, 2] * session.error_unit[1])
     assert "**8 runs**" in spread_text
     # a loaded file's air survives a round trip through the tab unchanged (an anisotropic drag too)
     data = {**f.scenario.to_dict(), "params": {"drag": [0.1, 0.2, 0.3]}, "environment": {"wind": [1.2345, -0.5, 0.1]}}
