@@ -193,17 +193,19 @@ def test_error_plot_summarises_large_formations(session):
 def test_the_error_plot_is_in_a_unit_its_ticks_can_show(session):
     """uPlot writes an axis's numbers with at most three decimals: the first design's errors (all
     below 0.05 mm) read "0" at every tick in metres. The plot takes the largest unit in which the
-    largest error is at least 0.01 (so a fifth of it, about a tick's step, keeps a digit within
+    errors' span is at least 0.01 (so a fifth of it, about a tick's step, keeps a digit within
     three decimals), says it in its title, and holds the errors in it."""
-    from app.gui.session import ERROR_UNITS, error_unit
+    from app.gui.panels import LENGTH_UNITS, length_unit
 
-    for largest in np.logspace(-8, 2, 41):
-        unit = error_unit(float(largest), log=False)
-        step = largest * unit[1] / 5  # about uPlot's step between ticks
-        assert round(step, 3) > 0 or unit == ERROR_UNITS[-1], (largest, unit)
-        larger = ERROR_UNITS[: ERROR_UNITS.index(unit)]
-        assert all(largest * factor < 0.01 for _name, factor in larger), (largest, unit)  # (no larger unit would do)
-    assert error_unit(2.0, log=True) == ("mm", 1e3)  # a log scale's floor (1e-5 m) reads 0.01 there
+    for span in np.logspace(-8, 2, 41):
+        for lo in (0.0, 0.009, 1.0):
+            unit = length_unit(lo, lo + float(span))
+            step = span * unit[1] / 5  # about uPlot's step between ticks
+            assert round(step, 3) > 0 or unit == LENGTH_UNITS[-1], (lo, span, unit)
+            larger = LENGTH_UNITS[: LENGTH_UNITS.index(unit)]
+            assert all(span * factor < 0.01 for _name, factor in larger), (lo, span, unit)  # (no larger unit would do)
+    assert length_unit(0.5, 0.5) == ("m", 1.0)  # (no span: by the value)
+    assert length_unit(0.0, 2.0, log=True) == ("mm", 1e3)  # a log scale's floor (1e-5 m) reads 0.01 there
     with session.lock:
         f, data, title, unit = session.flight, session.plot.data, session.plot.title, session.error_unit
     err = f.result.tracking_error()
@@ -387,6 +389,14 @@ def test_explore_tab_sweeps_one_and_two_fields_and_loads_a_picked_design(session
     assert (safe[~flags] < lo).all() and np.array_equal(safe[flags], all_[flags])  # the unsafe sit below the chart
     assert picked[0] == all_[0] and (picked[1:] < lo).all()  # the picked design (the first) in red
     assert "Explored** 5 of 5" in ex.status.content
+    # a length too small for metres at three decimals (the steady errors: micrometres) in a unit that shows it
+    ex.metric.value = "steady_error"
+    ex._draw()  # (what choosing the metric in the page does: viser calls on_update for the page's changes)
+    errors = np.array([r["steady_error"] for r in want])
+    assert 1e-5 < np.ptp(errors) < 0.01 and ex.plot.title.startswith("steady error (mm)")  # (9-12 mm: in metres 0.009, 0.01, 0.01, ...)
+    np.testing.assert_allclose(ex.plot.data[1], errors * 1e3)
+    ex.metric.value = "min_separation"
+    ex._draw()
     best = ex.table.best_safe()
     assert best["safe"] and ex.best_button.visible
     ex.load_best()

@@ -18,6 +18,7 @@ from quadcore.sweep import Engine, Progress, Sweep, SweepTable, design_scenario,
 from quadcore.tracks import TRACKS
 
 from .. import memory
+from .panels import length_unit
 
 NONE = "(none)"
 METRICS: dict[str, str] = {
@@ -377,6 +378,10 @@ class ExploreTab:
         axes = self._axes()
         values, safe = self.grid(metric)
         label = METRICS[metric]
+        if label.endswith("(m)"):  # a length, in a unit the plot's ticks and the colour bar can show (steady errors in mm)
+            lengths = values[np.isfinite(values)]
+            name, factor = length_unit(float(lengths.min()), float(lengths.max())) if lengths.size else ("m", 1.0)
+            values, label = values * factor, f"{label[:-3]}({name})"
         finite = values[np.isfinite(values)]
         rng = f"{finite.min():.3g} … {finite.max():.3g}" if finite.size else "no values"
         if len(axes) == 1:

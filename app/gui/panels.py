@@ -19,6 +19,22 @@ LEGEND = ("<small>Drones: gold = leader · navy = follower · <b>red = breaks a 
           "drop lines to the ground</small>")  # fmt: skip
 
 
+LENGTH_UNITS = (("m", 1.0), ("mm", 1e3), ("µm", 1e6))  # a plot's units of length, the largest first
+
+
+def length_unit(lo: float, hi: float, log: bool = False) -> tuple[str, float]:
+    """A plot's unit for lengths from ``lo`` to ``hi`` m (name, factor from metres). uPlot writes an
+    axis's numbers with at most three decimals, so in metres a tracking error that stays below half
+    a millimetre (the designer's first design: 21 µm at most) read "0" at every tick, and steady
+    errors of 9-12 mm read 0.009, 0.01, 0.01, 0.011. The largest unit in which the span is at least
+    0.01 keeps a tick's step (about a fifth of it) at 0.002 or coarser; a log scale (the error
+    plot's, floored at 10 µm) is in mm, its lowest tick 0.01."""
+    if log:
+        return LENGTH_UNITS[1]
+    span = hi - lo if hi > lo else abs(hi)
+    return next((unit for unit in LENGTH_UNITS if span * unit[1] >= 0.01), LENGTH_UNITS[-1])
+
+
 def status_text(flight: Flight) -> str:
     r = flight.result
     message = r.message[:1].upper() + r.message[1:]

@@ -78,20 +78,6 @@ MAX_HISTORY = 100  # design edits kept for undo
 COALESCE_S = 1.0  # s: moves of one control this close together are one edit (a slider's drag)
 NO_DRONE = "(none)"
 LOG_FLOOR = 1e-5  # m: the error plot's floor on a log scale
-ERROR_UNITS = (("m", 1.0), ("mm", 1e3), ("µm", 1e6))  # the error plot's units, the largest first
-
-
-def error_unit(largest: float, log: bool) -> tuple[str, float]:
-    """The tracking-error plot's unit (name, factor from metres). uPlot writes an axis's numbers with
-    at most three decimals, so in metres a flight whose errors all stay below half a millimetre
-    (the designer's first design: 21 µm at most) read "0" at every tick. The largest unit in which
-    the largest error is at least 0.01 keeps its ticks at 0.002 or coarser; a log scale, floored at
-    ``LOG_FLOOR``, is in mm (its lowest tick 0.01)."""
-    if log:
-        return ERROR_UNITS[1]
-    return next((unit for unit in ERROR_UNITS if largest * unit[1] >= 0.01), ERROR_UNITS[-1])
-
-
 TAB_STYLE = '<style>[role="tab"]{padding-left:3px !important;padding-right:3px !important}</style>'  # (viser draws HTML as it is)
 
 LEAVES = leaf_fields()  # every scenario field by dotted path: declaration, default, track kinds
@@ -231,7 +217,7 @@ class Session:
                 scales={"x": {"time": False}},
                 aspect=1.4,
             )
-            self.error_unit = ERROR_UNITS[0]  # the plot's (name, factor from metres): :func:`error_unit`
+            self.error_unit = panels.LENGTH_UNITS[0]  # the plot's (name, factor from metres): ``panels.length_unit``
             self.wake_plot = g.add_uplot(
                 data=(np.zeros(2), np.zeros(2)),
                 series=({"label": "t (s)"}, {"label": "leader", "stroke": "#d4a017", "width": 1}),
@@ -724,11 +710,13 @@ class Session:
             self.time.value = 0.0
 
     def _plot_errors(self, series: list[dict[str, Any]], data: list[np.ndarray], bands: tuple[dict[str, Any], ...]) -> None:
-        """The tracking-error plot in a unit its ticks can show (:func:`error_unit`), on a log scale
+        """The tracking-error plot in a unit its ticks can show (``panels.length_unit``), on a log scale
         when asked (errors floored at 1e-5 m there: log 0 is not drawn)."""
         log = bool(self.plot_log.value)
-        largest = max((float(np.nanmax(y)) for y in data[1:] if y.size and np.isfinite(y).any()), default=0.0)
-        self.error_unit = error_unit(largest, log)
+        finite = [y[np.isfinite(y)] for y in data[1:]]
+        lo = min((float(y.min()) for y in finite if y.size), default=0.0)
+        hi = max((float(y.max()) for y in finite if y.size), default=0.0)
+        self.error_unit = panels.length_unit(lo, hi, log)
         name, factor = self.error_unit
         self.plot.title = f"Tracking error ‖r − p‖ ({name})"
         self.plot.scales = {"x": {"time": False}, "y": {"distr": 3} if log else {"auto": True}}
