@@ -147,6 +147,7 @@ def test_designer_in_chromium(server):
         assert frame > 0 and calls > 0 and triangles > 0, (frame, calls, triangles)
         page.screenshot(path=str(OUT / "designer.png"))
         check_drones_stand_out_from_their_paths(OUT / "designer.png", ndc)
+        check_drones_drawn_navy_when_seen_from_above(page)
         check_line_track_stays_in_view(page)
         check_red_means_now(page, server)
         check_one_click_download(page)
@@ -174,6 +175,34 @@ def check_drones_stand_out_from_their_paths(png, ndc):
         around = image[max(py - 6, 0) : py + 7, max(px - 6, 0) : px + 7].reshape(-1, 3)
         seen.append(bool(((around[:, 0] < 80) & (around[:, 2] - around[:, 0] > 50)).any()))
     assert sum(seen) >= 0.75 * len(seen), f"only {sum(seen)} of {len(seen)} followers drawn in navy: {seen}"
+
+
+def check_drones_drawn_navy_when_seen_from_above(page):
+    """At 35 s the formation is seen from above, and viser's default lights (intensity 3 from above)
+    drew the drones' tops pale: (95, 132, 190), 2 of 20 followers with a navy pixel. With the paths
+    hidden (the Results tab's View), only the drones' own colour is looked at there."""
+    page.get_by_role("tab", name="Results").click()
+    for label in ("Show the planned paths", "Show the flown paths"):
+        _set_checkbox(page, label, False)
+    _show_time(page, 35)
+    time.sleep(4)  # (software WebGL: the new poses are drawn a frame or two later)
+    ndc = page.evaluate(VIEW_JS)
+    page.screenshot(path=str(OUT / "designer_from_above.png"))
+    check_drones_stand_out_from_their_paths(OUT / "designer_from_above.png", ndc)
+    for label in ("Show the planned paths", "Show the flown paths"):
+        _set_checkbox(page, label, True)
+
+
+def _set_checkbox(page, label, value):
+    """Tick or untick the checkbox labelled ``label``, as the server tells its state back."""
+    row = page.get_by_text(label, exact=True).first.locator("xpath=ancestor::*[.//input[@type='checkbox']][1]")
+    box = row.locator("input[type='checkbox']").first
+    for _ in range(20):
+        if box.is_checked() == value:
+            return
+        box.click(force=True)
+        time.sleep(1.5)
+    assert box.is_checked() == value, label
 
 
 def _row_input(page, label):
@@ -288,8 +317,9 @@ def check_plan_timeline_and_export(page):
     page.wait_for_function("() => document.body.innerText.includes('Not exported: the flight is not safe')", timeout=150000, polling=500)
     page.screenshot(path=str(OUT / "export_refused.png"))
     page.get_by_role("button", name="Close", exact=True).click()
-    unsafe = page.get_by_text("Export even if unsafe", exact=True).first.locator("xpath=ancestor::*[.//input[@type='checkbox']][1]")
-    unsafe.locator("input[type='checkbox']").first.click(force=True)
+    # the dialog gone first (a click while it fades lands on its overlay), then the box ticked as the server tells it back
+    page.get_by_role("button", name="Close", exact=True).wait_for(state="hidden", timeout=60000)
+    _set_checkbox(page, "Export even if unsafe", True)
     with page.expect_download(timeout=150000) as dl:
         page.get_by_role("button", name="Export", exact=True).click()
     z = zipfile.ZipFile(io.BytesIO(open(dl.value.path(), "rb").read()))

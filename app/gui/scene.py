@@ -51,6 +51,13 @@ PANEL_SHIFT = 0.22  # of the framed span: the look-at point moves right so the s
 # told from their paths; at 0.2 it is drawn (44, 78, 133), the gold leader (162, 142, 53) (medians
 # of their pixels, software WebGL)
 ENVIRONMENT_LIGHT = 0.2
+# viser's default lights (a directional light of intensity 3 from above, casting shadows, and a
+# weak one from below) lit the tops of the drones seen from above so strongly that at t = 35 s of
+# the first design a navy drone was drawn (95, 132, 190), next to the paths' (120, 160, 235): 2 of
+# 20 followers showed a navy pixel; an ambient light and a gentle one from above draw them navy at
+# every time looked at (3, 20, 25, 35, 45 s), and no shadows to render
+AMBIENT_LIGHT, SUN_LIGHT = 0.6, 1.0
+SUN_AT = (-2.0, -3.0, 10.0)  # m: where the directional light shines from (towards the origin), above the scene
 
 
 def _segments(paths: np.ndarray, budget: int) -> np.ndarray:
@@ -135,6 +142,9 @@ class SceneDrawer:
         self.target = target
         self.scene.set_up_direction("+z")
         self.scene.configure_environment_map(environment_intensity=ENVIRONMENT_LIGHT)
+        self.scene.configure_default_lights(enabled=False)
+        self.scene.add_light_ambient("/lights/ambient", intensity=AMBIENT_LIGHT)
+        self.scene.add_light_directional("/lights/sun", intensity=SUN_LIGHT, position=SUN_AT)
         self.scene.add_grid("/ground", width=60, height=60, cell_size=1.0, position=(0, 0, 0))
         self.drones = None
         self.n = -1
