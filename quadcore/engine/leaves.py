@@ -20,7 +20,9 @@ everything loads here.
 Of numba this uses only what it documents: first-class function types (``types.FunctionType``)
 and the wrapper address protocol (``types.WrapperAddressProtocol``: a leaf is a function value
 whose C-callable address numba asks for when a loop is called with it), a leaf's code compiled as
-a C callback (``numba.cfunc``: its ``address``), and ``typeof_impl`` of its extension API.
+a C callback (``numba.cfunc``: its ``address``), and ``typeof_impl`` of its extension API. The
+measures, which Python calls (:class:`PythonLeaf`), compile through their dispatcher (``compile``),
+which says whether it compiled or loaded them in its statistics (``stats``).
 
 A leaf's call is an indirect call, once per block and stage: next to nothing beside the
 arithmetic over a block's lanes. Handing the loop its eight leaves costs about 29 µs at each
