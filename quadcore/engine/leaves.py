@@ -66,7 +66,28 @@ caches written before name it, and numba unpickles a cache's index before it fin
 without this name a ``git pull`` onto an old cache failed every flight.)"""
 
 
-class Leaf(types.WrapperAddressProtocol):
+class FunctionValue(types.WrapperAddressProtocol):
+    """A function value a loop calls at ``address`` with signature ``sig`` (``type``: numba's
+    ``types.FunctionType``): numba asks for both through the wrapper address protocol at each call
+    of a loop."""
+
+    address: int
+    sig: Any
+    type: types.FunctionType
+
+    def __wrapper_address__(self) -> int:
+        return self.address
+
+    def signature(self) -> Any:
+        return self.sig
+
+
+@typeof_impl.register(FunctionValue)
+def _typeof_function_value(val: FunctionValue, c: Any) -> types.FunctionType:
+    return val.type  # (numba's typeof of a function value builds its type anew at every call of a loop)
+
+
+class Leaf(FunctionValue):
     """A function (an ``njit`` dispatcher's, with its options) as a first-class function of
     signature ``sig`` (``type``: numba's ``types.FunctionType``), compiled as a C callback
     (``numba.cfunc``; into numba's cache where ``cache``). Compiled, or loaded from the cache, the
@@ -147,18 +168,12 @@ class Leaf(types.WrapperAddressProtocol):
         return self.compiled_here
 
     @property
-    def address(self) -> int:
+    def address(self) -> int:  # type: ignore[override]  # (a property: compiled when first asked for)
         """The address of its compiled C-callable code (what the loop calls)."""
         if self._address is None:
             self.compile()
         assert self._address is not None
         return self._address
-
-    def __wrapper_address__(self) -> int:  # (the wrapper address protocol: numba asks for it at each call of a loop)
-        return self.address
-
-    def signature(self) -> Any:
-        return self.sig
 
 
 class PythonLeaf(Leaf):
@@ -174,24 +189,12 @@ class PythonLeaf(Leaf):
         return self.compiled_here
 
 
-class External(types.WrapperAddressProtocol):
+class External(FunctionValue):
     """A C function of this process (the C library's), called by a loop as a leaf of signature
-    ``sig`` (the same ``types.FunctionType``): nothing to compile."""
+    ``sig``: nothing to compile."""
 
     def __init__(self, address: int, sig: Any) -> None:
         self.address, self.sig, self.type = address, sig, types.FunctionType(sig)
-
-    def __wrapper_address__(self) -> int:
-        return self.address
-
-    def signature(self) -> Any:
-        return self.sig
-
-
-@typeof_impl.register(Leaf)
-@typeof_impl.register(External)
-def _typeof_leaf(val: Leaf | External, c: Any) -> types.FunctionType:
-    return val.type  # (numba's typeof of a function value builds its type anew at every call of a loop)
 
 
 try:
