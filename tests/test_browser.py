@@ -106,14 +106,7 @@ def test_designer_in_chromium(server):
         assert drones_then == -1 or any(w in said for w in ("Preparing", "Computing", "Starting")), said[:300]
         # generous timeouts: software WebGL draws the whole scene on the CPU, and the CI machine is shared
         # pause playback: software WebGL re-renders every pose update, starving the page
-        play = page.get_by_text("Play", exact=True).first.locator("xpath=ancestor::*[.//input[@type='checkbox']][1]")
-        box = play.locator("input[type='checkbox']").first
-        for _ in range(20):  # the server owns the state: click, then wait for it to come back (it may be busy compiling)
-            if not box.is_checked():
-                break
-            box.click(force=True)
-            time.sleep(1.5)
-        assert not box.is_checked()
+        _set_checkbox(page, "Play", False)  # (the server owns the state: it may be busy compiling)
         # set the N slider through its number box (arrow keys would also steer viser's camera)
         row = page.get_by_text("N drones", exact=True).first.locator("xpath=ancestor::*[.//input[not(@type='hidden')]][1]")
         n_box = row.locator("input:not([type='hidden'])").first
