@@ -4,9 +4,14 @@ and whether playback and the camera stay live, at 21 (the default), 1,000 and 5,
 Each case is a design served by ``formation-designer serve --scenario`` (a 32 × 32 or 71 × 71 wall of
 drones 1.5 m apart flying a line, 30 s; 5,000 drones at 20 Hz, the designer's work budget) and
 opened in a headless Chromium. Rows:
-- **change → page**: the Control tab's "Pattern speed σ" typed in (five values), to the next
-  flight's verdict badge in the page (the scene's data are sent with it, in one batch) and two
-  animation frames after it; median and worst. Targets (issue 24): 0.5 s linear, 1.5 s nonlinear at 1,000 drones.
+- **change → page**: the Control tab's "Pattern speed σ" typed in (five values), to the second
+  animation frame after the next flight's verdict badge changed in the page (the scene's data are
+  sent with it, in one batch): the frame that painted it; median and worst. Timed in the page (a
+  MutationObserver on the badge, then two frames; the page's clock, the same as this script's):
+  the test tool's own polling runs on the page's timers, which the back-to-back frames of the
+  software renderer starve, and it saw the badge about a second after the page had it (1,000
+  drones). Targets (issue 24): 0.5 s linear, 1.5 s nonlinear at 1,000 drones.
+- ``--paused``: the same with playback paused (the page draws a frame only when the scene changes).
 - the 3-D view is drawn one pixel wide unless ``--painted`` (WebGL here renders in software, on the
   same two cores as the server: a full-size view costs about a second a frame). At one pixel the
   software renderer still processes every triangle and line of the scene each frame, as a GPU
@@ -48,7 +53,13 @@ from _browser import FLAGS  # (benchmarks/, the script's folder, is on the path)
 ROOT = Path(__file__).resolve().parents[1]
 RUN_JS = "() => { const b = document.getElementById('fd-verdict-badge'); return b ? Number(b.dataset.run) : -1; }"
 STATE_JS = "() => { const b = document.getElementById('fd-verdict-badge'); return b ? b.dataset.state : ''; }"
-FRAMES_JS = "() => new Promise(r => requestAnimationFrame(() => requestAnimationFrame(() => r(performance.now()))))"
+# the wall-clock ms (Date.now(), this script's time.time() too) of the second animation frame after each
+# run's verdict badge appeared in the page: a MutationObserver's callback (a microtask of the change
+# itself) and animation frames are never starved by the frames, as timers are
+PAINTED_JS = """() => { window.__painted = {}; new MutationObserver(() => { const b = document.getElementById('fd-verdict-badge');
+  const run = b ? b.dataset.run : undefined; if (run === undefined || run in window.__painted) return; window.__painted[run] = null;
+  requestAnimationFrame(() => requestAnimationFrame(() => { window.__painted[run] = Date.now(); })); })
+  .observe(document.body, {subtree: true, childList: true, attributes: true}); }"""
 COUNT_FRAMES_JS = """(ms) => new Promise(r => { let n = 0; const t0 = performance.now();
   const f = () => { n++; if (performance.now() - t0 < ms) requestAnimationFrame(f); else r(n / ((performance.now() - t0) / 1000)); };
   requestAnimationFrame(f); })"""
@@ -121,25 +132,29 @@ def case(chromium: str, n: int, model: str, repeats: int, painted: bool = True, 
                 if paused:
                     page.get_by_text("Play", exact=True).last.click()
                 page.evaluate(DRAINS_JS)
+                page.evaluate(PAINTED_JS)
                 page.get_by_role("tab", name="Control").click()
                 box = _input(page, "Pattern speed σ (rad/s)")
                 to_page: list[float] = []
                 for v in (2.1, 2.2, 2.3, 2.4, 2.5, 2.6, 2.7)[:repeats]:
                     run, seen_updates = page.evaluate(RUN_JS), page.evaluate(UPDATES_JS)
                     box.fill(f"{v:g}")
-                    t0 = time.perf_counter()
+                    t0 = time.time()
                     box.press("Enter")
                     page.wait_for_function(f"({RUN_JS})() > {run} || ({STATE_JS})() === 'refused'", timeout=600000, polling=20)
                     if page.evaluate(STATE_JS) == "refused":
                         raise RuntimeError(f"{n} drones: the change was refused: " + page.inner_text("#fd-verdict-badge"))
-                    page.evaluate(FRAMES_JS)  # and two frames after it
-                    to_page.append(time.perf_counter() - t0)
+                    painted_at = f"() => window.__painted[String({run} + 1)]"
+                    page.wait_for_function(painted_at, timeout=60000, polling=20)
+                    to_page.append(page.evaluate(painted_at) / 1e3 - t0)
                     page.wait_for_function(f"({UPDATES_JS})() > {seen_updates}", timeout=60000, polling=20)  # (sent after the badge)
                 time.sleep(2.0)  # (the poses of the last change's first seconds)
                 most_a_frame = max(page.evaluate("() => window.__drains"), default=0)
                 lines = page.evaluate("() => window.__updates")
                 server_ms = [float(m.group(1)) for m in (re.search(r"Last update: (\d+) ms", line) for line in lines) if m]
                 page.get_by_role("tab", name="Results").click()
+                if paused:  # (played again for the playback rows)
+                    page.get_by_text("Play", exact=True).last.click()
                 # playback: the time slider's value while playing, read every 100 ms, and frames painted
                 slider = _input(page, "Time (s)").element_handle(timeout=120000)  # (found once: reading it then never waits)
                 seen, t_end = [], time.perf_counter() + 5.0
@@ -205,12 +220,14 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--cases", default="21,1000,5000")
     ap.add_argument("--painted", action="store_true", help="draw the 3-D view at its full size (software WebGL here: slow)")
+    ap.add_argument("--paused", action="store_true", help="playback paused during the changes")
     args = ap.parse_args()
     chromium = shutil.which("chromium") or shutil.which("chromium-browser")
     if not chromium:
         sys.exit("needs Debian's chromium")
     view = "painted" if args.painted else "drawn 1 × 1 px"
-    print(f"3-D view in the page: {view}; {os.cpu_count()} cores shared by the server and Chromium")
+    playback = "paused" if args.paused else "playing"
+    print(f"3-D view in the page: {view}; playback {playback} during the changes; {os.cpu_count()} cores shared by the server and Chromium")
     print(f"{'design':<27} | {'server alone ms':>15} | {'with page ms':>12} | {'change→page s':>21} | {'target s':>8} | "
           f"{'samples/s playing':>17} | {'fps playing':>11} | {'fps camera':>10} | {'most messages a frame':>21}")  # fmt: skip
     print("-" * 174)
@@ -219,7 +236,7 @@ def main() -> None:
             name = f"{n:,} drones {model}" + (" 20 Hz" if n > 1000 else "")
             own = alone(n, model, args.repeats)
             try:
-                r = case(chromium, n, model, args.repeats, painted=args.painted)
+                r = case(chromium, n, model, args.repeats, painted=args.painted, paused=args.paused)
             except Exception as exc:  # noqa: BLE001 - a row that says why, and the next case
                 print(f"{name:<27} | {own:>15.0f} | failed in the page: {type(exc).__name__}: {str(exc)[:120]}", flush=True)
                 continue
