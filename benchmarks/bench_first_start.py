@@ -6,7 +6,10 @@ answering its first nonlinear flight (the designer's default design through the 
 the warm-up's own time); and ``serve`` with a real headless Chromium opening the designer:
 seconds from the printed URLs to the panel's first words, to the first picture (the default
 design's 21 drones in the scene: on a first start possibly the linear model's, shown while the
-nonlinear loop compiles) and to the nonlinear one.
+nonlinear loop compiles) and to the nonlinear one. Each is timed in the page, on its clock (the
+same as this script's): the second animation frame after the page first had it, the frame that
+painted it (checked at every frame; the test tool's own polling runs on the page's timers, which
+the software renderer's back-to-back frames starve: it saw the first picture seconds late).
 Headless Chromium renders WebGL in software here (about a core of the two while the page is
 open), so the designer rows count that too; the API row is the same start without it. Each is
 run on an empty cache (``NUMBA_CACHE_DIR`` a fresh folder, as after ``pip install``) and
@@ -34,11 +37,24 @@ ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "app.cli"]
 STATUS = ("Starting…", "Computing", "Preparing", "SAFE", "UNSAFE", "NOT SIMULATED")
 STATUS_JS = " || ".join(f"document.body.innerText.includes({w!r})" for w in STATUS)
-NONLINEAR = "nonlinear Newton–Euler model"  # the status of a nonlinear flight (app.summary.MODEL_WORDS)
 COUNT_JS = """() => { const m = window.__viserMutable; if (!m || !m.nodeRefFromName) return -1;
   const node = m.nodeRefFromName["/drones"]; if (!node) return -1; let c = -1;
   node.traverse(o => { if (o.isInstancedMesh) c = Math.max(c, o._instancesCount !== undefined ? o._instancesCount : o.count); });
   return c; }"""
+# run in the page from its first script on: at each animation frame, whether it now has its first
+# words, the first picture (21 drones) and the nonlinear flight's verdict (the badge's state, not
+# "busy", and its model); each is recorded (Date.now(), ms) at the second frame after, which painted it
+FIRSTS_JS = f"""window.__first = {{}};
+(() => {{ const count = {COUNT_JS};
+  const mark = (k) => {{ if (k in window.__first) return; window.__first[k] = null;
+    requestAnimationFrame(() => requestAnimationFrame(() => {{ window.__first[k] = Date.now(); }})); }};
+  const tick = () => {{
+    if (!('words' in window.__first) && document.body && (t => {list(STATUS)!r}.some(w => t.includes(w)))(document.body.innerText)) mark('words');
+    if (!('picture' in window.__first) && count() === 21) mark('picture');
+    const b = document.getElementById('fd-verdict-badge');
+    if (b && b.dataset.state !== 'busy' && b.textContent.endsWith(', nonlinear')) mark('nonlinear');
+    if (!('nonlinear' in window.__first)) requestAnimationFrame(tick); }};
+  requestAnimationFrame(tick); }})();"""
 
 
 VARIANTS = {  # each option that takes its own code path in the loop, on fig09 (the designer's default: a plan)
@@ -105,23 +121,20 @@ def designer(cache: str, chromium: str) -> tuple[float, float, float, str]:
 
     proc, url = serve(cache, "designer")
     try:
-        t0 = time.perf_counter()
+        t0 = time.time()  # (the page's Date.now() is the same clock)
         with sync_playwright() as pw:
             browser = pw.chromium.launch(executable_path=chromium, args=FLAGS)
             page = browser.new_page(viewport={"width": 1400, "height": 900})
+            page.add_init_script(FIRSTS_JS)
             page.goto(url)
             page.wait_for_function(f"() => {STATUS_JS}", timeout=120000, polling=100)
-            t_words = time.perf_counter() - t0
             text = page.inner_text("body")
             i = max(text.find(w) for w in STATUS)
             words = text[max(0, i) : i + 220].replace("\n", " ")
-            page.wait_for_function(f"({COUNT_JS})() === 21", timeout=180000, polling=200)
-            t_pic = time.perf_counter() - t0
-            page.wait_for_function(f"() => document.body.innerText.includes({NONLINEAR!r}) && !document.body.innerText.includes('shown meanwhile')",
-                                   timeout=180000, polling=200)  # fmt: skip
-            t_nonlinear = time.perf_counter() - t0
+            page.wait_for_function("() => window.__first.nonlinear", timeout=180000, polling=200)
+            first = page.evaluate("() => window.__first")
             browser.close()
-        return t_words, t_pic, t_nonlinear, words
+        return first["words"] / 1e3 - t0, first["picture"] / 1e3 - t0, first["nonlinear"] / 1e3 - t0, words
     finally:
         proc.terminate()
         proc.wait(10)
