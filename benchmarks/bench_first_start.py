@@ -53,7 +53,7 @@ FIRSTS_JS = f"""window.__first = {{}};
     if (!('picture' in window.__first) && count() === 21) mark('picture');
     const b = document.getElementById('fd-verdict-badge');
     if (b && b.dataset.state !== 'busy' && b.textContent.endsWith(', nonlinear')) mark('nonlinear');
-    if (!('nonlinear' in window.__first)) requestAnimationFrame(tick); }};
+    if (Object.keys(window.__first).length < 3) requestAnimationFrame(tick); }};
   requestAnimationFrame(tick); }})();"""
 
 
@@ -131,7 +131,7 @@ def designer(cache: str, chromium: str) -> tuple[float, float, float, str]:
             text = page.inner_text("body")
             i = max(text.find(w) for w in STATUS)
             words = text[max(0, i) : i + 220].replace("\n", " ")
-            page.wait_for_function("() => window.__first.nonlinear", timeout=180000, polling=200)
+            page.wait_for_function("() => window.__first.nonlinear && window.__first.picture", timeout=180000, polling=200)
             first = page.evaluate("() => window.__first")
             browser.close()
         return first["words"] / 1e3 - t0, first["picture"] / 1e3 - t0, first["nonlinear"] / 1e3 - t0, words
