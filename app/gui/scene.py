@@ -46,11 +46,13 @@ FRAME_MARGIN = 3.0  # m added to what the camera frames (two drones close togeth
 MIN_SCREEN_SHARE = 0.015  # of the view's height: the least a drone is drawn wide at the formation's distance
 DRONE_SPAN = 0.45  # m: a drone's width at scale 1 (two arms of 0.225 m)
 PANEL_SHIFT = 0.22  # of the framed span: the look-at point moves right so the scene clears the panel
-# viser's image-based light at its default intensity (1) washes every colour out: a navy drone was
-# drawn (137, 170, 225), the light blue of the paths (120, 160, 235), and the drones could not be
-# told from their paths; at 0.2 it is drawn (44, 78, 133), the gold leader (162, 142, 53) (medians
-# of their pixels, software WebGL)
-ENVIRONMENT_LIGHT = 0.2
+# no image-based light: viser's at its default intensity (1) washed every colour out (a navy drone
+# drawn (137, 170, 225), the light blue of the paths (120, 160, 235)). At 0.2 the browser test's
+# first screenshot had 272 navy pixels (median (72, 107, 180)); without it 1,125 (53, 92, 157): the
+# ambient and directional lights below light the drones. It also cost the first start: the page
+# prepares the environment map (three.js's PMREM) at the first frame that draws a drone, and in
+# software WebGL that frame took 4-5 s once the page had waited for a compiling flight (the
+# designer's first nonlinear picture on an empty cache 16.4 → 12.8 s, medians of 4 interleaved rounds)
 # viser's default lights (a directional light of intensity 3 from above, casting shadows, and a
 # weak one from below) lit the tops of the drones seen from above so strongly that at t = 35 s of
 # the first design a navy drone was drawn (95, 132, 190), next to the paths' (120, 160, 235): 2 of
@@ -141,7 +143,7 @@ class SceneDrawer:
         self.scene = target.scene
         self.target = target
         self.scene.set_up_direction("+z")
-        self.scene.configure_environment_map(environment_intensity=ENVIRONMENT_LIGHT)
+        self.scene.configure_environment_map(None)  # (no image-based light: above)
         self.scene.configure_default_lights(enabled=False)
         self.scene.add_light_ambient("/lights/ambient", intensity=AMBIENT_LIGHT)
         self.scene.add_light_directional("/lights/sun", intensity=SUN_LIGHT, position=SUN_AT)
