@@ -9,7 +9,8 @@ design's 21 drones in the scene: on a first start possibly the linear model's, s
 nonlinear loop compiles) and to the nonlinear one. Each is timed in the page, on its clock (the
 same as this script's): the second animation frame after the page first had it, the frame that
 painted it (checked at every frame; the test tool's own polling runs on the page's timers, which
-the software renderer's back-to-back frames starve: it saw the first picture seconds late).
+the software renderer's back-to-back frames starve: on one cold start its read of the page's text
+waited 6 s).
 Headless Chromium renders WebGL in software here (about a core of the two while the page is
 open), so the designer rows count that too; the API row is the same start without it. Each is
 run on an empty cache (``NUMBA_CACHE_DIR`` a fresh folder, as after ``pip install``) and
