@@ -756,6 +756,30 @@ def test_a_design_in_progress_survives_a_new_session_and_a_shared_link_opens_it(
     assert store.load("../../etc/passwd") is None and store.shared("nope") is None  # ids off the pattern name no file
 
 
+def test_a_new_tab_keeps_the_design_it_shows_without_flying_it_again(tmp_path):
+    """The page's hello with nothing kept for it keeps the design on screen as it is: no second
+    flight of the same design, no second scene sent to the page (the old code flew it again)."""
+    import time
+
+    from app.gui.store import DesignStore
+
+    store = DesignStore(tmp_path)
+    browser, tab = "a" * 32, "b" * 32
+    srv = viser.ViserServer(host="127.0.0.1", port=0, verbose=False)
+    s = Session(srv, default_example(), store=store)
+    try:
+        assert wait_until(lambda: s.runs >= 1 and s.worker.idle(), 90), s.error
+        submitted = s.worker.submitted
+        s.page_said(json.dumps({"browser": browser, "tab": tab, "search": "", "page": "http://127.0.0.1:8080/"}))
+        shown = s.flight.scenario.to_dict()
+        assert store.load(browser) == shown and store.load(tab) == shown == s.design().to_dict()
+        time.sleep(1.0)
+        assert s.worker.submitted == submitted and s.runs == 1
+    finally:
+        s.close()
+        srv.stop()
+
+
 def _move_every_control(s):
     """Move every control of the designer away from where a preset puts it: the generated ones,
     the pattern sliders, and every slider, checkbox and dropdown of the controller, plan and air tabs."""

@@ -51,6 +51,11 @@ class Timing:
     total_ms: float = 0.0  # from the value change to the scene sent
 
 
+def design_text(sc: Scenario) -> str:
+    """A design as one canonical text (two designs are the same when their texts are)."""
+    return json.dumps(sc.to_dict(), sort_keys=True)
+
+
 @dataclass(frozen=True)
 class Job:
     scenario: Scenario
@@ -448,7 +453,7 @@ class Session:
     # --- undo, redo, pin ---------------------------------------------------------------
     def _remember(self, sc: Scenario, path: str | None, now: float) -> None:
         """The design edited joins the history (moves of one control within COALESCE_S are one edit)."""
-        text = json.dumps(sc.to_dict(), sort_keys=True)
+        text = design_text(sc)
         if self.history and self.history[self.history_at] == text:
             return
         last_path, last_t = self._last_edit
@@ -578,8 +583,25 @@ class Session:
             except InputError as exc:
                 said = f"The kept design was not loaded: {exc}"
         else:
-            self.changed()  # the design shown is kept from now on
+            self._keep_shown()  # the design shown is kept from now on
         self.notice.content, self.notice.visible = (f"<small>{said}</small>", True) if said else ("", False)
+
+    def _keep(self, design: dict[str, Any]) -> None:
+        assert self.store is not None and self.browser is not None
+        self.store.save(self.browser, design)  # the browser's latest (a new tab opens it)
+        self.store.save(self.tab, design)  # this tab's (a reload opens it)
+
+    def _keep_shown(self) -> None:
+        """Keep the design on screen as the page's design in progress. It is flown again (and kept
+        once flown) only when the controls hold another design than the flight shown, or none is
+        shown yet: a new tab flew its design twice, sending the page its whole scene again."""
+        with self.lock:
+            shown = self.scenario
+        sc = self._valid_design()
+        if shown is not None and sc is not None and design_text(sc) == design_text(shown):
+            self._keep(sc.to_dict())
+        else:
+            self.changed()
 
     def share_link(self) -> str | None:
         """Keep the design shown for a link and show the link; returns its id (None: no store)."""
@@ -640,9 +662,7 @@ class Session:
     def _show(self, job: Job, out: Outcome) -> None:
         tsend = time.perf_counter()
         if job.save and self.store is not None and self.browser is not None:
-            design = job.scenario.to_dict()
-            self.store.save(self.browser, design)  # the browser's latest (a new tab opens it)
-            self.store.save(self.tab, design)  # this tab's (a reload opens it)
+            self._keep(job.scenario.to_dict())
         with self.lock:
             self.flight, self.other_flight, self.scenario, self.error = out.flight, out.other, job.scenario, None
             with self.target.atomic():
