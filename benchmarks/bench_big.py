@@ -48,18 +48,17 @@ import time
 from pathlib import Path
 
 import numpy as np
-from _browser import FLAGS  # (benchmarks/, the script's folder, is on the path)
+from _browser import FLAGS, MARK_PAINTED_JS  # (benchmarks/, the script's folder, is on the path)
 
 ROOT = Path(__file__).resolve().parents[1]
 RUN_JS = "() => { const b = document.getElementById('fd-verdict-badge'); return b ? Number(b.dataset.run) : -1; }"
 STATE_JS = "() => { const b = document.getElementById('fd-verdict-badge'); return b ? b.dataset.state : ''; }"
-# the wall-clock ms (Date.now(), this script's time.time() too) of the second animation frame after each
-# run's verdict badge appeared in the page: a MutationObserver's callback (a microtask of the change
-# itself) and animation frames are never starved by the frames, as timers are
-PAINTED_JS = """() => { window.__painted = {}; new MutationObserver(() => { const b = document.getElementById('fd-verdict-badge');
-  const run = b ? b.dataset.run : undefined; if (run === undefined || run in window.__painted) return; window.__painted[run] = null;
-  requestAnimationFrame(() => requestAnimationFrame(() => { window.__painted[run] = Date.now(); })); })
-  .observe(document.body, {subtree: true, childList: true, attributes: true}); }"""
+# when each run's verdict badge was painted (``MARK_PAINTED_JS``), seen by a MutationObserver (its
+# callback a microtask of the change itself, never starved as timers are)
+PAINTED_JS = f"""() => {{ window.__painted = {{}}; const mark = {MARK_PAINTED_JS};
+  new MutationObserver(() => {{ const b = document.getElementById('fd-verdict-badge');
+    if (b && b.dataset.run !== undefined) mark(window.__painted, b.dataset.run); }})
+  .observe(document.body, {{subtree: true, childList: true, attributes: true}}); }}"""
 COUNT_FRAMES_JS = """(ms) => new Promise(r => { let n = 0; const t0 = performance.now();
   const f = () => { n++; if (performance.now() - t0 < ms) requestAnimationFrame(f); else r(n / ((performance.now() - t0) / 1000)); };
   requestAnimationFrame(f); })"""

@@ -32,7 +32,7 @@ import threading
 import time
 from pathlib import Path
 
-from _browser import FLAGS  # (benchmarks/, the script's folder, is on the path)
+from _browser import FLAGS, MARK_PAINTED_JS  # (benchmarks/, the script's folder, is on the path)
 
 ROOT = Path(__file__).resolve().parents[1]
 CLI = [sys.executable, "-m", "app.cli"]
@@ -44,11 +44,9 @@ COUNT_JS = """() => { const m = window.__viserMutable; if (!m || !m.nodeRefFromN
   return c; }"""
 # run in the page from its first script on: at each animation frame, whether it now has its first
 # words, the first picture (21 drones) and the nonlinear flight's verdict (the badge's state, not
-# "busy", and its model); each is recorded (Date.now(), ms) at the second frame after, which painted it
+# "busy", and its model); each is recorded when painted (``MARK_PAINTED_JS``)
 FIRSTS_JS = f"""window.__first = {{}};
-(() => {{ const count = {COUNT_JS};
-  const mark = (k) => {{ if (k in window.__first) return; window.__first[k] = null;
-    requestAnimationFrame(() => requestAnimationFrame(() => {{ window.__first[k] = Date.now(); }})); }};
+(() => {{ const count = {COUNT_JS}, paint = {MARK_PAINTED_JS}, mark = (k) => paint(window.__first, k);
   const tick = () => {{
     if (!('words' in window.__first) && document.body && (t => {list(STATUS)!r}.some(w => t.includes(w)))(document.body.innerText)) mark('words');
     if (!('picture' in window.__first) && count() === 21) mark('picture');
